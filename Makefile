@@ -1,0 +1,29 @@
+# soarbench: `make test` and `make bench` build .venv from nothing.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: venv test bench lint clean
+
+venv: $(STAMP)
+
+# torch==2.13.0 first: it is the CPU build on these machines; an open range would pull a CUDA build of several GB.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q -n 2
+
+bench: $(STAMP)
+	$(VENV)/bin/soarbench demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks
+
+clean:
+	rm -rf $(VENV) .soarbench-cache

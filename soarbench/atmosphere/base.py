@@ -1,0 +1,132 @@
+"""The air as a sum of symbolic wind components.
+
+Every component of the atmosphere (a thermal, a turbulence realisation, a mean wind) is a frozen
+dataclass that knows two things:
+
+* its numeric parameters, as a flat tuple of floats (:meth:`AirComponent.parameters`), and
+* a CasADi expression for the wind it adds at a point and a time, written in terms of a *symbolic*
+  parameter vector (:meth:`AirComponent.wind`).
+
+Keeping the numbers out of the expression is what lets one compiled ``casadi.Function`` serve every
+scenario of the same *structure* (the same kinds of components in the same order): the environment,
+the batched simulator and the optimiser pass the numbers in as the ``air`` input.
+
+Frame: x north, y east, h up (metres); the returned wind is (north, east, up) in m/s, so an updraft
+is a positive third component. Thermal centre at the origin in the paper's experiments [I].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+Symbolic = Any  # casadi.SX or casadi.MX
+
+
+class AirComponent:
+    """Base of every additive wind component (subclasses are frozen dataclasses).
+
+    Subclasses set ``kind`` (a short stable name, used in scenario files and structure keys) and
+    implement :meth:`parameters` and :meth:`wind`.
+    """
+
+    kind: ClassVar[str] = ""
+
+    def parameters(self) -> tuple[float, ...]:
+        """Numeric parameters, in the order :meth:`wind` reads them."""
+        raise NotImplementedError
+
+    def structure(self) -> tuple[str, int]:
+        """What fixes the shape of the expression: the kind and the parameter count."""
+        return (self.kind, len(self.parameters()))
+
+    def wind(self, params: Symbolic, position: Symbolic, t: Symbolic) -> Symbolic:
+        """Wind (north, east, up) in m/s at ``position`` (x north, y east, h up; m) and time ``t`` (s).
+
+        ``params`` is a symbolic column whose entries are, in order, :meth:`parameters`.
+        """
+        raise NotImplementedError
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the field and the allowed range for any bad parameter."""
+        for name, value in zip(self.parameter_names(), self.parameters(), strict=True):
+            if not math.isfinite(value):
+                raise ValueError(f"{self.kind}.{name} must be a finite number, got {value!r}")
+
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :meth:`parameters` (for messages and provenance)."""
+        return tuple(f"p{i}" for i in range(len(self.parameters())))
+
+    # fields that point east (or are an east coordinate) and so change sign under y -> -y
+    EAST_FIELDS: ClassVar[frozenset[str]] = frozenset({"y", "drift_east", "east"})
+
+    def mirrored(self) -> AirComponent:
+        """The mirror image under y -> -y (left/right mirror checks, SPEC 2).
+
+        The default negates the fields in ``EAST_FIELDS``; a component with other east-pointing
+        quantities (turbulence's lateral gust) overrides this.
+        """
+        changes = {f.name: -getattr(self, f.name) for f in dataclasses.fields(self)  # type: ignore[arg-type]
+                   if f.name in self.EAST_FIELDS}
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+@dataclass(frozen=True)
+class Air:
+    """The whole wind field: the sum of its components.
+
+    ``Air()`` is still air.
+    """
+
+    components: tuple[AirComponent, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "components", tuple(self.components))
+        for component in self.components:
+            component.validate()
+
+    def structure(self) -> tuple[tuple[str, int], ...]:
+        """Hashable key of the expression's shape; equal keys share one compiled Function."""
+        return tuple(c.structure() for c in self.components)
+
+    def parameter_vector(self) -> np.ndarray:
+        """All components' parameters, concatenated in component order (float64)."""
+        values: list[float] = []
+        for component in self.components:
+            values.extend(component.parameters())
+        return np.asarray(values, dtype=float)
+
+    @property
+    def n_parameters(self) -> int:
+        return sum(len(c.parameters()) for c in self.components)
+
+    def wind(self, params: Symbolic, position: Symbolic, t: Symbolic) -> Symbolic:
+        """Total wind (north, east, up) in m/s: the sum of the components' winds."""
+        total = ca.DM.zeros(3, 1) if not isinstance(params, (ca.SX, ca.MX)) else type(params).zeros(3, 1)
+        offset = 0
+        for component in self.components:
+            n = len(component.parameters())
+            total = total + component.wind(params[offset : offset + n], position, t)
+            offset += n
+        return total
+
+    def wind_function(self) -> ca.Function:
+        """``wind(position[3], t, air[n]) -> wind[3]`` as a named CasADi Function (for tests, plots)."""
+        position = ca.SX.sym("position", 3)
+        t = ca.SX.sym("t")
+        params = ca.SX.sym("air", self.n_parameters)
+        return ca.Function(
+            "wind", [position, t, params], [self.wind(params, position, t)],
+            ["position", "t", "air"], ["wind"],
+        )
+
+    def wind_at(self, position: Sequence[float] | np.ndarray, t: float = 0.0) -> np.ndarray:
+        """Numeric wind (north, east, up) in m/s at one point; convenience for tests and reports."""
+        value = self.wind_function()(np.asarray(position, dtype=float), t, self.parameter_vector())
+        return np.asarray(value, dtype=float).ravel()

@@ -1,0 +1,69 @@
+"""Compile CasADi Functions to native code, cached on disk.
+
+CasADi generates C for a Function; gcc turns it into a shared library that ``casadi.external`` loads
+back as a Function with the same signature and bit-identical results (the generated code performs the
+same operations in the same order). This is what makes the batched simulator fast (README, Speed).
+
+The cache folder is ``$SOARBENCH_CACHE`` or ``~/.cache/soarbench``; a library is named by the hash of
+its C source and the compiler flags, so a model change can never load a stale library. Where no C
+compiler is found the Function is returned as it is (CasADi's virtual machine: same numbers, slower).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+log = logging.getLogger(__name__)
+
+# -O2 without -ffast-math: fast-math could reorder floating-point sums and break bit-identity with the
+# virtual machine (and NaN checks).
+COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("SOARBENCH_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "soarbench"
+
+
+def compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def compile_function(function: ca.Function) -> ca.Function:
+    """The same Function as native code (cached), or ``function`` itself where no compiler exists."""
+    cc = compiler()
+    if cc is None or os.environ.get("SOARBENCH_NO_COMPILE"):
+        return function
+    name = function.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        generator.add(function)
+        generator.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c").read_bytes()
+    digest = hashlib.sha256(source + " ".join(COMPILER_FLAGS).encode()).hexdigest()[:20]
+    directory = cache_dir()
+    library = directory / f"{name}_{digest}.so"
+    if not library.exists():
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory) as tmp:
+            c_file = Path(tmp, f"{name}.c")
+            c_file.write_bytes(source)
+            built = Path(tmp, library.name)
+            result = subprocess.run(
+                [cc, *COMPILER_FLAGS, str(c_file), "-o", str(built), "-lm"],
+                capture_output=True, text=True, check=False,
+            )
+            if result.returncode != 0:
+                log.warning("compiling %s failed, using CasADi's virtual machine: %s",
+                            name, result.stderr.strip()[:500])
+                return function
+            os.replace(built, library)  # atomic: concurrent workers never load a half-written file
+    return ca.external(name, str(library))

@@ -1,0 +1,239 @@
+"""The plant: one frozen object holding the named CasADi Functions every client uses.
+
+``make_plant(fidelity, air)`` returns a :class:`Plant` whose Functions are
+
+* ``derivative(state, command, air) -> state_dot``,
+* ``substep(state, command, air) -> next_state``: one RK4 sub-step of ``Plant.dt`` seconds,
+* ``step(state, command, air) -> next_state``: one 1 s command hold [P], integrated with a fixed
+  number of classic RK4 sub-steps (``SUBSTEPS``, chosen by the convergence test in
+  ``tests/model/test_integration.py`` and documented in the README),
+* ``budget_step(state, command, air) -> (next_state, budget)``: the same step with the energy budget
+  integrated alongside: budget = [aero work, updraft work, gust work] in J/kg over the hold, where
+  d(g h + V^2/2)/dt = F_aero.V_air/m + g w_up - V_air.dW/dt (exact identity of the equations of motion),
+* ``readings(state, air) -> readings``: airspeed, angles, winds at the centre and wing tips, energy.
+
+The environment, the batched simulator and the optimiser all call these; none re-types the physics.
+Functions are cached per (fidelity, airframe, controller settings, air *structure*): scenarios that
+differ only in numbers share one Function.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import os
+
+import casadi as ca
+import numpy as np
+
+from soarbench.atmosphere.base import Air
+from soarbench.model import pointmass, sixdof
+from soarbench.model.airframe import DEFAULT_AIRFRAME, GRAVITY, Airframe
+from soarbench.model.compiled import compile_function
+from soarbench.model.frames import body_to_ned, specific_energy
+
+COMMAND_NAMES = ("pitch_cmd", "roll_cmd")
+HOLD_SECONDS = 1.0  # agent step [P]
+
+READING_NAMES = (
+    "airspeed", "alpha", "beta", "roll", "pitch", "yaw", "energy",
+    "updraft", "updraft_left", "updraft_right", "climb_rate",
+)
+
+
+class Fidelity(enum.StrEnum):
+    """Which plant flies the glider."""
+
+    SIXDOF = "sixdof"
+    POINTMASS = "pointmass"
+
+
+# RK4 sub-steps per 1 s hold (dt = 1/SUBSTEPS s); see tests/model/test_integration.py.
+SUBSTEPS = {Fidelity.SIXDOF: 50, Fidelity.POINTMASS: 20}
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A glider plant as named CasADi Functions (module docstring)."""
+
+    fidelity: Fidelity
+    airframe: Airframe
+    settings: Any  # AttitudeAutopilot (6-DOF) or PointMassResponse (3-DOF)
+    air_structure: tuple[tuple[str, int], ...]
+    n_air: int
+    substeps: int
+    state_names: tuple[str, ...]
+    state_units: tuple[str, ...]
+    derivative: ca.Function = field(repr=False)
+    substep: ca.Function = field(repr=False)
+    step: ca.Function = field(repr=False)
+    budget_step: ca.Function = field(repr=False)
+    readings: ca.Function = field(repr=False)
+
+    @property
+    def n_state(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def dt(self) -> float:
+        """Integration sub-step, s."""
+        return HOLD_SECONDS / self.substeps
+
+    @functools.cached_property
+    def native_step(self) -> ca.Function:
+        """``step`` compiled to native code (bit-identical; see :mod:`soarbench.model.compiled`)."""
+        return compile_function(self.step)
+
+    @functools.cached_property
+    def native_readings(self) -> ca.Function:
+        return compile_function(self.readings)
+
+    def batch_step(self, n: int) -> ca.Function:
+        """``step`` over ``n`` gliders at once (columns), threaded over the machine's cores."""
+        return _batched(self.native_step, n)
+
+    def batch_readings(self, n: int) -> ca.Function:
+        return _batched(self.native_readings, n)
+
+    def index(self, name: str) -> int:
+        return self.state_names.index(name)
+
+    def read(self, state: np.ndarray, air_params: np.ndarray) -> dict[str, float]:
+        """Numeric readings of one state, by name."""
+        values = np.asarray(self.readings(state, air_params), dtype=float).ravel()
+        return dict(zip(READING_NAMES, values.tolist(), strict=True))
+
+
+@functools.lru_cache(maxsize=64)
+def _batched(function: ca.Function, n: int) -> ca.Function:
+    threads = max(1, min(n, os.cpu_count() or 1))
+    return function.map(n, "thread", threads) if threads > 1 else function.map(n)
+
+
+def _dynamics(fidelity: Fidelity, airframe: Airframe, settings: Any, air: Air,
+              state: Any, command: Any, air_params: Any) -> tuple[Any, dict[str, Any]]:
+    if fidelity is Fidelity.SIXDOF:
+        return sixdof.dynamics(airframe, settings, air, state, command, air_params)
+    return pointmass.dynamics(airframe, settings, air, state, command, air_params)
+
+
+def _rk4(f: ca.Function, state: Any, command: Any, air_params: Any, dt: float) -> Any:
+    k1 = f(state, command, air_params)
+    k2 = f(state + dt / 2 * k1, command, air_params)
+    k3 = f(state + dt / 2 * k2, command, air_params)
+    k4 = f(state + dt * k3, command, air_params)
+    return state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _hold(substep: ca.Function, n_state: int, n_air: int, substeps: int, name: str) -> ca.Function:
+    """Repeat ``substep`` ``substeps`` times with the command held (a loop in generated code)."""
+    state = ca.MX.sym("state", n_state)
+    command = ca.MX.sym("command", 2)
+    air_params = ca.MX.sym("air", n_air)
+    repeated = substep.fold(substeps)
+    final = repeated(state, ca.repmat(command, 1, substeps), ca.repmat(air_params, 1, substeps))
+    return ca.Function(name, [state, command, air_params], [final],
+                       ["state", "command", "air"], ["next_state"])
+
+
+def _build(fidelity: Fidelity, airframe: Airframe, settings: Any, air: Air) -> Plant:
+    names = sixdof.STATE_NAMES if fidelity is Fidelity.SIXDOF else pointmass.STATE_NAMES
+    units = sixdof.STATE_UNITS if fidelity is Fidelity.SIXDOF else pointmass.STATE_UNITS
+    n_state, n_air = len(names), air.n_parameters
+    substeps = SUBSTEPS[fidelity]
+    dt = HOLD_SECONDS / substeps
+
+    state = ca.SX.sym("state", n_state)
+    command = ca.SX.sym("command", 2)
+    air_params = ca.SX.sym("air", n_air)
+    state_dot, extras = _dynamics(fidelity, airframe, settings, air, state, command, air_params)
+    options = {"cse": True}
+    derivative = ca.Function("derivative", [state, command, air_params], [state_dot],
+                             ["state", "command", "air"], ["state_dot"], options)
+
+    substep = ca.Function("substep", [state, command, air_params],
+                          [_rk4(derivative, state, command, air_params, dt)],
+                          ["state", "command", "air"], ["next_state"], options)
+    step = _hold(substep, n_state, n_air, substeps, "step")
+
+    # Energy budget: the three power terms appended as quadrature states of the same RK4.
+    wind_centre = extras["wind_centre"]
+    wind_rate = ca.jtimes(wind_centre, state, state_dot)  # dW/dt along the trajectory
+    power = ca.vertcat(extras["aero_power"], GRAVITY * wind_centre[2],
+                       -ca.dot(extras["v_air_neu"], wind_rate))
+    augmented = ca.SX.sym("augmented", n_state + 3)
+    aug_dot = ca.substitute(ca.vertcat(state_dot, power), state, augmented[:n_state])
+    aug_derivative = ca.Function("budget_derivative", [augmented, command, air_params], [aug_dot], options)
+    aug_substep = ca.Function("budget_substep", [augmented, command, air_params],
+                              [_rk4(aug_derivative, augmented, command, air_params, dt)], options)
+    aug_hold = _hold(aug_substep, n_state + 3, n_air, substeps, "budget_hold")
+    s = ca.MX.sym("state", n_state)
+    u = ca.MX.sym("command", 2)
+    p = ca.MX.sym("air", n_air)
+    final = aug_hold(ca.vertcat(s, ca.MX.zeros(3)), u, p)
+    budget_step = ca.Function("budget_step", [s, u, p], [final[:n_state], final[n_state:]],
+                              ["state", "command", "air"], ["next_state", "budget"])
+
+    if fidelity is Fidelity.SIXDOF:
+        roll, pitch, yaw = state[6], state[7], state[8]
+    else:
+        roll, pitch, yaw = state[6], state[7], state[5]
+    readings_expr = ca.vertcat(
+        extras["airspeed"], extras["alpha"], extras["beta"], roll, pitch, yaw,
+        specific_energy(state[2], extras["airspeed"], GRAVITY),
+        wind_centre[2], extras["wind_left"][2], extras["wind_right"][2],
+        state_dot[2],
+    )
+    readings = ca.Function("readings", [state, air_params], [readings_expr],
+                           ["state", "air"], ["readings"], options)
+    return Plant(fidelity, airframe, settings, air.structure(), n_air, substeps, names, units,
+                 derivative, substep, step, budget_step, readings)
+
+
+_CACHE: dict[tuple, Plant] = {}
+_LOCK = threading.Lock()
+
+
+def default_settings(fidelity: Fidelity) -> Any:
+    if fidelity is Fidelity.SIXDOF:
+        return sixdof.AttitudeAutopilot()
+    return pointmass.PointMassResponse()
+
+
+def make_plant(fidelity: Fidelity | str, air: Air | None = None, airframe: Airframe = DEFAULT_AIRFRAME,
+               settings: Any = None) -> Plant:
+    """The cached plant for this fidelity, airframe, controller settings and air structure."""
+    fidelity = Fidelity(fidelity)
+    air = air if air is not None else Air()
+    settings = settings if settings is not None else default_settings(fidelity)
+    key = (fidelity, airframe, settings, air.structure())
+    with _LOCK:
+        plant = _CACHE.get(key)
+        if plant is None:
+            plant = _build(fidelity, airframe, settings, air)
+            _CACHE[key] = plant
+    return plant
+
+
+def initial_state(plant: Plant, air: Air, x: float, y: float, h: float, airspeed: float,
+                  heading: float = 0.0, roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+    """State at rest in the air: flying at ``airspeed`` along the body x axis (alpha = beta = 0) [P].
+
+    The paper starts at h0 = 100 m, V0 = 8 m/s with theta = phi = psi = 0 [P]. In the 6-DOF plant the
+    inertial body velocity adds the wind at the start point, so that the *airspeed* is V0.
+    """
+    if plant.fidelity is Fidelity.POINTMASS:
+        # the air-relative velocity along the nose: gamma = pitch for alpha = 0
+        return np.array([x, y, h, airspeed, pitch, heading, roll, pitch, 0.0])
+    state = np.zeros(plant.n_state)
+    state[0:3] = (x, y, h)
+    state[6:9] = (roll, pitch, heading)
+    wind = air.wind_at((x, y, h), 0.0)
+    rotation = np.asarray(ca.DM(body_to_ned(roll, pitch, heading)), dtype=float)
+    wind_body = rotation.T @ np.array([wind[0], wind[1], -wind[2]])
+    state[3:6] = np.array([airspeed, 0.0, 0.0]) + wind_body
+    return state

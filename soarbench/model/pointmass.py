@@ -1,0 +1,104 @@
+"""3-DOF point-mass glider behind the same (theta_cmd, phi_cmd) interface [C].
+
+The same airframe and the same lift/drag functions as the 6-DOF plant (lift of the trimmed airframe,
+:func:`~soarbench.model.airframe.trimmed_lift_coefficient`); the rotational dynamics and
+the autopilot are replaced by first-order responses of roll and pitch to their commands, with time
+constants fitted to the 6-DOF closed loop (``PointMassResponse``).
+
+Translational dynamics in the air-relative frame (airspeed V, flight-path angle gamma, heading chi;
+north-east-up world), valid in a wind W(x, y, h, t) that varies in space and time:
+
+    dV_air/dt = (L + D)/m + g - dW/dt,      dW/dt = dW/dt|_x + (dW/dx) (V_air + W)
+
+projected on e_V, e_gamma, e_chi. Lift L acts in the plane banked by mu from the vertical; we take the
+wind-axis bank mu equal to the roll angle phi (exact for beta = 0 and alpha = 0, a small error at a
+few degrees of alpha) [C]. The angle of attack follows from the commanded pitch through the
+kinematic identity for beta = 0 (e.g. Stevens & Lewis, *Aircraft Control and Simulation*, eq. 2.4-6):
+
+    sin(theta) = cos(alpha) sin(gamma) + sin(alpha) cos(gamma) cos(mu).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+
+from soarbench.atmosphere.base import Air
+from soarbench.model.airframe import AIR_DENSITY, GRAVITY, Airframe, drag_coefficient, trimmed_lift_coefficient
+from soarbench.model.frames import body_to_ned, wing_tip_positions
+
+STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading", "roll", "pitch", "t")
+STATE_UNITS = ("m", "m", "m", "m/s", "rad", "rad", "rad", "rad", "s")
+
+
+@dataclass(frozen=True)
+class PointMassResponse:
+    """First-order attitude response: d(angle)/dt = (command - angle) / tau (s) [C].
+
+    Defaults: least-squares fits of a first-order lag to the 6-DOF closed loop's responses to a
+    5 deg pitch step and a 30 deg roll step (``tests/model/test_pointmass.py`` re-fits and checks).
+    """
+
+    roll_time_constant: float = 0.25
+    pitch_time_constant: float = 0.085
+
+
+def angle_of_attack(pitch: Any, flight_path: Any, bank: Any) -> Any:
+    """alpha from theta = pitch, gamma and mu for beta = 0 (module docstring)."""
+    a = ca.sin(flight_path)
+    b = ca.cos(flight_path) * ca.cos(bank)
+    amplitude = ca.sqrt(a**2 + b**2)
+    # clamp the asin argument: a pitch unreachable at this bank means the wing is at its extreme
+    ratio = ca.fmin(ca.fmax(ca.sin(pitch) / amplitude, -0.999), 0.999)
+    return ca.asin(ratio) - ca.atan2(a, b)
+
+
+def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
+             state: Any, command: Any, air_params: Any) -> tuple[Any, dict[str, Any]]:
+    """State derivative of the point mass, and the intermediate quantities."""
+    position = state[0:3]
+    airspeed, flight_path, heading = state[3], state[4], state[5]
+    roll, pitch, t = state[6], state[7], state[8]
+    cg, sg = ca.cos(flight_path), ca.sin(flight_path)
+    cx, sx = ca.cos(heading), ca.sin(heading)
+    e_speed = ca.vertcat(cg * cx, cg * sx, sg)
+    e_climb = ca.vertcat(-sg * cx, -sg * sx, cg)
+    e_right = ca.vertcat(-sx, cx, 0)
+    v_air = airspeed * e_speed
+
+    wind_centre = air.wind(air_params, position, t)
+    # yaw = heading, beta = 0 for the wing-tip positions; pitch as flown
+    rotation = body_to_ned(roll, pitch, heading)
+    left_tip, right_tip = wing_tip_positions(position, rotation, airframe.span)
+    wind_left = air.wind(air_params, left_tip, t)
+    wind_right = air.wind(air_params, right_tip, t)
+
+    alpha = angle_of_attack(pitch, flight_path, roll)
+    dynamic_pressure_area = 0.5 * AIR_DENSITY * airspeed**2 * airframe.wing_area
+    lift = dynamic_pressure_area * trimmed_lift_coefficient(airframe, alpha)
+    drag = dynamic_pressure_area * drag_coefficient(airframe, alpha)
+    aero_force = lift * (ca.cos(roll) * e_climb + ca.sin(roll) * e_right) - drag * e_speed
+
+    inertial_velocity = v_air + wind_centre
+    wind_jacobian = ca.jacobian(wind_centre, position)
+    wind_rate = ca.jacobian(wind_centre, t) + wind_jacobian @ inertial_velocity
+    accel_air = aero_force / airframe.mass + ca.vertcat(0, 0, -GRAVITY) - wind_rate
+
+    state_dot = ca.vertcat(
+        inertial_velocity,
+        ca.dot(accel_air, e_speed),
+        ca.dot(accel_air, e_climb) / airspeed,
+        ca.dot(accel_air, e_right) / (airspeed * cg),
+        (command[1] - roll) / response.roll_time_constant,
+        (command[0] - pitch) / response.pitch_time_constant,
+        1,
+    )
+    extras = {
+        "airspeed": airspeed, "alpha": alpha, "beta": ca.SX(0) if isinstance(state, ca.SX) else 0,
+        "wind_centre": wind_centre, "wind_left": wind_left, "wind_right": wind_right,
+        "v_air_neu": v_air, "rotation": rotation,
+        "aero_power": ca.dot(aero_force, v_air) / airframe.mass,
+    }
+    return state_dot, extras
