@@ -45,7 +45,7 @@ def check_real(kind: str, name: str, value: object, unit: str, *, low: float | N
     elif high is not None:
         rule = f"<= {high:g}{unit_text}"
     else:
-        rule = f"finite{f' (in {unit})' if unit else ''}"
+        rule = f"(in {unit})" if unit else ""
     ok = is_real(value)
     if ok:
         number = float(value)  # type: ignore[arg-type]
@@ -54,7 +54,8 @@ def check_real(kind: str, name: str, value: object, unit: str, *, low: float | N
         if ok and high is not None:
             ok = number <= high
     if not ok:
-        raise ValueError(f"{kind}.{name} must be a finite number {rule}, got {describe(value)}")
+        requirement = f"must be a finite number {rule}".rstrip()
+        raise ValueError(f"{kind}.{name} {requirement}, got {describe(value)}")
 
 
 def smooth_max(a: Symbolic, b: Symbolic, width: float) -> Symbolic:

@@ -9,7 +9,9 @@ all see the same air. Each axis is therefore the spectral-representation sum
     u_g(t) = sum_i a_i cos(omega_i t + phase_i),   a_i^2 / 2 = integral of Phi over bin i,
 
 whose amplitudes, frequencies (rad/s) and phases are drawn in numpy from the seed and handed to the
-CasADi expression as parameters (one compiled Function serves every seed).
+CasADi expression as parameters (one compiled Function serves every seed). The amplitude uses the
+bin's exact integral (closed form) instead of 2 Phi(omega_i) d_omega_i: equal to first order in the
+bin width, but wide log bins then still carry exactly their share of sigma^2 [C].
 
 Spectra (one-sided, temporal, per rad/s; Taylor's frozen-turbulence hypothesis at airspeed V):
 
@@ -190,17 +192,23 @@ class DrydenTurbulence(AirComponent):
 
     * axes: u along north, v east, w up, fixed to the earth. MIL-F-8785C's u is along the flight
       path and v, w in the aircraft's axes; the paper's body-axis Dryden block is lost, and earth
-      axes keep the gusts the same whatever path a controller flies (its statistics do not depend on
-      the choice: v and w share one spectrum, and u's differs only in shape);
+      axes keep the gusts the same whatever path a controller flies;
+    * no mean wind: the paper's "mean wind speed of 15 m/s at 6.1 m" is read as MIL's W20, the
+      input that sets the intensity [I]; add a ``MeanWind`` for a steady wind;
     * uniform in space: the same gust at the centre and at both wing tips, so turbulence adds no
       wing-tip updraft difference (no rolling gust);
     * evaluated at a fixed reference altitude (100 m, the paper's start [P]) and airspeed (10 m/s,
       the paper's cruise [P]), not at the glider's current ones: the spectrum would otherwise
       depend on the state and the modes could not be fixed by the seed;
     * n_modes = 32 per axis by default: 30 log bins over three decades is 10 per decade (adjacent
-      frequencies ~26 % apart), which is what the spectrum test in ``tests/atmosphere`` needs to
-      reproduce Dryden's PSD within 20 % per half-decade band (averaged over 8 seeds); 96 cosines
-      cost ~2 us per wind evaluation, small beside the 6-DOF step;
+      frequencies ~26 % apart), ~5 modes in every half-decade band. The Welch PSD, averaged over
+      8 seeds of 3600 s, then matches Dryden's within 15 % in each half-decade band from 0.3 to 30
+      times the break frequency (the test in ``tests/atmosphere``; observed <= 7 % for seeds 0-7 and
+      <= 13 % over 48 seeds; 16 modes miss by up to ~20 %, 24 by up to 15 %). The cost is 96
+      cosines per wind evaluation: ~2 us in generated C, ~5 us in CasADi's SX interpreter, against
+      200 evaluations per simulated second per point in the 6-DOF plant (RK4, 0.02 s). The
+      gusts do not depend on position, so the centre and wing-tip evaluations at one time are the
+      same sum: a Function built with ``{"cse": True}`` computes it once;
     * moderate W20 = 15 m/s as in the paper [P] (MIL-F-8785C: 30 kt = 15.4 m/s); light and severe
       are MIL's 15 kt and 45 kt.
 

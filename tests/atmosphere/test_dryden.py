@@ -160,3 +160,12 @@ def test_uniform_in_space_and_works_with_mx():
     tip = np.asarray(function([300.0, -80.0, 20.0], 5.0, p)).ravel()
     assert np.array_equal(here, tip)
     np.testing.assert_allclose(here, turbulence.sample(5.0)[0], atol=1e-12)
+
+
+def test_each_seed_jitters_frequencies_inside_fixed_bins():
+    first, second = DrydenTurbulence(seed=1).modes, DrydenTurbulence(seed=2).modes
+    # same bins, so the same amplitudes; one mode per bin, so frequencies rise with the index
+    np.testing.assert_array_equal(first[:, 0], second[:, 0])
+    assert np.all(first[:, 1] != second[:, 1]) and np.all(first[:, 2] != second[:, 2])
+    assert np.all(np.diff(first[:, 1], axis=1) > 0)
+    assert np.all(first[:, 1] <= 2 * math.pi * 5.0)  # nothing above 5 Hz
