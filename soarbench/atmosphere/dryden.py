@@ -27,6 +27,7 @@ Tags: [P] paper, [I] inferred, [C] soarbench's choice (see ``SPEC.md``).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import functools
 import math
@@ -230,6 +231,8 @@ class DrydenTurbulence(AirComponent):
     reference_altitude: float = 100.0
     reference_airspeed: float = 10.0
     n_modes: int = DEFAULT_N_MODES
+    # the mirror image (y -> -y) of a realisation flips the sign of its east (v) gust
+    mirror_east: bool = False
 
     def __post_init__(self) -> None:
         if self.intensity is not None and self.w20 is not None:
@@ -284,8 +287,14 @@ class DrydenTurbulence(AirComponent):
             _axis_modes(sigma, length, float(self.reference_airspeed), axis > 0, int(self.n_modes), rng)
             for axis, (sigma, length) in enumerate(zip(scales.sigmas, scales.lengths, strict=True))
         ])
+        if self.mirror_east:
+            table[1, 0, :] = -table[1, 0, :]
         table.setflags(write=False)
         return table
+
+    def mirrored(self) -> DrydenTurbulence:
+        """The same realisation seen in the mirror y -> -y: the east gust changes sign."""
+        return dataclasses.replace(self, mirror_east=not self.mirror_east)
 
     def modelled_variance(self) -> np.ndarray:
         """Variance (m/s)^2 per axis carried by the modes, sum a_i^2/2 (= sigma^2 minus > 5 Hz)."""

@@ -169,3 +169,14 @@ def test_each_seed_jitters_frequencies_inside_fixed_bins():
     assert np.all(first[:, 1] != second[:, 1]) and np.all(first[:, 2] != second[:, 2])
     assert np.all(np.diff(first[:, 1], axis=1) > 0)
     assert np.all(first[:, 1] <= 2 * math.pi * 5.0)  # nothing above 5 Hz
+
+
+def test_mirrored_realisation_flips_only_the_east_gust():
+    from soarbench.atmosphere import DrydenTurbulence
+
+    gusts = DrydenTurbulence(seed=3)
+    times = np.linspace(0.0, 100.0, 501)
+    original, mirror = gusts.sample(times), gusts.mirrored().sample(times)
+    np.testing.assert_array_equal(mirror[:, [0, 2]], original[:, [0, 2]])
+    np.testing.assert_array_equal(mirror[:, 1], -original[:, 1])
+    assert gusts.mirrored().mirrored() == gusts

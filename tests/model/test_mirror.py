@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from soarbench.atmosphere import Air, BellThermal
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind, drifting
 from soarbench.model.plant import Fidelity, initial_state, make_plant
 from soarbench.scenarios import Scenario, StartState
 
@@ -14,10 +14,15 @@ MIRRORED = {
 }
 
 
+WINDY = Air((drifting(BellThermal(w_max=5.0, radius=40.0, x=10.0, y=25.0), MeanWind(1.0, 2.0)),
+             MeanWind(1.0, 2.0), DrydenTurbulence(seed=4)))
+
+
 @pytest.mark.parametrize("fidelity", list(Fidelity))
-def test_mirrored_scenario_flies_mirrored_trajectory(fidelity):
-    scenario = Scenario("offset", air=Air((BellThermal(w_max=5.0, radius=40.0, x=10.0, y=25.0),)),
-                        start=StartState(x=-60.0, y=-20.0, heading=0.3))
+@pytest.mark.parametrize("air", [Air((BellThermal(w_max=5.0, radius=40.0, x=10.0, y=25.0),)), WINDY],
+                         ids=["thermal", "drifting-thermal-wind-dryden"])
+def test_mirrored_scenario_flies_mirrored_trajectory(fidelity, air):
+    scenario = Scenario("offset", air=air, start=StartState(x=-60.0, y=-20.0, heading=0.3))
     mirror = scenario.mirrored()
     rng = np.random.default_rng(1)
     commands = np.column_stack([rng.uniform(np.radians(-10), 0, 30), rng.uniform(-0.7, 0.7, 30)])

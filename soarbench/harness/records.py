@@ -1,0 +1,60 @@
+"""What one flown episode leaves behind: the record the results store keeps.
+
+A record is keyed by (scenario digest, controller id, controller version, seed, fidelity): rerunning
+an interrupted run skips the keys already stored, so resume = rerun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class Status:
+    """Episode status values."""
+
+    OK = "ok"  # flew to the horizon
+    TERMINATED = "terminated"  # an episode limit ended it; ``end_reason`` says which
+    CONTROLLER_ERROR = "controller_error"  # the controller raised, returned a bad action or ran out of time
+    SOLVER_FAILURE = "solver_failure"  # an optimal-control reference that did not converge
+
+
+@dataclass(frozen=True)
+class EpisodeKey:
+    scenario_digest: str
+    controller: str
+    controller_version: str
+    seed: int
+    fidelity: str
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """One episode's result, with how it was made.
+
+    ``metrics`` maps metric names to floats (J/kg, m, m/s, s; see ``soarbench.harness.metrics``);
+    ``trajectory`` maps column names (``t``, state names, ``pitch_cmd``, ``roll_cmd``, ``tau``, ``w``,
+    ``energy``, ``reward``) to equal-length lists of floats at 1 s.
+    """
+
+    suite: str
+    scenario_name: str
+    scenario_digest: str
+    scenario: dict[str, Any]  # Scenario.to_dict(): the full description, for provenance
+    controller: str
+    controller_version: str
+    privileged: bool
+    seed: int
+    fidelity: str
+    status: str
+    end_reason: str | None
+    message: str | None
+    metrics: dict[str, float]
+    trajectory: dict[str, list[float]] = field(repr=False)
+    soarbench_version: str = ""
+    git_commit: str = ""
+
+    @property
+    def key(self) -> EpisodeKey:
+        return EpisodeKey(self.scenario_digest, self.controller, self.controller_version, self.seed,
+                          self.fidelity)
