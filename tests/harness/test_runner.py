@@ -1,0 +1,74 @@
+"""Episode runner: trajectories, metrics, and fault isolation of misbehaving controllers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from soarbench.atmosphere import Air, BellThermal
+from soarbench.env import training_scenario
+from soarbench.harness.metrics import compute_metrics
+from soarbench.harness.records import Status
+from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.scenarios import Scenario, StartState
+
+HELPERS = "tests.harness.faulty_controllers"
+
+
+def _task(controller, scenario=None, budget=1.0, fidelity="pointmass"):
+    return EpisodeTask("test", scenario or training_scenario(), controller, seed=0, fidelity=fidelity,
+                       time_budget_s=budget)
+
+
+def test_episode_records_trajectory_and_metrics():
+    record = run_episode(_task(f"{HELPERS}:Circling"))
+    assert record.status == Status.OK and record.end_reason == "horizon"
+    trajectory = record.trajectory
+    assert len(trajectory["t"]) == 101  # the start and 100 one-second steps
+    assert np.allclose(np.diff(trajectory["t"]), 1.0)
+    gain = trajectory["energy"][-1] - trajectory["energy"][0]
+    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(gain)
+    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(sum(trajectory["reward"]))
+    assert record.metrics["altitude_gain_m"] == pytest.approx(trajectory["h"][-1] - trajectory["h"][0])
+    assert record.metrics["control_effort_rad"] == 0.0  # constant commands
+    assert record.scenario_digest == training_scenario().digest()
+
+
+@pytest.mark.parametrize("controller, message", [
+    ("Raises", "RuntimeError: boom at step 3"),
+    ("ReturnsNan", "non-finite"),
+    ("ReturnsInf", "non-finite"),
+    ("WrongShape", "2 numbers"),
+    ("NotNumbers", "must return"),
+])
+def test_faulty_controller_ends_only_its_episode(controller, message):
+    record = run_episode(_task(f"{HELPERS}:{controller}"))
+    assert record.status == Status.CONTROLLER_ERROR
+    assert message in record.message and "\n" not in record.message
+    # the two good steps were flown and recorded, and metrics still computed
+    assert len(record.trajectory["t"]) == 3
+    assert math.isfinite(record.metrics["energy_gain_J_per_kg"])
+
+
+def test_controller_over_time_budget_is_stopped():
+    record = run_episode(_task(f"{HELPERS}:TooSlow", budget=0.2))
+    assert record.status == Status.CONTROLLER_ERROR
+    assert "time budget" in record.message
+
+
+def test_metrics_time_to_centre_and_capture():
+    scenario = Scenario("near", air=Air((BellThermal(radius=50.0),)), start=StartState(x=0.0, y=-15.0))
+    record = run_episode(_task(f"{HELPERS}:Circling", scenario=scenario))
+    assert record.metrics["time_to_centre_s"] == 0.0  # starts within R/2
+    assert record.metrics["captured"] == 1.0
+    far = Scenario("far", air=Air((BellThermal(radius=50.0),)), start=StartState(x=0.0, y=-800.0))
+    record = run_episode(_task("wings-level", scenario=far))
+    assert math.isnan(record.metrics["time_to_centre_s"]) and record.metrics["captured"] == 0.0
+
+
+def test_metrics_without_thermal_are_nan():
+    trajectory = {"t": [0.0, 1.0], "h": [100.0, 99.0], "x": [0.0, 8.0], "y": [0.0, 0.0],
+                  "energy": [1013.0, 1003.0], "pitch_cmd": [math.nan, 0.0], "roll_cmd": [math.nan, 0.0]}
+    metrics = compute_metrics(Air(), trajectory, [0.001])
+    assert math.isnan(metrics["time_to_centre_s"]) and math.isnan(metrics["captured"])
+    assert metrics["mean_climb_rate_m_s"] == pytest.approx(-1.0)
