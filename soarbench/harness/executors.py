@@ -32,7 +32,7 @@ class RunSummary:
 
 
 def task_key(task: EpisodeTask, version: str) -> EpisodeKey:
-    return EpisodeKey(task.scenario.digest(), task.controller, version, task.seed, task.fidelity)
+    return EpisodeKey(task.scenario.digest(), task.controller, version, task.seed, task.fidelity, task.suite)
 
 
 def controller_versions(names: Iterable[str]) -> dict[str, str]:

@@ -1,7 +1,9 @@
 """What one flown episode leaves behind: the record the results store keeps.
 
-A record is keyed by (scenario digest, controller id, controller version, seed, fidelity): rerunning
-an interrupted run skips the keys already stored, so resume = rerun.
+A record is keyed by (scenario digest, controller id, controller version, seed, fidelity, suite):
+rerunning an interrupted run skips the keys already stored, so resume = rerun. The suite is part of
+the key because one physical flight may appear in several suites (paper-t2's start (-50, -50) is also
+a paper-t3 and a paper-t4 scenario) and each suite's tables must have it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ class EpisodeKey:
     controller_version: str
     seed: int
     fidelity: str
+    suite: str
 
 
 @dataclass(frozen=True)
@@ -57,4 +60,4 @@ class EpisodeRecord:
     @property
     def key(self) -> EpisodeKey:
         return EpisodeKey(self.scenario_digest, self.controller, self.controller_version, self.seed,
-                          self.fidelity)
+                          self.fidelity, self.suite)

@@ -1,0 +1,794 @@
+"""The results store: one SQLite file (WAL mode) holding every flown episode, resumable by key.
+
+Where the file lives
+    ``ResultStore(PATH)`` (the CLI's ``--results PATH``) opens ``PATH`` itself when it names a file
+    with a suffix (``runs/paper.sqlite``); when ``PATH`` is an existing directory or has no suffix
+    (``runs/paper``) the store is ``PATH/results.sqlite``. Missing parent directories are created.
+    See :func:`resolve_store_path`.
+
+Schema (version 1)
+    ``meta(key TEXT PRIMARY KEY, value TEXT)``
+        ``format = 'soarbench-results'`` and ``schema_version = '1'``. A file without them, or with
+        another version, is refused with a one-line ``ValueError`` and left untouched.
+    ``episodes``
+        one row per :class:`EpisodeKey`, ``UNIQUE(scenario_digest, controller, controller_version,
+        seed, fidelity, suite)``, plus ``scenario_name``, ``scenario_json``, ``privileged``
+        (0/1), ``status``, ``end_reason``, ``message``, ``metrics_json`` (JSON object of floats in
+        the units of ``soarbench.harness.metrics``), ``soarbench_version``, ``git_commit`` and
+        ``created_at`` (UTC ISO 8601 of the write; provenance only, never compared or exported by
+        default).
+    ``trajectories``
+        one row per episode (``episode_id`` references ``episodes.id``): ``columns_json`` (the
+        column names in order), ``n_rows`` (samples per column, 1 s apart), ``encoding`` and
+        ``data``. Encoding ``f8-shuffle-zlib``: the columns as little-endian float64, concatenated
+        column after column, byte-shuffled (all first bytes, then all second bytes, ...) and
+        zlib-compressed. Decoding gives the stored floats back bit for bit; no pickle anywhere.
+
+Concurrency and crashes
+    Several processes may write to one file: WAL lets readers run beside the one writer, each
+    ``write`` is one short ``BEGIN IMMEDIATE`` transaction (records are validated and encoded before
+    the lock is taken) and a busy timeout (30 s by default) queues writers instead of failing them.
+    A process killed mid-write loses only its open transaction: SQLite rolls it back on the next
+    open, every committed row stays complete. WAL needs a local filesystem (not NFS/SMB).
+    Open one ``ResultStore`` per process; a pickled store reopens itself in the receiving process.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import operator
+import os
+import sqlite3
+import stat
+import time
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+from urllib.parse import quote
+
+import numpy as np
+
+from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
+
+__all__ = [
+    "DEFAULT_FILENAME",
+    "SCHEMA_VERSION",
+    "ResultStore",
+    "resolve_store_path",
+]
+
+DEFAULT_FILENAME = "results.sqlite"
+SCHEMA_VERSION = 1
+_FORMAT = "soarbench-results"
+# 'Soar' in the header's application_id, so that `file(1)` and other tools can tell a store apart.
+_APPLICATION_ID = 0x536F6172
+_ENCODING = "f8-shuffle-zlib"
+_FLOAT64_LE = np.dtype("<f8")
+_INT64_RANGE = (-(2**63), 2**63 - 1)  # SQLite INTEGER is a signed 64-bit integer
+_KNOWN_STATUSES = frozenset(value for name, value in vars(Status).items() if name.isupper())
+
+_KEY_COLUMNS = ("scenario_digest", "controller", "controller_version", "seed", "fidelity", "suite")
+# The one deterministic order of records() and of every export; the trailing key columns break ties
+# between two digests or versions that share a scenario name.
+_ORDER_BY = "suite, scenario_name, controller, seed, fidelity, controller_version, scenario_digest"
+
+_SCHEMA = (
+    """CREATE TABLE meta (
+        key   TEXT PRIMARY KEY,
+        value TEXT NOT NULL
+    )""",
+    """CREATE TABLE episodes (
+        id                 INTEGER PRIMARY KEY,
+        scenario_digest    TEXT    NOT NULL,
+        controller         TEXT    NOT NULL,
+        controller_version TEXT    NOT NULL,
+        seed               INTEGER NOT NULL,
+        fidelity           TEXT    NOT NULL,
+        suite              TEXT    NOT NULL,
+        scenario_name      TEXT    NOT NULL,
+        scenario_json      TEXT    NOT NULL,
+        privileged         INTEGER NOT NULL CHECK (privileged IN (0, 1)),
+        status             TEXT    NOT NULL,
+        end_reason         TEXT,
+        message            TEXT,
+        metrics_json       TEXT    NOT NULL,
+        soarbench_version  TEXT    NOT NULL,
+        git_commit         TEXT    NOT NULL,
+        created_at         TEXT    NOT NULL,
+        UNIQUE (scenario_digest, controller, controller_version, seed, fidelity, suite)
+    )""",
+    "CREATE INDEX episodes_report_order ON episodes (suite, scenario_name, controller, seed, fidelity)",
+    """CREATE TABLE trajectories (
+        episode_id   INTEGER PRIMARY KEY REFERENCES episodes (id) ON DELETE CASCADE,
+        columns_json TEXT    NOT NULL,
+        n_rows       INTEGER NOT NULL CHECK (n_rows >= 0),
+        encoding     TEXT    NOT NULL,
+        data         BLOB    NOT NULL
+    )""",
+)
+
+_EPISODE_INSERT = (
+    "INSERT INTO episodes (scenario_digest, controller, controller_version, seed, fidelity, suite,"
+    " scenario_name, scenario_json, privileged, status, end_reason, message, metrics_json,"
+    " soarbench_version, git_commit, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    # Only a clash on the episode key is skipped (resume = rerun); any other violation still raises.
+    " ON CONFLICT (scenario_digest, controller, controller_version, seed, fidelity, suite) DO NOTHING"
+)
+_TRAJECTORY_INSERT = (
+    "INSERT INTO trajectories (episode_id, columns_json, n_rows, encoding, data) VALUES (?, ?, ?, ?, ?)"
+)
+_RECORD_SELECT = (
+    "SELECT e.scenario_digest, e.controller, e.controller_version, e.seed, e.fidelity, e.suite,"
+    " e.scenario_name, e.scenario_json, e.privileged, e.status, e.end_reason, e.message, e.metrics_json,"
+    " e.soarbench_version, e.git_commit, e.created_at, e.id{trajectory} FROM episodes e{join}"
+    " WHERE (:suite IS NULL OR e.suite = :suite) AND (:controller IS NULL OR e.controller = :controller)"
+    f" ORDER BY {', '.join('e.' + name.strip() for name in _ORDER_BY.split(','))}"
+)
+_TRAJECTORY_FIELDS = ", t.columns_json, t.n_rows, t.encoding, t.data"
+_TRAJECTORY_JOIN = " LEFT JOIN trajectories t ON t.episode_id = e.id"
+
+# Column order of the episode export: identity first, provenance next, then metric.<name> sorted.
+_EXPORT_EPISODE_COLUMNS = (
+    "suite", "scenario_name", "controller", "controller_version", "seed", "fidelity", "scenario_digest",
+    "privileged", "status", "end_reason", "message", "soarbench_version", "git_commit",
+)
+_EXPORT_TRAJECTORY_KEY_COLUMNS = (
+    "suite", "scenario_name", "controller", "controller_version", "seed", "fidelity", "scenario_digest",
+)
+_FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
+
+
+def resolve_store_path(path: str | os.PathLike[str]) -> Path:
+    """The store file that ``--results PATH`` names.
+
+    ``PATH`` itself when it has a suffix (and is not a directory); ``PATH/results.sqlite`` when
+    ``PATH`` is an existing directory or has no suffix. Nothing is created here.
+
+    Raises ``ValueError`` (one line naming the path) when a suffix-less ``PATH`` is an existing file,
+    where a directory is expected.
+    """
+    given = Path(path).expanduser()
+    if given.is_dir():
+        return given / DEFAULT_FILENAME
+    if given.suffix == "":
+        if given.exists():
+            raise ValueError(
+                f"results path {given}: is a file, but a path without a suffix names a results directory"
+                f" (give the store file with its suffix, e.g. {given}.sqlite)"
+            )
+        return given / DEFAULT_FILENAME
+    return given
+
+
+class ResultStore:
+    """The SQLite results store of one ``--results PATH``; see the module docstring for the schema.
+
+    ``ResultStore(path)`` creates the store (and missing directories) if it does not exist, checks an
+    existing one and refuses anything else with a one-line ``ValueError`` naming the path: a file
+    that is not a soarbench store, an unknown schema version, a read-only file, a directory that
+    cannot be created. A refused file is never modified. ``readonly=True`` opens an existing store
+    for reading only (a read-only file, a committed reference store); ``write`` then refuses.
+    ``busy_timeout_s`` (s) is how long a call waits for another process's write lock.
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, readonly: bool = False,
+                 busy_timeout_s: float = 30.0) -> None:
+        if sqlite3.sqlite_version_info < (3, 24, 0):  # ON CONFLICT ... DO NOTHING needs 3.24
+            raise RuntimeError(
+                f"the results store needs SQLite >= 3.24, this Python has {sqlite3.sqlite_version}")
+        self.path = resolve_store_path(path)
+        self.readonly = readonly
+        self.busy_timeout_s = float(busy_timeout_s)
+        self._pid = os.getpid()
+        self._conn: sqlite3.Connection | None = None
+        self._conn = self._open()
+
+    # ----------------------------------------------------------------------------------- opening
+
+    def _fail(self, what: str) -> ValueError:
+        return ValueError(f"results store {self.path}: {what}")
+
+    def _open(self) -> sqlite3.Connection:
+        path = self.path
+        if path.exists() and not path.is_file():
+            raise self._fail("is not a regular file (a directory or a special file)")
+        if self.readonly:
+            if not path.exists():
+                raise self._fail("does not exist (nothing to read)")
+            # mode=ro: SQLite itself refuses every write, so reading can never change the file.
+            uri = f"file:{quote(str(path.absolute()))}?mode=ro"
+            wal = path.with_name(path.name + "-wal")
+            if not _has_write_bits(path) and not (wal.exists() and wal.stat().st_size > 0):
+                # A read-only store with nothing pending in its WAL (a reference result) cannot change
+                # under us: immutable reads it without creating -shm/-wal files beside it.
+                uri += "&immutable=1"
+            conn = self._connect(uri, uri=True)
+        else:
+            self._check_writable_location()
+            is_new = not path.exists() or path.stat().st_size == 0
+            conn = self._connect(str(path))
+            if is_new:
+                # Only a new, empty file gets WAL before the check: an existing file is checked first,
+                # so that a foreign database is refused without a single byte of it changed.
+                self._enable_wal(conn)
+        try:
+            self._check_or_create_schema(conn)
+            if not self.readonly:
+                self._enable_wal(conn)
+                # FULL: a committed batch is on disk, not only in the OS cache, before write() returns.
+                conn.execute("PRAGMA synchronous = FULL")
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    def _check_writable_location(self) -> None:
+        path = self.path
+        directory = path.parent
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError):
+            blocker = _first_non_directory(directory)
+            raise self._fail(f"{blocker} is a file where a directory is expected") from None
+        except OSError as err:
+            raise self._fail(f"cannot create directory {directory}: {err.strerror}") from None
+        if not directory.is_dir():
+            raise self._fail(f"{directory} is a file where a directory is expected")
+        if path.exists():
+            # Also the permission bits, not only access(): root may write anything, but a store
+            # chmod'ed read-only (a reference result) is meant to stay as it is.
+            if not os.access(path, os.W_OK) or not _has_write_bits(path):
+                raise self._fail("the file is read-only (open it with readonly=True to read it)")
+        # WAL keeps PATH-wal and PATH-shm beside the store, so the directory itself must be writable.
+        if not os.access(directory, os.W_OK):
+            raise self._fail(f"directory {directory} is not writable")
+
+    def _connect(self, target: str, *, uri: bool = False) -> sqlite3.Connection:
+        try:
+            # isolation_level=None: no implicit transactions; write() opens and commits its own.
+            conn = sqlite3.connect(target, uri=uri, timeout=self.busy_timeout_s, isolation_level=None)
+            conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_s * 1000)}")
+            conn.execute("PRAGMA foreign_keys = ON")
+        except sqlite3.Error as err:
+            raise self._fail(f"cannot open: {err}") from None
+        return conn
+
+    def _enable_wal(self, conn: sqlite3.Connection) -> None:
+        deadline = time.monotonic() + self.busy_timeout_s
+        while True:
+            try:
+                mode = conn.execute("PRAGMA journal_mode").fetchone()[0]
+                if str(mode).lower() != "wal":
+                    mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                break
+            except sqlite3.OperationalError as err:
+                # Switching needs the file to itself for a moment, and SQLite reports a clash here at
+                # once instead of through the busy handler (two processes creating one new store).
+                if time.monotonic() > deadline or not _is_busy(err):
+                    raise self._fail(f"cannot switch to WAL mode: {err}") from None
+                time.sleep(0.02)
+            except sqlite3.DatabaseError as err:
+                raise self._fail(f"cannot switch to WAL mode: {err}") from None
+        if str(mode).lower() != "wal":
+            raise self._fail(f"cannot switch to WAL mode (SQLite kept journal_mode={mode})")
+
+    def _check_or_create_schema(self, conn: sqlite3.Connection) -> None:
+        try:
+            # IMMEDIATE takes the write lock, so two processes creating one new store at once do it in
+            # turn: the second finds the first one's schema instead of racing to create its own.
+            conn.execute("BEGIN" if self.readonly else "BEGIN IMMEDIATE")
+            try:
+                listing = conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                tables = {row[0] for row in listing}
+                if not tables and not self.readonly:
+                    for statement in _SCHEMA:
+                        conn.execute(statement)
+                    conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
+                                     [("format", _FORMAT), ("schema_version", str(SCHEMA_VERSION))])
+                    conn.execute(f"PRAGMA application_id = {_APPLICATION_ID}")
+                else:
+                    self._check_meta(conn, tables)
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+        except sqlite3.DatabaseError as err:
+            # "file is not a database", "database disk image is malformed", ...
+            raise self._fail(f"not a soarbench results store ({err})") from None
+
+    def _check_meta(self, conn: sqlite3.Connection, tables: set[str]) -> None:
+        if "meta" not in tables:
+            raise self._fail("not a soarbench results store (an SQLite database without its meta table)")
+        meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+        if meta.get("format") != _FORMAT:
+            raise self._fail(f"not a soarbench results store (meta format is {meta.get('format')!r})")
+        version = meta.get("schema_version")
+        if version != str(SCHEMA_VERSION):
+            raise self._fail(f"schema version {version!r} is not known to this soarbench (it reads"
+                             f" {SCHEMA_VERSION}); use the soarbench version that wrote it")
+        missing = {"episodes", "trajectories"} - tables
+        if missing:
+            raise self._fail(f"damaged results store (missing tables: {', '.join(sorted(missing))})")
+
+    def _connection(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise RuntimeError(f"results store {self.path} is closed")
+        if os.getpid() != self._pid:
+            # An SQLite connection must not cross fork(): its locks belong to the parent.
+            raise RuntimeError(
+                f"results store {self.path} was opened in process {self._pid} and used in process"
+                f" {os.getpid()}; open a ResultStore in each worker (a pickled ResultStore reopens itself)"
+            )
+        return self._conn
+
+    # ----------------------------------------------------------------------------- lifecycle
+
+    def close(self) -> None:
+        """Close the connection (idempotent). Committed rows are already on disk."""
+        if self._conn is not None and os.getpid() == self._pid:
+            self._conn.close()
+        self._conn = None
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Workers receive the path, not the connection, and open their own.
+        return (_reopen, (str(self.path), self.readonly, self.busy_timeout_s))
+
+    def __repr__(self) -> str:
+        return f"ResultStore({str(self.path)!r}{', readonly=True' if self.readonly else ''})"
+
+    # --------------------------------------------------------------------------------- writing
+
+    def write(self, records: Iterable[EpisodeRecord]) -> int:
+        """Store ``records`` in one transaction; return how many were new.
+
+        A record whose key is already stored (by this or another process, or twice in ``records``)
+        is skipped, so rerunning a run writes only what is missing. Every record is validated first:
+        a bad one raises ``ValueError`` naming its key and field, and nothing of the batch is written.
+        """
+        if self.readonly:
+            raise self._fail("opened readonly=True; cannot write")
+        created_at = datetime.now(UTC).isoformat(timespec="microseconds")
+        # Encode before taking the lock: JSON and compression of a batch stay outside the transaction,
+        # which then holds the file only for the inserts themselves.
+        rows = [_encode_record(record, created_at) for record in records]
+        if not rows:
+            return 0
+        conn = self._connection()
+        written = 0
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for episode_row, trajectory_row in rows:
+                    written += self._insert_row(conn, episode_row, trajectory_row)
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+        except sqlite3.Error as err:
+            err.add_note(f"results store {self.path}")
+            raise
+        return written
+
+    @staticmethod
+    def _insert_row(conn: sqlite3.Connection, episode_row: tuple[Any, ...],
+                    trajectory_row: tuple[Any, ...]) -> int:
+        cursor = conn.execute(_EPISODE_INSERT, episode_row)
+        if cursor.rowcount != 1:  # key already stored
+            return 0
+        conn.execute(_TRAJECTORY_INSERT, (cursor.lastrowid, *trajectory_row))
+        return 1
+
+    # --------------------------------------------------------------------------------- reading
+
+    def keys(self) -> set[EpisodeKey]:
+        """Every stored episode key."""
+        rows = self._connection().execute(f"SELECT {', '.join(_KEY_COLUMNS)} FROM episodes")
+        return {EpisodeKey(*row) for row in rows}
+
+    def has(self, key: EpisodeKey) -> bool:
+        """Whether an episode with ``key`` is stored."""
+        return self._episode_id(key) is not None
+
+    def __contains__(self, key: object) -> bool:
+        return isinstance(key, EpisodeKey) and self.has(key)
+
+    def __len__(self) -> int:
+        return int(self._connection().execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+
+    def records(self, suite: str | None = None, controller: str | None = None,
+                with_trajectories: bool = False) -> list[EpisodeRecord]:
+        """The stored records, optionally of one suite and/or controller.
+
+        Ordered by (suite, scenario_name, controller, seed, fidelity), ties broken by controller
+        version and scenario digest. Without ``with_trajectories`` each record's ``trajectory`` is
+        ``{}`` (the trajectories are most of the file; the tables need only the metrics).
+        """
+        return [record for record, _ in self._iter_rows(suite, controller, with_trajectories)]
+
+    def trajectory(self, key: EpisodeKey) -> dict[str, list[float]]:
+        """The trajectory of the episode ``key``: column name -> floats at 1 s. ``KeyError`` if absent."""
+        row = self._connection().execute(
+            "SELECT e.id, t.columns_json, t.n_rows, t.encoding, t.data FROM episodes e"
+            f"{_TRAJECTORY_JOIN} WHERE {' AND '.join(f'e.{name} = ?' for name in _KEY_COLUMNS)}",
+            _key_values(key),
+        ).fetchone()
+        if row is None:
+            raise KeyError(key)
+        return self._decode_trajectory(row[0], *row[1:])
+
+    def verify(self) -> list[str]:
+        """Check the whole file; return the problems found (empty: every row is complete).
+
+        SQLite's integrity and foreign-key checks, then every row decoded on its own: scenario and
+        metrics JSON parse (metrics to numbers), the trajectory exists and decodes to its shape.
+        """
+        conn = self._connection()
+        integrity = [row[0] for row in conn.execute("PRAGMA integrity_check")]
+        problems = [f"integrity: {line}" for line in integrity if line != "ok"]
+        problems += [f"foreign key: {tuple(row)}" for row in conn.execute("PRAGMA foreign_key_check")]
+        for row in self._select_rows(None, None, with_trajectories=True):
+            try:
+                self._decode_row(row, with_trajectories=True)
+            except ValueError as err:
+                problems.append(str(err))
+        return problems
+
+    def _episode_id(self, key: EpisodeKey) -> int | None:
+        row = self._connection().execute(
+            f"SELECT id FROM episodes WHERE {' AND '.join(f'{name} = ?' for name in _KEY_COLUMNS)}",
+            _key_values(key),
+        ).fetchone()
+        return None if row is None else int(row[0])
+
+    def _select_rows(self, suite: str | None, controller: str | None,
+                     with_trajectories: bool) -> list[tuple[Any, ...]]:
+        """The raw rows in the report order, read by one SELECT: one consistent snapshot."""
+        sql = _RECORD_SELECT.format(trajectory=_TRAJECTORY_FIELDS if with_trajectories else "",
+                                    join=_TRAJECTORY_JOIN if with_trajectories else "")
+        # fetchall: the snapshot is read at once, so a slow consumer never holds a read transaction open.
+        return self._connection().execute(sql, {"suite": suite, "controller": controller}).fetchall()
+
+    def _iter_rows(self, suite: str | None, controller: str | None,
+                   with_trajectories: bool) -> Iterator[tuple[EpisodeRecord, str]]:
+        """(record, created_at) in the report order."""
+        for row in self._select_rows(suite, controller, with_trajectories):
+            yield self._decode_row(row, with_trajectories)
+
+    def _decode_row(self, row: tuple[Any, ...], with_trajectories: bool) -> tuple[EpisodeRecord, str]:
+        (digest, controller_id, version, seed, fidelity, suite_name, scenario_name, scenario_json,
+         privileged, status, end_reason, message, metrics_json, soarbench_version, git_commit,
+         created_at, episode_id) = row[:17]
+        try:
+            scenario = json.loads(scenario_json)
+            metrics = {name: float(value) for name, value in json.loads(metrics_json).items()}
+        except (ValueError, TypeError, AttributeError) as err:
+            raise self._fail(f"episode row {episode_id}: undecodable JSON ({err})") from None
+        trajectory = self._decode_trajectory(episode_id, *row[17:]) if with_trajectories else {}
+        record = EpisodeRecord(
+            suite=suite_name, scenario_name=scenario_name, scenario_digest=digest, scenario=scenario,
+            controller=controller_id, controller_version=version, privileged=bool(privileged),
+            seed=int(seed), fidelity=fidelity, status=status, end_reason=end_reason, message=message,
+            metrics=metrics, trajectory=trajectory, soarbench_version=soarbench_version,
+            git_commit=git_commit,
+        )
+        return record, created_at
+
+    def _decode_trajectory(self, episode_id: int, columns_json: str | None, n_rows: int | None,
+                           encoding: str | None, data: bytes | None) -> dict[str, list[float]]:
+        if columns_json is None or n_rows is None or data is None:
+            raise self._fail(f"episode row {episode_id}: no trajectory stored")
+        if encoding != _ENCODING:
+            raise self._fail(f"episode row {episode_id}: unknown trajectory encoding {encoding!r}")
+        try:
+            columns = json.loads(columns_json)
+            matrix = _unshuffle(zlib.decompress(data), len(columns), int(n_rows))
+        except (ValueError, zlib.error) as err:
+            raise self._fail(f"episode row {episode_id}: undecodable trajectory ({err})") from None
+        return {name: matrix[index].tolist() for index, name in enumerate(columns)}
+
+    # ------------------------------------------------------------------------------- exporting
+
+    def export(self, out_path: str | os.PathLike[str], fmt: str | None = None, *,
+               trajectories: bool = False, suite: str | None = None, controller: str | None = None,
+               created_at: bool = False) -> int:
+        """Write the stored episodes to ``out_path`` as ``fmt`` ("csv" or "parquet"); return rows written.
+
+        ``fmt`` defaults from the suffix (.csv, .parquet). The episode table has one row per episode in
+        the order of :meth:`records`: the columns suite, scenario_name, controller, controller_version,
+        seed, fidelity, scenario_digest, privileged, status, end_reason, message, soarbench_version,
+        git_commit, [created_at], then ``metric.<name>`` sorted by name (empty where an episode lacks
+        that metric), then ``scenario`` (its JSON). ``created_at`` is off by default so that two
+        stores of the same run export byte-identical CSV. CSV floats are written with ``repr`` and
+        read back exactly; missing values are empty cells; booleans are ``true``/``false``.
+
+        ``trajectories=True`` writes the long trajectory table instead: the episode identity columns,
+        then ``t``, then the other trajectory columns sorted, one row per sample (1 s apart); a column
+        an episode lacks is empty. The file is written beside ``out_path`` and renamed into place, so a
+        failed export leaves no partial file; the store itself is never a valid target.
+        """
+        out = Path(out_path).expanduser()
+        fmt = (fmt or _FORMATS.get(out.suffix.lower(), "")).lower()
+        if fmt not in ("csv", "parquet"):
+            raise ValueError(f"export {out}: unknown format {fmt or out.suffix!r} (allowed: csv, parquet)")
+        if out.resolve() == self.path.resolve() or out.name.startswith(self.path.name + "-"):
+            raise ValueError(f"export {out}: is the results store itself (or its WAL); choose another file")
+        if out.is_dir():
+            raise ValueError(f"export {out}: is a directory; give a file name")
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            why = err.strerror or err
+            raise ValueError(f"export {out}: cannot create directory {out.parent}: {why}") from None
+        if fmt == "parquet":
+            _require_pyarrow(out)
+        temporary = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+        try:
+            if trajectories:
+                written = self._export_trajectories(temporary, fmt, suite, controller)
+            else:
+                written = self._export_episodes(temporary, fmt, suite, controller, created_at)
+            os.replace(temporary, out)
+        except OSError as err:
+            raise ValueError(f"export {out}: cannot write ({err.strerror or err})") from None
+        finally:
+            temporary.unlink(missing_ok=True)
+        return written
+
+    def _export_episodes(self, out: Path, fmt: str, suite: str | None, controller: str | None,
+                         with_created_at: bool) -> int:
+        rows = list(self._iter_rows(suite, controller, with_trajectories=False))
+        metric_names = sorted({name for record, _ in rows for name in record.metrics})
+        text_columns = [*_EXPORT_EPISODE_COLUMNS, *(["created_at"] if with_created_at else [])]
+        metric_columns = [f"metric.{name}" for name in metric_names]
+        columns = [*text_columns, *metric_columns, "scenario"]
+        table: dict[str, list[Any]] = {name: [] for name in columns}
+        for record, created_at in rows:
+            for name in _EXPORT_EPISODE_COLUMNS:
+                table[name].append(getattr(record, name))
+            if with_created_at:
+                table["created_at"].append(created_at)
+            for name in metric_names:
+                table[f"metric.{name}"].append(record.metrics.get(name))
+            table["scenario"].append(_dumps(record.scenario, "scenario"))
+        if fmt == "csv":
+            _write_csv(out, columns, zip(*(table[name] for name in columns), strict=True))
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            schema = _arrow_schema(pa, text_columns, metric_columns).append(pa.field("scenario", pa.string()))
+            pq.write_table(pa.table({name: table[name] for name in columns}, schema=schema), out)
+        return len(rows)
+
+    def _export_trajectories(self, out: Path, fmt: str, suite: str | None, controller: str | None) -> int:
+        rows = self._iter_rows(suite, controller, with_trajectories=True)
+        records = [record for record, _ in rows]
+        present = {name for record in records for name in record.trajectory}
+        clash = present & set(_EXPORT_TRAJECTORY_KEY_COLUMNS)
+        if clash:
+            raise ValueError(f"export {out}: trajectory columns {sorted(clash)} clash with the key columns")
+        data_columns = (["t"] if "t" in present else []) + sorted(present - {"t"})
+        columns = [*_EXPORT_TRAJECTORY_KEY_COLUMNS, *data_columns]
+        written = 0
+        if fmt == "csv":
+            def samples() -> Iterator[Sequence[Any]]:
+                for record in records:
+                    key = [getattr(record, name) for name in _EXPORT_TRAJECTORY_KEY_COLUMNS]
+                    traj = record.trajectory
+                    length = len(next(iter(traj.values()))) if traj else 0
+                    for index in range(length):
+                        yield key + [traj[name][index] if name in traj else None for name in data_columns]
+
+            written = _write_csv(out, columns, samples())
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            schema = _arrow_schema(pa, _EXPORT_TRAJECTORY_KEY_COLUMNS, data_columns)
+            # One row group per episode: memory stays one trajectory, not the whole store.
+            with pq.ParquetWriter(out, schema) as writer:
+                for record in records:
+                    traj = record.trajectory
+                    length = len(next(iter(traj.values()))) if traj else 0
+                    if length == 0:
+                        continue
+                    table = {name: [getattr(record, name)] * length
+                             for name in _EXPORT_TRAJECTORY_KEY_COLUMNS}
+                    table.update({name: traj.get(name, [None] * length) for name in data_columns})
+                    writer.write_table(pa.table(table, schema=schema))
+                    written += length
+        return written
+
+
+def _reopen(path: str, readonly: bool, busy_timeout_s: float) -> ResultStore:
+    return ResultStore(path, readonly=readonly, busy_timeout_s=busy_timeout_s)
+
+
+def _is_busy(err: sqlite3.OperationalError) -> bool:
+    text = str(err).lower()
+    return "locked" in text or "busy" in text
+
+
+def _has_write_bits(path: Path) -> bool:
+    return bool(path.stat().st_mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
+
+
+def _first_non_directory(directory: Path) -> Path:
+    """The first component of ``directory`` that exists and is not a directory (for the error line)."""
+    for candidate in [*reversed(directory.parents), directory]:
+        if candidate.exists() and not candidate.is_dir():
+            return candidate
+    return directory
+
+
+# --------------------------------------------------------------------------------- encoding
+
+
+def _key_values(key: EpisodeKey) -> tuple[Any, ...]:
+    return tuple(getattr(key, name) for name in _KEY_COLUMNS)
+
+
+def _json_default(value: Any) -> Any:
+    # numpy scalars and arrays reach scenarios and metrics easily; anything else is a caller's bug.
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return dataclasses.asdict(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def _dumps(value: Any, field_name: str) -> str:
+    try:
+        # allow_nan: a metric may be NaN (undefined, e.g. no climb in a thermal); Python reads it back.
+        return json.dumps(value, default=_json_default, allow_nan=True, separators=(",", ":"))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{field_name}: {err}") from None
+
+
+def _encode_record(record: EpisodeRecord, created_at: str) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """Validate one record and turn it into its (episodes row, trajectories row) values."""
+    if not isinstance(record, EpisodeRecord):
+        raise ValueError(f"write: expected EpisodeRecord, got {type(record).__name__}")
+    where = f"record {record.scenario_name!r} / {record.controller!r} seed {record.seed!r}"
+
+    def text(name: str, optional: bool = False) -> str | None:
+        value = getattr(record, name)
+        if value is None and optional:
+            return None
+        if not isinstance(value, str):
+            raise ValueError(f"{where}: {name} must be a string, got {type(value).__name__}")
+        return value
+
+    for name in ("scenario_digest", "controller", "controller_version", "fidelity"):
+        if not text(name):
+            raise ValueError(f"{where}: {name} must be a non-empty string (it is part of the episode key)")
+    try:
+        seed = operator.index(record.seed)
+    except TypeError:
+        raise ValueError(f"{where}: seed must be an integer, got {type(record.seed).__name__}") from None
+    if isinstance(record.seed, bool) or not _INT64_RANGE[0] <= seed <= _INT64_RANGE[1]:
+        raise ValueError(f"{where}: seed must be an integer in [-2**63, 2**63 - 1], got {record.seed!r}")
+    if record.status not in _KNOWN_STATUSES:
+        raise ValueError(f"{where}: status {record.status!r} is not one of {sorted(_KNOWN_STATUSES)}")
+    if not isinstance(record.privileged, bool | np.bool_):
+        raise ValueError(f"{where}: privileged must be a bool, got {type(record.privileged).__name__}")
+    if not isinstance(record.scenario, dict):
+        raise ValueError(f"{where}: scenario must be a dict (Scenario.to_dict()),"
+                         f" got {type(record.scenario).__name__}")
+    if not isinstance(record.metrics, dict):
+        raise ValueError(f"{where}: metrics must be a dict of floats, got {type(record.metrics).__name__}")
+    metrics: dict[str, float] = {}
+    for name, value in record.metrics.items():
+        if not isinstance(name, str):
+            raise ValueError(f"{where}: metric names must be strings, got {name!r}")
+        try:
+            metrics[name] = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: metric {name!r} must be a real number, got {value!r}") from None
+    episode_row = (
+        record.scenario_digest, record.controller, record.controller_version, seed, record.fidelity,
+        text("suite"), text("scenario_name"), _dumps(record.scenario, f"{where}: scenario"),
+        int(bool(record.privileged)), record.status, text("end_reason", optional=True),
+        text("message", optional=True), _dumps(metrics, f"{where}: metrics"),
+        text("soarbench_version"), text("git_commit"), created_at,
+    )
+    return episode_row, _encode_trajectory(record.trajectory, where)
+
+
+def _encode_trajectory(trajectory: dict[str, Sequence[float]], where: str) -> tuple[str, int, str, bytes]:
+    if not isinstance(trajectory, dict):
+        raise ValueError(f"{where}: trajectory must be a dict of columns, got {type(trajectory).__name__}")
+    columns = list(trajectory)
+    if not all(isinstance(name, str) for name in columns):
+        raise ValueError(f"{where}: trajectory column names must be strings")
+    arrays = []
+    for name in columns:
+        try:
+            array = np.asarray(trajectory[name], dtype=_FLOAT64_LE)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: trajectory column {name!r} must hold real numbers") from None
+        if array.ndim != 1:
+            raise ValueError(f"{where}: trajectory column {name!r} must be one-dimensional,"
+                             f" got shape {array.shape}")
+        arrays.append(array)
+    lengths = {len(array) for array in arrays}
+    if len(lengths) > 1:
+        sizes = ", ".join(f"{name}={len(array)}" for name, array in zip(columns, arrays, strict=True))
+        raise ValueError(f"{where}: trajectory columns must have equal lengths, got {sizes}")
+    n_rows = lengths.pop() if lengths else 0
+    matrix = np.stack(arrays) if arrays else np.empty((0, 0), dtype=_FLOAT64_LE)
+    return json.dumps(columns), n_rows, _ENCODING, zlib.compress(_shuffle(matrix), 6)
+
+
+def _shuffle(matrix: np.ndarray) -> bytes:
+    """float64 values -> their bytes grouped by significance (byte-plane shuffle).
+
+    Neighbouring samples share sign, exponent and leading mantissa bytes; grouped together those
+    planes compress several times better under zlib than the interleaved values.
+    """
+    as_bytes = np.ascontiguousarray(matrix, dtype=_FLOAT64_LE).reshape(-1).view(np.uint8)
+    return as_bytes.reshape(-1, _FLOAT64_LE.itemsize).T.tobytes()
+
+
+def _unshuffle(buffer: bytes, n_columns: int, n_rows: int) -> np.ndarray:
+    expected = n_columns * n_rows * _FLOAT64_LE.itemsize
+    if len(buffer) != expected:
+        raise ValueError(f"{len(buffer)} bytes, expected {expected} for {n_columns} x {n_rows} float64")
+    planes = np.frombuffer(buffer, dtype=np.uint8).reshape(_FLOAT64_LE.itemsize, -1)
+    return np.ascontiguousarray(planes.T).view(_FLOAT64_LE).reshape(n_columns, n_rows)
+
+
+# -------------------------------------------------------------------------------- exporting
+
+
+def _csv_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)  # shortest text that reads back to the same float64
+    return str(value)
+
+
+def _write_csv(out: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
+    count = 0
+    # newline="" + lineterminator="\n": the same bytes on every platform, diff-friendly.
+    with open(out, "w", encoding="utf-8", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([_csv_cell(value) for value in row])
+            count += 1
+    return count
+
+
+def _require_pyarrow(out: Path) -> None:
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        raise ValueError(f"export {out}: parquet export needs pyarrow (pip install pyarrow)") from None
+
+
+def _arrow_schema(pa: Any, text_columns: Sequence[str], float_columns: Sequence[str]) -> Any:
+    """Arrow schema: seed int64, privileged bool, the other identity columns strings, data float64."""
+    special = {"seed": pa.int64(), "privileged": pa.bool_()}
+    return pa.schema([pa.field(name, special.get(name, pa.string())) for name in text_columns]
+                     + [pa.field(name, pa.float64()) for name in float_columns])

@@ -1,0 +1,96 @@
+"""Executors and resume: the same records whatever the executor or worker count; kill -9 then rerun."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
+from soarbench.harness.executors import run_tasks
+from soarbench.harness.runner import TIMING_METRICS, EpisodeTask
+from soarbench.harness.store import ResultStore
+from soarbench.scenarios import Scenario, StartState
+
+CONTROLLERS = ("fixed-attitude", "wings-level", "tests.harness.faulty_controllers:Raises")
+
+
+def _tasks():
+    thermal = Scenario("thermal", air=Air((BellThermal(),)), start=StartState(), horizon=40.0)
+    gusty = Scenario("gusty", air=Air((BellThermal(w_max=3.0), DrydenTurbulence())), horizon=40.0)
+    return [EpisodeTask("exec", s, c, seed, "pointmass")
+            for s in (thermal, gusty) for c in CONTROLLERS for seed in (0, 1)]
+
+
+def _comparable(store: ResultStore):
+    rows = []
+    for r in store.records(with_trajectories=True):
+        metrics = {k: v for k, v in r.metrics.items() if k not in TIMING_METRICS}
+        rows.append((r.key, r.status, r.end_reason, r.message, repr(sorted(metrics.items())),
+                     repr(sorted(r.trajectory.items()))))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def serial_rows(tmp_path_factory):
+    path = tmp_path_factory.mktemp("serial") / "r.sqlite"
+    with ResultStore(path) as store:
+        summary = run_tasks(_tasks(), store, jobs=1)
+        assert summary.flown == len(_tasks()) and summary.errors == 4
+        return _comparable(store)
+
+
+def test_two_workers_match_one(serial_rows, tmp_path):
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_tasks(_tasks(), store, jobs=2)
+        assert _comparable(store) == serial_rows
+
+
+def test_ray_matches_local(serial_rows, tmp_path):
+    pytest.importorskip("ray")
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_tasks(_tasks(), store, jobs=2, executor="ray")
+        assert _comparable(store) == serial_rows
+
+
+def test_rerun_skips_stored_episodes(serial_rows, tmp_path):
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_tasks(_tasks()[:5], store)
+        summary = run_tasks(_tasks(), store)
+        assert summary.skipped == 5 and summary.flown == len(_tasks()) - 5
+        assert _comparable(store) == serial_rows
+
+
+def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
+    results = tmp_path / "results"
+    suite = Path(__file__).with_name("slow_suite.toml")
+    command = [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite),
+               "--controller", "fixed-attitude,wings-level", "--results", str(results),
+               "--fidelity", "sixdof"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    database = results / "results.sqlite"
+    deadline = time.time() + 120
+    # wait until some, but not all, episodes are stored, then kill without warning
+    while time.time() < deadline:
+        time.sleep(0.2)
+        if database.exists():
+            with ResultStore(results) as store:
+                if len(store.keys()) >= 3:
+                    break
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    with ResultStore(results) as store:
+        interrupted = len(store.keys())
+    assert 0 < interrupted
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, env=env)
+    fresh = tmp_path / "fresh"
+    subprocess.run([*command[:-4], "--results", str(fresh), "--fidelity", "sixdof"], check=True,
+                   stdout=subprocess.DEVNULL, env=env)
+    with ResultStore(results) as resumed, ResultStore(fresh) as uninterrupted:
+        assert _comparable(resumed) == _comparable(uninterrupted)
+        keys = [r.key for r in resumed.records()]
+        assert len(keys) == len(set(keys))
