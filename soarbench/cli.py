@@ -6,6 +6,7 @@ Bad input gets one line naming the field and what is allowed, and exit code 2 (n
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import typer
@@ -14,12 +15,13 @@ from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="soarbench: autonomous thermal-soaring benchmark.")
-console = Console()
+# piped output (files, tests) gets wide lines instead of rich's 80-column default
+console = Console(width=None if sys.stdout.isatty() else 200)
 
 
 def fail(message: str) -> None:
     """Print one clear line and exit with code 2."""
-    Console(stderr=True).print(f"error: {message}", highlight=False, markup=False)
+    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)  # one line, never wrapped
     raise typer.Exit(code=2)
 
 
@@ -81,8 +83,269 @@ def demo(
                   f"{info['state']['h']:.1f} m, airspeed {info['airspeed']:.2f} m/s")
 
 
+def _load_suites(names: str):
+    from soarbench.scenarios import SuiteError, load_suite
+
+    suites = []
+    for name in [n.strip() for n in names.split(",") if n.strip()]:
+        try:
+            suites.append(load_suite(name))
+        except SuiteError as error:
+            fail(str(error))
+    if not suites:
+        fail("--suite must name at least one suite (soarbench list suites)")
+    return suites
+
+
+def _open_store(path: str, create: bool):
+    from pathlib import Path
+
+    from soarbench.harness.store import ResultStore
+
+    if not create and not Path(path).exists():
+        fail(f"results {path!r} does not exist")
+    try:
+        return ResultStore(path)
+    except ValueError as error:
+        fail(str(error))
+
+
+@app.command()
+def run(
+    suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
+    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated"),
+    results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
+    executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
+    fidelity: str = typer.Option("sixdof", help="sixdof or pointmass"),
+    time_budget: float = typer.Option(1.0, help="seconds a controller may take per decision"),
+) -> None:
+    """Fly every scenario x seed of the suites with every controller; resumes where a run stopped."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from soarbench.controllers import ControllerNotFound
+    from soarbench.harness.executors import pending_tasks, run_tasks
+    from soarbench.harness.runner import EpisodeTask
+
+    if fidelity not in ("sixdof", "pointmass"):
+        fail(f"--fidelity must be sixdof or pointmass, got {fidelity!r}")
+    if jobs < 1:
+        fail(f"--jobs must be >= 1, got {jobs}")
+    if not (math.isfinite(time_budget) and time_budget > 0):
+        fail(f"--time-budget must be > 0 s, got {time_budget}")
+    if not (executor in ("local", "ray") or executor.startswith("ray://")):
+        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
+    suites = _load_suites(suite)
+    controllers = [c.strip() for c in controller.split(",") if c.strip()]
+    if not controllers:
+        fail("--controller must name at least one controller (soarbench list controllers)")
+    tasks = [
+        EpisodeTask(s.name, scenario, name, seed, fidelity, time_budget)
+        for s in suites for scenario, seeds in s.entries for seed in seeds for name in controllers
+    ]
+    store = _open_store(results, create=True)
+    with store:
+        try:
+            todo = pending_tasks(tasks, store)
+        except ControllerNotFound as error:
+            fail(str(error))
+        columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                   TimeRemainingColumn())
+        with Progress(*columns, console=console, transient=False) as progress:
+            bar = progress.add_task("episodes", total=len(todo))
+            summary = run_tasks(tasks, store, jobs=jobs, executor=executor,
+                                on_record=lambda record: progress.advance(bar))
+    console.print(f"{summary.flown} episodes flown, {summary.skipped} already stored, "
+                  f"{summary.errors} controller errors -> {store.path}", highlight=False)
+
+
+@app.command("list")
+def list_(what: str = typer.Argument(..., help="suites or controllers")) -> None:
+    """List the built-in suites or the registered controllers."""
+    if what == "suites":
+        from soarbench.scenarios import list_suites
+
+        for name in list_suites():
+            console.print(name, highlight=False)
+    elif what == "controllers":
+        from soarbench.controllers import available_controllers
+
+        for name, target in available_controllers().items():
+            console.print(f"{name}  ({target})", highlight=False)
+    else:
+        fail(f"list takes 'suites' or 'controllers', got {what!r}")
+
+
+@app.command()
+def results(
+    path: str = typer.Argument(..., help="results store"),
+    as_json: bool = typer.Option(False, "--json", help="JSON lines, one per episode"),
+) -> None:
+    """Summarise a results store: a table per suite x controller, or JSON lines with --json."""
+    import json
+    from collections import defaultdict
+
+    store = _open_store(path, create=False)
+    with store:
+        records = store.records()
+    if as_json:
+        for r in records:
+            print(json.dumps({
+                "suite": r.suite, "controller": r.controller, "privileged": r.privileged,
+                "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
+                "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),
+                "status": r.status, "end_reason": r.end_reason,
+            }, sort_keys=True))
+        return
+    groups: dict[tuple[str, str], list] = defaultdict(list)
+    for r in records:
+        groups[(r.suite, r.controller + (" [privileged]" if r.privileged else ""))].append(r)
+    table = Table("suite", "controller", "episodes", "mean dE (J/kg)", "min", "max", "ok",
+                  "terminated", "errors")
+    for (suite_name, name), rows in sorted(groups.items()):
+        gains = np.array([r.metrics.get("energy_gain_J_per_kg", np.nan) for r in rows if r.status != "controller_error"])
+        statuses = [r.status for r in rows]
+        table.add_row(suite_name, name, str(len(rows)),
+                      f"{np.mean(gains):.1f}" if gains.size else "-",
+                      f"{np.min(gains):.1f}" if gains.size else "-",
+                      f"{np.max(gains):.1f}" if gains.size else "-",
+                      str(statuses.count("ok")), str(statuses.count("terminated")),
+                      str(statuses.count("controller_error")))
+    console.print(table)
+
+
+@app.command()
+def export(
+    path: str = typer.Argument(..., help="results store"),
+    out: str = typer.Option(..., "--out", help="output file"),
+    fmt: str = typer.Option("csv", "--format", help="csv or parquet"),
+) -> None:
+    """Export a results store, one row per episode, to CSV or Parquet."""
+    if fmt not in ("csv", "parquet"):
+        fail(f"--format must be csv or parquet, got {fmt!r}")
+    store = _open_store(path, create=False)
+    with store:
+        try:
+            store.export(out, fmt)
+        except ValueError as error:
+            fail(str(error))
+    console.print(f"wrote {out}", highlight=False)
+
+
+# ------------------------------------------------------------------ report and IGC export (issue 6)
+
+
+def _report_records(path: str, with_trajectories: bool, suite: str | None = None,
+                    controller: str | None = None) -> list:
+    """Records of an existing store, opened read-only (reporting never changes the file)."""
+    from pathlib import Path
+
+    from soarbench.harness.store import ResultStore
+
+    if not Path(path).exists():
+        fail(f"results {path!r} does not exist")
+    try:
+        with ResultStore(path, readonly=True) as store:
+            return store.records(suite=suite, controller=controller, with_trajectories=with_trajectories)
+    except ValueError as error:
+        fail(str(error))
+    return []  # not reached: fail() exits
+
+
+@app.command()
+def report(
+    results_path: str = typer.Argument(..., metavar="RESULTS", help="results store (folder or .sqlite file)"),
+    out: str = typer.Option(..., "--out", help="output folder: index.html, report.md and figures/"),
+    title: str = typer.Option("soarbench comparison report", help="page title"),
+) -> None:
+    """Write the comparison report (offline HTML + Markdown, figures as PNG files) of a results store."""
+    from pathlib import Path
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from soarbench.report import write_report
+
+    if Path(out).exists() and not Path(out).is_dir():
+        fail(f"--out {out!r} is a file; give a folder for index.html, report.md and figures/")
+    records = _report_records(results_path, with_trajectories=True)
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[what]}", markup=False))
+    with Progress(*columns, console=console, transient=False) as progress:
+        bar = progress.add_task("figures", total=None, what="")
+
+        def advance(done: int, total: int, what: str) -> None:
+            progress.update(bar, completed=done, total=total, what=what)
+
+        try:
+            files = write_report(records, out, title, progress=advance)
+        except OSError as error:
+            fail(f"cannot write the report to {out!r}: {error.strerror or error}")
+    console.print(f"{len(records)} episodes, {len(files.figures)} figures -> {files.index_html}"
+                  f" and {files.report_md.name}", highlight=False)
+    if files.problems:
+        console.print(f"{len(files.problems)} missing or failed items: see the report's"
+                      " 'Missing or failed' section", highlight=False)
+
+
+@app.command("export-igc")
+def export_igc_command(
+    results_path: str = typer.Argument(..., metavar="RESULTS", help="results store (folder or .sqlite file)"),
+    episode: str = typer.Option(..., "--episode", help="SUITE/SCENARIO/CONTROLLER/SEED"),
+    out: str = typer.Option(..., "--out", help="the .igc file to write"),
+    lat: float = typer.Option(46.0, "--lat", help="latitude of the local origin (thermal centre), deg N"),
+    lon: float = typer.Option(8.0, "--lon", help="longitude of the local origin, deg E"),
+) -> None:
+    """Export one episode as an IGC file (marked simulated; flat-earth mapping around --lat/--lon)."""
+    from soarbench.report import export_igc
+
+    parts = episode.split("/")
+    if len(parts) < 4 or not all(parts):
+        fail(f"--episode must be SUITE/SCENARIO/CONTROLLER/SEED, got {episode!r}")
+    # the scenario is the middle: a module:attr controller has no "/", a scenario name none either
+    suite, scenario, controller, seed_text = parts[0], "/".join(parts[1:-2]), parts[-2], parts[-1]
+    try:
+        seed = int(seed_text)
+    except ValueError:
+        fail(f"--episode seed must be an integer, got {seed_text!r}")
+    if not (math.isfinite(lat) and -89.0 <= lat <= 89.0):
+        fail(f"--lat must be in [-89, 89] deg, got {lat}")
+    if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        fail(f"--lon must be in [-180, 180] deg, got {lon}")
+    matches = [r for r in _report_records(results_path, True, suite=suite, controller=controller)
+               if r.scenario_name == scenario and r.seed == seed]
+    if not matches:
+        stored = [f"{r.suite}/{r.scenario_name}/{r.controller}/{r.seed}"
+                  for r in _report_records(results_path, with_trajectories=False)]
+        near = [name for name in stored if name.startswith(f"{suite}/")] or stored
+        shown = ", ".join(near[:8]) + (f" (and {len(near) - 8} more)" if len(near) > 8 else "")
+        fail(f"episode {episode!r} is not in {results_path!r}; stored: {shown or 'no episodes'}")
+    record = matches[0]
+    try:
+        fixes = export_igc(record, out, reference_lat=lat, reference_lon=lon)
+    except (ValueError, ImportError) as error:
+        fail(str(error))
+    except OSError as error:
+        fail(f"cannot write {out!r}: {error.strerror or error}")
+    note = (f" (of {len(matches)} stored: fidelity {record.fidelity}, version {record.controller_version})"
+            if len(matches) > 1 else "")
+    console.print(f"wrote {out}: {fixes} fixes{note}", highlight=False)
+
+
 def main() -> None:
-    app()
+    """Entry point: click's usage errors (unknown option, wrong type, missing argument) become one line."""
+    # typer vendors click; its UsageError is the base of BadParameter, which typer exports
+    usage_error = typer.BadParameter.__mro__[1]
+    try:
+        code = app(standalone_mode=False)
+    except usage_error as error:
+        message = " ".join(error.format_message().split())
+        if not message:  # bare `soarbench`: the help was printed
+            sys.exit(0)
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(2)
+    except typer.Abort:
+        sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":
