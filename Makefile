@@ -19,8 +19,11 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2
 
+# The main job: the paper suite with every registered controller, then the comparison report.
 bench: $(STAMP)
-	$(VENV)/bin/soarbench demo
+	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
+	$(VENV)/bin/soarbench results results
+	$(VENV)/bin/soarbench report results --out reports/latest
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks

@@ -113,7 +113,7 @@ def _open_store(path: str, create: bool):
 @app.command()
 def run(
     suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
-    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated"),
+    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated; 'all' = every registered one"),
     results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
@@ -137,6 +137,10 @@ def run(
         fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
     suites = _load_suites(suite)
     controllers = [c.strip() for c in controller.split(",") if c.strip()]
+    if controllers == ["all"]:
+        from soarbench.controllers import available_controllers
+
+        controllers = list(available_controllers())
     if not controllers:
         fail("--controller must name at least one controller (soarbench list controllers)")
     tasks = [
