@@ -1,0 +1,242 @@
+"""What the report computes from a list of :class:`EpisodeRecord`: groups, scores and flight facts.
+
+Nothing here renders; every function takes records (from the store or made by hand) and returns
+plain values, in a fixed order, so that the same records always give the same report.
+
+Conventions [C]:
+
+* an episode is *flown* when its status is ``ok`` or ``terminated``. Controller errors and solver
+  failures are counted and listed, never averaged: their energies say nothing about the controller's
+  flying;
+* a controller is identified by (name, version); its label is the name, with ``v<version>`` appended
+  only when the records hold more than one version of that name;
+* the normalised score S = (E - E_ref) / (E_opt - E_ref) (SPEC section 2) pairs a record with the
+  ``wings-level`` record (E_ref) and the ``optimal-interface`` record (E_opt) flown on the same
+  scenario digest, seed and fidelity.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from soarbench.harness.records import EpisodeRecord, Status
+from soarbench.model.airframe import GRAVITY
+
+REFERENCE_CONTROLLER = "wings-level"  # E_ref: the fixed trivial glide (baselines.fixed_attitude)
+OPTIMAL_CONTROLLER = "optimal-interface"  # E_opt: the interface-optimal reference (SPEC section 2)
+OPTIMAL_PREFIX = "optimal"  # controllers drawn as optimal-control references in the figures
+ENERGY = "energy_gain_J_per_kg"
+# S needs E_opt - E_ref > 0; below this (J/kg) the two references are indistinguishable [C].
+MIN_SCORE_SPAN = 1e-6
+# A controller "beats" E_opt when S exceeds 1 by more than this: the reference is then wrong (SPEC 2).
+BEATS_REFERENCE_TOLERANCE = 1e-3
+CAPTURE_WINDOW_S = 30.0  # the window of the ``captured`` metric (soarbench.harness.metrics)
+THERMAL_KINDS = ("bell_thermal", "gedeon_thermal", "allen_thermal")
+
+FLOWN = (Status.OK, Status.TERMINATED)
+
+
+def is_flown(record: EpisodeRecord) -> bool:
+    """True for ``ok`` and ``terminated`` episodes (the module docstring's convention)."""
+    return record.status in FLOWN
+
+
+def metric(record: EpisodeRecord, name: str) -> float:
+    """``record.metrics[name]`` as a float; NaN when absent or not a number."""
+    try:
+        return float(record.metrics.get(name, math.nan))
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def energy_gain(record: EpisodeRecord) -> float:
+    """The episode's energy gain per unit mass (J/kg) [P]; NaN unless flown."""
+    return metric(record, ENERGY) if is_flown(record) else math.nan
+
+
+ControllerId = tuple[str, str]  # (name, version)
+
+
+def controller_id(record: EpisodeRecord) -> ControllerId:
+    return (record.controller, record.controller_version)
+
+
+def controller_labels(records: Iterable[EpisodeRecord]) -> dict[ControllerId, str]:
+    """Display label of every (name, version): the name, plus ``v<version>`` where a name has several."""
+    versions: dict[str, set[str]] = defaultdict(set)
+    for record in records:
+        versions[record.controller].add(record.controller_version)
+    labels = {}
+    for name, found in versions.items():
+        for version in found:
+            labels[(name, version)] = name if len(found) == 1 else f"{name} v{version}"
+    return labels
+
+
+def controller_sort_key(name: str, roles: Sequence[str] = ()) -> tuple[int, int, str]:
+    """Order of controllers in every table: paper roles, the rest, then the references."""
+    if name in roles:
+        return (0, list(roles).index(name), name)
+    if name == REFERENCE_CONTROLLER:
+        return (2, 0, name)
+    if name.startswith(OPTIMAL_PREFIX):
+        return (3, 0 if name == OPTIMAL_CONTROLLER else 1, name)
+    return (1, 0, name)
+
+
+def ordered_controllers(ids: Iterable[ControllerId], roles: Sequence[str] = ()) -> list[ControllerId]:
+    return sorted(set(ids), key=lambda cid: (*controller_sort_key(cid[0], roles), cid[1]))
+
+
+def privileged_ids(records: Iterable[EpisodeRecord]) -> set[ControllerId]:
+    """Controllers of which any record is privileged (it read the true air)."""
+    return {controller_id(r) for r in records if r.privileged}
+
+
+# ----------------------------------------------------------------------------- normalised score
+
+PairKey = tuple[str, int, str]  # (scenario digest, seed, fidelity)
+
+
+def pair_key(record: EpisodeRecord) -> PairKey:
+    return (record.scenario_digest, int(record.seed), record.fidelity)
+
+
+@dataclass(frozen=True)
+class ScoreSet:
+    """The normalised score of every record that has both references, and what stopped the others.
+
+    ``scores`` maps the record's position in the input list to S (dimensionless; 0 = wings-level,
+    1 = interface-optimal). ``missing`` lists one line per (suite, reason) and ``beats`` one line per
+    record that scored above 1 (SPEC section 2: that reference is then wrong).
+    """
+
+    scores: dict[int, float]
+    missing: tuple[str, ...]
+    beats: tuple[str, ...]
+    references_present: bool
+
+
+def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[PairKey, float]:
+    energies: dict[PairKey, float] = {}
+    for record in records:
+        if record.controller != name or not is_flown(record):
+            continue
+        value = energy_gain(record)
+        # several versions of a reference on one key: the first in the records' order wins, so the
+        # choice is deterministic; provenance lists the versions.
+        if math.isfinite(value) and pair_key(record) not in energies:
+            energies[pair_key(record)] = value
+    return energies
+
+
+def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
+    """S = (E - E_ref) / (E_opt - E_ref) for every flown record (module docstring)."""
+    e_ref = _reference_energies(records, REFERENCE_CONTROLLER)
+    e_opt = _reference_energies(records, OPTIMAL_CONTROLLER)
+    scores: dict[int, float] = {}
+    counts: dict[tuple[str, str], int] = defaultdict(int)
+    totals: dict[str, int] = defaultdict(int)
+    beats = []
+    for index, record in enumerate(records):
+        if not is_flown(record):
+            continue
+        energy = energy_gain(record)
+        if not math.isfinite(energy):
+            continue
+        totals[record.suite] += 1
+        key = pair_key(record)
+        if key not in e_ref:
+            counts[(record.suite, f"no flown {REFERENCE_CONTROLLER} record (E_ref)")] += 1
+            continue
+        if key not in e_opt:
+            counts[(record.suite, f"no flown {OPTIMAL_CONTROLLER} record (E_opt)")] += 1
+            continue
+        span = e_opt[key] - e_ref[key]
+        if span <= MIN_SCORE_SPAN:
+            counts[(record.suite, f"E_opt - E_ref <= {MIN_SCORE_SPAN:g} J/kg (the optimum does not beat"
+                                  " wings-level)")] += 1
+            continue
+        score = (energy - e_ref[key]) / span
+        scores[index] = score
+        if score > 1.0 + BEATS_REFERENCE_TOLERANCE and record.controller != OPTIMAL_CONTROLLER:
+            beats.append(f"{record.suite} / {record.scenario_name} / seed {record.seed}: {record.controller}"
+                         f" scores S = {score:.3f} > 1, above {OPTIMAL_CONTROLLER}: that reference is wrong"
+                         " there (SPEC section 2)")
+    missing = tuple(f"{suite}: S not computed for {count} of {totals[suite]} flown episodes: {reason}"
+                    for (suite, reason), count in sorted(counts.items()))
+    return ScoreSet(scores, missing, tuple(beats), bool(e_ref) and bool(e_opt))
+
+
+# ------------------------------------------------------------------------------ flight facts
+
+
+def column(record: EpisodeRecord, name: str) -> np.ndarray | None:
+    """A trajectory column as float64, or None when the record has none (or it is empty)."""
+    values = record.trajectory.get(name) if record.trajectory else None
+    if values is None or len(values) == 0:
+        return None
+    return np.asarray(values, dtype=float)
+
+
+def airspeed_series(record: EpisodeRecord) -> np.ndarray | None:
+    """Airspeed (m/s) at 1 s: the ``airspeed`` column, else from E = g h + V^2/2 [P].
+
+    The 6-DOF trajectory stores body velocities over the ground, not the airspeed; the energy column
+    holds the airspeed's kinetic term, so V = sqrt(2 (E - g h)) recovers it for either fidelity.
+    """
+    direct = column(record, "airspeed")
+    if direct is not None:
+        return direct
+    energy, altitude = column(record, "energy"), column(record, "h")
+    if energy is None or altitude is None or energy.size != altitude.size:
+        return None
+    return np.sqrt(np.clip(2.0 * (energy - GRAVITY * altitude), 0.0, None))
+
+
+def turn_direction(record: EpisodeRecord, window_s: float = CAPTURE_WINDOW_S) -> str | None:
+    """``"cw"`` or ``"ccw"`` seen from above over the last ``window_s`` seconds, None if unknown.
+
+    From the ground track: in the x-north / y-east frame the track angle atan2(dy, dx) grows when
+    the glider turns clockwise (right) seen from above, so the sign of its net change decides [P: the
+    paper's clockwise = right turn]. Needs at least three samples in the window.
+    """
+    t, x, y = column(record, "t"), column(record, "x"), column(record, "y")
+    if t is None or x is None or y is None:
+        return None
+    window = t >= t[-1] - window_s
+    dx, dy = np.diff(x[window]), np.diff(y[window])
+    moving = np.hypot(dx, dy) > 1e-9
+    if np.count_nonzero(moving) < 2:
+        return None
+    track = np.unwrap(np.arctan2(dy[moving], dx[moving]))
+    change = float(track[-1] - track[0])
+    if abs(change) < 1e-6:
+        return None
+    return "cw" if change > 0 else "ccw"
+
+
+def first_thermal(scenario: dict) -> dict | None:
+    """The first thermal component of a ``Scenario.to_dict()``, or None."""
+    for component in scenario.get("air", []) or []:
+        if isinstance(component, dict) and component.get("kind") in THERMAL_KINDS:
+            return component
+    return None
+
+
+def has_kind(scenario: dict, kind: str) -> bool:
+    return any(isinstance(c, dict) and c.get("kind") == kind for c in scenario.get("air", []) or [])
+
+
+def start_of(scenario: dict) -> tuple[float, float]:
+    """Start (x north, y east) in m of a ``Scenario.to_dict()``; NaN where absent."""
+    start = scenario.get("start", {}) or {}
+    try:
+        return float(start.get("x", math.nan)), float(start.get("y", math.nan))
+    except (TypeError, ValueError):
+        return math.nan, math.nan

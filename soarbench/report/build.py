@@ -1,0 +1,655 @@
+"""Assemble the comparison report from records and write it: ``index.html``, ``report.md``, figures.
+
+:func:`write_report` takes a list of :class:`EpisodeRecord` (from the store, or made by hand) and
+does not touch the store; :func:`build_report` is the thin wrapper that reads a results store.
+
+Determinism: the same records (in any order) give byte-identical files. Records are sorted by the
+store's report order first; every table, figure and list has a fixed order; bootstrap generators
+are seeded per cell (:func:`soarbench.report.stats.keyed_rng`); PNGs carry no metadata text; no
+timestamp is written (the package versions are those of the rendering environment).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import math
+import re
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import soarbench
+from soarbench.harness.records import EpisodeRecord, Status
+from soarbench.report import analysis as an
+from soarbench.report import figures as fg
+from soarbench.report import paper
+from soarbench.report import stats as st
+from soarbench.report.document import (
+    Bullets,
+    Cell,
+    FigureRef,
+    Paragraph,
+    Section,
+    Table,
+    cell,
+    render_html,
+    render_markdown,
+)
+
+DEFAULT_TITLE = "soarbench comparison report"
+PRIVILEGED_MARK = "†"
+PACKAGES = ("soarbench", "numpy", "scipy", "casadi", "torch", "stable-baselines3", "gymnasium", "matplotlib",
+            "jinja2", "aerofiles")
+FIGURES_DIR = "figures"
+MAX_LISTED = 60  # problems listed one by one; the rest are counted
+Progress = Callable[[int, int, str], None]  # (done, total, what) after each figure
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`write_report` wrote (absolute paths) and the lines of its "missing" section."""
+
+    index_html: Path
+    report_md: Path
+    figures: tuple[Path, ...]
+    problems: tuple[str, ...]
+
+
+# ------------------------------------------------------------------------------ formatting
+
+
+def _fmt(value: float, digits: int = 1) -> str:
+    if value is None or not math.isfinite(value):
+        return "—"
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text  # no "-0.0"
+
+
+def _fmt_estimate(estimate: st.Estimate | None, digits: int = 1) -> str:
+    if estimate is None:
+        return "—"
+    return f"{_fmt(estimate.point, digits)} [{_fmt(estimate.low, digits)}, {_fmt(estimate.high, digits)}]"
+
+
+def _fraction(count: int, total: int) -> str:
+    return "—" if total == 0 else f"{count}/{total} ({100.0 * count / total:.0f} %)"
+
+
+def _seed_ranges(seeds: Iterable[int]) -> str:
+    """0, 1, 2, 5 -> "0–2, 5"."""
+    ordered = sorted(set(int(s) for s in seeds))
+    parts, start = [], None
+    for i, seed in enumerate(ordered):
+        if start is None:
+            start = seed
+        if i + 1 == len(ordered) or ordered[i + 1] != seed + 1:
+            parts.append(str(start) if start == seed else f"{start}–{seed}")
+            start = None
+    return ", ".join(parts) or "—"
+
+
+_SLUG = re.compile(r"[^a-z0-9]+")
+
+
+def _slug(text: str, limit: int = 40) -> str:
+    return _SLUG.sub("-", text.lower()).strip("-")[:limit].strip("-") or "x"
+
+
+def _figure_name(prefix: str, *identity: object) -> str:
+    """A safe, unique, stable file name: readable slug + hash of the full (untrusted) identity."""
+    digest = hashlib.sha256("\x1f".join(str(part) for part in identity).encode("utf-8")).hexdigest()[:10]
+    return f"{prefix}-{_slug(str(identity[-1]))}-{digest}.png"
+
+
+def _section_id(prefix: str, text: str) -> str:
+    """An HTML id / Markdown anchor from untrusted text: slug plus a short hash (unique, safe)."""
+    return f"{prefix}-{_slug(text)}-{hashlib.sha256(text.encode('utf-8')).hexdigest()[:8]}"
+
+
+def _sorted_records(records: Iterable[EpisodeRecord]) -> list[EpisodeRecord]:
+    # The store's order (suite, scenario, controller, seed, fidelity, version, digest): a list made
+    # by hand, or in another order, renders the same.
+    return sorted(records, key=lambda r: (r.suite, r.scenario_name, r.controller, int(r.seed), r.fidelity,
+                                          r.controller_version, r.scenario_digest))
+
+
+# ------------------------------------------------------------------------------ the builder
+
+
+@dataclass
+class _Job:
+    name: str
+    label: str
+    build: Callable[[], object]
+
+
+@dataclass
+class _Context:
+    records: list[EpisodeRecord]
+    labels: dict[an.ControllerId, str]
+    privileged: set[an.ControllerId]
+    roles: dict[str, str]
+    scores: an.ScoreSet
+    n_resamples: int
+    jobs: list[_Job] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    colours: dict[an.ControllerId, str] = field(default_factory=dict)
+
+    def label(self, cid: an.ControllerId, mark: bool = True) -> str:
+        text = self.labels[cid]
+        return f"{text} {PRIVILEGED_MARK}" if mark and cid in self.privileged else text
+
+    def figure(self, prefix: str, identity: Sequence[object], label: str, caption: str,
+               build: Callable[[], object]) -> FigureRef:
+        name = _figure_name(prefix, *identity)
+        self.jobs.append(_Job(name, label, build))
+        return FigureRef(f"{FIGURES_DIR}/{name}", caption)
+
+
+def _role_names(context: _Context) -> list[str]:
+    return [context.roles[role] for role in paper.ROLES]
+
+
+def _ordered_ids(context: _Context, records: Iterable[EpisodeRecord]) -> list[an.ControllerId]:
+    return an.ordered_controllers((an.controller_id(r) for r in records), roles=_role_names(context))
+
+
+def _summary_section(context: _Context) -> Section:
+    records = context.records
+    rows = []
+    by_group: dict[tuple[str, an.ControllerId], list[int]] = defaultdict(list)
+    for index, record in enumerate(records):
+        by_group[(record.suite, an.controller_id(record))].append(index)
+    for suite in sorted({r.suite for r in records}):
+        suite_records = [r for r in records if r.suite == suite]
+        for cid in _ordered_ids(context, suite_records):
+            indices = by_group[(suite, cid)]
+            group = [records[i] for i in indices]
+            flown = [r for r in group if an.is_flown(r)]
+            energy = st.bootstrap_mean([an.energy_gain(r) for r in flown],
+                                       st.keyed_rng("energy", suite, *cid), n_resamples=context.n_resamples)
+            strata: dict[str, list[float]] = defaultdict(list)
+            for i in indices:
+                if i in context.scores.scores:
+                    strata[records[i].scenario_digest].append(context.scores.scores[i])
+            score = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)],
+                                                st.keyed_rng("score", suite, *cid),
+                                                n_resamples=context.n_resamples)
+            captured = [an.metric(r, "captured") for r in flown]
+            captured = [c for c in captured if math.isfinite(c)]
+            decision = [an.metric(r, "decision_time_ms") for r in group]
+            decision = [d for d in decision if math.isfinite(d)]
+            decision_max = [an.metric(r, "decision_time_max_ms") for r in group]
+            decision_max = [d for d in decision_max if math.isfinite(d)]
+            errors = sum(r.status == Status.CONTROLLER_ERROR for r in group)
+            failures = sum(r.status == Status.SOLVER_FAILURE for r in group)
+            rows.append((
+                cell(suite), cell(context.label(cid)), cell(len(group), "num"), cell(len(flown), "num"),
+                cell(_fmt_estimate(energy), "num"),
+                cell(_fmt_estimate(score, 2) + (f" (n = {score.n})" if score else ""), "num"),
+                cell(_fraction(sum(c == 1.0 for c in captured), len(captured)), "num"),
+                cell(_fraction(sum(r.status != Status.TERMINATED for r in flown), len(flown)), "num"),
+                cell(f"{_fmt(float(np.mean(decision)), 2)} / {_fmt(float(np.max(decision_max)), 2)}"
+                     if decision and decision_max else "—", "num"),
+                cell(errors, "warn" if errors else "num"),
+                cell(failures, "warn" if failures else "num"),
+            ))
+    table = Table(
+        "summary",
+        ("suite", "controller", "episodes", "flown", "mean ΔE (J/kg) [95 % CI]", "S: IQM [95 % CI]",
+         "captured", "survived", "decision time mean / max (ms)", "controller errors", "solver failures"),
+        tuple(rows),
+        caption="Every suite x controller. Energies and rates over the flown episodes (ok or terminated).",
+    )
+    blocks = [
+        Paragraph(f"{PRIVILEGED_MARK} privileged: the controller reads the true air (optimal-control"
+                  " references, clairvoyant MPC); its numbers are a ceiling, not a competitor.",
+                  lead="Legend:"),
+        Paragraph("mean energy gain per unit mass over the flown episodes, ΔE = E_end − E_0 with"
+                  " E = g h + V²/2 [P], with a percentile-bootstrap 95 % interval"
+                  f" ({context.n_resamples} resamples of the episodes).", lead="ΔE:"),
+        Paragraph(f"S = (E − E_ref)/(E_opt − E_ref) with E_ref the {an.REFERENCE_CONTROLLER} energy and E_opt"
+                  f" the {an.OPTIMAL_CONTROLLER} energy on the same scenario, seed and fidelity (0 = the"
+                  " trivial glide, 1 = interface-optimal); summarised by the interquartile mean over the runs"
+                  " with a stratified bootstrap 95 % interval (seeds resampled within each scenario;"
+                  " Agarwal et al., NeurIPS 2021). With one seed per scenario the interval has zero width.",
+                  lead="S:"),
+        Paragraph("fraction of flown episodes with metric captured = 1 (circling inside one thermal radius"
+                  " over the last 30 s without losing height); survived: flown episodes not ended by a limit"
+                  " (h < 20 m, airspeed outside [5, 30] m/s) [P]. Controller errors and solver failures are"
+                  " counted, never averaged.", lead="captured:"),
+    ]
+    if not context.scores.references_present:
+        blocks.append(Paragraph(f"S is not computed: the records need both {an.REFERENCE_CONTROLLER} and"
+                                f" {an.OPTIMAL_CONTROLLER} episodes.", lead="Missing:"))
+    return Section("summary-section", "Summary", [*blocks, table])
+
+
+def _scores_section(context: _Context) -> Section:
+    records = context.records
+    per_controller: dict[an.ControllerId, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for index, score in context.scores.scores.items():
+        record = records[index]
+        per_controller[an.controller_id(record)][record.scenario_digest].append(score)
+    ids = an.ordered_controllers(per_controller, roles=_role_names(context))
+    rows = []
+    curves = []
+    all_scores = [s for s in context.scores.scores.values() if math.isfinite(s)]
+    for cid in ids:
+        strata = per_controller[cid]
+        values = [s for d in sorted(strata) for s in strata[d]]
+        estimate = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)],
+                                               st.keyed_rng("score-all", *cid),
+                                               n_resamples=context.n_resamples)
+        rows.append((cell(context.label(cid)), cell(len(values), "num"), cell(len(strata), "num"),
+                     cell(_fmt_estimate(estimate, 2), "num"), cell(_fmt(float(np.mean(values)), 2), "num"),
+                     cell(_fmt(float(np.min(values)), 2), "num"),
+                     cell(_fmt(float(np.max(values)), 2), "num")))
+    blocks: list = []
+    if not rows:
+        blocks.append(Paragraph(f"No normalised scores: S needs flown {an.REFERENCE_CONTROLLER} and"
+                                f" {an.OPTIMAL_CONTROLLER} records on the same scenario, seed and fidelity"
+                                " (see the missing-data section).", lead="Missing:"))
+        return Section("scores", "Normalised score over all suites", blocks)
+    blocks.append(Table("scores-all",
+                        ("controller", "runs", "scenarios", "S: IQM [95 % CI]", "mean S", "min S", "max S"),
+                        tuple(rows),
+                        caption="All suites pooled; strata = scenarios (stratified bootstrap of the seeds)."))
+    low = min(-0.25, math.floor(min(all_scores) * 4) / 4)
+    high = max(1.25, math.ceil(max(all_scores) * 4) / 4)
+    thresholds = np.linspace(low, high, 401)
+    for cid in ids:
+        values = [s for d in sorted(per_controller[cid]) for s in per_controller[cid][d]]
+        trace = fg.Trace(context.label(cid), _any_record(records, cid), cid[0].startswith(an.OPTIMAL_PREFIX),
+                         context.colours.get(cid, "C0"))
+        curves.append((context.label(cid), st.performance_profile(values, thresholds), fg.trace_style(trace)))
+    blocks.append(context.figure(
+        "profile", ("profile",), "performance profiles",
+        "Performance profiles of S: the fraction of runs (all suites) with S above each threshold τ"
+        " (Agarwal et al., NeurIPS 2021). A curve above another everywhere dominates it.",
+        lambda: fg.profile_figure(curves, thresholds)))
+    return Section("scores", "Normalised score over all suites", blocks)
+
+
+def _any_record(records: Sequence[EpisodeRecord], cid: an.ControllerId) -> EpisodeRecord:
+    return next(r for r in records if an.controller_id(r) == cid)
+
+
+def _traces(context: _Context, records: Sequence[EpisodeRecord]) -> tuple[list[fg.Trace], list[int]]:
+    """One trace per controller: its lowest seed with a trajectory; and the seeds drawn."""
+    traces, seeds = [], []
+    for cid in _ordered_ids(context, records):
+        candidates = [r for r in records if an.controller_id(r) == cid
+                      and an.column(r, "x") is not None and an.column(r, "y") is not None]
+        if not candidates:
+            continue
+        record = min(candidates, key=lambda r: (int(r.seed), r.fidelity))
+        traces.append(fg.Trace(context.label(cid), record, cid[0].startswith(an.OPTIMAL_PREFIX),
+                               context.colours.get(cid, "C0")))
+        seeds.append(int(record.seed))
+    return traces, seeds
+
+
+def _scenario_figure(context: _Context, suite: str, digest: str, records: Sequence[EpisodeRecord],
+                     paper_figures: str = "") -> FigureRef | Paragraph:
+    first = records[0]
+    traces, seeds = _traces(context, records)
+    where = f"{suite} / {first.scenario_name}"
+    if not traces:
+        return Paragraph(f"{where}: no trajectories in the records, so no figure (build the report with"
+                         " the trajectories loaded).", lead="No figure:")
+    seed_text = f"seed {_seed_ranges(seeds)}"
+    thermal = an.first_thermal(first.scenario) is not None
+    title = f"{where} ({seed_text})"
+    if thermal:
+        start_h = (first.scenario.get("start") or {}).get("h", "?")
+        caption = (f"{where}: top view over the updraft at t = 0 s and h = {start_h} m, with altitude and"
+                   f" energy gain against time; the lowest seed of each controller ({seed_text})."
+                   f" Dashed black: optimal-control references; dotted grey: {an.REFERENCE_CONTROLLER}.")
+
+        def build() -> object:
+            return fg.scenario_figure(title, first.scenario, traces)
+    else:
+        caption = (f"{where}: altitude, airspeed and energy gain against time; the lowest seed of each"
+                   f" controller ({seed_text}). Dashed black: optimal-control references.")
+
+        def build() -> object:
+            return fg.timeseries_figure(title, traces)
+    if paper_figures:
+        caption += f" As the paper's {paper_figures}."
+    return context.figure("trajectories", (suite, digest, first.scenario_name), where, caption, build)
+
+
+def _paper_cell(result: paper.Outcome | None, airspeeds: bool) -> Cell:
+    if result is None:
+        return cell("—", "na")
+    if result.n_flown == 0:
+        return cell(f"no flown episode ({result.n_failed} failed)", "warn")
+    parts = [f"ΔE {_fmt(result.mean_energy)} J/kg"]
+    if airspeeds:
+        parts.append(f"V peak {_fmt(result.peak_airspeed)}, end {_fmt(result.final_airspeed)} m/s")
+    else:
+        parts.append(f"captured {result.n_captured}/{result.n_flown}")
+        turns = [f"{result.cw} cw" if result.cw else "", f"{result.ccw} ccw" if result.ccw else ""]
+        if any(turns):
+            parts.append(", ".join(t for t in turns if t))
+    if result.n_failed:
+        parts.append(f"{result.n_failed} failed")
+    return cell("; ".join(parts), "warn" if result.n_failed else "")
+
+
+def _paper_section(context: _Context) -> Section:
+    section = Section("paper", "The paper's Tables 2–6", [
+        Paragraph("The source paper (Aerospace 10(10):895, 2023) lost the J/kg numbers of its tables in text"
+                  " extraction; its qualitative findings survive (SPEC.md section 1). Each table below"
+                  " shows soarbench's numbers per scenario and controller (mean over the seeds) next to that"
+                  " finding and a verdict computed by the stated rule."),
+        Paragraph("a controller succeeds on a scenario when more than half of its flown seeds are captured"
+                  " and gain energy; it gains energy when its mean energy gain is > 0 J/kg. A verdict is"
+                  " \"n/a\" when a controller it needs is missing or flew nothing, and \"—\" where the paper"
+                  " states nothing for that scenario.", lead="Rules:"),
+    ])
+    overview = []
+    for table in paper.paper_tables(context.records, context.roles):
+        finding = table.finding
+        header = ["scenario", "parameter", *(context.label(cid) for cid in table.controllers),
+                  "paper expects", "reproduces?"]
+        rows = []
+        for row in table.rows:
+            rows.append((cell(row.scenario_name), cell(row.parameter),
+                         *(_paper_cell(row.by_controller.get(cid), table.airspeeds)
+                           for cid in table.controllers),
+                         cell("; ".join(row.checks) or "not stated"),
+                         cell(row.verdict.text, row.verdict.style)))
+        blocks: list = [
+            Paragraph(finding.finding, lead="Paper's finding:"),
+            Paragraph(f"{finding.scenario}. {finding.source}.", lead="Scenario and source:"),
+            Paragraph(finding.rule, lead="Rule:"),
+            Paragraph(table.verdict.text, lead="Reproduces?"),
+        ]
+        if table.table_checks:
+            blocks.append(Bullets(tuple(f"{label}: {verdict.text}" for label, verdict in table.table_checks)))
+        blocks += [Paragraph(note, lead="Note:") for note in table.notes]
+        if rows:
+            blocks.append(Table(f"paper-{finding.table}", tuple(header), tuple(rows),
+                                caption=f"Table {finding.number} ({finding.suite}): energy gain (J/kg) and"
+                                        " outcome per scenario, mean over seeds."))
+        else:
+            blocks.append(Table(f"paper-{finding.table}", ("scenario", "paper expects", "reproduces?"),
+                                ((cell(f"no records of suite {finding.suite}", "na"), cell(finding.finding),
+                                  cell(table.verdict.text, "na")),),
+                                caption=f"Table {finding.number} ({finding.suite}): no results."))
+            context.problems.append(f"{finding.suite}: no records, so the paper's Table {finding.number}"
+                                    " is n/a")
+        for row in table.rows:
+            scenario_records = [r for r in context.records
+                                if r.suite == finding.suite and r.scenario_digest == row.scenario_digest]
+            blocks.append(_scenario_figure(context, finding.suite, row.scenario_digest, scenario_records,
+                                           finding.figures))
+        section.children.append(Section(f"paper-{finding.table}-section",
+                                        f"Table {finding.number}: {finding.scenario}", blocks))
+        overview.append((cell(f"Table {finding.number}"), cell(finding.suite), cell(finding.finding),
+                         cell(table.verdict.text, table.verdict.style)))
+    section.blocks.insert(0, Table("paper-verdicts", ("table", "suite", "paper's finding", "reproduces?"),
+                                   tuple(overview), caption="Overview of the five tables."))
+    return section
+
+
+def _other_suites_section(context: _Context) -> Section | None:
+    paper_suites = {f.suite for f in paper.PAPER_FINDINGS.values()}
+    suites = sorted({r.suite for r in context.records} - paper_suites)
+    if not suites:
+        return None
+    section = Section("suites", "Other suites: trajectories", [
+        Paragraph("One figure per scenario: the lowest seed of every controller that has a trajectory.")])
+    for suite in suites:
+        suite_records = [r for r in context.records if r.suite == suite]
+        blocks: list = []
+        digests = sorted({(r.scenario_name, r.scenario_digest) for r in suite_records})
+        for _name, digest in digests:
+            scenario_records = [r for r in suite_records if r.scenario_digest == digest]
+            blocks.append(_scenario_figure(context, suite, digest, scenario_records))
+        section.children.append(Section(_section_id("suite", suite), suite, blocks))
+    return section
+
+
+def _observation_ranges(records: Sequence[EpisodeRecord]) -> tuple[np.ndarray, np.ndarray]:
+    """The (tau, w) grid of the policy maps: the range the flights observed, else a default."""
+    taus, ws = [], []
+    for record in records:
+        tau, w = an.column(record, "tau"), an.column(record, "w")
+        if tau is not None:
+            taus.append(tau[np.isfinite(tau)])
+        if w is not None:
+            ws.append(w[np.isfinite(w)])
+    tau_all = np.concatenate(taus) if taus else np.empty(0)
+    w_all = np.concatenate(ws) if ws else np.empty(0)
+    # 99.5th percentile: a single gust-driven spike should not squash the map [C]
+    tau_limit = float(np.percentile(np.abs(tau_all), 99.5)) if tau_all.size else 50.0
+    tau_limit = max(1.0, math.ceil(tau_limit))
+    w_low = min(-1.0, math.floor(float(np.min(w_all)))) if w_all.size else -2.0
+    w_high = max(1.0, math.ceil(float(np.max(w_all)))) if w_all.size else 8.0
+    return np.linspace(-tau_limit, tau_limit, 61), np.linspace(w_low, w_high, 41)
+
+
+def _policy_section(context: _Context, load_controllers: bool | Iterable[str]) -> Section:
+    section = Section("policy-maps", "Policy maps over the observation (τ, w)", [
+        Paragraph("For every controller of the results that declares itself a function of the paper's"
+                  " observation [τ, w] (it has policy_map(tau, w) -> (theta, phi)): its commanded pitch θ and"
+                  " roll φ over the observed range of τ and w, as the paper's Figures 7 and 13. Controllers"
+                  " are loaded with soarbench.controllers.make_controller(name).")])
+    if load_controllers is False:
+        section.blocks.append(Paragraph("controllers were not loaded (load_controllers=False).",
+                                        lead="Skipped:"))
+        return section
+    from soarbench.controllers import make_controller
+
+    tau, w = _observation_ranges(context.records)
+    not_maps, failed = [], []
+    names = sorted({r.controller for r in context.records},
+                   key=lambda name: an.controller_sort_key(name, _role_names(context)))
+    if load_controllers is not True:
+        chosen = set(load_controllers)
+        skipped = [name for name in names if name not in chosen]
+        names = [name for name in names if name in chosen]
+        if skipped:
+            section.blocks.append(Paragraph(", ".join(skipped), lead="Not loaded (not selected):"))
+    for name in names:
+        try:
+            controller = make_controller(name)
+        except Exception as error:  # a plug-in that no longer loads: say so, go on
+            first_line = str(error).splitlines()[0] if str(error) else ""
+            failed.append(f"{name}: {type(error).__name__}: {first_line}")
+            continue
+        if not callable(getattr(controller, "policy_map", None)):
+            not_maps.append(name)
+            continue
+        try:
+            theta, phi = fg.evaluate_policy_map(controller, tau, w)
+        except ValueError as error:
+            failed.append(f"{name}: {error}")
+            continue
+        versions = sorted({r.controller_version for r in context.records if r.controller == name})
+        loaded = str(getattr(controller, "version", "0"))
+        caption = (f"{name} (loaded version {loaded}): commanded θ and φ (deg) over τ in"
+                   f" [{_fmt(tau[0], 0)}, {_fmt(tau[-1], 0)}] and w in [{_fmt(w[0], 0)}, {_fmt(w[-1], 0)}]"
+                   " m/s.")
+        if loaded not in versions:
+            caption += (f" The records hold version(s) {', '.join(versions)}: the map may differ from what"
+                        " flew.")
+            context.problems.append(f"policy map of {name}: loaded version {loaded}, records hold"
+                                    f" {', '.join(versions)}")
+        section.blocks.append(context.figure(
+            "policy", (name,), f"policy map {name}", caption,
+            lambda n=name, a=theta, b=phi: fg.policy_map_figure(n, tau, w, a, b)))
+    if not_maps:
+        section.blocks.append(Paragraph(", ".join(not_maps),
+                                        lead="Not a function of [τ, w] (no policy_map):"))
+    if failed:
+        section.blocks.append(Paragraph("these controllers could not be loaded or mapped, so they have no"
+                                        " map:", lead="Skipped:"))
+        section.blocks.append(Bullets(tuple(failed)))
+        context.problems += [f"policy map skipped: {line}" for line in failed]
+    return section
+
+
+def _problems_section(context: _Context) -> Section:
+    records = context.records
+    errors = [r for r in records if r.status == Status.CONTROLLER_ERROR]
+    failures = [r for r in records if r.status == Status.SOLVER_FAILURE]
+    lines = []
+    for record in errors:
+        lines.append(f"controller error: {record.suite} / {record.scenario_name} / {record.controller} / seed"
+                     f" {record.seed}: {record.message or 'no message'}")
+    for record in failures:
+        lines.append(f"solver failure: {record.suite} / {record.scenario_name} / {record.controller} / seed"
+                     f" {record.seed}: {record.message or 'no message'}")
+    lines += [f"missing reference: {line}" for line in context.scores.missing]
+    lines += [f"reference beaten: {line}" for line in context.scores.beats]
+    lines += context.problems
+    no_trajectory = sum(1 for r in records if not r.trajectory)
+    if no_trajectory:
+        lines.append(f"{no_trajectory} of {len(records)} records carry no trajectory: their figures, turn"
+                     " directions and airspeeds are missing")
+    blocks: list = []
+    if not records:
+        blocks.append(Paragraph("The results hold no episode.", lead="Empty:"))
+    if not lines:
+        blocks.append(Paragraph("Nothing: every episode flew, both references are present everywhere."))
+    else:
+        shown = lines[:MAX_LISTED]
+        if len(lines) > MAX_LISTED:
+            shown.append(f"... and {len(lines) - MAX_LISTED} more")
+        blocks.append(Paragraph(f"{len(errors)} controller errors, {len(failures)} solver failures,"
+                                f" {len(context.scores.missing)} missing-reference groups,"
+                                f" {len(context.scores.beats)} beaten references.", lead="Counts:"))
+        blocks.append(Bullets(tuple(shown)))
+    return Section("missing", "Missing or failed", blocks)
+
+
+def _package_version(name: str) -> str:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _provenance_section(context: _Context, n_resamples: int) -> Section:
+    records = context.records
+    commits = sorted({r.git_commit for r in records if r.git_commit})
+    versions = sorted({r.soarbench_version for r in records if r.soarbench_version})
+    fidelities = sorted({r.fidelity for r in records})
+    packages = Table("packages", ("package", "version"),
+                     tuple((cell(name), cell(_package_version(name))) for name in PACKAGES),
+                     caption="The rendering environment (importlib.metadata).")
+    controllers = []
+    for cid in _ordered_ids(context, records):
+        group = [r for r in records if an.controller_id(r) == cid]
+        controllers.append((cell(cid[0]), cell(cid[1]), cell("yes" if cid in context.privileged else "no"),
+                            cell(len(group), "num")))
+    scenarios = []
+    seen = set()
+    for record in records:
+        key = (record.suite, record.scenario_name, record.scenario_digest, record.fidelity)
+        if key in seen:
+            continue
+        seen.add(key)
+        seeds = {r.seed for r in records if (r.suite, r.scenario_name, r.scenario_digest, r.fidelity) == key}
+        scenarios.append((cell(record.suite), cell(record.scenario_name), cell(record.scenario_digest),
+                          cell(record.fidelity), cell(_seed_ranges(seeds))))
+    blocks = [
+        Bullets((
+            f"soarbench rendering this report: {soarbench.__version__}",
+            "soarbench versions in the records: " + (", ".join(versions) or "none recorded"),
+            "git commits in the records: " + (", ".join(commits) or "none recorded"),
+            "fidelities: " + (", ".join(fidelities) or "—"),
+            f"episodes: {len(records)}",
+            f"statistics: percentile bootstrap, {n_resamples} resamples, 95 % intervals; numpy Generator"
+            f" seeded from {st.BASE_SEED} and a CRC-32 of each cell's key, so every cell is reproducible on"
+            " its own",
+        )),
+        packages,
+        Table("controllers", ("controller", "version", "privileged", "episodes"), tuple(controllers)),
+        Table("scenarios", ("suite", "scenario", "digest", "fidelity", "seeds"), tuple(scenarios),
+              caption="Scenario digests (Scenario.digest(): a hash of everything that changes the flight)."),
+    ]
+    return Section("provenance", "Provenance", blocks)
+
+
+def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: str = DEFAULT_TITLE, *,
+                 roles: dict[str, str] | None = None, progress: Progress | None = None,
+                 n_resamples: int = st.DEFAULT_RESAMPLES,
+                 load_controllers: bool | Iterable[str] = True) -> ReportFiles:
+    """Write the comparison report of ``records`` into ``out_dir``.
+
+    Args:
+        records: the episodes (any order; with trajectories for the figures, turn directions and
+            airspeeds). Controller errors, solver failures and missing references are reported, not fatal.
+        out_dir: folder for ``index.html``, ``report.md`` and ``figures/*.png`` (created if missing;
+            files of the same names are overwritten, other files are left alone).
+        title: the page title (plain text; escaped).
+        roles: the paper's controller roles (``td3``, ``optimised-td3``, ``fixed-attitude``) -> the
+            controller names in the results, where they differ.
+        progress: called as ``progress(done, total, label)`` after each figure.
+        n_resamples: bootstrap resamples per interval (2000 by default).
+        load_controllers: load the controllers (``make_controller``) to draw policy maps: True for
+            every controller of the records, False for none, or the names to load (loading runs the
+            plug-ins' code, and a learned policy may take seconds to load).
+
+    Returns:
+        :class:`ReportFiles`: the paths written and the "missing or failed" lines.
+    """
+    out = Path(out_dir)
+    ordered = _sorted_records(records)
+    context = _Context(
+        records=ordered, labels=an.controller_labels(ordered), privileged=an.privileged_ids(ordered),
+        roles=dict(paper.DEFAULT_ROLES, **(roles or {})), scores=an.normalised_scores(ordered),
+        n_resamples=n_resamples,
+    )
+    ids = _ordered_ids(context, ordered)
+    plain = [cid for cid in ids
+             if cid[0] != an.REFERENCE_CONTROLLER and not cid[0].startswith(an.OPTIMAL_PREFIX)]
+    context.colours = {cid: fg.PALETTE[i % len(fg.PALETTE)] for i, cid in enumerate(plain)}
+    sections = [_summary_section(context), _scores_section(context), _paper_section(context)]
+    other = _other_suites_section(context)
+    if other is not None:
+        sections.append(other)
+    sections.append(_policy_section(context, load_controllers))
+    sections.insert(1, _problems_section(context))
+    sections.append(_provenance_section(context, n_resamples))
+
+    figures_dir = out / FIGURES_DIR
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for done, job in enumerate(context.jobs, start=1):
+        path = figures_dir / job.name
+        fg.draw(job.build, path)
+        written.append(path)
+        if progress is not None:
+            progress(done, len(context.jobs), job.label)
+    index_html = out / "index.html"
+    report_md = out / "report.md"
+    # newline="\n": the same bytes on every platform
+    index_html.write_text(render_html(title, sections), encoding="utf-8", newline="\n")
+    report_md.write_text(render_markdown(title, sections), encoding="utf-8", newline="\n")
+    missing = next(s for s in sections if s.id == "missing")
+    lines = tuple(item for block in missing.blocks if isinstance(block, Bullets) for item in block.items)
+    return ReportFiles(index_html.resolve(), report_md.resolve(), tuple(p.resolve() for p in written), lines)
+
+
+def build_report(results_path: str | Path, out_dir: str | Path, title: str = DEFAULT_TITLE, *,
+                 progress: Progress | None = None, **options) -> ReportFiles:
+    """Read every record (with trajectories) of the results store at ``results_path`` and write the report.
+
+    The store is opened read-only, so rendering never changes it. Raises ``ValueError`` (one line)
+    when ``results_path`` is not a readable soarbench store. ``options`` go to :func:`write_report`.
+    """
+    from soarbench.harness.store import ResultStore
+
+    with ResultStore(results_path, readonly=True) as store:
+        records = store.records(with_trajectories=True)
+    return write_report(records, out_dir, title, progress=progress, **options)
