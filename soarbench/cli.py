@@ -335,6 +335,76 @@ def export_igc_command(
     console.print(f"wrote {out}: {fixes} fixes{note}", highlight=False)
 
 
+train_app = typer.Typer(no_args_is_help=True, help="Train the learned baselines (TD3 and its correction module).")
+app.add_typer(train_app, name="train")
+
+
+@train_app.command("td3")
+def train_td3(
+    seeds: int = typer.Option(5, "--seeds", help="agents to train (seeds 0 .. N-1; the paper trains five)"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="seeds trained side by side"),
+    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
+    max_steps: int = typer.Option(60_000, "--max-steps", help="step cap per seed when the stop rule does not fire"),
+    out: str = typer.Option(None, "--out", help="output folder (default: the shipped baselines/policies/td3)"),
+) -> None:
+    """Train TD3 agents by the paper's brief protocol; write each seed's policy, logs and the chosen one."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from baselines.td3.commands import train_td3_command
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn(), "{task.fields[note]}")
+    with Progress(*columns, console=console) as progress:
+        bars: dict[int, int] = {}
+
+        def update(event) -> None:
+            if event.seed not in bars:
+                bars[event.seed] = progress.add_task(f"seed {event.seed}", total=event.max_steps, note="")
+            ma = "-" if event.ma40 is None else f"{event.ma40:.0f}"
+            progress.update(bars[event.seed], completed=event.max_steps if event.done else event.steps,
+                            note=f"episodes {event.episodes}, MA40 {ma} J/kg")
+
+        try:
+            text = train_td3_command(seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out,
+                                     progress=update)
+        except ValueError as error:
+            fail(str(error))
+        except OSError as error:
+            fail(f"cannot write {out!r}: {error.strerror or error}")
+    console.print(text, highlight=False, markup=False)
+
+
+@train_app.command("correction")
+def train_correction(
+    policy: str = typer.Option(None, "--policy", help="frozen actor manifest (default: the shipped chosen TD3)"),
+    out: str = typer.Option(None, "--out", help="output folder (default: the shipped baselines/policies/correction)"),
+    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes for the k sweep"),
+    seed: int = typer.Option(0, "--seed", help="seed of the networks' initial weights"),
+) -> None:
+    """Sweep k with the frozen TD3 actor and fit the strong/weak correction networks w -> k."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from baselines.td3.commands import train_correction_command
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn())
+    with Progress(*columns, console=console) as progress:
+        bar = progress.add_task("k sweep", total=None)
+
+        def update(done: int, total: int) -> None:
+            progress.update(bar, completed=done, total=total)
+
+        try:
+            text = train_correction_command(policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed,
+                                            progress=update)
+        except ValueError as error:
+            fail(str(error))
+        except OSError as error:
+            fail(f"cannot write {out!r}: {error.strerror or error}")
+    console.print(text, highlight=False, markup=False)
+
+
 def main() -> None:
     """Entry point: click's usage errors (unknown option, wrong type, missing argument) become one line."""
     # typer vendors click; its UsageError is the base of BadParameter, which typer exports

@@ -1,0 +1,58 @@
+"""The ``td3`` controller: a trained TD3 actor (the paper's basic strategy, Sec. 3) read from file.
+
+By default it flies ``baselines/policies/td3/chosen.json`` (+ ``.safetensors``), the best of the five
+shipped seeds (see ``docs/td3.md``). Its ``version`` is the first 12 hex digits of the weights'
+SHA-256, so results are keyed by the exact network that produced them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.td3.policy import ActorPolicy
+from soarbench.controllers import Observation
+from soarbench.scenarios import Scenario
+
+POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
+DEFAULT_ACTOR = POLICY_DIR / "td3" / "chosen.json"
+
+
+class TD3Controller:
+    """Fly a TD3 actor: observation [tau, w] -> (theta_cmd, phi_cmd) in rad.
+
+    Args:
+        policy: the actor's manifest (or weights, or stem); default the shipped ``chosen`` actor.
+
+    The actor reads tau = k (w_L - w_R) with the k stored in its manifest (100 [P]) and w, both as
+    float32, exactly as the training environment gave them.
+    """
+
+    name = "td3"
+
+    def __init__(self, policy: str | Path | None = None) -> None:
+        self.actor = ActorPolicy.load(policy if policy is not None else DEFAULT_ACTOR)
+        self.version = self.actor.sha256[:12]
+
+    @property
+    def torque_scale(self) -> float:
+        return self.actor.torque_scale
+
+    def reset(self, scenario: Scenario, seed: int) -> None:
+        pass  # memoryless: the actor sees only the current [tau, w]
+
+    def act(self, observation: Observation) -> tuple[float, float]:
+        difference = np.float64(observation.updraft_left) - np.float64(observation.updraft_right)  # m/s
+        theta, phi = self._commands(np.array([difference]), np.array([observation.updraft]))
+        return float(theta[0]), float(phi[0])
+
+    def policy_map(self, tau: Any, w: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(theta_cmd, phi_cmd) in rad for arrays of tau (k = 100, m/s) and w (m/s), broadcast together."""
+        tau = np.asarray(tau, dtype=np.float64)
+        return self._commands(tau / self.torque_scale, np.asarray(w, dtype=np.float64))
+
+    def _commands(self, difference: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Commands from the wing-tip updraft difference w_L - w_R and w (m/s)."""
+        return self.actor.policy_map(self.torque_scale * difference, w)

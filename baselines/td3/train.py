@@ -1,0 +1,500 @@
+"""Train the paper's TD3 glider agents (Aerospace 10(10):895, 2023, Sec. 3.2) with stable-baselines3.
+
+The "brief" protocol as implemented. Tags: [P] stated by the paper, [I] inferred, [C] soarbench's choice.
+
+* Environment: ``ThermalSoaringEnv(training_scenario(), fidelity)``: round thermal w_max = 8 m/s,
+  R = 50 m at the origin, start (-50, -50) m, h0 = 100 m, V0 = 8 m/s, heading +x, fixed without any
+  variance [P/I]; agent step 1 s, horizon 100 s [P]; observation [tau, w] with k = 100 [P]; reward
+  Delta(g h + V^2/2) in J/kg [P]. Fidelity "sixdof" (the paper's 6-DOF + PID) by default [P];
+  "pointmass" (3-DOF) as a cheaper option [C].
+* TD3 (SB3 ``TD3``): policy and target networks updated every 2 critic updates (``policy_delay=2``),
+  one gradient step per environment step (``train_freq=1``, ``gradient_steps=1``) [P: "target and
+  policy update frequency 2"]; discount 0.99 [P].
+* Learning rate 0.01 decaying to 0.001 [P]; shape [C]: log-linear (exponential) in environment steps,
+  ``lr(t) = 0.01 * 0.1 ** (t / max_steps)``, so it reaches 0.001 at the step cap. Actor and critics
+  share it (SB3 uses one schedule for both).
+* Lost from the paper, chosen here [C]: actor and critics [64, 64] ReLU (SB3 ``create_mlp``; actor ends
+  in tanh), batch 256, replay buffer 1e5 transitions (every transition of a 60k-step run fits),
+  Gaussian exploration noise sigma = 0.1 in action units ([-1, 1]), 1000 uniformly random warm-up
+  steps (``learning_starts``), soft target update 0.005, target policy smoothing noise 0.2 clipped at
+  0.5 (Fujimoto et al. 2018's values, SB3's defaults).
+* Five agents from five seeds [P]: seed s seeds SB3 (torch, numpy, action sampling); the environment
+  itself is deterministic (no turbulence in the training scenario).
+* Stop rule [P: "the training stops when the average reward fluctuation of 40 episodes is within
+  100"], made precise [C]: let R_i be the returns (J/kg) of the episodes that *start after the warm-up*
+  (random warm-up episodes are not the agent's), and MA_i = mean(R_{i-39}, ..., R_i) the 40-episode
+  moving average. After each episode with at least 79 such returns, stop when
+  ``max(MA over the last 40 episodes) - min(MA over the last 40 episodes) <= 100 J/kg``.
+  Checked by :class:`PlateauStop` (an SB3 callback) at every episode end. Otherwise stop at the step
+  cap ``max_steps`` (reported as ``stopped_by = "cap"``).
+* The best agent [P: "the first agent had the best result and will be used"], made precise [C]:
+  every ``eval_every`` steps after the warm-up and once at the stop, the current actor flies one
+  deterministic episode (no noise) on the training scenario; each seed keeps the actor snapshot with
+  the best such return (``keep="best"``; ``keep="final"`` keeps the last actor), and ``chosen`` is
+  the seed whose kept actor has the best evaluation return (ties: lower seed).
+
+Outputs in ``out_dir``: ``seed_<s>.safetensors`` + ``seed_<s>.json`` (the kept actor, see
+:mod:`baselines.td3.policy`), ``seed_<s>_episodes.csv`` (every training episode's return),
+``seed_<s>_evals.csv`` (the evaluation curve), ``chosen.safetensors`` + ``chosen.json`` (a copy of the
+best seed's actor) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing as mp
+import queue as queue_module
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+DEFAULT_OUT = Path(__file__).resolve().parents[1] / "policies" / "td3"
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Everything that defines a training run (see the module docstring for the tags).
+
+    Units: steps are 1 s agent steps; returns and ``stop_band`` in J/kg; learning rates per Adam step.
+    """
+
+    fidelity: str = "sixdof"  # [P] 6-DOF; "pointmass" [C]
+    max_steps: int = 60_000  # step cap [C]
+    net_arch: tuple[int, ...] = (64, 64)  # [C]
+    batch_size: int = 256  # [C]
+    buffer_size: int = 100_000  # [C]
+    learning_starts: int = 1000  # random warm-up steps [C]
+    action_noise_std: float = 0.1  # Gaussian, action units [C]
+    lr_start: float = 1e-2  # [P]
+    lr_end: float = 1e-3  # [P]
+    lr_shape: str = "log-linear over max_steps"  # [C]
+    gamma: float = 0.99  # [P]
+    polyak: float = 0.005  # soft target update [C: SB3 default]
+    policy_delay: int = 2  # [P]
+    train_freq: int = 1  # [P/I]
+    gradient_steps: int = 1  # [C]
+    target_policy_noise: float = 0.2  # [C: SB3/Fujimoto default]
+    target_noise_clip: float = 0.5  # [C: SB3/Fujimoto default]
+    stop_window: int = 40  # episodes [P]
+    stop_band: float = 100.0  # J/kg [P]
+    eval_every: int = 1000  # steps between deterministic evaluations [C]
+    keep: str = "best"  # "best" evaluated snapshot or "final" actor [C]
+
+    def __post_init__(self) -> None:
+        if self.fidelity not in ("sixdof", "pointmass"):
+            raise ValueError(f"fidelity must be 'sixdof' or 'pointmass', got {self.fidelity!r}")
+        if not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {self.max_steps!r}")
+        if self.keep not in ("best", "final"):
+            raise ValueError(f"keep must be 'best' or 'final', got {self.keep!r}")
+        if not (self.lr_start > 0 and self.lr_end > 0):
+            raise ValueError("learning rates must be > 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["net_arch"] = list(self.net_arch)
+        return data
+
+
+class LogLinearSchedule:
+    """SB3 learning-rate schedule: ``start * (end / start) ** (1 - progress_remaining)``.
+
+    SB3 passes ``progress_remaining = 1 - steps / total_timesteps`` (1 at the start, 0 at the cap),
+    so the rate falls exponentially in steps from ``start`` to ``end`` at the step cap [C].
+    """
+
+    def __init__(self, start: float, end: float) -> None:
+        self.start, self.end = float(start), float(end)
+
+    def __call__(self, progress_remaining: float) -> float:
+        done = min(max(1.0 - float(progress_remaining), 0.0), 1.0)
+        return self.start * (self.end / self.start) ** done
+
+
+def moving_average(values: Sequence[float], window: int) -> np.ndarray:
+    """MA_i = mean(values[i-window+1 .. i]) for i >= window-1 (length len(values) - window + 1)."""
+    arr = np.asarray(values, dtype=float)
+    if len(arr) < window:
+        return np.zeros(0)
+    cumulative = np.concatenate([[0.0], np.cumsum(arr)])
+    return (cumulative[window:] - cumulative[:-window]) / window
+
+
+def plateau_reached(returns: Sequence[float], window: int = 40, band: float = 100.0) -> bool:
+    """The stop rule [P, made precise C]: the ``window``-episode moving average has stayed within a
+    band of ``band`` J/kg (max - min) over the last ``window`` episodes (needs 2*window - 1 returns)."""
+    ma = moving_average(returns, window)
+    if len(ma) < window:
+        return False
+    recent = ma[-window:]
+    return float(recent.max() - recent.min()) <= band
+
+
+@dataclass(frozen=True)
+class ProgressUpdate:
+    """What a training run reports now and then (every ~1000 steps and at its end)."""
+
+    seed: int
+    steps: int
+    max_steps: int
+    episodes: int
+    ma40: float | None  # J/kg, the latest 40-episode moving average (None before 40 counted episodes)
+    best_eval: float | None  # J/kg
+    done: bool = False
+
+
+@dataclass(frozen=True)
+class SeedResult:
+    """One seed's run. Returns in J/kg; wall time in s."""
+
+    seed: int
+    steps: int
+    episodes: int
+    wall_s: float
+    final_ma40: float | None  # moving average of the last 40 counted episodes at the stop
+    eval_return: float  # deterministic training-scenario return of the kept actor
+    eval_step: int  # the step at which the kept actor was evaluated
+    final_eval_return: float  # deterministic return of the actor at the stop
+    stopped_by: str  # "rule" or "cap"
+    policy_path: str
+    steps_per_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainingSummary:
+    """All seeds' results and the chosen one."""
+
+    config: TrainingConfig
+    results: tuple[SeedResult, ...]
+    chosen_seed: int
+    chosen_path: str
+    out_dir: str
+    wall_s: float
+    jobs: int = 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"config": self.config.to_dict(), "results": [r.to_dict() for r in self.results],
+                "chosen_seed": self.chosen_seed, "chosen_path": self.chosen_path, "out_dir": self.out_dir,
+                "wall_s": self.wall_s, "jobs": self.jobs}
+
+    def table(self) -> str:
+        """A plain-text table, one line per seed."""
+        lines = [f"{'seed':>4} {'steps':>6} {'episodes':>8} {'wall s':>7} {'steps/s':>7} {'MA40':>8} "
+                 f"{'eval':>8} {'at step':>7} {'final eval':>10} stopped_by"]
+        for r in self.results:
+            ma = f"{r.final_ma40:8.1f}" if r.final_ma40 is not None else f"{'-':>8}"
+            mark = " *" if r.seed == self.chosen_seed else ""
+            lines.append(f"{r.seed:>4} {r.steps:>6} {r.episodes:>8} {r.wall_s:>7.0f} {r.steps_per_s:>7.0f} "
+                         f"{ma} {r.eval_return:>8.1f} {r.eval_step:>7} {r.final_eval_return:>10.1f} "
+                         f"{r.stopped_by}{mark}")
+        return "\n".join(lines)
+
+
+def actor_state(model: Any) -> dict[str, torch.Tensor]:
+    """The SB3 TD3 actor's ``mu`` tensors, renamed to :func:`baselines.td3.policy.build_mlp`'s layout.
+
+    ``create_mlp`` builds Linear, ReLU, ..., Linear, Tanh — the same indices as ``build_mlp``; SB3's
+    ``FlattenExtractor`` has no parameters, so ``mu`` is the whole actor.
+    """
+    return {name.replace("mu.", "layers.", 1): t.detach().cpu().clone()
+            for name, t in model.actor.state_dict().items() if name.startswith("mu.")}
+
+
+def evaluate_actor(model: Any, env: Any) -> tuple[float, str]:
+    """One deterministic episode (no exploration noise) on ``env``; (return J/kg, end reason)."""
+    obs, _ = env.reset(seed=0)
+    total = 0.0
+    while True:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        if terminated or truncated:
+            return total, str(info["end_reason"])
+
+
+def _make_callback_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class PlateauStop(BaseCallback):
+        """Tracks episode returns, applies the stop rule, evaluates and keeps the best actor snapshot.
+
+        One training environment (SB3 wraps it in a DummyVecEnv of size 1).
+        """
+
+        def __init__(self, config: TrainingConfig, seed: int, eval_env: Any,
+                     report: Callable[[ProgressUpdate], None] | None) -> None:
+            super().__init__(verbose=0)
+            self.config, self.seed, self.eval_env, self.report = config, seed, eval_env, report
+            self.episodes: list[dict[str, Any]] = []
+            self.counted: list[float] = []
+            self.evals: list[dict[str, Any]] = []
+            self._return, self._length, self._first_step = 0.0, 0, 1
+            self.best: tuple[float, int, dict[str, torch.Tensor]] | None = None
+            self.stopped_by = "cap"
+
+        def _ma40(self) -> float | None:
+            window = self.config.stop_window
+            return float(np.mean(self.counted[-window:])) if len(self.counted) >= window else None
+
+        def evaluate(self) -> float:
+            value, reason = evaluate_actor(self.model, self.eval_env)
+            step = int(self.num_timesteps)
+            lr = float(self.model.lr_schedule(self.model._current_progress_remaining))
+            self.evals.append({"step": step, "eval_return": value, "end_reason": reason, "learning_rate": lr})
+            if self.best is None or value > self.best[0]:
+                self.best = (value, step, actor_state(self.model))
+            return value
+
+        def _on_step(self) -> bool:
+            reward = float(self.locals["rewards"][0])
+            done = bool(self.locals["dones"][0])
+            self._return += reward
+            self._length += 1
+            step = int(self.num_timesteps)
+            keep_going = True
+            if done:
+                counted = self._first_step > self.config.learning_starts
+                info = self.locals["infos"][0]
+                if counted:
+                    self.counted.append(self._return)
+                self.episodes.append({
+                    "episode": len(self.episodes) + 1, "first_step": self._first_step, "last_step": step,
+                    "return_J_per_kg": self._return, "length_steps": self._length,
+                    "end_reason": info.get("end_reason"), "counted": counted, "ma40": self._ma40(),
+                })
+                self._return, self._length, self._first_step = 0.0, 0, step + 1
+                if counted and plateau_reached(self.counted, self.config.stop_window, self.config.stop_band):
+                    self.stopped_by = "rule"
+                    keep_going = False
+            if step >= self.config.learning_starts and step % self.config.eval_every == 0:
+                self.evaluate()
+            if self.report is not None and (step % 1000 == 0):
+                best = self.best[0] if self.best else None
+                self.report(ProgressUpdate(self.seed, step, self.config.max_steps, len(self.episodes),
+                                           self._ma40(), best))
+            return keep_going
+
+    return PlateauStop
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(columns))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in columns})
+
+
+def _curve_summary(episodes: list[dict[str, Any]], evals: list[dict[str, Any]],
+                   window: int) -> dict[str, Any]:
+    """A compact training curve for the manifest: MA40 every 10 counted episodes, every evaluation."""
+    counted = [e["return_J_per_kg"] for e in episodes if e["counted"]]
+    ma = moving_average(counted, window)
+    ends = [e["last_step"] for e in episodes if e["counted"]]
+    points = [{"episode": i + window, "step": ends[i + window - 1], "ma40": round(float(v), 2)}
+              for i, v in enumerate(ma) if (i + window) % 10 == 0 or i == len(ma) - 1]
+    return {
+        "episodes": len(episodes), "counted_episodes": len(counted),
+        "warmup_episodes": len(episodes) - len(counted),
+        "return_stats_counted": {"min": float(np.min(counted)), "mean": float(np.mean(counted)),
+                                 "max": float(np.max(counted))} if counted else None,
+        "ma40": points,
+        "evals": [{"step": e["step"], "return": round(e["eval_return"], 2)} for e in evals],
+    }
+
+
+def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
+               report: Callable[[ProgressUpdate], None] | Any | None = None) -> SeedResult:
+    """Train one agent (one seed) and write its files; see the module docstring.
+
+    Args:
+        seed: the SB3 seed (torch, numpy, action sampling).
+        config: the run's configuration.
+        out_dir: where ``seed_<seed>.*`` go.
+        report: a callable taking :class:`ProgressUpdate`, or a queue (``put``), or None.
+    """
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
+    from soarbench.env import TORQUE_SCALE, ThermalSoaringEnv, training_scenario
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if report is not None and not callable(report):
+        sink = report
+        report = sink.put  # a multiprocessing queue from train_td3(jobs > 1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny networks: threads only add overhead, and seeds run side by side
+    try:
+        scenario = training_scenario()
+        env = ThermalSoaringEnv(scenario=scenario, fidelity=config.fidelity)
+        eval_env = ThermalSoaringEnv(scenario=scenario, fidelity=config.fidelity)
+        noise = NormalActionNoise(mean=np.zeros(2), sigma=config.action_noise_std * np.ones(2))
+        model = TD3(
+            "MlpPolicy", env, learning_rate=LogLinearSchedule(config.lr_start, config.lr_end),
+            buffer_size=config.buffer_size, learning_starts=config.learning_starts,
+            batch_size=config.batch_size, tau=config.polyak, gamma=config.gamma,
+            train_freq=config.train_freq, gradient_steps=config.gradient_steps, action_noise=noise,
+            policy_delay=config.policy_delay, target_policy_noise=config.target_policy_noise,
+            target_noise_clip=config.target_noise_clip,
+            policy_kwargs={"net_arch": list(config.net_arch)}, seed=seed, device="cpu", verbose=0,
+        )
+        callback = _make_callback_class()(config, seed, eval_env, report)
+        started = time.perf_counter()
+        model.learn(total_timesteps=config.max_steps, callback=callback, progress_bar=False)
+        wall = time.perf_counter() - started
+        steps = int(model.num_timesteps)
+        if not callback.evals or callback.evals[-1]["step"] != steps:
+            callback.evaluate()  # the actor at the stop is always evaluated
+        final_eval = callback.evals[-1]["eval_return"]
+        best_value, best_step, best_state = callback.best  # type: ignore[misc]
+        if config.keep == "final":
+            best_value, best_step, best_state = final_eval, steps, actor_state(model)
+
+        spec = MLPSpec(2, tuple(config.net_arch), 2, "relu", "tanh")
+        actor = build_mlp(spec)
+        actor.load_state_dict(best_state, strict=True)
+        episodes, evals = callback.episodes, callback.evals
+        final_ma = callback._ma40()
+        stem = out / f"seed_{seed}"
+        manifest = {
+            "name": f"td3-seed-{seed}",
+            "description": "TD3 actor (Aerospace 10(10):895 Sec. 3) trained with soarbench's brief protocol; "
+                           "input [tau, w], output [pitch, roll] in [-1, 1]",
+            "observation": observation_spec(TORQUE_SCALE),
+            "action": action_spec(),
+            "training": {
+                "algorithm": "TD3 (stable-baselines3)", "seed": seed, "fidelity": config.fidelity,
+                "config": config.to_dict(), "scenario": scenario.to_dict(),
+                "scenario_digest": scenario.digest(),
+                "steps": steps, "episodes": len(episodes), "wall_s": round(wall, 2),
+                "stopped_by": callback.stopped_by, "final_ma40": final_ma,
+                "kept": config.keep, "kept_step": best_step, "kept_eval_return": best_value,
+                "final_eval_return": final_eval,
+                "torch": torch.__version__, "stable_baselines3": _sb3_version(),
+            },
+            "training_curve": _curve_summary(episodes, evals, config.stop_window),
+        }
+        save_network(actor, spec, stem, "td3-actor", manifest)
+        _write_csv(out / f"seed_{seed}_episodes.csv", episodes,
+                   ["episode", "first_step", "last_step", "return_J_per_kg", "length_steps", "end_reason",
+                    "counted", "ma40"])
+        _write_csv(out / f"seed_{seed}_evals.csv", evals,
+                   ["step", "eval_return", "end_reason", "learning_rate"])
+        if report is not None:
+            report(ProgressUpdate(seed, steps, config.max_steps, len(episodes), final_ma, best_value,
+                                  done=True))
+        return SeedResult(seed, steps, len(episodes), round(wall, 2), final_ma, float(best_value),
+                          int(best_step),
+                          float(final_eval), callback.stopped_by, str(stem.with_suffix(".json")),
+                          round(steps / wall, 1) if wall > 0 else math.inf)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _sb3_version() -> str:
+    import stable_baselines3
+
+    return stable_baselines3.__version__
+
+
+def choose_best(results: Sequence[SeedResult]) -> SeedResult:
+    """The seed whose kept actor has the best deterministic training-scenario return (ties: lower seed)."""
+    return sorted(results, key=lambda r: (-r.eval_return, r.seed))[0]
+
+
+def write_chosen(result: SeedResult, out_dir: str | Path) -> Path:
+    """Copy ``seed_<s>.*`` to ``chosen.*`` (same bytes, so the same hash); returns the manifest path."""
+    out = Path(out_dir)
+    source = Path(result.policy_path)
+    manifest = json.loads(source.read_text())
+    weights = source.with_name(manifest["weights"]).read_bytes()
+    (out / "chosen.safetensors").write_bytes(weights)
+    manifest["weights"] = "chosen.safetensors"
+    manifest["name"] = "td3-chosen"
+    manifest["chosen"] = {"from": source.name, "seed": result.seed,
+                          "rule": "best deterministic training-scenario return of the kept actors [C]"}
+    target = out / "chosen.json"
+    target.write_text(json.dumps(manifest, indent=2) + "\n")
+    return target
+
+
+def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", max_steps: int = 60_000,
+              out_dir: str | Path = DEFAULT_OUT, jobs: int = 1,
+              progress: Callable[[ProgressUpdate], None] | None = None,
+              config: TrainingConfig | None = None) -> TrainingSummary:
+    """Train one TD3 agent per seed with the brief protocol and write the policies, logs and ``chosen``.
+
+    Args:
+        seeds: the seeds (the paper trains five agents [P]).
+        fidelity: "sixdof" [P] or "pointmass" [C].
+        max_steps: step cap per seed (1 s agent steps) when the stop rule does not fire.
+        out_dir: output folder (created).
+        jobs: seeds trained at once; > 1 uses that many spawned processes.
+        progress: called with :class:`ProgressUpdate` every ~1000 steps of each seed and at its end
+            (in the calling process, also when ``jobs > 1``).
+        config: every other setting; ``fidelity`` and ``max_steps`` override its fields.
+
+    Returns:
+        The :class:`TrainingSummary` (also written as ``summary.json``).
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds must be distinct non-negative integers, got {seeds}")
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
+    config = replace(config or TrainingConfig(), fidelity=fidelity, max_steps=int(max_steps))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    results: list[SeedResult] = []
+    if jobs == 1 or len(seeds) == 1:
+        for seed in seeds:
+            results.append(train_seed(seed, config, out, progress))
+    else:
+        context = mp.get_context("spawn")  # fork would copy torch/CasADi state from this process
+        with context.Manager() as manager, ProcessPoolExecutor(max_workers=min(jobs, len(seeds)),
+                                                               mp_context=context) as pool:
+            updates = manager.Queue()
+            pending = {pool.submit(train_seed, seed, config, out, updates) for seed in seeds}
+            while pending:
+                finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                _drain(updates, progress)
+                for future in finished:
+                    results.append(future.result())
+            _drain(updates, progress)
+        results.sort(key=lambda r: seeds.index(r.seed))
+    best = choose_best(results)
+    chosen = write_chosen(best, out)
+    summary = TrainingSummary(config, tuple(results), best.seed, str(chosen), str(out),
+                              round(time.perf_counter() - started, 2), jobs)
+    (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    return summary
+
+
+def _drain(updates: Any, progress: Callable[[ProgressUpdate], None] | None) -> None:
+    while True:
+        try:
+            update = updates.get_nowait()
+        except (queue_module.Empty, EOFError, OSError):
+            return
+        if progress is not None:
+            progress(update)
+
+
+__all__ = [
+    "DEFAULT_OUT", "LogLinearSchedule", "ProgressUpdate", "SeedResult", "TrainingConfig", "TrainingSummary",
+    "choose_best", "moving_average", "plateau_reached", "train_seed", "train_td3", "write_chosen",
+]
