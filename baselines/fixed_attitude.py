@@ -137,6 +137,7 @@ class FixedAttitudeTuned(FixedAttitude):
     name = "fixed-attitude-tuned"
     version = "1"
     privileged = True
+    reset_time_budget_s = 120.0  # the tuning flies ~100 trial episodes; ~6 s in Dryden turbulence
 
     def __init__(self) -> None:
         super().__init__(pitch=0.0, roll=0.0)

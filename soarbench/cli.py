@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -89,9 +90,12 @@ def _load_suites(names: str):
     suites = []
     for name in [n.strip() for n in names.split(",") if n.strip()]:
         try:
-            suites.append(load_suite(name))
+            suite = load_suite(name)
         except SuiteError as error:
             fail(str(error))
+        # a suite made of sub-suites (paper = paper-t2 ... paper-t6) is flown as those sub-suites, so that
+        # every record names the table it belongs to (a scenario shared by two tables is stored in both)
+        suites.extend([suite.sub_suite(sub.name) for sub in suite.sub_suites] if suite.sub_suites else [suite])
     if not suites:
         fail("--suite must name at least one suite (soarbench list suites)")
     return suites
@@ -192,30 +196,88 @@ def results(
     store = _open_store(path, create=False)
     with store:
         records = store.records()
+    from soarbench.report.analysis import normalised_scores, regrets
+
+    scores = normalised_scores(records)
+    regret = regrets(records)
     if as_json:
-        for r in records:
+        for i, r in enumerate(records):
             print(json.dumps({
                 "suite": r.suite, "controller": r.controller, "privileged": r.privileged,
                 "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
                 "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),
+                "score_S": scores.scores.get(i), "regret_J_per_kg": regret.get(i),
                 "status": r.status, "end_reason": r.end_reason,
             }, sort_keys=True))
+        for line in scores.beats:
+            print(f"warning: {line}", file=sys.stderr)
         return
-    groups: dict[tuple[str, str], list] = defaultdict(list)
-    for r in records:
-        groups[(r.suite, r.controller + (" [privileged]" if r.privileged else ""))].append(r)
-    table = Table("suite", "controller", "episodes", "mean dE (J/kg)", "min", "max", "ok",
-                  "terminated", "errors")
+    groups: dict[tuple[str, str], list[int]] = defaultdict(list)
+    for i, r in enumerate(records):
+        groups[(r.suite, r.controller + (" (privileged)" if r.privileged else ""))].append(i)
+    table = Table("suite", "controller", "episodes", "mean dE (J/kg)", "min", "max", "mean S",
+                  "mean regret (J/kg)", "ok", "terminated", "errors", "solver failures")
     for (suite_name, name), rows in sorted(groups.items()):
-        gains = np.array([r.metrics.get("energy_gain_J_per_kg", np.nan) for r in rows if r.status != "controller_error"])
-        statuses = [r.status for r in rows]
+        chosen = [records[i] for i in rows]
+        gains = np.array([r.metrics.get("energy_gain_J_per_kg", np.nan) for r in chosen
+                          if r.status in ("ok", "terminated")], dtype=float)
+        s_values = [scores.scores[i] for i in rows if i in scores.scores]
+        r_values = [regret[i] for i in rows if i in regret]
+        statuses = [r.status for r in chosen]
         table.add_row(suite_name, name, str(len(rows)),
                       f"{np.mean(gains):.1f}" if gains.size else "-",
                       f"{np.min(gains):.1f}" if gains.size else "-",
                       f"{np.max(gains):.1f}" if gains.size else "-",
+                      f"{np.mean(s_values):.3f}" if s_values else "-",
+                      f"{np.mean(r_values):.1f}" if r_values else "-",
                       str(statuses.count("ok")), str(statuses.count("terminated")),
-                      str(statuses.count("controller_error")))
+                      str(statuses.count("controller_error")), str(statuses.count("solver_failure")))
     console.print(table)
+    if scores.missing:
+        console.print("S and regret need the wings-level and optimal-interface records"
+                      " (soarbench run --controller wings-level; soarbench optimal):", highlight=False)
+        for line in scores.missing:
+            console.print(f"  {line}", highlight=False, markup=False)
+    for line in scores.beats:
+        console.print(f"[bold red]REFERENCE BEATEN[/]: {escape(line)}", highlight=False)
+
+
+@app.command()
+def optimal(
+    suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
+    results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
+    reference: str = typer.Option("all", "--reference",
+                                  help="optimal-interface, optimal-airframe, steady-circling (comma separated) or all"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
+    executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
+    starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
+) -> None:
+    """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from optimal.references import REFERENCES, plan, run_references
+
+    if jobs < 1:
+        fail(f"--jobs must be >= 1, got {jobs}")
+    if starts < 1:
+        fail(f"--starts must be >= 1, got {starts}")
+    if not (executor in ("local", "ray") or executor.startswith("ray://")):
+        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
+    names = list(REFERENCES) if reference.strip() == "all" else [n.strip() for n in reference.split(",") if n.strip()]
+    for name in names:
+        if name not in REFERENCES:
+            fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
+    suites = _load_suites(suite)
+    entries = [(s.name, scenario, seeds) for s in suites for scenario, seeds in s.entries]
+    store = _open_store(results, create=True)
+    total = len(plan(entries, names, starts))
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with store, Progress(*columns, console=console) as progress:
+        bar = progress.add_task("references", total=total)
+        summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
+                                 on_task=lambda task: progress.advance(bar))
+    console.print(f"{summary.solved} solved ({summary.failures} failure records), {summary.copied} records copied"
+                  f" from other suites, {summary.skipped} already stored -> {store.path}", highlight=False)
 
 
 @app.command()

@@ -5,7 +5,9 @@ A controller is any object with
 * ``name`` (str), optional ``version`` (str: bump it, or hash the weights, whenever behaviour changes),
 * optional ``privileged`` (bool): True if it reads the true air (``Observation.scenario``), as the
   optimal-control references and the clairvoyant MPC do; every output marks such controllers,
-* ``reset(scenario, seed)`` before each episode, and
+* ``reset(scenario, seed)`` before each episode (it may take 5x the per-decision time budget, or
+  ``reset_time_budget_s`` seconds if the controller declares that attribute, for one that plans
+  before the flight), and
 * ``act(observation) -> (pitch_cmd, roll_cmd)`` in radians, once per 1 s step.
 
 Controllers are found by name in the entry-point group ``soarbench.controllers`` (how ``baselines``

@@ -16,6 +16,7 @@ import multiprocessing
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
+from typing import Any
 
 from soarbench.controllers import controller_version, make_controller
 from soarbench.harness.records import EpisodeKey, EpisodeRecord
@@ -65,26 +66,37 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
         if on_record is not None:
             on_record(record)
 
+    execute(todo, _fly, keep, jobs=jobs, executor=executor)
+    return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), flown=flown, errors=errors)
+
+
+def execute(items: Sequence[Any], work: Callable[[Any], Any], keep: Callable[[Any], None], jobs: int = 1,
+            executor: str = "local") -> None:
+    """Run ``work(item)`` for every item on the chosen executor and pass each result to ``keep``.
+
+    ``work`` must be a top-level function (it is pickled to worker processes or Ray tasks); results
+    arrive in completion order, ``keep`` runs in this process. Used for episodes and for the optimal
+    references alike.
+    """
     if executor == "local" and jobs <= 1:
-        for task in todo:
-            keep(_fly(task))
+        for item in items:
+            keep(work(item))
     elif executor == "local":
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-            futures = {pool.submit(_fly, task) for task in todo}
+            futures = {pool.submit(work, item) for item in items}
             while futures:
                 done, futures = wait(futures, return_when=FIRST_COMPLETED)
                 for future in done:
                     keep(future.result())
     elif executor == "ray" or executor.startswith("ray://"):
-        _run_ray(todo, executor, jobs, keep)
+        _run_ray(items, work, executor, jobs, keep)
     else:
         raise ValueError(f"--executor must be 'local', 'ray' or 'ray://host:port', got {executor!r}")
-    return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), flown=flown, errors=errors)
 
 
-def _run_ray(todo: Sequence[EpisodeTask], executor: str, jobs: int,
-             keep: Callable[[EpisodeRecord], None]) -> None:
+def _run_ray(items: Sequence[Any], work: Callable[[Any], Any], executor: str, jobs: int,
+             keep: Callable[[Any], None]) -> None:
     try:
         import ray
     except ImportError:
@@ -96,8 +108,8 @@ def _run_ray(todo: Sequence[EpisodeTask], executor: str, jobs: int,
         else:
             ray.init(address=executor, log_to_driver=False)
     try:
-        remote = ray.remote(_fly)
-        pending = [remote.remote(task) for task in todo]
+        remote = ray.remote(work)
+        pending = [remote.remote(item) for item in items]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

@@ -147,7 +147,8 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     decision_times: list[float] = []
     status, end_reason, message = Status.OK, None, None
     try:
-        with _deadline(task.time_budget_s * 5):
+        reset_budget = max(task.time_budget_s * 5, float(getattr(controller, "reset_time_budget_s", 0.0)))
+        with _deadline(reset_budget):
             controller.reset(env.flight_scenario if privileged else _public(env.flight_scenario), task.seed)
         previous_energy = info["energy"]
         while True:

@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import enum
 import functools
+import os
 import threading
 from dataclasses import dataclass, field
 from typing import Any
-
-import os
 
 import casadi as ca
 import numpy as np

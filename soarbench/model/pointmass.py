@@ -26,7 +26,13 @@ from typing import Any
 import casadi as ca
 
 from soarbench.atmosphere.base import Air
-from soarbench.model.airframe import AIR_DENSITY, GRAVITY, Airframe, drag_coefficient, trimmed_lift_coefficient
+from soarbench.model.airframe import (
+    AIR_DENSITY,
+    GRAVITY,
+    Airframe,
+    drag_coefficient,
+    trimmed_lift_coefficient,
+)
 from soarbench.model.frames import body_to_ned, wing_tip_positions
 
 STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading", "roll", "pitch", "t")
@@ -55,12 +61,21 @@ def angle_of_attack(pitch: Any, flight_path: Any, bank: Any) -> Any:
     return ca.asin(ratio) - ca.atan2(a, b)
 
 
-def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
-             state: Any, command: Any, air_params: Any) -> tuple[Any, dict[str, Any]]:
-    """State derivative of the point mass, and the intermediate quantities."""
-    position = state[0:3]
-    airspeed, flight_path, heading = state[3], state[4], state[5]
-    roll, pitch, t = state[6], state[7], state[8]
+def air_relative_dynamics(airframe: Airframe, air: Air, air_params: Any, position: Any, airspeed: Any,
+                          flight_path: Any, heading: Any, t: Any, alpha: Any, bank: Any,
+                          ) -> tuple[Any, dict[str, Any]]:
+    """Translational point-mass dynamics for a given angle of attack and bank (module docstring).
+
+    Args:
+        position: (x north, y east, h up) in m; airspeed V in m/s; flight_path gamma, heading chi,
+            angle of attack alpha and wind-axis bank mu in rad; t in s. ``position`` and ``t`` must be
+            symbolic (CasADi SX/MX symbols) where the wind is differentiated.
+
+    Returns:
+        (d/dt of [x, y, h, V, gamma, chi], extras): the rates in m/s, m/s^2 and rad/s; extras hold
+        the wind at the centre, the air-relative velocity (north, east, up), lift and drag (N) and
+        the aerodynamic power per unit mass (W/kg).
+    """
     cg, sg = ca.cos(flight_path), ca.sin(flight_path)
     cx, sx = ca.cos(heading), ca.sin(heading)
     e_speed = ca.vertcat(cg * cx, cg * sx, sg)
@@ -69,6 +84,36 @@ def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
     v_air = airspeed * e_speed
 
     wind_centre = air.wind(air_params, position, t)
+    dynamic_pressure_area = 0.5 * AIR_DENSITY * airspeed**2 * airframe.wing_area
+    lift = dynamic_pressure_area * trimmed_lift_coefficient(airframe, alpha)
+    drag = dynamic_pressure_area * drag_coefficient(airframe, alpha)
+    aero_force = lift * (ca.cos(bank) * e_climb + ca.sin(bank) * e_right) - drag * e_speed
+
+    inertial_velocity = v_air + wind_centre
+    wind_jacobian = ca.jacobian(wind_centre, position)
+    wind_rate = ca.jacobian(wind_centre, t) + wind_jacobian @ inertial_velocity
+    accel_air = aero_force / airframe.mass + ca.vertcat(0, 0, -GRAVITY) - wind_rate
+
+    rates = ca.vertcat(
+        inertial_velocity,
+        ca.dot(accel_air, e_speed),
+        ca.dot(accel_air, e_climb) / airspeed,
+        ca.dot(accel_air, e_right) / (airspeed * cg),
+    )
+    extras = {
+        "wind_centre": wind_centre, "v_air_neu": v_air, "lift": lift, "drag": drag,
+        "aero_power": ca.dot(aero_force, v_air) / airframe.mass,
+    }
+    return rates, extras
+
+
+def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
+             state: Any, command: Any, air_params: Any) -> tuple[Any, dict[str, Any]]:
+    """State derivative of the point mass, and the intermediate quantities."""
+    position = state[0:3]
+    airspeed, flight_path, heading = state[3], state[4], state[5]
+    roll, pitch, t = state[6], state[7], state[8]
+
     # yaw = heading, beta = 0 for the wing-tip positions; pitch as flown
     rotation = body_to_ned(roll, pitch, heading)
     left_tip, right_tip = wing_tip_positions(position, rotation, airframe.span)
@@ -76,29 +121,18 @@ def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
     wind_right = air.wind(air_params, right_tip, t)
 
     alpha = angle_of_attack(pitch, flight_path, roll)
-    dynamic_pressure_area = 0.5 * AIR_DENSITY * airspeed**2 * airframe.wing_area
-    lift = dynamic_pressure_area * trimmed_lift_coefficient(airframe, alpha)
-    drag = dynamic_pressure_area * drag_coefficient(airframe, alpha)
-    aero_force = lift * (ca.cos(roll) * e_climb + ca.sin(roll) * e_right) - drag * e_speed
-
-    inertial_velocity = v_air + wind_centre
-    wind_jacobian = ca.jacobian(wind_centre, position)
-    wind_rate = ca.jacobian(wind_centre, t) + wind_jacobian @ inertial_velocity
-    accel_air = aero_force / airframe.mass + ca.vertcat(0, 0, -GRAVITY) - wind_rate
-
+    rates, translational = air_relative_dynamics(airframe, air, air_params, position, airspeed,
+                                                 flight_path, heading, t, alpha, roll)
     state_dot = ca.vertcat(
-        inertial_velocity,
-        ca.dot(accel_air, e_speed),
-        ca.dot(accel_air, e_climb) / airspeed,
-        ca.dot(accel_air, e_right) / (airspeed * cg),
+        rates,
         (command[1] - roll) / response.roll_time_constant,
         (command[0] - pitch) / response.pitch_time_constant,
         1,
     )
     extras = {
         "airspeed": airspeed, "alpha": alpha, "beta": ca.SX(0) if isinstance(state, ca.SX) else 0,
-        "wind_centre": wind_centre, "wind_left": wind_left, "wind_right": wind_right,
-        "v_air_neu": v_air, "rotation": rotation,
-        "aero_power": ca.dot(aero_force, v_air) / airframe.mass,
+        "wind_centre": translational["wind_centre"], "wind_left": wind_left, "wind_right": wind_right,
+        "v_air_neu": translational["v_air_neu"], "rotation": rotation,
+        "aero_power": translational["aero_power"],
     }
     return state_dot, extras

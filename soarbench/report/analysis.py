@@ -240,3 +240,15 @@ def start_of(scenario: dict) -> tuple[float, float]:
         return float(start.get("x", math.nan)), float(start.get("y", math.nan))
     except (TypeError, ValueError):
         return math.nan, math.nan
+
+
+def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
+    """Regret E_opt - E (J/kg) of every flown record with a flown ``optimal-interface`` record on the
+    same scenario digest, seed and fidelity; keyed by the record's position in ``records``."""
+    e_opt = _reference_energies(records, OPTIMAL_CONTROLLER)
+    out: dict[int, float] = {}
+    for index, record in enumerate(records):
+        energy = energy_gain(record)
+        if math.isfinite(energy) and pair_key(record) in e_opt:
+            out[index] = e_opt[pair_key(record)] - energy
+    return out

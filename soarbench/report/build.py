@@ -607,7 +607,7 @@ def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: s
     ordered = _sorted_records(records)
     context = _Context(
         records=ordered, labels=an.controller_labels(ordered), privileged=an.privileged_ids(ordered),
-        roles=dict(paper.DEFAULT_ROLES, **(roles or {})), scores=an.normalised_scores(ordered),
+        roles=dict(paper.default_roles(ordered), **(roles or {})), scores=an.normalised_scores(ordered),
         n_resamples=n_resamples,
     )
     ids = _ordered_ids(context, ordered)

@@ -36,6 +36,17 @@ from soarbench.report import analysis as an
 TD3, OPTIMISED, FIXED = "td3", "optimised-td3", "fixed-attitude"
 ROLES = (TD3, OPTIMISED, FIXED)
 DEFAULT_ROLES: dict[str, str] = {role: role for role in ROLES}
+# The paper's fixed-attitude agent is tuned per scenario [P]: where the records hold the tuned variant
+# (baselines.fixed_attitude), it plays the role; the untuned one otherwise.
+TUNED_FIXED = "fixed-attitude-tuned"
+
+
+def default_roles(records: Sequence[EpisodeRecord]) -> dict[str, str]:
+    """Role -> controller name for ``records`` (module docstring; the tuned fixed attitude when present)."""
+    roles = dict(DEFAULT_ROLES)
+    if any(r.controller == TUNED_FIXED for r in records):
+        roles[FIXED] = TUNED_FIXED
+    return roles
 _TOL = 1e-6  # m or m/s: scenario parameters are compared with this tolerance
 
 PAPER_SOURCE = ("Aerospace 10(10):895 (2023), \"Energy-Harvesting Strategy Investigation for Glider"
@@ -406,7 +417,7 @@ def _why_unknown(roles: Sequence[str], outcomes: Outcomes, present: set[str], ro
 
 def paper_tables(records: Sequence[EpisodeRecord], roles: dict[str, str] | None = None) -> list[PaperTable]:
     """The five paper tables from ``records`` (those of suites ``paper-t2`` ... ``paper-t6``)."""
-    roles_map = dict(DEFAULT_ROLES, **(roles or {}))
+    roles_map = dict(default_roles(records), **(roles or {}))
     labels = an.controller_labels(records)
     tables = []
     for key, finding in PAPER_FINDINGS.items():

@@ -1,0 +1,75 @@
+"""Optimal-reference speed: solve time and IPOPT iterations per reference on paper-t2, in one run.
+
+Run: ``.venv/bin/python benchmarks/optimal_speed.py [--scenarios N]``.
+
+For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
+
+* interface-optimal as ``soarbench optimal`` does (two starts from simulated centring flights, both
+  turn directions), against a single start from the wings-level glide (no informed guess);
+* airframe-optimal as ``soarbench optimal`` does (two starts on the 0.5 s grid, then the 0.25 s grid
+  warm-started from the coarse solution's primal and dual values), against a single cold start on the
+  0.25 s grid;
+* the steady-circling limit.
+
+The NLP functions are compiled to C once per air structure and horizon and cached on disk; the first
+ever run therefore also pays the compilation, reported separately ("compile + first solve").
+Targets on the 2-core machine (issue 4): interface <= 60 s, airframe <= 10 s per scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from optimal.airframe import airframe_optimal
+from optimal.circling import steady_circling
+from optimal.guesses import circling_guess
+from optimal.interface import interface_optimal
+from soarbench.model.plant import Fidelity, make_plant
+from soarbench.scenarios import load_suite
+
+
+def timed(function, *args, **kwargs):
+    started = time.perf_counter()
+    result = function(*args, **kwargs)
+    return result, time.perf_counter() - started
+
+
+def describe(label: str, result, wall: float) -> str:
+    solve = sum(s.solve_time_s for s in result.starts)
+    iterations = "+".join(str(s.iterations) for s in result.starts)
+    energy = "-" if result.energy_gain_J_per_kg is None else f"{result.energy_gain_J_per_kg:8.1f}"
+    return (f"  {label:<34} {result.status:<16} dE {energy:>8} J/kg  IPOPT {solve:6.1f} s"
+            f" (iterations {iterations}), wall {wall:6.1f} s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--scenarios", type=int, default=1)
+    args = parser.parse_args()
+    for scenario in load_suite("paper-t2").scenarios[: args.scenarios]:
+        print(f"{scenario.name} (horizon {scenario.horizon:g} s)")
+        # compile (cached) with a first call of each NLP, so the comparisons below time solving only
+        _, compile_interface = timed(interface_optimal, scenario, 1, max_iter=1)
+        _, compile_airframe = timed(airframe_optimal, scenario, 1, max_iter=1)
+        print(f"  compile + first solve: interface {compile_interface:.1f} s, airframe {compile_airframe:.1f} s")
+
+        result, wall = timed(interface_optimal, scenario, 2)
+        print(describe("interface, 2 informed starts", result, wall))
+        plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+        result_one, wall_one = timed(interface_optimal, scenario, [circling_guess(plant, scenario, 0.0)])
+        print(describe("interface, 1 start (wings level)", result_one, wall_one))
+        print(f"  ratio interface wall time, default / single start: {wall / wall_one:.2f}")
+
+        result, wall = timed(airframe_optimal, scenario, 2)
+        print(describe("airframe, 2 starts + warm refinement", result, wall))
+        result_cold, wall_cold = timed(airframe_optimal, scenario, 1, grids=(0.25,))
+        print(describe("airframe, 1 cold start at 0.25 s", result_cold, wall_cold))
+        print(f"  ratio airframe wall time, default / cold single start: {wall / wall_cold:.2f}")
+
+        circle, wall = timed(steady_circling, scenario.air.components[0], altitude=scenario.start.h)
+        print(f"  steady circling: climb {circle.climb_rate:.3f} m/s, wall {wall:.2f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+"""IPOPT solvers whose NLP functions run as native code, cached on disk (private).
+
+CasADi can write the functions an NLP solver calls (objective, constraints, their gradient, Jacobian
+and the Lagrangian's Hessian) as C (``nlpsol(...).generate_dependencies``) and load them back from a
+shared library (``nlpsol(name, "ipopt", "lib.so")``; CasADi user guide, "Generating code for NLP
+dependencies"). For the 6-DOF interface reference this is what makes IPOPT usable at all: the
+Jacobian of one 1 s ``Plant.step`` (50 RK4 sub-steps) costs ~1.2 ms in C against ~7 ms in CasADi's
+virtual machine, and every iteration needs one per node.
+
+The library is named by the hash of its C source and the compiler flags (as in
+:mod:`soarbench.model.compiled`), in the same cache folder, so a model change can never load a stale
+library and a second process reuses the first one's build. Without a C compiler the solver runs in
+the virtual machine (same numbers, slower).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+from soarbench.model.compiled import cache_dir, compiler
+
+log = logging.getLogger(__name__)
+
+# -O1: the Hessian code of a 50-sub-step fold is ~10 MB of C; -O2 compiles ~3x longer for ~10 % speed.
+NLP_COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
+
+_LOCK = threading.Lock()
+
+
+def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
+                    openmp: bool = False) -> ca.Function:
+    """``casadi.nlpsol(name, "ipopt", nlp, options)`` with its NLP functions compiled (cached).
+
+    Args:
+        name: solver name (also names the library file).
+        nlp: the symbolic NLP dict (``x``, ``p``, ``f``, ``g``).
+        options: nlpsol options; those that change which functions exist (the Hessian
+            approximation) must be the same at generation and at load, so they are used for both.
+        openmp: compile with ``-fopenmp`` (for maps built with ``"openmp"`` parallelisation).
+    """
+    generator = ca.nlpsol(name, "ipopt", nlp, options)
+    cc = compiler()
+    if cc is None or os.environ.get("SOARBENCH_NO_COMPILE"):
+        return generator
+    flags = (*NLP_COMPILER_FLAGS, "-fopenmp") if openmp else NLP_COMPILER_FLAGS
+    with tempfile.TemporaryDirectory() as tmp:
+        c_name = f"{name}.c"
+        cwd = os.getcwd()
+        try:  # generate_dependencies writes into the working directory
+            os.chdir(tmp)
+            generator.generate_dependencies(c_name)
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, c_name).read_bytes()
+    digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
+    directory = cache_dir()
+    library = directory / f"nlp_{name}_{digest}.so"
+    with _LOCK:
+        if not library.exists():
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=directory) as tmp:
+                c_file = Path(tmp, f"{name}.c")
+                c_file.write_bytes(source)
+                built = Path(tmp, library.name)
+                log.info("compiling the NLP functions of %s (once per model and horizon)", name)
+                result = subprocess.run([cc, *flags, str(c_file), "-o", str(built), "-lm"],
+                                        capture_output=True, text=True, check=False)
+                if result.returncode != 0:
+                    log.warning("compiling %s failed, using CasADi's virtual machine: %s",
+                                name, result.stderr.strip()[:500])
+                    return generator
+                os.replace(built, library)  # atomic: a concurrent process never loads half a file
+    return ca.nlpsol(name, "ipopt", str(library), options)

@@ -1,0 +1,394 @@
+"""Airframe-optimal reference: the 3-DOF point mass with continuous (alpha, bank) controls.
+
+A looser ceiling than the interface reference (SPEC 2): no autopilot, no attitude lag, no action box;
+the glider may fly any angle of attack and bank within the airframe's envelope
+(:mod:`optimal.limits`), changed as often as the control grid allows. The equations are the 3-DOF
+plant's own (:func:`soarbench.model.pointmass.air_relative_dynamics`: lift of the trimmed airframe,
+the airframe's drag polar, the air's wind and its rate of change along the path), with the angle of
+attack and the wind-axis bank as controls instead of the commanded attitude:
+
+    maximise   E(T) - E(0),          E = g h + V^2 / 2
+    over       alpha(t) in [alpha_CL=0, alpha_CLmax],  |mu(t)| <= bank_limit   (piecewise constant)
+    subject to d(x, y, h, V, gamma, chi)/dt = f(state, alpha, mu, air, t)
+               n = rho V^2 S CL(alpha) / (2 m g) <= load_factor_limit      (each interval's start)
+               h >= min_altitude, min_airspeed <= V <= max_airspeed        (every node)
+
+Direct multiple shooting with one node per control interval and classic RK4 sub-steps of at most
+0.125 s inside each interval. The grid is refined (halving the interval, warm-started from the
+coarser solution) until the optimum moves by less than 0.5 %; the value on the finest grid is
+reported. Every optimum is re-simulated with 8x finer RK4 sub-steps from the start state, and the
+gap is reported as the discrepancy.
+
+Initial guesses are the simple flights of :mod:`optimal.guesses` flown in the 3-DOF *plant*
+(theta, phi interface), converted to (alpha, bank) controls and re-integrated on the grid.
+
+Why this is not always above the interface reference: see ``docs`` in :func:`airframe_optimal`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from optimal._compile import compiled_nlpsol
+from optimal.guesses import candidate_guesses, pick_starts
+from optimal.interface import ENERGY_SCALE, is_clairvoyant
+from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
+from optimal.result import (
+    CONVERGED,
+    MAX_RELATIVE_DISCREPANCY,
+    ReferenceResult,
+    StartOutcome,
+    Trajectory,
+    model_version,
+)
+from soarbench.env import ROLL_LIMIT
+from soarbench.model.airframe import GRAVITY
+from soarbench.model.frames import specific_energy
+from soarbench.model.plant import READING_NAMES, Fidelity, initial_state, make_plant
+from soarbench.model.pointmass import air_relative_dynamics
+from soarbench.scenarios import Scenario
+
+STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading")
+_STATE_SCALE = np.array([100.0, 100.0, 100.0, 10.0, 1.0, 10.0])
+MAX_SUBSTEP = 0.125  # s, RK4 sub-step of the shooting integrator
+RESIMULATION_REFINEMENT = 8  # the re-simulation's sub-steps are this much finer
+DEFAULT_GRIDS = (0.5, 0.25, 0.125)  # s, control intervals tried in turn
+GUESS_BANK_LIMIT = math.radians(35.0)  # bank of the 3-DOF plant flights that seed the NLP [C]
+GRID_TOLERANCE = 0.005  # relative change of the optimum between two grids [spec]
+ALTITUDE_MARGIN = 0.01  # m, as in the interface reference
+AIRSPEED_MARGIN = 0.01  # m/s
+
+
+def _rates_function(scenario: Scenario) -> ca.Function:
+    """rates(state[6], control[2] = (alpha, mu), air, t) -> d state/dt, from the 3-DOF plant's equations."""
+    s = ca.SX.sym("s", 6)
+    c = ca.SX.sym("c", 2)
+    p = ca.SX.sym("air", scenario.air.n_parameters)
+    t = ca.SX.sym("t")
+    rates, _ = air_relative_dynamics(scenario.airframe, scenario.air, p, s[0:3], s[3], s[4], s[5], t, c[0], c[1])
+    return ca.Function("pointmass_rates", [s, c, p, t], [rates], ["state", "control", "air", "t"], ["rate"],
+                       {"cse": True})
+
+
+def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int) -> ca.Function:
+    """RK4 over one control interval of ``interval`` s in ``substeps`` steps, the control held."""
+    s = ca.SX.sym("s", 6)
+    c = ca.SX.sym("c", 2)
+    p = ca.SX.sym("air", n_air)
+    t0 = ca.SX.sym("t0")
+    h = interval / substeps
+    x, t = s, t0
+    for _ in range(substeps):
+        k1 = rates(x, c, p, t)
+        k2 = rates(x + h / 2 * k1, c, p, t + h / 2)
+        k3 = rates(x + h / 2 * k2, c, p, t + h / 2)
+        k4 = rates(x + h * k3, c, p, t + h)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        t = t + h
+    return ca.Function("pointmass_interval", [s, c, p, t0], [x], ["state", "control", "air", "t0"], ["next"],
+                       {"cse": True})
+
+
+@dataclass
+class _GridNLP:
+    """Multiple-shooting NLP on one control grid (module docstring)."""
+
+    steps: int
+    interval: float
+    solver: ca.Function
+    advance: ca.Function  # interval integrator (nominal sub-steps)
+
+
+_NLPS: dict[tuple, _GridNLP] = {}
+
+
+def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_iter: int,
+              ipopt_options: tuple = (), warm: bool = False) -> _GridNLP:
+    steps = int(round(scenario.horizon / interval))
+    key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm)
+    if key in _NLPS:
+        return _NLPS[key]
+    rates = _rates_function(scenario)
+    n_air = scenario.air.n_parameters
+    substeps = max(1, math.ceil(interval / MAX_SUBSTEP - 1e-9))
+    advance = _interval_function(rates, n_air, interval, substeps)
+
+    z = ca.MX.sym("z", 6, steps)  # scaled states at nodes 1..N
+    u = ca.MX.sym("u", 2, steps)  # (alpha, mu) on intervals 0..N-1
+    p = ca.MX.sym("p", 7 + n_air)  # [state at node 0, t0, air]
+    x0, t0, air = p[0:6], p[6], p[7:]
+    scale = ca.DM(_STATE_SCALE)
+    nodes = z * ca.repmat(scale, 1, steps)
+    previous = ca.horzcat(x0, nodes[:, : steps - 1])
+    times = t0 + interval * ca.DM(np.arange(steps)).T
+    predicted = advance.map(steps)(previous, u, ca.repmat(air, 1, steps), times)
+    continuity = (nodes - predicted) / ca.repmat(scale, 1, steps)
+    loads = load_factor(scenario.airframe, previous[3, :], u[0, :])
+    energy = specific_energy(nodes[2, steps - 1], nodes[3, steps - 1], GRAVITY)
+    energy0 = specific_energy(x0[2], x0[3], GRAVITY)
+    nlp = {"x": ca.vertcat(ca.vec(z), ca.vec(u)), "p": p, "f": -(energy - energy0) / ENERGY_SCALE,
+           "g": ca.vertcat(ca.vec(continuity), loads.T)}
+    options = {"ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.print_level": 0, "ipopt.sb": "yes",
+               "print_time": False, "ipopt.mu_strategy": "adaptive"}
+    if warm:  # a refinement starts from the coarse grid's primal and dual solution
+        options.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                        "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                        "ipopt.warm_start_slack_bound_push": 1e-6})
+    options.update({f"ipopt.{k}": v for k, v in ipopt_options})
+    solver = compiled_nlpsol(f"airframe_{steps}", nlp, options)
+    grid = _GridNLP(steps, interval, solver, advance)
+    _NLPS[key] = grid
+    return grid
+
+
+def _bounds(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits) -> dict[str, np.ndarray]:
+    n = grid.steps
+    lbz = np.full((6, n), -np.inf)
+    ubz = np.full((6, n), np.inf)
+    lbz[2] = (scenario.min_altitude + ALTITUDE_MARGIN) / _STATE_SCALE[2]
+    lbz[3] = (scenario.min_airspeed + AIRSPEED_MARGIN) / _STATE_SCALE[3]
+    ubz[3] = (scenario.max_airspeed - AIRSPEED_MARGIN) / _STATE_SCALE[3]
+    lbz[4], ubz[4] = -1.2, 1.2  # |gamma| < 69 deg: keeps cos(gamma) in the heading rate away from 0
+    lbu = np.tile([[limits.alpha_min], [-limits.bank_limit]], (1, n))
+    ubu = np.tile([[limits.alpha_max], [limits.bank_limit]], (1, n))
+    return {
+        "lbx": np.concatenate([lbz.ravel(order="F"), lbu.ravel(order="F")]),
+        "ubx": np.concatenate([ubz.ravel(order="F"), ubu.ravel(order="F")]),
+        "lbg": np.concatenate([np.zeros(6 * n), np.full(n, -np.inf)]),
+        "ubg": np.concatenate([np.zeros(6 * n), np.full(n, limits.load_factor_limit)]),
+    }
+
+
+def _start(scenario: Scenario) -> np.ndarray:
+    """(x, y, h, V, gamma, chi) at t = 0: the 3-DOF plant's own start state (gamma = pitch, alpha = 0)."""
+    plant = make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe)
+    s = scenario.start
+    state = initial_state(plant, scenario.air, s.x, s.y, s.h, s.airspeed, s.heading, s.roll, s.pitch)
+    return state[:6]
+
+
+def _integrate(advance: ca.Function, x0: np.ndarray, controls: np.ndarray, air: np.ndarray,
+               interval: float) -> np.ndarray:
+    """States at every node (6, N+1) from the start, controls held per interval."""
+    states = [x0]
+    for k in range(controls.shape[1]):
+        states.append(np.asarray(advance(states[-1], controls[:, k], air, k * interval), dtype=float).ravel())
+    return np.array(states).T
+
+
+def _plant_guesses(scenario: Scenario, limits: EnvelopeLimits, count: int) -> list[tuple[str, float, np.ndarray]]:
+    """(label, guess energy gain, controls per 1 s) from simple flights of the 3-DOF plant."""
+    plant = make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe)
+    # the 3-DOF plant's theta interface spirals in at 45 deg bank and theta = 0 (its alpha follows
+    # from theta through the kinematics), so its guidance flights bank at most GUESS_BANK_LIMIT
+    guesses = pick_starts(candidate_guesses(plant, scenario, bank_limit=min(limits.bank_limit, GUESS_BANK_LIMIT)),
+                          count)
+    alpha_row = READING_NAMES.index("alpha")
+    air = scenario.air.parameter_vector()
+    out = []
+    for guess in guesses:
+        n = guess.states.shape[1]
+        readings = np.asarray(plant.batch_readings(n)(guess.states, np.tile(air[:, None], (1, n))), dtype=float)
+        alpha = np.clip(readings[alpha_row, :-1], limits.alpha_min, limits.alpha_max)
+        bank = np.clip(guess.states[plant.index("roll"), 1:], -limits.bank_limit, limits.bank_limit)
+        out.append((guess.label, guess.energy_gain, np.vstack([alpha, bank])))
+    return out
+
+
+@dataclass
+class _Solution:
+    """One IPOPT solve on a grid: outcome, primal and dual solution."""
+
+    status: str
+    iterations: int
+    elapsed: float
+    states: np.ndarray  # (6, N+1), node 0 = start
+    controls: np.ndarray  # (2, N)
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+    @property
+    def gain(self) -> float | None:
+        if self.status not in CONVERGED:
+            return None
+        energy = _energy(self.states)
+        return float(energy[-1] - energy[0])
+
+
+def _solve(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits, x0: np.ndarray,
+           states: np.ndarray, controls: np.ndarray, lam_x: np.ndarray | None = None,
+           lam_g: np.ndarray | None = None) -> _Solution:
+    """One IPOPT solve from the given primal (and, for warm starts, dual) guess."""
+    air = scenario.air.parameter_vector()
+    w0 = np.concatenate([(states[:, 1:] / _STATE_SCALE[:, None]).ravel(order="F"),
+                         np.vstack([np.clip(controls[0], limits.alpha_min, limits.alpha_max),
+                                    np.clip(controls[1], -limits.bank_limit, limits.bank_limit)]).ravel(order="F")])
+    duals = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
+    started = time.perf_counter()
+    sol = grid.solver(x0=w0, p=np.concatenate([x0, [0.0], air]), **_bounds(scenario, grid, limits), **duals)
+    elapsed = time.perf_counter() - started
+    stats = grid.solver.stats()
+    w = np.asarray(sol["x"]).ravel()
+    n = grid.steps
+    nodes = w[: 6 * n].reshape((6, n), order="F") * _STATE_SCALE[:, None]
+    u = w[6 * n :].reshape((2, n), order="F")
+    return _Solution(str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)), elapsed,
+                     np.column_stack([x0, nodes]), u, np.asarray(sol["lam_x"]).ravel(),
+                     np.asarray(sol["lam_g"]).ravel())
+
+
+def _energy(states: np.ndarray) -> np.ndarray:
+    return np.asarray(specific_energy(states[2], states[3], GRAVITY), dtype=float)
+
+
+def _refine(grid: _GridNLP, finer: _GridNLP, solution: _Solution, air: np.ndarray,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Warm start on a grid ``ratio`` times finer: (states, controls, lam_x, lam_g).
+
+    Each control is repeated and the new nodes are integrated from the coarse ones. The multipliers
+    carry over too, so IPOPT starts near the dual solution: a continuity multiplier is the costate
+    (grid-independent: repeated), while multipliers of pointwise bounds and of the load factor
+    approximate a density times the interval (repeated and divided by the ratio).
+    """
+    ratio = int(round(grid.interval / finer.interval))
+    n = grid.steps
+    controls, states = solution.controls, solution.states
+    fine_controls = np.repeat(controls, ratio, axis=1)
+    fine_states = [states[:, 0]]
+    for k in range(n):
+        node = states[:, k]
+        for j in range(1, ratio):
+            node = np.asarray(finer.advance(node, controls[:, k], air, (k * ratio + j - 1) * finer.interval),
+                              dtype=float).ravel()
+            fine_states.append(node)
+        fine_states.append(states[:, k + 1])
+    lam_states = solution.lam_x[: 6 * n].reshape((6, n), order="F")
+    lam_controls = solution.lam_x[6 * n :].reshape((2, n), order="F")
+    lam_continuity = solution.lam_g[: 6 * n].reshape((6, n), order="F")
+    lam_load = solution.lam_g[6 * n :]
+    lam_x = np.concatenate([(np.repeat(lam_states, ratio, axis=1) / ratio).ravel(order="F"),
+                            (np.repeat(lam_controls, ratio, axis=1) / ratio).ravel(order="F")])
+    lam_g = np.concatenate([np.repeat(lam_continuity, ratio, axis=1).ravel(order="F"),
+                            np.repeat(lam_load, ratio) / ratio])
+    return np.array(fine_states).T, fine_controls, lam_x, lam_g
+
+
+def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
+                     bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
+                     max_iter: int = 500, ipopt_options: dict | None = None) -> ReferenceResult:
+    """Best (alpha, bank) history of the 3-DOF point mass (module docstring).
+
+    Args:
+        scenario: the flight; the 3-DOF dynamics, the episode's limits and horizon are used.
+        starts: initial guesses solved on the first grid (best simple flights, both turn directions);
+            the best optimum is then refined.
+        grids: control intervals (s), coarse to fine; each must divide the horizon and the previous
+            interval. Refinement stops as soon as two successive grids agree within 0.5 %.
+        bank_limit: |mu| bound (rad); default the agents' ROLL_LIMIT.
+        load_factor_limit: n bound (default 3.0, see :mod:`optimal.limits`).
+        max_iter: IPOPT iteration limit per solve.
+        ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
+
+    Returns:
+        A :class:`ReferenceResult` of kind ``"airframe"``; ``commands`` are (alpha, bank) per
+        ``control_interval_s``. ``status`` is ``"solver_failure"`` when no start converges on the
+        first grid or a refinement fails, ``"grid_not_converged"`` when the last two grids still
+        differ by more than 0.5 % (no energy reported), else as for the interface reference.
+
+    Relation to the interface reference: the point mass may do everything the 6-DOF glider does
+    through its autopilot and more (any alpha up to the stall, instant bank changes), so its optimum
+    is normally the higher. It is not a proof: the 6-DOF model has lift the point mass lacks, from the
+    pitch rate (CL_q q c / 2V) in a turn, so a tightly circling 6-DOF glider sinks slightly less than
+    the point mass at the same airspeed and bank (``tests/optimal`` measures this).
+    """
+    started = time.perf_counter()
+    if not grids:
+        raise ValueError("grids must name at least one control interval")
+    for interval in grids:
+        steps = scenario.horizon / interval
+        if interval <= 0 or abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"grid interval {interval!r} s must divide the horizon {scenario.horizon} s")
+    limits = envelope(scenario.airframe, bank_limit, load_factor_limit)
+    extra = tuple(sorted((ipopt_options or {}).items()))
+    x0 = _start(scenario)
+    air = scenario.air.parameter_vector()
+    outcomes: list[StartOutcome] = []
+    notes: list[str] = [f"alpha in [{math.degrees(limits.alpha_min):.2f}, {math.degrees(limits.alpha_max):.2f}] deg, "
+                        f"|bank| <= {math.degrees(limits.bank_limit):.1f} deg, n <= {limits.load_factor_limit:g}"]
+    common = dict(kind="airframe", scenario_name=scenario.name, scenario_digest=scenario.digest(),
+                  command_names=("alpha", "bank"), clairvoyant=is_clairvoyant(scenario))
+
+    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra)
+    best: _Solution | None = None
+    last_status = ""
+    for label, guess_gain, per_second in _plant_guesses(scenario, limits, starts):
+        ratio = int(round(1.0 / grids[0])) if grids[0] <= 1 else 1
+        controls = (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
+                    else per_second[:, :: int(round(grids[0]))])[:, : first.steps]
+        states = _integrate(first.advance, x0, controls, air, first.interval)
+        solution = _solve(scenario, first, limits, x0, states, controls)
+        last_status = solution.status
+        outcomes.append(StartOutcome(f"{label} @ {grids[0]:g} s", guess_gain, solution.status, solution.gain,
+                                     None, solution.iterations, solution.elapsed))
+        if solution.gain is not None and (best is None or solution.gain > best.gain):
+            best = solution
+    version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
+                            f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s")
+
+    def failure(status: str, interval: float, iterations: int) -> ReferenceResult:
+        return ReferenceResult(status="solver_failure", ipopt_status=status, energy_gain_J_per_kg=None,
+                               nlp_energy_gain=None, discrepancy=None, commands=(), control_interval_s=interval,
+                               trajectory=None, solve_time_s=time.perf_counter() - started,
+                               iterations=iterations, starts=tuple(outcomes), model_version=version,
+                               notes=tuple(notes), **common)
+
+    if best is None:
+        return failure(last_status, grids[0], outcomes[-1].iterations)
+    grid, solution = first, best
+    values = [best.gain]
+    converged_grid = len(grids) == 1
+    for interval in grids[1:]:
+        finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True)
+        guess = _refine(grid, finer, solution, air)
+        refined = _solve(scenario, finer, limits, x0, *guess)
+        outcomes.append(StartOutcome(f"refinement @ {interval:g} s", values[-1], refined.status, refined.gain,
+                                     None, refined.iterations, refined.elapsed))
+        if refined.gain is None:
+            return failure(refined.status, interval, refined.iterations)
+        grid, solution = finer, refined
+        values.append(refined.gain)
+        if abs(values[-1] - values[-2]) <= GRID_TOLERANCE * max(abs(values[-1]), 1e-9):
+            converged_grid = True
+            break
+    notes.append("grid values: " + ", ".join(f"{iv:g} s -> {v:.2f} J/kg" for iv, v in zip(grids, values, strict=False)))
+    status, iterations, controls = solution.status, solution.iterations, solution.controls
+
+    # re-simulation with finer RK4 sub-steps, open loop from the start
+    substeps = max(1, math.ceil(grid.interval / MAX_SUBSTEP - 1e-9)) * RESIMULATION_REFINEMENT
+    fine = _interval_function(_rates_function(scenario), scenario.air.n_parameters, grid.interval, substeps)
+    sim_states = _integrate(fine, x0, controls, air, grid.interval)
+    sim_energy = _energy(sim_states)
+    sim_gain = float(sim_energy[-1] - sim_energy[0])
+    nlp_gain = values[-1]
+    discrepancy = abs(sim_gain - nlp_gain)
+    inside = bool(np.all(np.isfinite(sim_states)) and np.all(sim_states[2, 1:] >= scenario.min_altitude)
+                  and np.all((sim_states[3, 1:] >= scenario.min_airspeed)
+                             & (sim_states[3, 1:] <= scenario.max_airspeed)))
+    honest = discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9) and inside
+    final_status = "ok" if honest else "resimulation_mismatch"
+    if honest and not converged_grid:
+        final_status = "grid_not_converged"
+    times = np.arange(grid.steps + 1) * grid.interval
+    trajectory = Trajectory.from_arrays(t=times, x=sim_states[0], y=sim_states[1], h=sim_states[2],
+                                        airspeed=sim_states[3], energy=sim_energy)
+    return ReferenceResult(
+        status=final_status, ipopt_status=status,
+        energy_gain_J_per_kg=sim_gain if final_status == "ok" else None, nlp_energy_gain=nlp_gain,
+        discrepancy=discrepancy, commands=tuple((float(a), float(b)) for a, b in controls.T),
+        control_interval_s=grid.interval, trajectory=trajectory, solve_time_s=time.perf_counter() - started,
+        iterations=iterations, starts=tuple(outcomes), model_version=version, notes=tuple(notes), **common)

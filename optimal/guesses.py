@@ -1,0 +1,193 @@
+"""Initial guesses for the references: simple flights rolled out through the simulator's own ``Plant.step``.
+
+A multiple-shooting NLP converges from a guess whose nodes already satisfy the dynamics, and to the
+local optimum nearest to it. The guesses are therefore real flights of simple controllers, flown in
+the same plant as the reference (so every continuity constraint holds exactly at the start):
+
+* ``circling``: fixed attitude (theta, phi) for the whole flight, the paper's third agent [P];
+* ``centring``: a clairvoyant orbit follower that knows where each thermal is (the references see the
+  air anyway): it flies the vector field of Beard & McLain, *Small Unmanned Aircraft* (2012),
+  sec. 10.2, eq. 10.6,
+
+      chi_d = varphi + lambda (pi/2 + atan(k (d - rho) / rho)),
+
+  (varphi the bearing of the glider seen from the thermal centre, d its distance, rho the orbit
+  radius, lambda = +1 clockwise / right turn, -1 anticlockwise), with a proportional course loop on
+  the bank plus the steady-turn feed-forward atan(V^2 / (g rho)).
+
+Each guess is labelled (``"centring-R-thermal0-r8"``, ``"circling-L-30deg"``...) so that a result can
+say which starts were tried. Turn direction: "R" = right = clockwise seen from above, phi > 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from soarbench.env import PITCH_MAX, ROLL_LIMIT
+from soarbench.model.airframe import GRAVITY
+from soarbench.model.plant import READING_NAMES, Fidelity, Plant, initial_state
+from soarbench.scenarios import Scenario
+
+# Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but
+# not saturating response for a glider at ~8 m/s; the guesses only need to reach and hold the orbit.
+COURSE_GAIN = 1.2
+FIELD_GAIN = 2.0
+
+
+@dataclass(frozen=True)
+class Guess:
+    """A flight to start an NLP from: its label, turn direction and the rolled-out trajectory.
+
+    Attributes:
+        label: what was flown.
+        direction: +1 right (clockwise from above), -1 left, 0 wings level.
+        commands: (theta_cmd, phi_cmd) in rad, shape (2, N).
+        states: plant states at the nodes, shape (n_state, N + 1).
+        energy: specific energy g h + V^2/2 at the nodes (J/kg), shape (N + 1,).
+        feasible: every node within the episode's limits (altitude, airspeed).
+    """
+
+    label: str
+    direction: int
+    commands: np.ndarray
+    states: np.ndarray
+    energy: np.ndarray
+    feasible: bool
+
+    @property
+    def energy_gain(self) -> float:
+        return float(self.energy[-1] - self.energy[0])
+
+
+def thermal_centres(scenario: Scenario) -> list[tuple[float, float, float, float]]:
+    """(x0, y0, drift_north, drift_east) of every thermal in the scenario's air (m, m/s)."""
+    fields = ("x", "y", "drift_north", "drift_east")
+    centres = []
+    for component in scenario.air.components:
+        names = {f.name for f in dataclasses.fields(component)} if dataclasses.is_dataclass(component) else set()
+        if component.kind.endswith("thermal") and set(fields) <= names:
+            centres.append(tuple(float(getattr(component, name)) for name in fields))
+    return centres
+
+
+def start_state(plant: Plant, scenario: Scenario) -> np.ndarray:
+    s = scenario.start
+    return initial_state(plant, scenario.air, s.x, s.y, s.h, s.airspeed, s.heading, s.roll, s.pitch)
+
+
+def _heading_index(plant: Plant) -> int:
+    return plant.index("yaw") if plant.fidelity is Fidelity.SIXDOF else plant.index("heading")
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def fly(plant: Plant, scenario: Scenario, policy, steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Roll out ``policy(state, k) -> (theta_cmd, phi_cmd)`` through ``plant.native_step``.
+
+    Returns (commands (2, N), states (n_state, N + 1)).
+    """
+    steps = scenario.steps if steps is None else steps
+    air = scenario.air.parameter_vector()
+    state = start_state(plant, scenario)
+    states, commands = [state], []
+    for k in range(steps):
+        command = np.asarray(policy(state, k), dtype=float)
+        state = np.asarray(plant.native_step(state, command, air), dtype=float).ravel()
+        states.append(state)
+        commands.append(command)
+    return np.array(commands).T, np.array(states).T
+
+
+def _guess(plant: Plant, scenario: Scenario, label: str, direction: int,
+           commands: np.ndarray, states: np.ndarray) -> Guess:
+    air = scenario.air.parameter_vector()
+    n = states.shape[1]
+    readings = np.asarray(plant.batch_readings(n)(states, np.tile(air[:, None], (1, n))), dtype=float)
+    energy = readings[READING_NAMES.index("energy")]
+    airspeed = readings[READING_NAMES.index("airspeed")]
+    h = states[plant.index("h")]
+    feasible = bool(np.all(np.isfinite(states)) and np.all(h[1:] >= scenario.min_altitude)
+                    and np.all((airspeed[1:] >= scenario.min_airspeed) & (airspeed[1:] <= scenario.max_airspeed)))
+    return Guess(label, direction, commands, states, energy, feasible)
+
+
+def circling_guess(plant: Plant, scenario: Scenario, bank: float, pitch: float = PITCH_MAX) -> Guess:
+    """Fixed attitude: theta_cmd = ``pitch``, phi_cmd = ``bank`` (rad) for the whole flight."""
+    commands, states = fly(plant, scenario, lambda state, k: (pitch, bank))
+    direction = int(np.sign(bank))
+    side = {1: "R", -1: "L", 0: "level"}[direction]
+    label = f"circling-{side}-{abs(math.degrees(bank)):.0f}deg" if direction else "wings-level"
+    return _guess(plant, scenario, label, direction, commands, states)
+
+
+def centring_guess(plant: Plant, scenario: Scenario, thermal: int, direction: int, radius: float,
+                   pitch: float = PITCH_MAX, bank_limit: float = ROLL_LIMIT) -> Guess:
+    """Orbit thermal number ``thermal`` at ``radius`` m, turning right (+1) or left (-1)."""
+    x0, y0, drift_n, drift_e = thermal_centres(scenario)[thermal]
+    ix, iy, ipsi, it = plant.index("x"), plant.index("y"), _heading_index(plant), plant.index("t")
+    air = scenario.air.parameter_vector()
+
+    def policy(state: np.ndarray, k: int) -> tuple[float, float]:
+        t = state[it]
+        north, east = state[ix] - (x0 + drift_n * t), state[iy] - (y0 + drift_e * t)
+        distance = math.hypot(north, east)
+        bearing = math.atan2(east, north)  # of the glider, seen from the centre (from north to east)
+        course = bearing + direction * (math.pi / 2 + math.atan(FIELD_GAIN * (distance - radius) / radius))
+        speed = plant.read(state, air)["airspeed"]
+        near = min(1.0, max(0.0, 2.0 - distance / radius))  # feed-forward fades in on the orbit
+        feed_forward = direction * math.atan(speed**2 / (GRAVITY * radius)) * near
+        bank = feed_forward + COURSE_GAIN * _wrap(course - state[ipsi])
+        return pitch, max(-bank_limit, min(bank_limit, bank))
+
+    commands, states = fly(plant, scenario, policy)
+    side = "R" if direction > 0 else "L"
+    return _guess(plant, scenario, f"centring-{side}-thermal{thermal}-r{radius:.0f}", direction, commands, states)
+
+
+def candidate_guesses(plant: Plant, scenario: Scenario, bank_limit: float = ROLL_LIMIT) -> list[Guess]:
+    """Every simple flight the references may start from (module docstring), best energy first.
+
+    Fixed-attitude circling at 15, 30 and 45 deg (capped at ``bank_limit``) both ways and wings level;
+    for each thermal, orbits both ways at radii of 1.3x and 2x the tightest steady turn at 8 m/s
+    and at 20 m.
+    """
+    guesses = [circling_guess(plant, scenario, 0.0)]
+    for degrees in (15.0, 30.0, 45.0):
+        bank = min(math.radians(degrees), bank_limit)
+        for direction in (1, -1):
+            guesses.append(circling_guess(plant, scenario, direction * bank))
+    tightest = 8.0**2 / (GRAVITY * math.tan(bank_limit))
+    for thermal in range(len(thermal_centres(scenario))):
+        for radius in sorted({round(1.3 * tightest), round(2.0 * tightest), 20.0}):
+            for direction in (1, -1):
+                guesses.append(centring_guess(plant, scenario, thermal, direction, float(radius),
+                                              bank_limit=bank_limit))
+    # feasible flights first, then by energy gained
+    return sorted(guesses, key=lambda g: (not g.feasible, -g.energy_gain))
+
+
+def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:
+    """The ``count`` best guesses, alternating turn directions so that both are always tried."""
+    by_direction: dict[int, list[Guess]] = {}
+    for guess in guesses:
+        by_direction.setdefault(guess.direction, []).append(guess)
+    order: list[Guess] = []
+    turning = [d for d in (1, -1) if d in by_direction]
+    rank = 0
+    while len(order) < len(guesses):
+        added = False
+        for d in turning:
+            if rank < len(by_direction[d]):
+                order.append(by_direction[d][rank])
+                added = True
+        rank += 1
+        if not added:
+            break
+    order.extend(g for g in by_direction.get(0, []))
+    return order[:count]

@@ -1,0 +1,301 @@
+"""The optimal-control references as results-store records, so every report scores against them.
+
+Three references (SPEC 2), each stored under its own controller name, privileged (they know the air):
+
+* ``optimal-interface``: :func:`optimal.interface.interface_optimal`. Its optimal command sequence is
+  then *flown* through the harness (:func:`soarbench.harness.runner.run_episode`) by a replaying
+  controller, so its record has exactly the episode's trajectory and metrics, computed by the same code
+  as every other controller's;
+* ``optimal-airframe``: :func:`optimal.airframe.airframe_optimal` (3-DOF point mass, continuous
+  controls); its record holds the re-simulated trajectory on the control grid (``t`` says when);
+* ``steady-circling``: :func:`optimal.circling.steady_circling` for each thermal of the scenario at the
+  start altitude, the best one kept. Its ``energy_gain_J_per_kg`` is g x climb x horizon, the energy a
+  glider already centred at t = 0 would gain: E_circling - E_interface is "what getting there cost".
+
+A reference that did not solve (no converged start, a re-simulation gap over 0.5 % of |dE|, a 3-DOF
+grid that did not converge) is stored with status ``solver_failure`` and IPOPT's status in the
+message; it never carries an energy.
+
+Caching: the version of a reference record is a hash of the soarbench and reference versions and the
+plant's integration settings (:func:`reference_version`), so a stored reference is reused only for the
+model it was solved on. A scenario without turbulence is solved once for all its seeds and every suite
+that holds it (the digest is the same); with turbulence, once per seed: the reference knows that
+seed's realised gusts (clairvoyant).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+import soarbench
+from optimal.interface import is_clairvoyant
+from optimal.result import OPTIMAL_VERSION, ReferenceResult
+from soarbench.harness.metrics import compute_metrics
+from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
+from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
+from soarbench.model.airframe import GRAVITY
+from soarbench.model.plant import SUBSTEPS
+from soarbench.scenarios import Scenario
+
+INTERFACE = "optimal-interface"
+AIRFRAME = "optimal-airframe"
+CIRCLING = "steady-circling"
+REFERENCES = (INTERFACE, AIRFRAME, CIRCLING)
+REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
+FIDELITY = {INTERFACE: "sixdof", AIRFRAME: "sixdof", CIRCLING: "sixdof"}
+"""Every reference is stored as a ``sixdof`` result: it is the ceiling of the benchmark's main (6-DOF)
+episodes, and the normalised score pairs records of the same fidelity. The airframe reference's own
+model (3-DOF) is named in its ``message``."""
+
+
+def reference_version(reference: str) -> str:
+    """12 hex digits naming what a reference's numbers depend on (module docstring)."""
+    settings = {k.value: v for k, v in SUBSTEPS.items()}
+    text = f"soarbench {soarbench.__version__}; optimal {OPTIMAL_VERSION}; {reference}; RK4 sub-steps {settings}"
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+class ReplayCommands:
+    """Fly a fixed sequence of (theta_cmd, phi_cmd) in rad, one per 1 s step (then hold the last).
+
+    The way the interface reference's commands become an episode of the harness; privileged, since
+    the sequence was optimised knowing the air.
+    """
+
+    privileged = True
+
+    def __init__(self, commands: Sequence[tuple[float, float]], name: str = INTERFACE, version: str = "") -> None:
+        self.commands = [(float(a), float(b)) for a, b in commands]
+        self.name, self.version = name, version or reference_version(name)
+        self._step = 0
+
+    def reset(self, scenario: Scenario, seed: int) -> None:
+        self._step = 0
+
+    def act(self, observation) -> tuple[float, float]:
+        command = self.commands[min(self._step, len(self.commands) - 1)]
+        self._step += 1
+        return command
+
+
+@dataclass(frozen=True)
+class ReferenceTask:
+    """One solve: a reference on one flight, and the (suite, seed) records it answers.
+
+    ``air_seed`` is the turbulence seed the air is drawn with (for air without turbulence any seed
+    gives the same flight; the first target's is used).
+    """
+
+    scenario: Scenario
+    reference: str
+    air_seed: int
+    targets: tuple[tuple[str, int], ...]
+    starts: int = 2
+
+    def keys(self) -> list[EpisodeKey]:
+        version = reference_version(self.reference)
+        return [EpisodeKey(self.scenario.digest(), self.reference, version, seed, FIDELITY[self.reference], suite)
+                for suite, seed in self.targets]
+
+
+def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str] = REFERENCES,
+         starts: int = 2) -> list[ReferenceTask]:
+    """Group (suite, scenario, seeds) entries into the fewest solves (module docstring's caching)."""
+    for name in references:
+        if name not in REFERENCES:
+            raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {name!r}")
+    groups: dict[tuple[str, str, int | None], list[tuple[str, int]]] = defaultdict(list)
+    scenarios: dict[str, Scenario] = {}
+    for suite, scenario, seeds in entries:
+        digest = scenario.digest()
+        scenarios[digest] = scenario
+        turbulent = is_clairvoyant(scenario)
+        for name in references:
+            for seed in seeds:
+                groups[(digest, name, int(seed) if turbulent else None)].append((suite, int(seed)))
+    tasks = []
+    for (digest, name, seed), targets in groups.items():
+        air_seed = seed if seed is not None else targets[0][1]
+        tasks.append(ReferenceTask(scenarios[digest], name, air_seed, tuple(dict.fromkeys(targets)), starts))
+    return tasks
+
+
+def _record(task: ReferenceTask, suite: str, seed: int, status: str, message: str | None,
+            metrics: dict[str, float], trajectory: dict[str, list[float]], end_reason: str | None) -> EpisodeRecord:
+    return EpisodeRecord(
+        suite=suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
+        scenario=task.scenario.to_dict(), controller=task.reference,
+        controller_version=reference_version(task.reference), privileged=True, seed=seed,
+        fidelity=FIDELITY[task.reference], status=status, end_reason=end_reason, message=message,
+        metrics=metrics, trajectory=trajectory, soarbench_version=soarbench.__version__, git_commit=git_commit())
+
+
+def _solver_metrics(result: ReferenceResult) -> dict[str, float]:
+    def number(value: float | None) -> float:
+        return math.nan if value is None else float(value)
+
+    return {"nlp_energy_gain_J_per_kg": number(result.nlp_energy_gain),
+            "discrepancy_J_per_kg": number(result.discrepancy), "solve_time_s": float(result.solve_time_s),
+            "ipopt_iterations": float(result.iterations), "starts_tried": float(len(result.starts)),
+            "starts_converged": float(sum(s.converged for s in result.starts))}
+
+
+def _failure_message(result: ReferenceResult) -> str:
+    tried = "; ".join(f"{s.label}: {s.ipopt_status}" for s in result.starts)
+    return f"{result.status} (IPOPT: {result.ipopt_status}); starts: {tried}"
+
+
+def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
+    from optimal.interface import interface_optimal
+
+    result = interface_optimal(flight, task.starts)
+    solver = _solver_metrics(result)
+    records = []
+    for suite, seed in task.targets:
+        if not result.ok:
+            records.append(_record(task, suite, seed, Status.SOLVER_FAILURE, _failure_message(result), solver, {},
+                                   None))
+            continue
+        episode = run_episode(EpisodeTask(suite, task.scenario, INTERFACE, seed, "sixdof", REPLAY_BUDGET_S),
+                              controller=ReplayCommands(result.commands))
+        note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
+        if result.clairvoyant:
+            note += "; clairvoyant: knows this seed's realised gusts"
+        if episode.message:
+            note += f"; replay: {episode.message}"
+        records.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
+                                           controller_version=reference_version(INTERFACE)))
+    return records
+
+
+def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
+    from optimal.airframe import airframe_optimal
+
+    result = airframe_optimal(flight, task.starts)
+    solver = _solver_metrics(result)
+    if not result.ok:
+        return [_record(task, suite, seed, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
+                for suite, seed in task.targets]
+    tr = result.trajectory
+    assert tr is not None
+    commands = np.array(result.commands)
+    trajectory = {"t": list(tr.t), "x": list(tr.x), "y": list(tr.y), "h": list(tr.h),
+                  "airspeed": list(tr.airspeed), "energy": list(tr.energy),
+                  # the control of each interval, recorded at its end (as the harness records commands)
+                  "alpha": [math.nan, *commands[:, 0]], "bank": [math.nan, *commands[:, 1]]}
+    metrics = compute_metrics(flight.air, {**trajectory, "pitch_cmd": trajectory["alpha"],
+                                           "roll_cmd": trajectory["bank"]}, [])
+    metrics.update(solver)
+    note = (f"3-DOF point mass, (alpha, bank) every {result.control_interval_s:g} s; IPOPT {result.ipopt_status};"
+            f" {'; '.join(result.notes)}")
+    if result.clairvoyant:
+        note += "; clairvoyant: knows this seed's realised gusts"
+    return [_record(task, suite, seed, Status.OK, note, metrics, trajectory, "horizon") for suite, seed in task.targets]
+
+
+def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
+    from optimal.circling import steady_circling
+
+    thermals = [c for c in flight.air.components if c.kind.endswith("thermal")]
+    if not thermals:
+        message = "no thermal in the scenario: no steady-circling limit"
+        return [_record(task, suite, seed, Status.SOLVER_FAILURE, message, {}, {}, None)
+                for suite, seed in task.targets]
+    s = flight
+    best = max((steady_circling(c, s.airframe, altitude=s.start.h, min_airspeed=s.min_airspeed,
+                                max_airspeed=s.max_airspeed) for c in thermals), key=lambda r: r.climb_rate)
+    metrics = {
+        "energy_gain_J_per_kg": GRAVITY * best.climb_rate * s.horizon,
+        "mean_climb_rate_m_s": best.climb_rate, "bank_rad": best.bank, "airspeed_m_s": best.airspeed,
+        "circle_radius_m": best.radius, "sink_rate_m_s": best.sink_rate, "updraft_m_s": best.updraft,
+        "load_factor": best.load_factor,
+    }
+    note = (f"centred steady circle at h = {s.start.h:g} m: climb {best.climb_rate:.3f} m/s at bank "
+            f"{math.degrees(best.bank):.1f} deg, {best.airspeed:.2f} m/s, r = {best.radius:.1f} m"
+            f" (limit: {best.active_limit}); energy = g x climb x {s.horizon:g} s")
+    return [_record(task, suite, seed, Status.OK, note, metrics, {}, "horizon") for suite, seed in task.targets]
+
+
+_SOLVERS: dict[str, Callable[[ReferenceTask, Scenario], list[EpisodeRecord]]] = {
+    INTERFACE: _interface_records, AIRFRAME: _airframe_records, CIRCLING: _circling_records,
+}
+
+
+def solve(task: ReferenceTask) -> list[EpisodeRecord]:
+    """Solve one task and return one record per target (a picklable top-level function for executors)."""
+    flight = task.scenario.with_seed(task.air_seed)
+    return _SOLVERS[task.reference](task, flight)
+
+
+def reference_energies(records: Sequence[EpisodeRecord], reference: str = INTERFACE) -> dict[tuple[str, int], float]:
+    """(scenario digest, seed) -> energy gain (J/kg) of the flown ``reference`` records."""
+    out = {}
+    for r in records:
+        if r.controller == reference and r.status in (Status.OK, Status.TERMINATED):
+            out.setdefault((r.scenario_digest, int(r.seed)), float(r.metrics["energy_gain_J_per_kg"]))
+    return out
+
+
+@dataclass(frozen=True)
+class ReferenceRunSummary:
+    planned: int  # solves planned
+    skipped: int  # every target already stored
+    copied: int  # records copied from the same flight stored under another suite
+    solved: int
+    failures: int  # records stored with status solver_failure
+
+
+def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
+                   references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
+                   on_task: Callable[[ReferenceTask], None] | None = None) -> ReferenceRunSummary:
+    """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
+
+    Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
+    (digest, reference, version, seed) stored under another suite is copied, not re-solved.
+    """
+    from soarbench.harness.executors import execute
+
+    tasks = plan(entries, references, starts)
+    stored = store.keys()
+    by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
+    todo, skipped, copied, solved, failures = [], 0, 0, 0, 0
+    for task in tasks:
+        missing = [k for k in task.keys() if k not in stored]
+        if not missing:
+            skipped += 1
+            if on_task is not None:
+                on_task(task)
+            continue
+        copies = []
+        for key in missing:
+            found = by_flight.get((key.scenario_digest, key.controller, key.controller_version, key.seed))
+            if found is None:
+                break
+            source = store.records(suite=found.suite, controller=found.controller, with_trajectories=True)
+            match = next(r for r in source if r.key == found)
+            copies.append(dataclasses.replace(match, suite=key.suite))
+        if len(copies) == len(missing):
+            store.write(copies)
+            copied += len(copies)
+            if on_task is not None:
+                on_task(task)
+            continue
+        todo.append(task)
+
+    def keep(records: list[EpisodeRecord]) -> None:
+        nonlocal solved, failures
+        store.write([r for r in records if r.key not in stored])
+        solved += 1
+        failures += sum(r.status == Status.SOLVER_FAILURE for r in records)
+        if on_task is not None:
+            on_task(next(t for t in todo if t.keys()[0] == records[0].key))
+
+    execute(todo, solve, keep, jobs=jobs, executor=executor)
+    return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures)

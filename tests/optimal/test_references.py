@@ -1,0 +1,130 @@
+"""The optimal-control references: honest numbers (re-simulation, mesh refinement, multi-start), ordering
+of the ceilings, the steady-circling limit, failure records, and their place in the results store.
+
+The NLPs are compiled once per air structure and horizon (cached on disk), so the first run of this
+module pays ~1-2 min of compilation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optimal.airframe import airframe_optimal
+from optimal.circling import steady_circling
+from optimal.interface import interface_optimal, resimulate
+from optimal.references import AIRFRAME, CIRCLING, INTERFACE, ReplayCommands, plan, run_references
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
+from soarbench.harness.records import Status
+from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.harness.store import ResultStore
+from soarbench.model.plant import READING_NAMES, Fidelity, make_plant
+from soarbench.scenarios import Scenario, StartState, load_suite
+
+# A short round-thermal flight: 30 s from 40 m off the centre of a 4 m/s, R = 50 m bell thermal.
+SHORT = Scenario("short-round", air=Air((BellThermal(w_max=4.0, radius=50.0),)),
+                 start=StartState(x=-40.0, y=-10.0, h=100.0), horizon=30.0)
+# The same air structure, but no way to stay above 20 m: 0.5 m above the floor in a negligible thermal far away.
+INFEASIBLE = Scenario("infeasible", air=Air((BellThermal(w_max=0.01, radius=30.0, x=2000.0),)),
+                      start=StartState(x=0.0, y=0.0, h=20.5), horizon=30.0)
+
+
+@pytest.fixture(scope="module")
+def short_interface():
+    return interface_optimal(SHORT, starts=2)
+
+
+@pytest.fixture(scope="module")
+def short_airframe():
+    return airframe_optimal(SHORT, starts=2)
+
+
+def test_interface_reference_resimulates_to_the_nlp_value(short_interface):
+    result = short_interface
+    assert result.ok, result.starts
+    assert result.relative_discrepancy <= 0.005
+    # both turn directions were tried
+    assert {s.label.split("-")[1] for s in result.starts} == {"R", "L"}
+    # the reported energy is the plant's own: replaying the commands gives it again
+    plant = make_plant(Fidelity.SIXDOF, SHORT.air, SHORT.airframe)
+    _, readings = resimulate(plant, SHORT, np.array(result.commands).T)
+    energy = readings[READING_NAMES.index("energy")]
+    assert energy[-1] - energy[0] == pytest.approx(result.energy_gain_J_per_kg, abs=1e-9)
+    record = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+                         controller=ReplayCommands(result.commands))
+    assert record.status == Status.OK
+    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, abs=1e-6)
+
+
+@pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude", "fixed-attitude-tuned", "pilot-centring",
+                                        "ardusoar", "td3", "optimised-td3"])
+def test_interface_reference_is_above_the_controllers(short_interface, controller):
+    record = run_episode(EpisodeTask("t", SHORT, controller, 0, "sixdof", 5.0))
+    assert record.status in (Status.OK, Status.TERMINATED), record.message
+    assert record.metrics["energy_gain_J_per_kg"] <= short_interface.energy_gain_J_per_kg
+
+
+def test_airframe_reference_is_the_looser_ceiling(short_interface, short_airframe):
+    assert short_airframe.ok, short_airframe.notes
+    assert short_airframe.energy_gain_J_per_kg >= short_interface.energy_gain_J_per_kg
+
+
+def test_airframe_mesh_refinement_and_resimulation_on_a_paper_thermal():
+    result = airframe_optimal(load_suite("paper-t2").scenarios[0], starts=2)
+    assert result.ok, result.notes
+    assert result.relative_discrepancy <= 0.005  # re-simulated with 8x finer RK4 sub-steps
+    values = [float(v.split("->")[1].split()[0]) for v in result.notes[-1].split(": ", 1)[1].split(", ")]
+    assert len(values) >= 2 and abs(values[-1] - values[-2]) <= 0.005 * abs(values[-1])
+    assert result.energy_gain_J_per_kg == pytest.approx(values[-1], rel=0.005)
+
+
+def test_long_horizon_climb_of_the_point_mass_optimum_meets_the_steady_circling_limit():
+    scenario = load_suite("paper-t2").scenarios[0]
+    result = airframe_optimal(scenario, starts=2)
+    circling = steady_circling(scenario.air.components[0], altitude=scenario.start.h)
+    t, h = result.trajectory.array("t"), result.trajectory.array("h")
+    # centred from 50 s on; the last 20 s trade height for speed (the horizon's end game), so measure 50-80 s
+    i, j = np.searchsorted(t, 50.0), np.searchsorted(t, 80.0)
+    climb = (h[j] - h[i]) / (t[j] - t[i])
+    assert climb >= 0.97 * circling.climb_rate
+    assert climb <= circling.climb_rate * 1.01  # and a steady circle is the best sustained climb
+
+
+def test_steady_circling_trade_off():
+    weak, strong = (steady_circling(BellThermal(w_max=w, radius=50.0)) for w in (2.0, 8.0))
+    # the classic result: in a stronger core it pays to circle tighter, at a steeper bank
+    assert strong.bank >= weak.bank and strong.radius <= weak.radius
+    for result in (weak, strong):
+        assert result.climb_rate == pytest.approx(result.updraft - result.sink_rate, abs=1e-9)
+        assert result.sink_rate > 0.337  # min sink of the straight glide: a turn always sinks faster
+
+
+def test_infeasible_scenario_stores_a_failure_not_a_number(tmp_path):
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE, AIRFRAME])
+        records = store.records()
+    assert summary.failures == 2 and len(records) == 2
+    for record in records:
+        assert record.status == Status.SOLVER_FAILURE
+        assert "IPOPT" in record.message
+        assert "energy_gain_J_per_kg" not in record.metrics
+
+
+def test_plan_solves_a_deterministic_flight_once_and_turbulence_per_seed():
+    turbulent = Scenario("gusts", air=Air((DrydenTurbulence(intensity="moderate"),)))
+    tasks = plan([("a", SHORT, [0, 1, 2]), ("b", SHORT, [0]), ("c", turbulent, [0, 1])], [INTERFACE])
+    calm = [t for t in tasks if t.scenario == SHORT]
+    assert len(calm) == 1 and set(calm[0].targets) == {("a", 0), ("a", 1), ("a", 2), ("b", 0)}
+    gusty = sorted((t for t in tasks if t.scenario == turbulent), key=lambda t: t.air_seed)
+    assert [t.air_seed for t in gusty] == [0, 1] and [t.targets for t in gusty] == [(("c", 0),), (("c", 1),)]
+
+
+def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        first = run_references([("a", SHORT, [0])], store, [CIRCLING])
+        again = run_references([("a", SHORT, [0]), ("b", SHORT, [0])], store, [CIRCLING])
+        records = store.records()
+    assert (first.solved, again.solved, again.skipped, again.copied) == (1, 0, 0, 1)
+    assert sorted(r.suite for r in records) == ["a", "b"]
+    assert all(r.privileged and r.controller == CIRCLING for r in records)
+    assert records[0].metrics == records[1].metrics
