@@ -5,8 +5,8 @@ import pytest
 
 import soarbench.model.plant as plant_module
 from soarbench.atmosphere import Air, BellThermal
-from soarbench.model.plant import SUBSTEPS, Fidelity, _build, default_settings, initial_state
 from soarbench.model.airframe import DEFAULT_AIRFRAME
+from soarbench.model.plant import SUBSTEPS, Fidelity, _build, default_settings, initial_state
 
 
 def _fly(fidelity: Fidelity, substeps: int, commands: np.ndarray) -> np.ndarray:
