@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test bench lint clean
+.PHONY: venv test bench paper lint clean
 
 venv: $(STAMP)
 
@@ -19,11 +19,19 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2
 
-# The main job: the paper suite with every registered controller, then the comparison report.
+# The main job: the paper suite with every registered controller, its optimal-control references
+# (the first run solves them, ~1 h on 2 cores; later runs reuse the stored ones), the comparison report.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --results results -j 2
 	$(VENV)/bin/soarbench results results
 	$(VENV)/bin/soarbench report results --out reports/latest
+
+# The committed reference report of the paper suite (reports/paper/), from a results store of its own.
+paper: $(STAMP)
+	$(VENV)/bin/soarbench run --suite paper --controller all --results results/paper -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --results results/paper -j 2
+	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks

@@ -1,0 +1,58 @@
+"""`soarbench optimal` and the scores `soarbench results` adds: bad input, S and regret, beaten references."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from soarbench.atmosphere import Air, BellThermal
+from soarbench.harness.records import EpisodeRecord, Status
+from soarbench.harness.store import ResultStore
+from soarbench.scenarios import Scenario, StartState
+
+
+def soarbench(*args):
+    return subprocess.run([sys.executable, "-m", "soarbench.cli", *args], capture_output=True, text=True,
+                          timeout=600, check=False)
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--suite", "no-such-suite"], "no-such-suite"),
+    (["--suite", "paper-t2", "--reference", "optimal-magic"], "--reference"),
+    (["--suite", "paper-t2", "-j", "0"], "--jobs"),
+    (["--suite", "paper-t2", "--starts", "0"], "--starts"),
+    (["--suite", "paper-t2", "--executor", "slurm"], "--executor"),
+])
+def test_bad_optimal_options_get_one_line_and_exit_2(tmp_path, args, field):
+    result = soarbench("optimal", "--results", str(tmp_path / "r"), *args)
+    assert result.returncode == 2
+    assert field in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in result.stderr
+
+
+def record(controller: str, energy: float, privileged: bool = False) -> EpisodeRecord:
+    scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0))
+    return EpisodeRecord(
+        suite="paper-t2", scenario_name="s", scenario_digest=scenario.digest(), scenario=scenario.to_dict(),
+        controller=controller, controller_version="1", privileged=privileged, seed=0, fidelity="sixdof",
+        status=Status.OK, end_reason="horizon", message=None, metrics={"energy_gain_J_per_kg": energy},
+        trajectory={})
+
+
+def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([record("wings-level", -100.0), record("optimal-interface", 900.0, True),
+                     record("good", 400.0), record("too-good", 1000.0)])
+    result = soarbench("results", str(tmp_path / "r.sqlite"), "--json")
+    assert result.returncode == 0, result.stderr
+    rows = {row["controller"]: row for row in map(json.loads, result.stdout.splitlines())}
+    assert rows["good"]["score_S"] == pytest.approx(0.5) and rows["good"]["regret_J_per_kg"] == pytest.approx(500.0)
+    assert rows["wings-level"]["score_S"] == pytest.approx(0.0)
+    assert rows["too-good"]["score_S"] == pytest.approx(1.1)
+    assert "too-good" in result.stderr and "reference is wrong" in result.stderr
+    table = soarbench("results", str(tmp_path / "r.sqlite"))
+    assert "REFERENCE BEATEN" in table.stdout and "too-good" in table.stdout
+    assert "optimal-interface (privileged)" in table.stdout
