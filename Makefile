@@ -20,17 +20,19 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n 2
 
 # The main job: the paper suite with every registered controller, its optimal-control references
-# (the first run solves them, ~1 h on 2 cores; later runs reuse the stored ones), the comparison report.
+# (the first run solves them, ~40 min on 2 cores; later runs reuse the stored ones; turbulence needs one
+# solve per seed, so Table 6 gets references for its first 5 seeds), the comparison report.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --results results -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results -j 2
 	$(VENV)/bin/soarbench results results
 	$(VENV)/bin/soarbench report results --out reports/latest
 
 # The committed reference report of the paper suite (reports/paper/), from a results store of its own.
 paper: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results/paper -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --results results/paper -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2
+	$(VENV)/bin/soarbench run --suite paper-t2 --controller optimal-mpc --results results/paper -j 2
 	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
 
 lint: $(STAMP)

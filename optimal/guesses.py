@@ -5,6 +5,8 @@ local optimum nearest to it. The guesses are therefore real flights of simple co
 the same plant as the reference (so every continuity constraint holds exactly at the start):
 
 * ``circling``: fixed attitude (theta, phi) for the whole flight, the paper's third agent [P];
+* ``pilot-centring``: the flight of the registered ``pilot-centring`` controller (the classic pilot's
+  rule, not privileged), flown by the harness in the same air;
 * ``centring``: a clairvoyant orbit follower that knows where each thermal is (the references see the
   air anyway): it flies the vector field of Beard & McLain, *Small Unmanned Aircraft* (2012),
   sec. 10.2, eq. 10.6,
@@ -168,8 +170,26 @@ def candidate_guesses(plant: Plant, scenario: Scenario, bank_limit: float = ROLL
             for direction in (1, -1):
                 guesses.append(centring_guess(plant, scenario, thermal, direction, float(radius),
                                               bank_limit=bank_limit))
+    if plant.fidelity is Fidelity.SIXDOF:
+        guesses.append(controller_guess(plant, scenario, "pilot-centring"))
     # feasible flights first, then by energy gained
     return sorted(guesses, key=lambda g: (not g.feasible, -g.energy_gain))
+
+
+def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess:
+    """The flight of registered controller ``name`` through the harness, re-flown through ``plant``.
+
+    An episode that ends early is continued with its last command, so the guess spans the horizon.
+    """
+    from soarbench.harness.runner import EpisodeTask, run_episode
+
+    record = run_episode(EpisodeTask("guess", scenario, name, scenario.seed, plant.fidelity.value, 60.0))
+    pitch, roll = record.trajectory["pitch_cmd"][1:], record.trajectory["roll_cmd"][1:]
+    flown = list(zip(pitch, roll, strict=True)) or [(PITCH_MAX, 0.0)]
+    flown += [flown[-1]] * (scenario.steps - len(flown))
+    commands, states = fly(plant, scenario, lambda state, k: flown[k])
+    direction = int(np.sign(np.mean(commands[1]))) or 1
+    return _guess(plant, scenario, f"{name}-{'R' if direction > 0 else 'L'}", direction, commands, states)
 
 
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:

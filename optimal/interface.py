@@ -121,7 +121,11 @@ class _IntervalNLP:
         options = {
             "ipopt.hessian_approximation": hessian,
             "ipopt.max_iter": max_iter,
-            "ipopt.tol": 1e-8,
+            # converged: KKT error 1e-6 on O(1)-scaled variables, or 1e-4 held for 5 iterations (IPOPT's
+            # "acceptable" level); the reported energy is always the re-simulated flight's own
+            "ipopt.tol": 1e-6,
+            "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 5,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
@@ -206,7 +210,7 @@ def within_limits(plant: Plant, scenario: Scenario, states: np.ndarray, readings
 
 
 def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
-                      hessian: str = "exact", max_iter: int = 200, openmp: bool = False,
+                      hessian: str = "exact", max_iter: int = 300, openmp: bool = False,
                       ipopt_options: dict | None = None) -> ReferenceResult:
     """Best 1 s (theta_cmd, phi_cmd) sequence through the 6-DOF ``Plant.step`` (module docstring).
 

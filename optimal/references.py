@@ -90,19 +90,20 @@ class ReferenceTask:
     """One solve: a reference on one flight, and the (suite, seed) records it answers.
 
     ``air_seed`` is the turbulence seed the air is drawn with (for air without turbulence any seed
-    gives the same flight; the first target's is used).
+    gives the same flight; the first target's is used). Each target is (suite, seed, the scenario's
+    name in that suite): one flight may have different names in different suites.
     """
 
     scenario: Scenario
     reference: str
     air_seed: int
-    targets: tuple[tuple[str, int], ...]
+    targets: tuple[tuple[str, int, str], ...]
     starts: int = 2
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
         return [EpisodeKey(self.scenario.digest(), self.reference, version, seed, FIDELITY[self.reference], suite)
-                for suite, seed in self.targets]
+                for suite, seed, _ in self.targets]
 
 
 def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str] = REFERENCES,
@@ -111,7 +112,7 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
     for name in references:
         if name not in REFERENCES:
             raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {name!r}")
-    groups: dict[tuple[str, str, int | None], list[tuple[str, int]]] = defaultdict(list)
+    groups: dict[tuple[str, str, int | None], list[tuple[str, int, str]]] = defaultdict(list)
     scenarios: dict[str, Scenario] = {}
     for suite, scenario, seeds in entries:
         digest = scenario.digest()
@@ -119,7 +120,7 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
         turbulent = is_clairvoyant(scenario)
         for name in references:
             for seed in seeds:
-                groups[(digest, name, int(seed) if turbulent else None)].append((suite, int(seed)))
+                groups[(digest, name, int(seed) if turbulent else None)].append((suite, int(seed), scenario.name))
     tasks = []
     for (digest, name, seed), targets in groups.items():
         air_seed = seed if seed is not None else targets[0][1]
@@ -127,10 +128,11 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
     return tasks
 
 
-def _record(task: ReferenceTask, suite: str, seed: int, status: str, message: str | None,
+def _record(task: ReferenceTask, target: tuple[str, int, str], status: str, message: str | None,
             metrics: dict[str, float], trajectory: dict[str, list[float]], end_reason: str | None) -> EpisodeRecord:
+    suite, seed, name = target
     return EpisodeRecord(
-        suite=suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
+        suite=suite, scenario_name=name, scenario_digest=task.scenario.digest(),
         scenario=task.scenario.to_dict(), controller=task.reference,
         controller_version=reference_version(task.reference), privileged=True, seed=seed,
         fidelity=FIDELITY[task.reference], status=status, end_reason=end_reason, message=message,
@@ -158,13 +160,13 @@ def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRec
     result = interface_optimal(flight, task.starts)
     solver = _solver_metrics(result)
     records = []
-    for suite, seed in task.targets:
+    for target in task.targets:
+        suite, seed, name = target
         if not result.ok:
-            records.append(_record(task, suite, seed, Status.SOLVER_FAILURE, _failure_message(result), solver, {},
-                                   None))
+            records.append(_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None))
             continue
-        episode = run_episode(EpisodeTask(suite, task.scenario, INTERFACE, seed, "sixdof", REPLAY_BUDGET_S),
-                              controller=ReplayCommands(result.commands))
+        episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE, seed,
+                                          "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
@@ -181,8 +183,8 @@ def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
     result = airframe_optimal(flight, task.starts)
     solver = _solver_metrics(result)
     if not result.ok:
-        return [_record(task, suite, seed, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
-                for suite, seed in task.targets]
+        return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
+                for target in task.targets]
     tr = result.trajectory
     assert tr is not None
     commands = np.array(result.commands)
@@ -197,7 +199,7 @@ def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
             f" {'; '.join(result.notes)}")
     if result.clairvoyant:
         note += "; clairvoyant: knows this seed's realised gusts"
-    return [_record(task, suite, seed, Status.OK, note, metrics, trajectory, "horizon") for suite, seed in task.targets]
+    return [_record(task, target, Status.OK, note, metrics, trajectory, "horizon") for target in task.targets]
 
 
 def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
@@ -206,8 +208,7 @@ def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
     thermals = [c for c in flight.air.components if c.kind.endswith("thermal")]
     if not thermals:
         message = "no thermal in the scenario: no steady-circling limit"
-        return [_record(task, suite, seed, Status.SOLVER_FAILURE, message, {}, {}, None)
-                for suite, seed in task.targets]
+        return [_record(task, target, Status.SOLVER_FAILURE, message, {}, {}, None) for target in task.targets]
     s = flight
     best = max((steady_circling(c, s.airframe, altitude=s.start.h, min_airspeed=s.min_airspeed,
                                 max_airspeed=s.max_airspeed) for c in thermals), key=lambda r: r.climb_rate)
@@ -220,7 +221,7 @@ def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
     note = (f"centred steady circle at h = {s.start.h:g} m: climb {best.climb_rate:.3f} m/s at bank "
             f"{math.degrees(best.bank):.1f} deg, {best.airspeed:.2f} m/s, r = {best.radius:.1f} m"
             f" (limit: {best.active_limit}); energy = g x climb x {s.horizon:g} s")
-    return [_record(task, suite, seed, Status.OK, note, metrics, {}, "horizon") for suite, seed in task.targets]
+    return [_record(task, target, Status.OK, note, metrics, {}, "horizon") for target in task.targets]
 
 
 _SOLVERS: dict[str, Callable[[ReferenceTask, Scenario], list[EpisodeRecord]]] = {
@@ -273,6 +274,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
             if on_task is not None:
                 on_task(task)
             continue
+        names = {(suite, seed): name for suite, seed, name in task.targets}
         copies = []
         for key in missing:
             found = by_flight.get((key.scenario_digest, key.controller, key.controller_version, key.seed))
@@ -280,7 +282,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
                 break
             source = store.records(suite=found.suite, controller=found.controller, with_trajectories=True)
             match = next(r for r in source if r.key == found)
-            copies.append(dataclasses.replace(match, suite=key.suite))
+            copies.append(dataclasses.replace(match, suite=key.suite, scenario_name=names[(key.suite, key.seed)]))
         if len(copies) == len(missing):
             store.write(copies)
             copied += len(copies)

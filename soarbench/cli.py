@@ -117,7 +117,7 @@ def _open_store(path: str, create: bool):
 @app.command()
 def run(
     suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
-    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated; 'all' = every registered one"),
+    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated; 'all' = every registered one not marked expensive"),
     results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
@@ -142,9 +142,9 @@ def run(
     suites = _load_suites(suite)
     controllers = [c.strip() for c in controller.split(",") if c.strip()]
     if controllers == ["all"]:
-        from soarbench.controllers import available_controllers
+        from soarbench.controllers import everyday_controllers
 
-        controllers = list(available_controllers())
+        controllers = everyday_controllers()
     if not controllers:
         fail("--controller must name at least one controller (soarbench list controllers)")
     tasks = [
@@ -251,6 +251,8 @@ def optimal(
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
     starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
+    max_seeds: int = typer.Option(None, "--max-seeds",
+                                  help="solve only the first N seeds of each scenario (turbulence: one solve per seed)"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
@@ -268,7 +270,9 @@ def optimal(
         if name not in REFERENCES:
             fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
     suites = _load_suites(suite)
-    entries = [(s.name, scenario, seeds) for s in suites for scenario, seeds in s.entries]
+    if max_seeds is not None and max_seeds < 1:
+        fail(f"--max-seeds must be >= 1, got {max_seeds}")
+    entries = [(s.name, scenario, seeds[:max_seeds]) for s in suites for scenario, seeds in s.entries]
     store = _open_store(results, create=True)
     total = len(plan(entries, names, starts))
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())

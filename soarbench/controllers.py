@@ -5,10 +5,12 @@ A controller is any object with
 * ``name`` (str), optional ``version`` (str: bump it, or hash the weights, whenever behaviour changes),
 * optional ``privileged`` (bool): True if it reads the true air (``Observation.scenario``), as the
   optimal-control references and the clairvoyant MPC do; every output marks such controllers,
+* optional ``expensive`` (bool): True leaves it out of ``--controller all`` (name it to run it),
 * ``reset(scenario, seed)`` before each episode (it may take 5x the per-decision time budget, or
   ``reset_time_budget_s`` seconds if the controller declares that attribute, for one that plans
   before the flight), and
-* ``act(observation) -> (pitch_cmd, roll_cmd)`` in radians, once per 1 s step.
+* ``act(observation) -> (pitch_cmd, roll_cmd)`` in radians, once per 1 s step, within the run's
+  per-decision time budget (or ``decision_time_budget_s`` if the controller declares a longer one).
 
 Controllers are found by name in the entry-point group ``soarbench.controllers`` (how ``baselines``
 and any user package register theirs) or given as ``package.module:attribute``, where the attribute
@@ -78,6 +80,12 @@ def available_controllers() -> dict[str, str]:
     """Registered controller names -> their ``module:attribute`` targets, sorted by name."""
     entries = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
     return {ep.name: ep.value for ep in sorted(entries, key=lambda ep: ep.name)}
+
+
+def everyday_controllers() -> list[str]:
+    """What ``--controller all`` flies: every registered controller not marked ``expensive``."""
+    return [name for name in available_controllers()
+            if not getattr(controller_factory(name), "expensive", False)]
 
 
 def _load_target(target: str) -> Any:

@@ -147,6 +147,8 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     decision_times: list[float] = []
     status, end_reason, message = Status.OK, None, None
     try:
+        # a controller that plans (an optimiser) may declare longer budgets; its decision times are recorded
+        decision_budget = max(task.time_budget_s, float(getattr(controller, "decision_time_budget_s", 0.0)))
         reset_budget = max(task.time_budget_s * 5, float(getattr(controller, "reset_time_budget_s", 0.0)))
         with _deadline(reset_budget):
             controller.reset(env.flight_scenario if privileged else _public(env.flight_scenario), task.seed)
@@ -154,12 +156,12 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         while True:
             observation = _observation(env, obs, info, previous_energy, privileged)
             started = time.perf_counter()
-            with _deadline(task.time_budget_s):
+            with _deadline(decision_budget):
                 output = controller.act(observation)
             elapsed = time.perf_counter() - started
             decision_times.append(elapsed)
-            if elapsed > task.time_budget_s:
-                raise ControllerFault(f"decision took {elapsed:.3f} s, over the budget of {task.time_budget_s:g} s")
+            if elapsed > decision_budget:
+                raise ControllerFault(f"decision took {elapsed:.3f} s, over the budget of {decision_budget:g} s")
             command = _checked_command(output)
             previous_energy = info["energy"]
             obs, reward, terminated, truncated, info = env.step(command_to_action(command))

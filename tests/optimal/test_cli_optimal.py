@@ -25,6 +25,7 @@ def soarbench(*args):
     (["--suite", "paper-t2", "-j", "0"], "--jobs"),
     (["--suite", "paper-t2", "--starts", "0"], "--starts"),
     (["--suite", "paper-t2", "--executor", "slurm"], "--executor"),
+    (["--suite", "paper-t2", "--max-seeds", "0"], "--max-seeds"),
 ])
 def test_bad_optimal_options_get_one_line_and_exit_2(tmp_path, args, field):
     result = soarbench("optimal", "--results", str(tmp_path / "r"), *args)

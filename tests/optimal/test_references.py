@@ -7,6 +7,8 @@ module pays ~1-2 min of compilation.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -114,17 +116,35 @@ def test_plan_solves_a_deterministic_flight_once_and_turbulence_per_seed():
     turbulent = Scenario("gusts", air=Air((DrydenTurbulence(intensity="moderate"),)))
     tasks = plan([("a", SHORT, [0, 1, 2]), ("b", SHORT, [0]), ("c", turbulent, [0, 1])], [INTERFACE])
     calm = [t for t in tasks if t.scenario == SHORT]
-    assert len(calm) == 1 and set(calm[0].targets) == {("a", 0), ("a", 1), ("a", 2), ("b", 0)}
+    assert len(calm) == 1
+    assert {t[:2] for t in calm[0].targets} == {("a", 0), ("a", 1), ("a", 2), ("b", 0)}
     gusty = sorted((t for t in tasks if t.scenario == turbulent), key=lambda t: t.air_seed)
-    assert [t.air_seed for t in gusty] == [0, 1] and [t.targets for t in gusty] == [(("c", 0),), (("c", 1),)]
+    assert [t.air_seed for t in gusty] == [0, 1]
+    assert [t.targets for t in gusty] == [(("c", 0, "gusts"),), (("c", 1, "gusts"),)]
 
 
 def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         first = run_references([("a", SHORT, [0])], store, [CIRCLING])
-        again = run_references([("a", SHORT, [0]), ("b", SHORT, [0])], store, [CIRCLING])
+        renamed = dataclasses.replace(SHORT, name="same-flight-other-name")
+        again = run_references([("a", SHORT, [0]), ("b", renamed, [0])], store, [CIRCLING])
         records = store.records()
     assert (first.solved, again.solved, again.skipped, again.copied) == (1, 0, 0, 1)
-    assert sorted(r.suite for r in records) == ["a", "b"]
+    assert sorted((r.suite, r.scenario_name) for r in records) == [("a", SHORT.name), ("b", renamed.name)]
     assert all(r.privileged and r.controller == CIRCLING for r in records)
     assert records[0].metrics == records[1].metrics
+
+
+def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling(short_interface):
+    from optimal.mpc import ClairvoyantMPC
+    from soarbench.controllers import everyday_controllers, is_privileged
+
+    assert "optimal-mpc" not in everyday_controllers() and "td3" in everyday_controllers()
+    controller = ClairvoyantMPC()
+    assert is_privileged(controller)
+    record = run_episode(EpisodeTask("t", SHORT, "optimal-mpc", 0, "sixdof"), controller=controller)
+    assert record.status == Status.OK, record.message
+    assert record.privileged
+    # a strong local controller: it gains energy, and never more than the interface reference
+    assert record.metrics["energy_gain_J_per_kg"] > 0
+    assert record.metrics["energy_gain_J_per_kg"] <= short_interface.energy_gain_J_per_kg + 1e-6
