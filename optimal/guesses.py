@@ -5,8 +5,9 @@ local optimum nearest to it. The guesses are therefore real flights of simple co
 the same plant as the reference (so every continuity constraint holds exactly at the start):
 
 * ``circling``: fixed attitude (theta, phi) for the whole flight, the paper's third agent [P];
-* ``pilot-centring``: the flight of the registered ``pilot-centring`` controller (the classic pilot's
-  rule, not privileged), flown by the harness in the same air;
+* controller flights: the flights of the registered ``pilot-centring``, ``td3`` and
+  ``optimised-td3`` controllers (none privileged), flown by the harness in the same air, so that the
+  reference starts from the best flight any of them knows;
 * ``centring``: a clairvoyant orbit follower that knows where each thermal is (the references see the
   air anyway): it flies the vector field of Beard & McLain, *Small Unmanned Aircraft* (2012),
   sec. 10.2, eq. 10.6,
@@ -36,6 +37,9 @@ from soarbench.scenarios import Scenario
 
 # Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but
 # not saturating response for a glider at ~8 m/s; the guesses only need to reach and hold the orbit.
+# Registered controllers whose own flights join the pool [C]: the reference then starts from the best
+# flight any of them knows, so wherever the NLP converges it is at least as good as they are.
+GUESS_CONTROLLERS = ("pilot-centring", "td3", "optimised-td3")
 COURSE_GAIN = 1.2
 FIELD_GAIN = 2.0
 
@@ -171,7 +175,7 @@ def candidate_guesses(plant: Plant, scenario: Scenario, bank_limit: float = ROLL
                 guesses.append(centring_guess(plant, scenario, thermal, direction, float(radius),
                                               bank_limit=bank_limit))
     if plant.fidelity is Fidelity.SIXDOF:
-        guesses.append(controller_guess(plant, scenario, "pilot-centring"))
+        guesses.extend(controller_guess(plant, scenario, name) for name in GUESS_CONTROLLERS)
     # feasible flights first, then by energy gained
     return sorted(guesses, key=lambda g: (not g.feasible, -g.energy_gain))
 

@@ -14,7 +14,7 @@ from soarbench.model.plant import SUBSTEPS, Plant
 
 # Bump whenever a reference's formulation changes (constraints, margins, solver settings that move
 # the optimum): stored results are keyed by it together with the model's own description.
-OPTIMAL_VERSION = "2"
+OPTIMAL_VERSION = "3"
 
 # IPOPT return statuses that mean "converged" (the second to its relaxed "acceptable" tolerances);
 # anything else is a solver failure and is never reported as a number.

@@ -1,7 +1,7 @@
 """The ``td3`` controller: a trained TD3 actor (the paper's basic strategy, Sec. 3) read from file.
 
 By default it flies ``baselines/policies/td3/chosen.json`` (+ ``.safetensors``), the best of the five
-shipped seeds (see ``docs/td3.md``). Its ``version`` is the first 12 hex digits of the weights'
+shipped seeds (see ``docs/reproduction.md``). Its ``version`` is the first 12 hex digits of the weights'
 SHA-256, so results are keyed by the exact network that produced them.
 """
 

@@ -1,4 +1,4 @@
-"""Energy gains of the TD3 controllers on the paper's round-thermal scenarios (what docs/td3.md reports).
+"""Energy gains of the TD3 controllers on the paper's round-thermal scenarios (used for docs/reproduction.md).
 
 Scenarios (round thermal R = 50 m at the origin, h0 = 100 m, V0 = 8 m/s, heading +x; Tables 2-4 and
 Fig. 11 of Aerospace 10(10):895):
