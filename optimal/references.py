@@ -301,3 +301,39 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
 
     execute(todo, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures)
+
+
+def export_interface_commands(records: Sequence[EpisodeRecord], suites: Sequence[str]) -> list[dict]:
+    """The stored interface references of ``suites`` as plain data (command sequences, energies).
+
+    What ``tests/optimal/data/paper_interface_references.json`` holds, so the test suite can replay the
+    ceilings without solving them (regenerate: ``make paper``, then
+    ``python -m optimal.references results/paper tests/optimal/data/paper_interface_references.json``).
+    """
+    out = []
+    for r in records:
+        if r.controller != INTERFACE or r.suite not in suites or r.status != Status.OK:
+            continue
+        out.append({
+            "suite": r.suite, "scenario_name": r.scenario_name, "scenario_digest": r.scenario_digest,
+            "seed": r.seed, "reference_version": r.controller_version,
+            "energy_gain_J_per_kg": r.metrics["energy_gain_J_per_kg"],
+            "commands": [[float(a), float(b)] for a, b in zip(r.trajectory["pitch_cmd"][1:],
+                                                               r.trajectory["roll_cmd"][1:], strict=True)],
+        })
+    return sorted(out, key=lambda d: (d["suite"], d["scenario_name"], d["seed"]))
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    from soarbench.harness.store import ResultStore
+
+    with ResultStore(sys.argv[1], readonly=True) as source:
+        data = export_interface_commands(source.records(controller=INTERFACE, with_trajectories=True),
+                                         ("paper-t2", "paper-t4"))
+    with open(sys.argv[2], "w") as handle:
+        json.dump(data, handle, indent=1)
+        handle.write("\n")
+    print(f"{len(data)} interface references -> {sys.argv[2]}")
