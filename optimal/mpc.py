@@ -3,8 +3,8 @@
 At every 1 s decision it solves the interface-optimal problem (:mod:`optimal.interface`: the same
 closed-loop 6-DOF ``Plant.step``, the action box, the episode's limits as path constraints) over the
 next ``horizon`` seconds from the glider's current state, maximising the specific energy at the end of
-that window, and flies the first command. The next solve starts from the previous plan shifted by one step (its last command repeated) and
-re-simulated, so every guess satisfies the dynamics.
+that window, and flies the first command. The next solve starts from the previous plan shifted by one
+step (its last command repeated) and re-simulated, so every guess satisfies the dynamics.
 
 Privileged [C]: it knows the air (the scenario's true thermals and this seed's gusts) and the plant.
 The 6-DOF state it starts each solve from (body rates and autopilot integrators included, which no
