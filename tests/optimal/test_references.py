@@ -55,7 +55,8 @@ def test_interface_reference_resimulates_to_the_nlp_value(short_interface):
     record = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
                          controller=ReplayCommands(result.commands))
     assert record.status == Status.OK
-    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, abs=1e-6)
+    # the same commands through the environment: equal up to floating-point evaluation order (~1e-8 relative)
+    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, rel=1e-7)
 
 
 @pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude", "fixed-attitude-tuned", "pilot-centring",
