@@ -29,7 +29,15 @@ from soarbench.model.airframe import GRAVITY
 
 REFERENCE_CONTROLLER = "wings-level"  # E_ref: the fixed trivial glide (baselines.fixed_attitude)
 OPTIMAL_CONTROLLER = "optimal-interface"  # E_opt: the interface-optimal reference (SPEC section 2)
-OPTIMAL_PREFIX = "optimal"  # controllers drawn as optimal-control references in the figures
+# The optimal-control references (optimal.references): drawn as references, never flagged for being
+# above E_opt (the airframe and steady-circling ceilings are looser by design). ``optimal-mpc`` is a
+# privileged *controller*, scored and flagged like any other.
+REFERENCE_NAMES = ("optimal-interface", "optimal-airframe", "steady-circling")
+
+
+def is_reference(name: str) -> bool:
+    """True for the optimal-control reference records (module constant ``REFERENCE_NAMES``)."""
+    return name in REFERENCE_NAMES
 ENERGY = "energy_gain_J_per_kg"
 # S needs E_opt - E_ref > 0; below this (J/kg) the two references are indistinguishable [C].
 MIN_SCORE_SPAN = 1e-6
@@ -84,8 +92,8 @@ def controller_sort_key(name: str, roles: Sequence[str] = ()) -> tuple[int, int,
         return (0, list(roles).index(name), name)
     if name == REFERENCE_CONTROLLER:
         return (2, 0, name)
-    if name.startswith(OPTIMAL_PREFIX):
-        return (3, 0 if name == OPTIMAL_CONTROLLER else 1, name)
+    if is_reference(name):
+        return (3, REFERENCE_NAMES.index(name), name)
     return (1, 0, name)
 
 
@@ -164,7 +172,7 @@ def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
             continue
         score = (energy - e_ref[key]) / span
         scores[index] = score
-        if score > 1.0 + BEATS_REFERENCE_TOLERANCE and record.controller != OPTIMAL_CONTROLLER:
+        if score > 1.0 + BEATS_REFERENCE_TOLERANCE and not is_reference(record.controller):
             beats.append(f"{record.suite} / {record.scenario_name} / seed {record.seed}: {record.controller}"
                          f" scores S = {score:.3f} > 1, above {OPTIMAL_CONTROLLER}: that reference is wrong"
                          " there (SPEC section 2)")

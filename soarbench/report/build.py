@@ -264,7 +264,7 @@ def _scores_section(context: _Context) -> Section:
     thresholds = np.linspace(low, high, 401)
     for cid in ids:
         values = [s for d in sorted(per_controller[cid]) for s in per_controller[cid][d]]
-        trace = fg.Trace(context.label(cid), _any_record(records, cid), cid[0].startswith(an.OPTIMAL_PREFIX),
+        trace = fg.Trace(context.label(cid), _any_record(records, cid), an.is_reference(cid[0]),
                          context.colours.get(cid, "C0"))
         curves.append((context.label(cid), st.performance_profile(values, thresholds), fg.trace_style(trace)))
     blocks.append(context.figure(
@@ -288,7 +288,7 @@ def _traces(context: _Context, records: Sequence[EpisodeRecord]) -> tuple[list[f
         if not candidates:
             continue
         record = min(candidates, key=lambda r: (int(r.seed), r.fidelity))
-        traces.append(fg.Trace(context.label(cid), record, cid[0].startswith(an.OPTIMAL_PREFIX),
+        traces.append(fg.Trace(context.label(cid), record, an.is_reference(cid[0]),
                                context.colours.get(cid, "C0")))
         seeds.append(int(record.seed))
     return traces, seeds
@@ -612,7 +612,7 @@ def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: s
     )
     ids = _ordered_ids(context, ordered)
     plain = [cid for cid in ids
-             if cid[0] != an.REFERENCE_CONTROLLER and not cid[0].startswith(an.OPTIMAL_PREFIX)]
+             if cid[0] != an.REFERENCE_CONTROLLER and not an.is_reference(cid[0])]
     context.colours = {cid: fg.PALETTE[i % len(fg.PALETTE)] for i, cid in enumerate(plain)}
     sections = [_summary_section(context), _scores_section(context), _paper_section(context)]
     other = _other_suites_section(context)

@@ -46,7 +46,8 @@ def record(controller: str, energy: float, privileged: bool = False) -> EpisodeR
 def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         store.write([record("wings-level", -100.0), record("optimal-interface", 900.0, True),
-                     record("good", 400.0), record("too-good", 1000.0)])
+                     record("good", 400.0), record("too-good", 1000.0),
+                     record("optimal-airframe", 1200.0, True), record("optimal-mpc", 950.0, True)])
     result = soarbench("results", str(tmp_path / "r.sqlite"), "--json")
     assert result.returncode == 0, result.stderr
     rows = {row["controller"]: row for row in map(json.loads, result.stdout.splitlines())}
@@ -54,6 +55,8 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     assert rows["wings-level"]["score_S"] == pytest.approx(0.0)
     assert rows["too-good"]["score_S"] == pytest.approx(1.1)
     assert "too-good" in result.stderr and "reference is wrong" in result.stderr
+    # a looser reference above the interface one is expected; a privileged controller above it is not
+    assert "optimal-mpc" in result.stderr and "optimal-airframe" not in result.stderr
     table = soarbench("results", str(tmp_path / "r.sqlite"))
     assert "REFERENCE BEATEN" in table.stdout and "too-good" in table.stdout
     assert "optimal-interface (privileged)" in table.stdout
