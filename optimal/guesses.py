@@ -110,8 +110,9 @@ def fly(plant: Plant, scenario: Scenario, policy, steps: int | None = None) -> t
     return np.array(commands).T, np.array(states).T
 
 
-def _guess(plant: Plant, scenario: Scenario, label: str, direction: int,
-           commands: np.ndarray, states: np.ndarray) -> Guess:
+def rolled_guess(plant: Plant, scenario: Scenario, label: str, direction: int,
+                 commands: np.ndarray, states: np.ndarray) -> Guess:
+    """A :class:`Guess` of flown ``commands`` (2, N) and their ``states`` (n_state, N + 1)."""
     air = scenario.air.parameter_vector()
     n = states.shape[1]
     readings = np.asarray(plant.batch_readings(n)(states, np.tile(air[:, None], (1, n))), dtype=float)
@@ -129,7 +130,7 @@ def circling_guess(plant: Plant, scenario: Scenario, bank: float, pitch: float =
     direction = int(np.sign(bank))
     side = {1: "R", -1: "L", 0: "level"}[direction]
     label = f"circling-{side}-{abs(math.degrees(bank)):.0f}deg" if direction else "wings-level"
-    return _guess(plant, scenario, label, direction, commands, states)
+    return rolled_guess(plant, scenario, label, direction, commands, states)
 
 
 def centring_guess(plant: Plant, scenario: Scenario, thermal: int, direction: int, radius: float,
@@ -153,7 +154,7 @@ def centring_guess(plant: Plant, scenario: Scenario, thermal: int, direction: in
 
     commands, states = fly(plant, scenario, policy)
     side = "R" if direction > 0 else "L"
-    return _guess(plant, scenario, f"centring-{side}-thermal{thermal}-r{radius:.0f}", direction, commands, states)
+    return rolled_guess(plant, scenario, f"centring-{side}-thermal{thermal}-r{radius:.0f}", direction, commands, states)
 
 
 def candidate_guesses(plant: Plant, scenario: Scenario, bank_limit: float = ROLL_LIMIT) -> list[Guess]:
@@ -193,7 +194,7 @@ def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess:
     flown += [flown[-1]] * (scenario.steps - len(flown))
     commands, states = fly(plant, scenario, lambda state, k: flown[k])
     direction = int(np.sign(np.mean(commands[1]))) or 1
-    return _guess(plant, scenario, f"{name}-{'R' if direction > 0 else 'L'}", direction, commands, states)
+    return rolled_guess(plant, scenario, f"{name}-{'R' if direction > 0 else 'L'}", direction, commands, states)
 
 
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:

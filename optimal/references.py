@@ -35,13 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 
 import soarbench
-from optimal.interface import is_clairvoyant
+from optimal.guesses import fly, rolled_guess
+from optimal.interface import interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
 from soarbench.model.airframe import GRAVITY
-from soarbench.model.plant import SUBSTEPS
+from soarbench.model.plant import SUBSTEPS, Fidelity, make_plant
 from soarbench.scenarios import Scenario
 
 INTERFACE = "optimal-interface"
@@ -155,8 +156,6 @@ def _failure_message(result: ReferenceResult) -> str:
 
 
 def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
-    from optimal.interface import interface_optimal
-
     result = interface_optimal(flight, task.starts)
     solver = _solver_metrics(result)
     records = []
@@ -337,3 +336,78 @@ if __name__ == "__main__":
         json.dump(data, handle, indent=1)
         handle.write("\n")
     print(f"{len(data)} interface references -> {sys.argv[2]}")
+
+
+@dataclass(frozen=True)
+class Improvement:
+    """One re-solve of a beaten interface reference from a better flight (J/kg)."""
+
+    scenario_name: str
+    seed: int
+    beaten_by: str
+    before: float
+    flight: float
+    after: float | None  # None: the re-solve did not converge (the flight itself is then not stored)
+
+
+def improve_interface_references(store, tolerance: float = 1e-3,
+                                 on_task: Callable[[Improvement], None] | None = None) -> list[Improvement]:
+    """Re-solve every stored interface reference that a stored controller flight beats, from that flight.
+
+    A local NLP optimum is not a proof (SPEC 2): when a controller (the clairvoyant ``optimal-mpc``,
+    say) gains more than the reference on a deterministic scenario, its flight is a start the
+    multi-start did not try. The NLP is solved again from it; a converged, re-simulated result above
+    the old one replaces the reference in every suite that holds the flight (same key and version:
+    the reference is the best flight the optimiser found). Turbulent scenarios are left as they are.
+    Returns what was tried.
+    """
+    records = store.records()
+    references = [r for r in records if r.controller == INTERFACE and r.status == Status.OK]
+    by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
+    for r in references:
+        by_flight[(r.scenario_digest, int(r.seed))].append(r)
+    done: list[Improvement] = []
+    for (digest, seed), group in sorted(by_flight.items()):
+        scenario = Scenario.from_dict(group[0].scenario)
+        if is_clairvoyant(scenario):
+            continue
+        reference = group[0].metrics["energy_gain_J_per_kg"]
+        rivals = [r for r in records if r.scenario_digest == digest and int(r.seed) == seed
+                  and r.fidelity == "sixdof" and r.status in (Status.OK, Status.TERMINATED)
+                  and r.controller not in REFERENCES
+                  and r.metrics.get("energy_gain_J_per_kg", -math.inf) > reference + tolerance]
+        if not rivals:
+            continue
+        best = max(rivals, key=lambda r: r.metrics["energy_gain_J_per_kg"])
+        trajectory = store.trajectory(best.key)
+        commands = np.array([trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:]])
+        flight = scenario.with_seed(seed)
+        plant_commands = commands[:, : flight.steps]
+        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+        rolled, states = fly(plant, flight, lambda state, k, c=plant_commands: c[:, k])
+        direction = int(np.sign(np.mean(rolled[1]))) or 1
+        guess = rolled_guess(plant, flight, f"{best.controller}-flight", direction, rolled, states)
+        result = interface_optimal(flight, [guess])
+        after = result.energy_gain_J_per_kg if result.ok else None
+        outcome = Improvement(group[0].scenario_name, seed, best.controller, reference,
+                              best.metrics["energy_gain_J_per_kg"], after)
+        done.append(outcome)
+        if after is not None and after > reference:
+            task = ReferenceTask(Scenario.from_dict(group[0].scenario), INTERFACE, seed,
+                                 tuple((r.suite, int(r.seed), r.scenario_name) for r in group))
+            solver = _solver_metrics(result)
+            new = []
+            for target in task.targets:
+                suite, _, name = target
+                episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE,
+                                                  seed, "sixdof", REPLAY_BUDGET_S),
+                                      controller=ReplayCommands(result.commands))
+                note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg; re-solved from the flight"
+                        f" of {best.controller} ({outcome.flight:.3f} J/kg), which beat the multi-start"
+                        f" reference ({reference:.3f} J/kg)")
+                new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
+                                               controller_version=reference_version(INTERFACE)))
+            store.write(new, replace=True)
+        if on_task is not None:
+            on_task(outcome)
+    return done

@@ -253,6 +253,8 @@ def optimal(
     starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
     max_seeds: int = typer.Option(None, "--max-seeds",
                                   help="solve only the first N seeds of each scenario (turbulence: one solve per seed)"),
+    improve: bool = typer.Option(False, "--improve",
+                                 help="then re-solve every interface reference a stored controller beats, from its flight"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
@@ -282,6 +284,18 @@ def optimal(
                                  on_task=lambda task: progress.advance(bar))
     console.print(f"{summary.solved} solved ({summary.failures} failure records), {summary.copied} records copied"
                   f" from other suites, {summary.skipped} already stored -> {store.path}", highlight=False)
+    if improve:
+        from optimal.references import improve_interface_references
+
+        with store:
+            tried = improve_interface_references(store)
+        for item in tried:
+            after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
+            console.print(f"{item.scenario_name} seed {item.seed}: reference {item.before:.1f} beaten by"
+                          f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
+                          highlight=False, markup=False)
+        if not tried:
+            console.print("no stored controller beats an interface reference", highlight=False)
 
 
 @app.command()

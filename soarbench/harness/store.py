@@ -352,12 +352,14 @@ class ResultStore:
 
     # --------------------------------------------------------------------------------- writing
 
-    def write(self, records: Iterable[EpisodeRecord]) -> int:
-        """Store ``records`` in one transaction; return how many were new.
+    def write(self, records: Iterable[EpisodeRecord], *, replace: bool = False) -> int:
+        """Store ``records`` in one transaction; return how many were new (or replaced).
 
         A record whose key is already stored (by this or another process, or twice in ``records``)
         is skipped, so rerunning a run writes only what is missing. Every record is validated first:
         a bad one raises ``ValueError`` naming its key and field, and nothing of the batch is written.
+        ``replace=True`` instead overwrites a stored record of the same key (used only to store a
+        better optimal-control reference of the same version: see ``optimal.references``).
         """
         if self.readonly:
             raise self._fail("opened readonly=True; cannot write")
@@ -373,6 +375,8 @@ class ResultStore:
             conn.execute("BEGIN IMMEDIATE")
             try:
                 for episode_row, trajectory_row in rows:
+                    if replace:
+                        self._delete_row(conn, episode_row[: len(_KEY_COLUMNS)])
                     written += self._insert_row(conn, episode_row, trajectory_row)
                 conn.execute("COMMIT")
             except BaseException:
@@ -382,6 +386,14 @@ class ResultStore:
             err.add_note(f"results store {self.path}")
             raise
         return written
+
+    @staticmethod
+    def _delete_row(conn: sqlite3.Connection, key_values: tuple[Any, ...]) -> None:
+        where = " AND ".join(f"{column} = ?" for column in _KEY_COLUMNS)
+        ids = [row[0] for row in conn.execute(f"SELECT id FROM episodes WHERE {where}", key_values)]
+        for episode_id in ids:
+            conn.execute("DELETE FROM trajectories WHERE episode_id = ?", (episode_id,))
+            conn.execute("DELETE FROM episodes WHERE id = ?", (episode_id,))
 
     @staticmethod
     def _insert_row(conn: sqlite3.Connection, episode_row: tuple[Any, ...],

@@ -149,3 +149,22 @@ def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling(short
     # a strong local controller: it gains energy, and never more than the interface reference
     assert record.metrics["energy_gain_J_per_kg"] > 0
     assert record.metrics["energy_gain_J_per_kg"] <= short_interface.energy_gain_J_per_kg + 1e-6
+
+
+def test_a_beaten_reference_is_re_solved_from_the_better_flight_and_replaced(tmp_path):
+    from optimal.references import improve_interface_references, reference_version
+
+    # an (artificially) weak stored reference: the wings-level glide, and a better controller flight
+    weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+                       controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
+    weak = dataclasses.replace(weak, controller_version=reference_version(INTERFACE))
+    better = run_episode(EpisodeTask("t", SHORT, "pilot-centring", 0, "sixdof"))
+    assert better.metrics["energy_gain_J_per_kg"] > weak.metrics["energy_gain_J_per_kg"]
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([weak, better])
+        tried = improve_interface_references(store)
+        stored = [r for r in store.records() if r.controller == INTERFACE]
+    assert len(tried) == 1 and tried[0].beaten_by == "pilot-centring"
+    assert len(stored) == 1 and stored[0].key == weak.key  # replaced, not added
+    assert stored[0].metrics["energy_gain_J_per_kg"] >= better.metrics["energy_gain_J_per_kg"]
+    assert "re-solved from the flight of pilot-centring" in stored[0].message
