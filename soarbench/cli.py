@@ -287,8 +287,8 @@ def optimal(
     if improve:
         from optimal.references import improve_interface_references
 
-        with store:
-            tried = improve_interface_references(store)
+        with _open_store(results, create=False) as improving:
+            tried = improve_interface_references(improving)
         for item in tried:
             after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
             console.print(f"{item.scenario_name} seed {item.seed}: reference {item.before:.1f} beaten by"
