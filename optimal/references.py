@@ -358,7 +358,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     say) gains more than the reference on a deterministic scenario, its flight is a start the
     multi-start did not try. The NLP is solved again from it; a converged, re-simulated result above
     the old one replaces the reference in every suite that holds the flight (same key and version:
-    the reference is the best flight the optimiser found). Turbulent scenarios are left as they are.
+    the reference is the best flight the optimiser found). The mirror image's reference, mirrored, is a
+    rival flight too. Turbulent scenarios are left as they are.
     Returns what was tried.
     """
     records = store.records()
@@ -372,24 +373,30 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         if is_clairvoyant(scenario):
             continue
         reference = group[0].metrics["energy_gain_J_per_kg"]
-        rivals = [r for r in records if r.scenario_digest == digest and int(r.seed) == seed
+        # rival flights: stored controllers on this flight, and the reference of its mirror image
+        # (y -> -y; the dynamics are mirror-symmetric, so the mirrored flight gains the same energy)
+        mirror = scenario.mirrored().digest()
+        rivals = [(r, 1.0) for r in records if r.scenario_digest == digest and int(r.seed) == seed
                   and r.fidelity == "sixdof" and r.status in (Status.OK, Status.TERMINATED)
-                  and r.controller not in REFERENCES
-                  and r.metrics.get("energy_gain_J_per_kg", -math.inf) > reference + tolerance]
+                  and r.controller not in REFERENCES]
+        rivals += [(r, -1.0) for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
+        rivals = [(r, sign) for r, sign in rivals
+                  if r.metrics.get("energy_gain_J_per_kg", -math.inf) > reference + tolerance]
         if not rivals:
             continue
-        best = max(rivals, key=lambda r: r.metrics["energy_gain_J_per_kg"])
+        best, sign = max(rivals, key=lambda pair: pair[0].metrics["energy_gain_J_per_kg"])
         trajectory = store.trajectory(best.key)
-        commands = np.array([trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:]])
+        commands = np.array([trajectory["pitch_cmd"][1:], sign * np.asarray(trajectory["roll_cmd"][1:])])
+        beaten_by = best.controller if sign > 0 else f"{best.controller} of the mirror image"
         flight = scenario.with_seed(seed)
         plant_commands = commands[:, : flight.steps]
         plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
         rolled, states = fly(plant, flight, lambda state, k, c=plant_commands: c[:, k])
         direction = int(np.sign(np.mean(rolled[1]))) or 1
-        guess = rolled_guess(plant, flight, f"{best.controller}-flight", direction, rolled, states)
+        guess = rolled_guess(plant, flight, f"{beaten_by} flight", direction, rolled, states)
         result = interface_optimal(flight, [guess])
         after = result.energy_gain_J_per_kg if result.ok else None
-        outcome = Improvement(group[0].scenario_name, seed, best.controller, reference,
+        outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference,
                               best.metrics["energy_gain_J_per_kg"], after)
         done.append(outcome)
         if after is not None and after > reference:
@@ -403,7 +410,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                                                   seed, "sixdof", REPLAY_BUDGET_S),
                                       controller=ReplayCommands(result.commands))
                 note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg; re-solved from the flight"
-                        f" of {best.controller} ({outcome.flight:.3f} J/kg), which beat the multi-start"
+                        f" of {beaten_by} ({outcome.flight:.3f} J/kg), which beat the multi-start"
                         f" reference ({reference:.3f} J/kg)")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
