@@ -11,6 +11,7 @@ Three references (SPEC 2), each stored under its own controller name, privileged
 * ``steady-circling``: :func:`optimal.circling.steady_circling` for each thermal of the scenario at the
   start altitude, the best one kept. Its ``energy_gain_J_per_kg`` is g x climb x horizon, the energy a
   glider already centred at t = 0 would gain: E_circling - E_interface is "what getting there cost".
+  A scenario without a thermal has none.
 
 A reference that did not solve (no converged start, a re-simulation gap over 0.5 % of |dE|, a 3-DOF
 grid that did not converge) is stored with status ``solver_failure`` and IPOPT's status in the
@@ -119,7 +120,10 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
         digest = scenario.digest()
         scenarios[digest] = scenario
         turbulent = is_clairvoyant(scenario)
+        has_thermal = any(c.kind.endswith("thermal") for c in scenario.air.components)
         for name in references:
+            if name == CIRCLING and not has_thermal:
+                continue  # no thermal, no steady-circling limit: nothing to store
             for seed in seeds:
                 groups[(digest, name, int(seed) if turbulent else None)].append((suite, int(seed), scenario.name))
     tasks = []
@@ -204,10 +208,7 @@ def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
 def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
     from optimal.circling import steady_circling
 
-    thermals = [c for c in flight.air.components if c.kind.endswith("thermal")]
-    if not thermals:
-        message = "no thermal in the scenario: no steady-circling limit"
-        return [_record(task, target, Status.SOLVER_FAILURE, message, {}, {}, None) for target in task.targets]
+    thermals = [c for c in flight.air.components if c.kind.endswith("thermal")]  # plan() ensures one
     s = flight
     best = max((steady_circling(c, s.airframe, altitude=s.start.h, min_airspeed=s.min_airspeed,
                                 max_airspeed=s.max_airspeed) for c in thermals), key=lambda r: r.climb_rate)

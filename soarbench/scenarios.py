@@ -235,11 +235,23 @@ class Scenario:
         data = self.to_dict()
         for label in _LABEL_KEYS:
             data.pop(label)
-        canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), default=_json_default)
+        # -0.0 and 0.0 are the same flight (a mirrored heading of 0 is -0.0): hash them alike
+        canonical = json.dumps(_positive_zeros(data), sort_keys=True, separators=(",", ":"), default=_json_default)
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
 
 _LABEL_KEYS = ("name", "tags", "description")
+
+
+def _positive_zeros(value: Any) -> Any:
+    """``value`` with every -0.0 (in nested dicts and lists) replaced by 0.0."""
+    if isinstance(value, float):
+        return 0.0 if value == 0.0 else value
+    if isinstance(value, dict):
+        return {k: _positive_zeros(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_positive_zeros(v) for v in value]
+    return value
 
 
 def _has_field(obj: Any, name: str) -> bool:

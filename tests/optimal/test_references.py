@@ -119,6 +119,7 @@ def test_plan_solves_a_deterministic_flight_once_and_turbulence_per_seed():
     calm = [t for t in tasks if t.scenario == SHORT]
     assert len(calm) == 1
     assert {t[:2] for t in calm[0].targets} == {("a", 0), ("a", 1), ("a", 2), ("b", 0)}
+    assert not plan([("c", turbulent, [0])], [CIRCLING])  # no thermal: no steady-circling limit
     gusty = sorted((t for t in tasks if t.scenario == turbulent), key=lambda t: t.air_seed)
     assert [t.air_seed for t in gusty] == [0, 1]
     assert [t.targets for t in gusty] == [(("c", 0, "gusts"),), (("c", 1, "gusts"),)]
