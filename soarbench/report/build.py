@@ -450,7 +450,8 @@ def _policy_section(context: _Context, load_controllers: bool | Iterable[str]) -
 
     tau, w = _observation_ranges(context.records)
     not_maps, failed = [], []
-    names = sorted({r.controller for r in context.records},
+    # the optimal-control references are records, not controllers: nothing to load
+    names = sorted({r.controller for r in context.records if not an.is_reference(r.controller)},
                    key=lambda name: an.controller_sort_key(name, _role_names(context)))
     if load_controllers is not True:
         chosen = set(load_controllers)
