@@ -485,8 +485,16 @@ def train_correction(
     console.print(text, highlight=False, markup=False)
 
 
+def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM ends a run like Ctrl-C: worker processes are stopped, stored records are kept."""
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """Entry point: click's usage errors (unknown option, wrong type, missing argument) become one line."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _terminated)
     # typer vendors click; its UsageError is the base of BadParameter, which typer exports
     usage_error = typer.BadParameter.__mro__[1]
     try:

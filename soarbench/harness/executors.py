@@ -83,12 +83,21 @@ def execute(items: Sequence[Any], work: Callable[[Any], Any], keep: Callable[[An
             keep(work(item))
     elif executor == "local":
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+        try:
             futures = {pool.submit(work, item) for item in items}
             while futures:
                 done, futures = wait(futures, return_when=FIRST_COMPLETED)
                 for future in done:
                     keep(future.result())
+        except BaseException:
+            # interrupted (Ctrl-C, SIGTERM) or a failed write: stop the workers now instead of letting
+            # them finish tasks whose results nobody will store (the executor has no public terminate)
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     elif executor == "ray" or executor.startswith("ray://"):
         _run_ray(items, work, executor, jobs, keep)
     else:

@@ -94,3 +94,31 @@ def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
         assert _comparable(resumed) == _comparable(uninterrupted)
         keys = [r.key for r in resumed.records()]
         assert len(keys) == len(set(keys))
+
+
+def test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored(tmp_path):
+    results = tmp_path / "results"
+    suite = Path(__file__).with_name("slow_suite.toml")
+    command = [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite),
+               "--controller", "fixed-attitude,wings-level", "--results", str(results), "-j", "2"]
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    database = results / "results.sqlite"
+    deadline = time.time() + 120
+    while time.time() < deadline:  # until the workers are flying and something is stored
+        time.sleep(0.2)
+        if database.exists():
+            with ResultStore(results) as store:
+                if len(store.keys()) >= 1:
+                    break
+    workers = subprocess.run(["pgrep", "-P", str(child.pid)], capture_output=True, text=True).stdout.split()
+    assert workers, "the run should have worker processes"
+    child.send_signal(signal.SIGTERM)
+    child.wait(timeout=60)
+    assert child.returncode == 130
+    assert "Traceback" not in child.stderr.read()
+    time.sleep(1.0)
+    alive = [pid for pid in workers if Path(f"/proc/{pid}").exists()
+             and "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]]
+    assert not alive, f"workers still running after SIGTERM: {alive}"
+    with ResultStore(results) as store:
+        assert len(store.keys()) >= 1
