@@ -360,7 +360,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     multi-start did not try. The NLP is solved again from it; a converged, re-simulated result above
     the old one replaces the reference in every suite that holds the flight (same key and version:
     the reference is the best flight the optimiser found). The mirror image's reference, mirrored, is a
-    rival flight too. Turbulent scenarios are left as they are.
+    rival flight too. Under turbulence each seed is its own flight (the reference knows its gusts).
     Returns what was tried.
     """
     records = store.records()
@@ -371,8 +371,6 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     done: list[Improvement] = []
     for (digest, seed), group in sorted(by_flight.items()):
         scenario = Scenario.from_dict(group[0].scenario)
-        if is_clairvoyant(scenario):
-            continue
         reference = group[0].metrics["energy_gain_J_per_kg"]
         # rival flights: stored controllers on this flight, and the reference of its mirror image
         # (y -> -y; the dynamics are mirror-symmetric, so the mirrored flight gains the same energy)
@@ -410,8 +408,9 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                 episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE,
                                                   seed, "sixdof", REPLAY_BUDGET_S),
                                       controller=ReplayCommands(result.commands))
-                note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg; re-solved from the flight"
-                        f" of {beaten_by} ({outcome.flight:.3f} J/kg), which beat the multi-start"
+                gusts = "; clairvoyant: knows this seed's realised gusts" if result.clairvoyant else ""
+                note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg{gusts}; re-solved from the"
+                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), which beat the multi-start"
                         f" reference ({reference:.3f} J/kg)")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
