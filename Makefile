@@ -24,7 +24,7 @@ test: $(STAMP)
 # solve per seed, so Table 6 gets references for its first 5 seeds), the comparison report.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results -j 2 --improve
 	$(VENV)/bin/soarbench results results
 	$(VENV)/bin/soarbench report results --out reports/latest
 
@@ -33,6 +33,7 @@ paper: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results/paper -j 2
 	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2
 	$(VENV)/bin/soarbench run --suite paper-t2 --controller optimal-mpc --results results/paper -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper --improve
 	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
 
 lint: $(STAMP)
