@@ -376,7 +376,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         # (y -> -y; the dynamics are mirror-symmetric, so the mirrored flight gains the same energy)
         mirror = scenario.mirrored().digest()
         rivals = [(r, 1.0) for r in records if r.scenario_digest == digest and int(r.seed) == seed
-                  and r.fidelity == "sixdof" and r.status in (Status.OK, Status.TERMINATED)
+                  and r.fidelity == "sixdof" and r.status == Status.OK  # flew the whole horizon
                   and r.controller not in REFERENCES]
         rivals += [(r, -1.0) for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
         rivals = [(r, sign) for r, sign in rivals

@@ -172,7 +172,10 @@ def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
             continue
         score = (energy - e_ref[key]) / span
         scores[index] = score
-        if score > 1.0 + BEATS_REFERENCE_TOLERANCE and not is_reference(record.controller):
+        # only a flight that reached the horizon can beat the reference, which must fly all of it: an
+        # episode ended early by a limit stopped losing energy there, and its score says nothing about E_opt
+        if (score > 1.0 + BEATS_REFERENCE_TOLERANCE and not is_reference(record.controller)
+                and record.status == Status.OK):
             beats.append(f"{record.suite} / {record.scenario_name} / seed {record.seed}: {record.controller}"
                          f" scores S = {score:.3f} > 1, above {OPTIMAL_CONTROLLER}: that reference is wrong"
                          " there (SPEC section 2)")

@@ -34,12 +34,13 @@ def test_bad_optimal_options_get_one_line_and_exit_2(tmp_path, args, field):
     assert "Traceback" not in result.stderr
 
 
-def record(controller: str, energy: float, privileged: bool = False) -> EpisodeRecord:
+def record(controller: str, energy: float, privileged: bool = False, status: str = Status.OK) -> EpisodeRecord:
     scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0))
     return EpisodeRecord(
         suite="paper-t2", scenario_name="s", scenario_digest=scenario.digest(), scenario=scenario.to_dict(),
         controller=controller, controller_version="1", privileged=privileged, seed=0, fidelity="sixdof",
-        status=Status.OK, end_reason="horizon", message=None, metrics={"energy_gain_J_per_kg": energy},
+        status=status, end_reason="horizon" if status == Status.OK else "altitude_below_minimum", message=None,
+        metrics={"energy_gain_J_per_kg": energy},
         trajectory={})
 
 
@@ -47,7 +48,8 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         store.write([record("wings-level", -100.0), record("optimal-interface", 900.0, True),
                      record("good", 400.0), record("too-good", 1000.0),
-                     record("optimal-airframe", 1200.0, True), record("optimal-mpc", 950.0, True)])
+                     record("optimal-airframe", 1200.0, True), record("optimal-mpc", 950.0, True),
+                     record("crashed-early", 950.0, status=Status.TERMINATED)])
     result = soarbench("results", str(tmp_path / "r.sqlite"), "--json")
     assert result.returncode == 0, result.stderr
     rows = {row["controller"]: row for row in map(json.loads, result.stdout.splitlines())}
@@ -57,6 +59,8 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     assert "too-good" in result.stderr and "reference is wrong" in result.stderr
     # a looser reference above the interface one is expected; a privileged controller above it is not
     assert "optimal-mpc" in result.stderr and "optimal-airframe" not in result.stderr
+    # an episode ended early by a limit did not fly the horizon: it cannot beat the reference
+    assert rows["crashed-early"]["score_S"] == pytest.approx(1.05) and "crashed-early" not in result.stderr
     table = soarbench("results", str(tmp_path / "r.sqlite"))
     assert "REFERENCE BEATEN" in table.stdout and "too-good" in table.stdout
     assert "optimal-interface (privileged)" in table.stdout
