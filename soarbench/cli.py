@@ -117,7 +117,8 @@ def _open_store(path: str, create: bool):
 @app.command()
 def run(
     suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
-    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated; 'all' = every registered one not marked expensive"),
+    controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated;"
+                                   " 'all' = every registered one not marked expensive"),
     results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
@@ -251,10 +252,10 @@ def optimal(
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
     starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
-    max_seeds: int = typer.Option(None, "--max-seeds",
-                                  help="solve only the first N seeds of each scenario (turbulence: one solve per seed)"),
-    improve: bool = typer.Option(False, "--improve",
-                                 help="then re-solve every interface reference a stored controller beats, from its flight"),
+    max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
+                                  " (turbulence: one solve per seed)"),
+    improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference a stored"
+                                 " controller beats, from its flight"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn

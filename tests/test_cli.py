@@ -82,7 +82,7 @@ def test_bad_suite_file_and_unwritable_results_keep_existing_results(tmp_path):
               "--fidelity", "pointmass")
     before = soarbench("results", str(results), "--json").stdout
     bad = tmp_path / "bad.toml"
-    bad.write_text('[suite]\nname = "bad"\n[[scenario]]\nname = "x"\n[[scenario.air]]\nkind = "bell_thermal"\nradius = -5.0\n')
+    bad.write_text('[suite]\nname = "bad"\n[[scenario]]\nname = "x"\n[[scenario.air]]\nkind = "bell_thermal"\nradius = -5.0\n')  # noqa: E501
     result = soarbench("run", "--suite", str(bad), "--controller", "wings-level", "--results", str(results),
                        check=False)
     assert result.returncode == 2 and "radius" in result.stderr and len(result.stderr.strip().splitlines()) == 1

@@ -157,7 +157,8 @@ def drag_coefficient(airframe: Airframe, alpha: Any) -> Any:
 #  * Our choices [C]: Jxz from openKITE's Ixz scaled by mass (sign converted to Beard & McLain);
 #    Oswald e = 0.86 from openKITE's older EasyGlider files (the XFLR value 0.982 is inviscid);
 #    Cn_da with the adverse-yaw sign; a stall at CL_max = 1.10 near alpha = 6 deg (sigmoid centre 0.14 rad,
-#    sharpness 80/rad; TU Braunschweig's wing data give CL_max 1.0-1.1); control-surface limits of +-20 deg (neither source gives them).
+#    sharpness 80/rad; TU Braunschweig's wing data give CL_max 1.0-1.1); control-surface limits of +-20 deg
+#    (neither source gives them).
 #  CD0 = 0.010 is optimistic for a foam airframe (real ones are nearer 0.02-0.03): it is what the
 #  paper's flight envelope (start 8 m/s, cruise ~10 m/s, stall well below 8 m/s) needs with this
 #  wing; the resulting best L/D (~25) is that of a clean 2 m sailplane rather than a foam trainer.

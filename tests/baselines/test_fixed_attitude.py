@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from baselines.fixed_attitude import (
+    FixedAttitude,
     FixedAttitudeTrained,
     FixedAttitudeTuned,
     fly_fixed_attitudes,
@@ -26,9 +27,7 @@ def t2_scenario():
 def test_batched_flight_equals_the_harness_episode():
     scenario = t2_scenario()
     gains = fly_fixed_attitudes(scenario, np.array([[0.0, math.radians(30.0)], [-0.1, -0.3]]))
-    from baselines.fixed_attitude import FixedAttitude
-
-    for (pitch, roll), gain in zip([(0.0, math.radians(30.0)), (-0.1, -0.3)], gains):
+    for (pitch, roll), gain in zip([(0.0, math.radians(30.0)), (-0.1, -0.3)], gains, strict=True):
         record = run_episode(EpisodeTask("paper-t2", scenario, "fixed-attitude", 0, "sixdof"),
                              controller=FixedAttitude(pitch, roll))
         assert abs(record.metrics["energy_gain_J_per_kg"] - gain) < 1e-6

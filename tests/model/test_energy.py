@@ -9,11 +9,11 @@ the step's energy change (~3-6 J/kg).
 import numpy as np
 import pytest
 
-RTOL = 1e-4
-
 from soarbench.atmosphere import Air, BellThermal
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import Fidelity, initial_state, make_plant
+
+RTOL = 1e-4
 
 
 def _budget_steps(fidelity, air, steps=15):
