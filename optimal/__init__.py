@@ -1,0 +1,9 @@
+"""Optimal-control references for soarbench (SPEC 2): the energy ceilings every controller is scored against.
+
+* :mod:`optimal.interface` — interface-optimal: 1 s (theta, phi) commands through the env's 6-DOF ``Plant.step``;
+* :mod:`optimal.airframe` — airframe-optimal: the 3-DOF point mass with continuous (alpha, bank);
+* :mod:`optimal.circling` — the steady-circling limit once centred;
+* :mod:`optimal.mpc` — ``optimal-mpc``, a clairvoyant receding-horizon controller on the interface NLP;
+* :mod:`optimal.references` — the references as results-store records, ``soarbench optimal``;
+* :mod:`optimal.guesses`, :mod:`optimal.limits`, :mod:`optimal.result` — starts, envelope, result types.
+"""
