@@ -4,8 +4,9 @@ Run: ``.venv/bin/python benchmarks/optimal_speed.py [--scenarios N]``.
 
 For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
 
-* interface-optimal as ``soarbench optimal`` does (two starts from simulated centring flights, both
-  turn directions), against a single start from the wings-level glide (no informed guess);
+* interface-optimal as ``soarbench optimal`` does (two starts from simulated flights, both turn
+  directions), against a single start from the wings-level glide (no informed guess), and the same
+  two starts with the shooting nodes evaluated in parallel (OpenMP threads in the compiled NLP);
 * airframe-optimal as ``soarbench optimal`` does (two starts on the 0.5 s grid, then the 0.25 s grid
   warm-started from the coarse solution's primal and dual values), against a single cold start on the
   0.25 s grid;
@@ -60,6 +61,10 @@ def main() -> None:
         result_one, wall_one = timed(interface_optimal, scenario, [circling_guess(plant, scenario, 0.0)])
         print(describe("interface, 1 start (wings level)", result_one, wall_one))
         print(f"  ratio interface wall time, default / single start: {wall / wall_one:.2f}")
+        interface_optimal(scenario, 1, max_iter=1, openmp=True)  # compile the OpenMP build (cached)
+        result_omp, wall_omp = timed(interface_optimal, scenario, 2, openmp=True)
+        print(describe("interface, 2 starts, OpenMP nodes", result_omp, wall_omp))
+        print(f"  ratio interface wall time, OpenMP / default: {wall_omp / wall:.2f}")
 
         result, wall = timed(airframe_optimal, scenario, 2)
         print(describe("airframe, 2 starts + warm refinement", result, wall))
