@@ -15,25 +15,17 @@ the virtual machine (same numbers, slower).
 
 from __future__ import annotations
 
-import hashlib
-import logging
 import os
-import subprocess
 import tempfile
-import threading
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 
-from soarbench.model.compiled import cache_dir, compiler
-
-log = logging.getLogger(__name__)
+from soarbench.model.compiled import cached_library, compiler
 
 # -O1: the Hessian code of a 50-sub-step fold is ~10 MB of C; -O2 compiles ~3x longer for ~10 % speed.
 NLP_COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
-
-_LOCK = threading.Lock()
 
 
 def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
@@ -61,22 +53,5 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
         finally:
             os.chdir(cwd)
         source = Path(tmp, c_name).read_bytes()
-    digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
-    directory = cache_dir()
-    library = directory / f"nlp_{name}_{digest}.so"
-    with _LOCK:
-        if not library.exists():
-            directory.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=directory) as tmp:
-                c_file = Path(tmp, f"{name}.c")
-                c_file.write_bytes(source)
-                built = Path(tmp, library.name)
-                log.info("compiling the NLP functions of %s (once per model and horizon)", name)
-                result = subprocess.run([cc, *flags, str(c_file), "-o", str(built), "-lm"],
-                                        capture_output=True, text=True, check=False)
-                if result.returncode != 0:
-                    log.warning("compiling %s failed, using CasADi's virtual machine: %s",
-                                name, result.stderr.strip()[:500])
-                    return generator
-                os.replace(built, library)  # atomic: a concurrent process never loads half a file
-    return ca.nlpsol(name, "ipopt", str(library), options)
+    library = cached_library(source, f"nlp_{name}", flags, cc)
+    return generator if library is None else ca.nlpsol(name, "ipopt", str(library), options)

@@ -17,6 +17,8 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
+from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -26,6 +28,8 @@ log = logging.getLogger(__name__)
 # -O2 without -ffast-math: fast-math could reorder floating-point sums and break bit-identity with the
 # virtual machine (and NaN checks).
 COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
+
+_LOCK = threading.Lock()  # threads of one process build a library once
 
 
 def cache_dir() -> Path:
@@ -48,22 +52,34 @@ def compile_function(function: ca.Function) -> ca.Function:
         generator.add(function)
         generator.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_bytes()
-    digest = hashlib.sha256(source + " ".join(COMPILER_FLAGS).encode()).hexdigest()[:20]
+    library = cached_library(source, name, COMPILER_FLAGS, cc)
+    return function if library is None else ca.external(name, str(library))
+
+
+def cached_library(source: bytes, stem: str, flags: Sequence[str], cc: str) -> Path | None:
+    """The shared library built from C ``source`` with ``flags`` by ``cc``, from the cache or built now.
+
+    Named ``<stem>_<hash of source and flags>.so`` in :func:`cache_dir`, so a changed source never
+    loads a stale library; moved into place atomically, so a concurrent process never loads half a
+    file. None (with a warning) where the compiler fails: callers then keep CasADi's virtual machine.
+    """
+    digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
     directory = cache_dir()
-    library = directory / f"{name}_{digest}.so"
-    if not library.exists():
+    library = directory / f"{stem}_{digest}.so"
+    with _LOCK:
+        if library.exists():
+            return library
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as tmp:
-            c_file = Path(tmp, f"{name}.c")
+            c_file = Path(tmp, f"{stem}.c")
             c_file.write_bytes(source)
             built = Path(tmp, library.name)
-            result = subprocess.run(
-                [cc, *COMPILER_FLAGS, str(c_file), "-o", str(built), "-lm"],
-                capture_output=True, text=True, check=False,
-            )
+            log.info("compiling %s (once per source)", stem)
+            result = subprocess.run([cc, *flags, str(c_file), "-o", str(built), "-lm"],
+                                    capture_output=True, text=True, check=False)
             if result.returncode != 0:
                 log.warning("compiling %s failed, using CasADi's virtual machine: %s",
-                            name, result.stderr.strip()[:500])
-                return function
-            os.replace(built, library)  # atomic: concurrent workers never load a half-written file
-    return ca.external(name, str(library))
+                            stem, result.stderr.strip()[:500])
+                return None
+            os.replace(built, library)
+    return library
