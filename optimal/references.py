@@ -51,7 +51,7 @@ AIRFRAME = "optimal-airframe"
 CIRCLING = "steady-circling"
 REFERENCES = (INTERFACE, AIRFRAME, CIRCLING)
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
-FIDELITY = {INTERFACE: "sixdof", AIRFRAME: "sixdof", CIRCLING: "sixdof"}
+FIDELITY = "sixdof"
 """Every reference is stored as a ``sixdof`` result: it is the ceiling of the benchmark's main (6-DOF)
 episodes, and the normalised score pairs records of the same fidelity. The airframe reference's own
 model (3-DOF) is named in its ``message``."""
@@ -104,7 +104,7 @@ class ReferenceTask:
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
-        return [EpisodeKey(self.scenario.digest(), self.reference, version, seed, FIDELITY[self.reference], suite)
+        return [EpisodeKey(self.scenario.digest(), self.reference, version, seed, FIDELITY, suite)
                 for suite, seed, _ in self.targets]
 
 
@@ -140,7 +140,7 @@ def _record(task: ReferenceTask, target: tuple[str, int, str], status: str, mess
         suite=suite, scenario_name=name, scenario_digest=task.scenario.digest(),
         scenario=task.scenario.to_dict(), controller=task.reference,
         controller_version=reference_version(task.reference), privileged=True, seed=seed,
-        fidelity=FIDELITY[task.reference], status=status, end_reason=end_reason, message=message,
+        fidelity=FIDELITY, status=status, end_reason=end_reason, message=message,
         metrics=metrics, trajectory=trajectory, soarbench_version=soarbench.__version__, git_commit=git_commit())
 
 
@@ -291,13 +291,15 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
             continue
         todo.append(task)
 
+    task_of = {task.keys()[0]: task for task in todo}  # a solve's records come back in its targets' order
+
     def keep(records: list[EpisodeRecord]) -> None:
         nonlocal solved, failures
         store.write([r for r in records if r.key not in stored])
         solved += 1
         failures += sum(r.status == Status.SOLVER_FAILURE for r in records)
         if on_task is not None:
-            on_task(next(t for t in todo if t.keys()[0] == records[0].key))
+            on_task(task_of[records[0].key])
 
     execute(todo, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures)
@@ -399,8 +401,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                               best.metrics["energy_gain_J_per_kg"], after)
         done.append(outcome)
         if after is not None and after > reference:
-            task = ReferenceTask(Scenario.from_dict(group[0].scenario), INTERFACE, seed,
-                                 tuple((r.suite, int(r.seed), r.scenario_name) for r in group))
+            targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
+            task = ReferenceTask(scenario, INTERFACE, seed, targets)
             solver = _solver_metrics(result)
             new = []
             for target in task.targets:

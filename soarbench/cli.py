@@ -420,6 +420,16 @@ train_app = typer.Typer(no_args_is_help=True, help="Train the learned baselines 
 app.add_typer(train_app, name="train")
 
 
+def _training_output(out: str | None, train) -> str:
+    """Run a training command; its bad options and unwritable output become one line and exit 2."""
+    try:
+        return train()
+    except ValueError as error:
+        fail(str(error))
+    except OSError as error:
+        fail(f"cannot write {out!r}: {error.strerror or error}")
+
+
 @train_app.command("td3")
 def train_td3(
     seeds: int = typer.Option(5, "--seeds", help="agents to train (seeds 0 .. N-1; the paper trains five)"),
@@ -445,13 +455,8 @@ def train_td3(
             progress.update(bars[event.seed], completed=event.max_steps if event.done else event.steps,
                             note=f"episodes {event.episodes}, MA40 {ma} J/kg")
 
-        try:
-            text = train_td3_command(seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out,
-                                     progress=update)
-        except ValueError as error:
-            fail(str(error))
-        except OSError as error:
-            fail(f"cannot write {out!r}: {error.strerror or error}")
+        text = _training_output(out, lambda: train_td3_command(
+            seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out, progress=update))
     console.print(text, highlight=False, markup=False)
 
 
@@ -476,13 +481,8 @@ def train_correction(
         def update(done: int, total: int) -> None:
             progress.update(bar, completed=done, total=total)
 
-        try:
-            text = train_correction_command(policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed,
-                                            progress=update)
-        except ValueError as error:
-            fail(str(error))
-        except OSError as error:
-            fail(f"cannot write {out!r}: {error.strerror or error}")
+        text = _training_output(out, lambda: train_correction_command(
+            policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed, progress=update))
     console.print(text, highlight=False, markup=False)
 
 
