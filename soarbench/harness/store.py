@@ -297,7 +297,10 @@ class ResultStore:
                     self._check_meta(conn, tables)
                 conn.execute("COMMIT")
             except BaseException:
-                conn.execute("ROLLBACK")
+                # An interrupt (SIGTERM, Ctrl-C) can land just after COMMIT returned: then there is no
+                # transaction to roll back, and a ROLLBACK would replace the interrupt with an error.
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
                 raise
         except sqlite3.DatabaseError as err:
             # "file is not a database", "database disk image is malformed", ...
@@ -380,7 +383,9 @@ class ResultStore:
                     written += self._insert_row(conn, episode_row, trajectory_row)
                 conn.execute("COMMIT")
             except BaseException:
-                conn.execute("ROLLBACK")
+                # only if still open: see the schema transaction above
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
                 raise
         except sqlite3.Error as err:
             err.add_note(f"results store {self.path}")

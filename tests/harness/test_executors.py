@@ -114,8 +114,9 @@ def test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored(tmp_path):
     assert workers, "the run should have worker processes"
     child.send_signal(signal.SIGTERM)
     child.wait(timeout=60)
-    assert child.returncode == 130
-    assert "Traceback" not in child.stderr.read()
+    stderr = child.stderr.read()
+    assert child.returncode == 130, stderr
+    assert "Traceback" not in stderr
     time.sleep(1.0)
     alive = [pid for pid in workers if Path(f"/proc/{pid}").exists()
              and "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]]

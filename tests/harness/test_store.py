@@ -340,6 +340,37 @@ def test_sigkill_inside_an_open_transaction_rolls_it_back(store_path: Path) -> N
     assert _assert_complete_and_resumable(store_path, 10) == 5
 
 
+class _InterruptAfter:
+    """A connection that runs each statement, then raises KeyboardInterrupt after the named one."""
+
+    def __init__(self, conn: sqlite3.Connection, statement: str) -> None:
+        self._conn, self._statement = conn, statement
+
+    def execute(self, sql: str, *args):
+        result = self._conn.execute(sql, *args)
+        if sql.startswith(self._statement):
+            raise KeyboardInterrupt
+        return result
+
+    def __getattr__(self, name: str):
+        return getattr(self._conn, name)
+
+
+@pytest.mark.parametrize("statement, stored", [("COMMIT", 1), ("INSERT INTO episodes", 0)])
+def test_an_interrupt_during_a_write_stays_an_interrupt(store_path: Path, monkeypatch, statement: str,
+                                                        stored: int) -> None:
+    # SIGTERM turns into KeyboardInterrupt wherever the main thread is; landing just after COMMIT
+    # (nothing left to roll back) it must not become an sqlite error, which would end the CLI with 1.
+    with ResultStore(store_path) as store:
+        real = store._connection()
+        monkeypatch.setattr(store, "_connection", lambda: _InterruptAfter(real, statement))
+        with pytest.raises(KeyboardInterrupt):
+            store.write([make_record(0)])
+        monkeypatch.undo()
+        assert len(store) == stored
+        assert store.write([make_record(0)]) == 1 - stored  # the store is still usable
+
+
 # -------------------------------------------------------------------------------- export
 
 
