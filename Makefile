@@ -16,8 +16,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# --dist loadgroup: tests that share one expensive optimal-control solve (xdist_group) run on one worker.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 # The main job: the paper suite with every registered controller, its optimal-control references
 # (the first run solves them, ~40 min on 2 cores; later runs reuse the stored ones; turbulence needs one
@@ -37,7 +38,7 @@ paper: $(STAMP)
 	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks
+	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks docs
 
 clean:
 	rm -rf $(VENV) .soarbench-cache

@@ -11,6 +11,8 @@ compiler is found the Function is returned as it is (CasADi's virtual machine: s
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import logging
 import os
@@ -30,6 +32,19 @@ log = logging.getLogger(__name__)
 COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
 
 _LOCK = threading.Lock()  # threads of one process build a library once
+
+
+@contextlib.contextmanager
+def _build_lock(library: Path):
+    """Held while ``library`` is checked for and built: threads here, and other processes (the workers
+    of a parallel run, pytest-xdist) wait for the first builder and load its file instead of
+    compiling the same minutes-long source again."""
+    with _LOCK, open(library.with_suffix(".lock"), "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def cache_dir() -> Path:
@@ -66,10 +81,12 @@ def cached_library(source: bytes, stem: str, flags: Sequence[str], cc: str) -> P
     digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
     directory = cache_dir()
     library = directory / f"{stem}_{digest}.so"
-    with _LOCK:
-        if library.exists():
+    if library.exists():
+        return library
+    directory.mkdir(parents=True, exist_ok=True)
+    with _build_lock(library):
+        if library.exists():  # built by another process while this one waited
             return library
-        directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as tmp:
             c_file = Path(tmp, f"{stem}.c")
             c_file.write_bytes(source)

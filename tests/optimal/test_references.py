@@ -41,6 +41,14 @@ def short_airframe():
     return airframe_optimal(SHORT, starts=2)
 
 
+@pytest.fixture(scope="module")
+def paper_airframe():
+    """The point-mass optimum of paper-t2's first start: one solve for the two tests that read it."""
+    scenario = load_suite("paper-t2").scenarios[0]
+    return scenario, airframe_optimal(scenario, starts=2)
+
+
+@pytest.mark.xdist_group("short-references")
 def test_interface_reference_resimulates_to_the_nlp_value(short_interface):
     result = short_interface
     assert result.ok, result.starts
@@ -59,6 +67,7 @@ def test_interface_reference_resimulates_to_the_nlp_value(short_interface):
     assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, rel=1e-7)
 
 
+@pytest.mark.xdist_group("short-references")
 @pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude", "fixed-attitude-tuned", "pilot-centring",
                                         "ardusoar", "td3", "optimised-td3"])
 def test_interface_reference_is_above_the_controllers(short_interface, controller):
@@ -67,13 +76,15 @@ def test_interface_reference_is_above_the_controllers(short_interface, controlle
     assert record.metrics["energy_gain_J_per_kg"] <= short_interface.energy_gain_J_per_kg
 
 
+@pytest.mark.xdist_group("short-references")
 def test_airframe_reference_is_the_looser_ceiling(short_interface, short_airframe):
     assert short_airframe.ok, short_airframe.notes
     assert short_airframe.energy_gain_J_per_kg >= short_interface.energy_gain_J_per_kg
 
 
-def test_airframe_mesh_refinement_and_resimulation_on_a_paper_thermal():
-    result = airframe_optimal(load_suite("paper-t2").scenarios[0], starts=2)
+@pytest.mark.xdist_group("paper-airframe")
+def test_airframe_mesh_refinement_and_resimulation_on_a_paper_thermal(paper_airframe):
+    _, result = paper_airframe
     assert result.ok, result.notes
     assert result.relative_discrepancy <= 0.005  # re-simulated with 8x finer RK4 sub-steps
     values = [float(v.split("->")[1].split()[0]) for v in result.notes[-1].split(": ", 1)[1].split(", ")]
@@ -81,9 +92,9 @@ def test_airframe_mesh_refinement_and_resimulation_on_a_paper_thermal():
     assert result.energy_gain_J_per_kg == pytest.approx(values[-1], rel=0.005)
 
 
-def test_long_horizon_climb_of_the_point_mass_optimum_meets_the_steady_circling_limit():
-    scenario = load_suite("paper-t2").scenarios[0]
-    result = airframe_optimal(scenario, starts=2)
+@pytest.mark.xdist_group("paper-airframe")
+def test_long_horizon_climb_of_the_point_mass_optimum_meets_the_steady_circling_limit(paper_airframe):
+    scenario, result = paper_airframe
     circling = steady_circling(scenario.air.components[0], altitude=scenario.start.h)
     t, h = result.trajectory.array("t"), result.trajectory.array("h")
     # centred from 50 s on; the last 20 s trade height for speed (the horizon's end game), so measure 50-80 s
