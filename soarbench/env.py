@@ -17,6 +17,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from soarbench.atmosphere import Air, BellThermal
+from soarbench.model import pointmass
 from soarbench.model.plant import READING_NAMES, Fidelity, Plant, initial_state, make_plant
 from soarbench.scenarios import Scenario, StartState
 
@@ -69,10 +70,13 @@ def observation(readings: np.ndarray, torque_scale: float = TORQUE_SCALE) -> np.
     return np.stack([tau, readings[_READING["updraft"]]]).astype(np.float32)
 
 
-def end_reasons(scenario: Scenario, state: np.ndarray, readings: np.ndarray,
-                altitude_index: int) -> list[str | None]:
+def end_reasons(scenario: Scenario, plant: Plant, state: np.ndarray, readings: np.ndarray) -> list[str | None]:
     """Why each glider's episode ended (columns), or None; termination only, truncation is apart."""
-    altitude = state[altitude_index]
+    altitude = state[plant.index("h")]
+    if plant.fidelity is Fidelity.POINTMASS:
+        steep = np.abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH
+    else:
+        steep = np.zeros(state.shape[1], dtype=bool)
     airspeed = readings[_READING["airspeed"]]
     finite = np.all(np.isfinite(state), axis=0) & np.all(np.isfinite(readings), axis=0)
     reasons: list[str | None] = []
@@ -85,6 +89,8 @@ def end_reasons(scenario: Scenario, state: np.ndarray, readings: np.ndarray,
             reasons.append("airspeed_below_minimum")
         elif airspeed[i] > scenario.max_airspeed:
             reasons.append("airspeed_above_maximum")
+        elif steep[i]:
+            reasons.append("flight_path_beyond_point_mass")
         else:
             reasons.append(None)
     return reasons
@@ -143,7 +149,9 @@ class ThermalSoaringEnv(gym.Env):
     deterministic.
 
     ## Episode End
-    Termination [P]: h < 20 m, airspeed < 5 m/s or > 30 m/s; also a non-finite state (never silent).
+    Termination [P]: h < 20 m, airspeed < 5 m/s or > 30 m/s; also a non-finite state (never silent)
+    and, for the point mass only, a flight path steeper than 80 deg, where it stops being a model of
+    the glider (``pointmass.MAX_FLIGHT_PATH``) [C].
     Truncation: the scenario's horizon, 100 s [P]. ``info["end_reason"]`` names which.
 
     ## Arguments
@@ -201,7 +209,7 @@ class ThermalSoaringEnv(gym.Env):
         energy = float(readings[_READING["energy"]])
         reward = energy - self._energy
         self._energy = energy
-        reason = end_reasons(flight.scenario, self._state[:, None], readings[:, None], plant.index("h"))[0]
+        reason = end_reasons(flight.scenario, plant, self._state[:, None], readings[:, None])[0]
         terminated = reason is not None
         truncated = not terminated and self._steps >= flight.scenario.steps
         if truncated:
@@ -300,7 +308,7 @@ class ThermalSoaringVectorEnv(VectorEnv):
         energy = readings[_READING["energy"]]
         rewards = np.where(resetting, 0.0, energy - self._energy)
         self._energy = energy.copy()
-        reasons = end_reasons(self.scenario, self._states, readings, self._plant.index("h"))
+        reasons = end_reasons(self.scenario, self._plant, self._states, readings)
         terminated = np.array([r is not None for r in reasons]) & ~resetting
         truncated = ~terminated & ~resetting & (self._steps >= self.scenario.steps)
         observations = self._observe(readings)

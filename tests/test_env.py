@@ -11,8 +11,15 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import soarbench
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
-from soarbench.env import ThermalSoaringEnv, action_to_command, command_to_action, training_scenario
-from soarbench.scenarios import Scenario, StartState
+from soarbench.env import (
+    ThermalSoaringEnv,
+    ThermalSoaringVectorEnv,
+    action_to_command,
+    command_to_action,
+    training_scenario,
+)
+from soarbench.model.pointmass import MAX_FLIGHT_PATH
+from soarbench.scenarios import Scenario, StartState, load_suite
 
 FIDELITIES = ["sixdof", "pointmass"]
 
@@ -132,6 +139,37 @@ def test_stall_terminates_with_reason():
             reasons.append(info["end_reason"])
             break
     assert reasons and reasons[0] in {"airspeed_below_minimum", "altitude_below_minimum"}
+
+
+def test_point_mass_ends_where_it_stops_modelling_the_glider():
+    # paper-t6 seed 0, wings level: a gust stalls the glider near t = 13 s. The point mass keeps its
+    # pitch at 0 while the flight path falls through -90 deg (where its heading rate is singular);
+    # the episode must end there, not fly on upside down, and the vector env must agree.
+    scenario = load_suite("paper-t6").scenarios[0]
+    level = command_to_action(np.zeros(2))
+    env = ThermalSoaringEnv(scenario=scenario, fidelity="pointmass")
+    env.reset(seed=0)
+    flight_paths = []
+    for _ in range(100):
+        *_, terminated, truncated, info = env.step(level)
+        if terminated or truncated:
+            break
+        flight_paths.append(info["state"]["flight_path"])
+    assert info["end_reason"] == "flight_path_beyond_point_mass"
+    assert abs(info["state"]["flight_path"]) > MAX_FLIGHT_PATH
+    assert max(np.abs(flight_paths)) <= MAX_FLIGHT_PATH and info["state"]["h"] > scenario.min_altitude
+    vector = ThermalSoaringVectorEnv(1, scenario=scenario, fidelity="pointmass")
+    vector.reset(seed=0)
+    for _ in range(len(flight_paths) + 1):
+        *_, terminated, _, infos = vector.step(level[None, :])
+    assert terminated[0] and infos["end_reason"][0] == "flight_path_beyond_point_mass"
+    sixdof = ThermalSoaringEnv(scenario=scenario, fidelity="sixdof")  # the rule is the point mass's only
+    sixdof.reset(seed=0)
+    for _ in range(100):
+        *_, terminated, truncated, info = sixdof.step(level)
+        if terminated or truncated:
+            break
+    assert info["end_reason"] != "flight_path_beyond_point_mass"
 
 
 @pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0], [0.0, 0.0, 0.0]])

@@ -38,6 +38,12 @@ from soarbench.model.frames import body_to_ned, wing_tip_positions
 STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading", "roll", "pitch", "t")
 STATE_UNITS = ("m", "m", "m", "m/s", "rad", "rad", "rad", "rad", "s")
 
+# Where the point mass stops being a model of the glider [C]. Its heading rate divides by cos(gamma),
+# singular in a vertical dive or climb, and it holds the commanded pitch whatever the air does, which
+# the 6-DOF cannot once it stalls: at theta_cmd = 0 in a stall gamma runs through -90 deg to -180 deg
+# (measured in paper-t6, docs/reproduction.md). Episodes end past this |gamma| (rad).
+MAX_FLIGHT_PATH = 1.3962634015954636  # 80 deg
+
 
 @dataclass(frozen=True)
 class PointMassResponse:
