@@ -20,6 +20,7 @@ kinematic identity for beta = 0 (e.g. Stevens & Lewis, *Aircraft Control and Sim
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,7 +43,7 @@ STATE_UNITS = ("m", "m", "m", "m/s", "rad", "rad", "rad", "rad", "s")
 # singular in a vertical dive or climb, and it holds the commanded pitch whatever the air does, which
 # the 6-DOF cannot once it stalls: at theta_cmd = 0 in a stall gamma runs through -90 deg to -180 deg
 # (measured in paper-t6, docs/reproduction.md). Episodes end past this |gamma| (rad).
-MAX_FLIGHT_PATH = 1.3962634015954636  # 80 deg
+MAX_FLIGHT_PATH = math.radians(80.0)
 
 
 @dataclass(frozen=True)
