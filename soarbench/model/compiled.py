@@ -6,8 +6,8 @@ same operations in the same order). This is what makes the batched simulator fas
 
 The cache folder is ``$SOARBENCH_CACHE`` or ``~/.cache/soarbench``; a library is named by the hash of
 its C source and the compiler flags, so a model change can never load a stale library; a file lock
-next to it makes concurrent processes build it once. Where no C
-compiler is found the Function is returned as it is (CasADi's virtual machine: same numbers, slower).
+next to it makes concurrent processes build it once. Where no C compiler is found the Function is
+returned as it is (CasADi's virtual machine: same numbers, slower).
 """
 
 from __future__ import annotations
