@@ -9,7 +9,7 @@ the step's energy change (~3-6 J/kg).
 import numpy as np
 import pytest
 
-from soarbench.atmosphere import Air, BellThermal
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import Fidelity, initial_state, make_plant
 
@@ -59,3 +59,15 @@ def test_uniform_updraft_adds_exactly_g_w(fidelity):
     delta, aero, updraft, gust = rows.T
     np.testing.assert_allclose(updraft, GRAVITY * w, rtol=1e-6)
     np.testing.assert_allclose(delta - aero, GRAVITY * w, rtol=RTOL)
+
+
+@pytest.mark.parametrize("fidelity", list(Fidelity))
+def test_turbulent_energy_identity(fidelity):
+    # Dryden moderate (paper-t6's air): the gust term is what a time-varying wind adds or takes, and the
+    # three terms still sum to the energy change (the budget docs/checks/dryden_energy.py relies on);
+    # measured residual <= 7.5e-5 J/kg per hold against terms of up to ~18 J/kg
+    air = Air((DrydenTurbulence(intensity="moderate", seed=4),))
+    rows = _budget_steps(fidelity, air, steps=10)
+    delta, aero, updraft, gust = rows.T
+    np.testing.assert_allclose(delta, aero + updraft + gust, rtol=RTOL, atol=1e-3)
+    assert np.all(np.abs(gust) > 0) and np.all(updraft != 0)
