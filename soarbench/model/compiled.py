@@ -13,7 +13,6 @@ returned as it is (CasADi's virtual machine: same numbers, slower).
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import logging
 import os
@@ -25,6 +24,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: processes may then compile the same library twice (harmless, slower)
+    fcntl = None
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +45,9 @@ def _build_lock(library: Path):
     of a parallel run, pytest-xdist) wait for the first builder and load its file instead of
     compiling the same minutes-long source again."""
     with _LOCK, open(library.with_suffix(".lock"), "a") as handle:
+        if fcntl is None:
+            yield
+            return
         fcntl.flock(handle, fcntl.LOCK_EX)
         try:
             yield
