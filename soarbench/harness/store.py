@@ -35,6 +35,7 @@ Concurrency and crashes
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -165,6 +166,23 @@ def resolve_store_path(path: str | os.PathLike[str]) -> Path:
     return given
 
 
+@contextlib.contextmanager
+def _transaction(conn: sqlite3.Connection, begin: str) -> Iterator[None]:
+    """``begin`` ... COMMIT around the block; ROLLBACK if it raises (an interrupt included).
+
+    ROLLBACK only while the transaction is still open: an interrupt (SIGTERM, Ctrl-C) can land just
+    after COMMIT returned, and a ROLLBACK then would replace the interrupt with an sqlite error.
+    """
+    conn.execute(begin)
+    try:
+        yield
+        conn.execute("COMMIT")
+    except BaseException:
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
+        raise
+
+
 class ResultStore:
     """The SQLite results store of one ``--results PATH``; see the module docstring for the schema.
 
@@ -283,8 +301,7 @@ class ResultStore:
         try:
             # IMMEDIATE takes the write lock, so two processes creating one new store at once do it in
             # turn: the second finds the first one's schema instead of racing to create its own.
-            conn.execute("BEGIN" if self.readonly else "BEGIN IMMEDIATE")
-            try:
+            with _transaction(conn, "BEGIN" if self.readonly else "BEGIN IMMEDIATE"):
                 listing = conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
                 tables = {row[0] for row in listing}
                 if not tables and not self.readonly:
@@ -295,13 +312,6 @@ class ResultStore:
                     conn.execute(f"PRAGMA application_id = {_APPLICATION_ID}")
                 else:
                     self._check_meta(conn, tables)
-                conn.execute("COMMIT")
-            except BaseException:
-                # An interrupt (SIGTERM, Ctrl-C) can land just after COMMIT returned: then there is no
-                # transaction to roll back, and a ROLLBACK would replace the interrupt with an error.
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
-                raise
         except sqlite3.DatabaseError as err:
             # "file is not a database", "database disk image is malformed", ...
             raise self._fail(f"not a soarbench results store ({err})") from None
@@ -375,18 +385,11 @@ class ResultStore:
         conn = self._connection()
         written = 0
         try:
-            conn.execute("BEGIN IMMEDIATE")
-            try:
+            with _transaction(conn, "BEGIN IMMEDIATE"):
                 for episode_row, trajectory_row in rows:
                     if replace:
                         self._delete_row(conn, episode_row[: len(_KEY_COLUMNS)])
                     written += self._insert_row(conn, episode_row, trajectory_row)
-                conn.execute("COMMIT")
-            except BaseException:
-                # only if still open: see the schema transaction above
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
-                raise
         except sqlite3.Error as err:
             err.add_note(f"results store {self.path}")
             raise
