@@ -1,17 +1,17 @@
 """Where the energy goes in Table 6's turbulence: a check of the wings-level glide, by both plants.
 
-docs/reproduction.md notes that in paper-t6 (Dryden moderate, sigma_w = 1.5 m/s, no thermal) wings
-level loses ~785 J/kg in 100 s against ~52 in calm air, and its airspeed climbs from 8 to ~14 m/s at
-theta_cmd = 0. This script asks whether that is the 6-DOF plant's PID autopilot or the air itself:
+In paper-t6 (Dryden moderate, sigma_w = 1.5 m/s, no thermal) wings level loses ~785 J/kg and never
+reaches the horizon, and its airspeed climbs from 8 to ~14 m/s at theta_cmd = 0. This script asks
+whether that is the 6-DOF plant's PID autopilot or the air itself:
 
 * the same commands (theta = phi = 0) flown by the 6-DOF plant and by the 3-DOF point mass (no
   autopilot, no rotational dynamics: first-order attitude lags), in the same seeded gusts;
 * the energy budget of each hold split by ``Plant.budget_step`` into aerodynamic work (drag), updraft
   work (g w) and gust work (-V_air . dW/dt) — exact terms of d(gh + V^2/2)/dt;
-* the angle of attack at every RK4 sub-step: how much of the flight is past the stall angle, where a
-  gust's extra lift is clipped while a gust's lift loss is not.
+* the angle of attack and pitch at every RK4 sub-step: how much of the flight is past the stall
+  angle, when the first stall comes and where the nose goes after it.
 
-Run: ``.venv/bin/python docs/checks/dryden_energy.py [--seeds N]`` (20 seeds: ~1 min). Prints one
+Run: ``.venv/bin/python docs/checks/dryden_energy.py [--seeds N]`` (20 seeds: ~25 s). Prints one
 table; the figures in docs/reproduction.md come from it.
 """
 
