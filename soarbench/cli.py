@@ -1,10 +1,14 @@
 """The ``soarbench`` command line.
 
 Bad input gets one line naming the field and what is allowed, and exit code 2 (no traceback).
+Commands of plug-ins (``soarbench optimal`` from ``optimal``, ``soarbench train td3`` and ``... correction``
+from ``baselines``) join through the entry-point group ``soarbench.commands`` (:mod:`soarbench.cli_support`):
+the core imports no plug-in.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import math
 import sys
 from collections import Counter
@@ -15,10 +19,12 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from soarbench.cli_support import COMMANDS_GROUP, command_group, console, fail, training_output
+from soarbench.cli_support import load_suites as _load_suites
+from soarbench.cli_support import open_store as _open_store
+
 app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
                   help="soarbench: autonomous thermal-soaring benchmark.")
-# piped output (files, tests) gets wide lines instead of rich's 80-column default
-console = Console(width=None if sys.stdout.isatty() else 200)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -38,12 +44,6 @@ def _print_version(value: bool) -> None:
 def _root(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
                                        help="print soarbench's version and exit")) -> None:
     """soarbench: autonomous thermal-soaring benchmark."""
-
-
-def fail(message: str) -> None:
-    """Print one clear line and exit with code 2."""
-    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)  # one line, never wrapped
-    raise typer.Exit(code=2)
 
 
 @app.command()
@@ -112,38 +112,6 @@ def demo(
 
 
 MAX_JOBS = 1024  # worker processes of one run
-
-
-def _load_suites(names: str):
-    from soarbench.scenarios import SuiteError, load_suite
-
-    suites = []
-    for name in [n.strip() for n in names.split(",") if n.strip()]:
-        try:
-            suite = load_suite(name)
-        except SuiteError as error:
-            fail(str(error))
-        # every scenario flies once per part: a sub-suite's scenarios under the sub-suite's name (paper is
-        # flown as paper-t2 ... paper-t6, each record naming its table), the others under the suite's name
-        suites.extend(suite.parts())
-    if not suites:
-        fail("--suite must name at least one suite (soarbench list suites)")
-    return suites
-
-
-def _open_store(path: str, create: bool):
-    from pathlib import Path
-
-    from soarbench.harness.store import ResultStore
-
-    if not path.strip():
-        fail("--results must name a results store (a folder or a .sqlite file), got ''")
-    if not create and not Path(path).exists():
-        fail(f"results {path!r} does not exist")
-    try:
-        return ResultStore(path)
-    except ValueError as error:
-        fail(str(error))
 
 
 @app.command()
@@ -340,64 +308,6 @@ def results(
 
 
 @app.command()
-def optimal(
-    suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
-    results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
-    reference: str = typer.Option("all", "--reference",
-                                  help="optimal-interface, optimal-airframe, steady-circling (comma separated) or all"),
-    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
-    executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
-    starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
-    max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
-                                  " (turbulence: one solve per seed)"),
-    improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference a stored"
-                                 " controller beats, from its flight"),
-) -> None:
-    """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
-    from optimal.references import REFERENCES, plan, run_references
-
-    if jobs < 1:
-        fail(f"--jobs must be >= 1, got {jobs}")
-    if starts < 1:
-        fail(f"--starts must be >= 1, got {starts}")
-    if not (executor in ("local", "ray") or executor.startswith("ray://")):
-        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
-    names = list(REFERENCES) if reference.strip() == "all" else [n.strip() for n in reference.split(",") if n.strip()]
-    for name in names:
-        if name not in REFERENCES:
-            fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
-    suites = _load_suites(suite)
-    if max_seeds is not None and max_seeds < 1:
-        fail(f"--max-seeds must be >= 1, got {max_seeds}")
-    entries = [(s.name, scenario, seeds[:max_seeds]) for s in suites for scenario, seeds in s.entries]
-    store = _open_store(results, create=True)
-    total = len(plan(entries, names, starts))
-    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with store, Progress(*columns, console=console) as progress:
-        bar = progress.add_task("references", total=total)
-        summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
-                                 on_task=lambda task: progress.advance(bar))
-    console.print(f"{summary.solved} solved ({summary.failures} failure records), {summary.copied} records copied"
-                  f" from other suites, {summary.skipped} already stored -> {store.path}", highlight=False)
-    if improve:
-        from optimal.references import improve_interface_references
-
-        with _open_store(results, create=False) as improving:
-            tried = improve_interface_references(improving)
-        for item in tried:
-            after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
-            before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
-                "stored solver failure; best flight:"
-            console.print(f"{item.scenario_name} seed {item.seed}: {before}"
-                          f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
-                          highlight=False, markup=False)
-        if not tried:
-            console.print("no stored controller beats an interface reference", highlight=False)
-
-
-@app.command()
 def export(
     path: str = typer.Argument(..., help="results store"),
     out: str = typer.Option(..., "--out", help="output file"),
@@ -521,79 +431,6 @@ def export_igc_command(
     console.print(f"wrote {out}: {fixes} fixes{note}", highlight=False)
 
 
-train_app = typer.Typer(no_args_is_help=True, help="Train the learned baselines (TD3 and its correction module).")
-app.add_typer(train_app, name="train")
-
-
-def _training_output(out: str | None, train) -> str:
-    """Run a training command; its bad options and unwritable output become one line and exit 2."""
-    try:
-        return train()
-    except ValueError as error:
-        fail(str(error))
-    except OSError as error:
-        fail(f"cannot write {out!r}: {error.strerror or error}")
-
-
-@train_app.command("td3")
-def train_td3(
-    seeds: int = typer.Option(5, "--seeds", help="agents to train (seeds 0 .. N-1; the paper trains five)"),
-    jobs: int = typer.Option(1, "-j", "--jobs", help="seeds trained side by side"),
-    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
-    max_steps: int = typer.Option(60_000, "--max-steps", help="step cap per seed when the stop rule does not fire"),
-    out: str = typer.Option(None, "--out", help="output folder (default: a new ./policies/td3-<UTC time>;"
-                            " never the shipped policies)"),
-) -> None:
-    """Train TD3 agents by the paper's brief protocol; write each seed's policy, logs and the chosen one."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-    from baselines.td3.commands import train_td3_command
-
-    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-               TimeRemainingColumn(), "{task.fields[note]}")
-    with Progress(*columns, console=console) as progress:
-        bars: dict[int, int] = {}
-
-        def update(event) -> None:
-            if event.seed not in bars:
-                bars[event.seed] = progress.add_task(f"seed {event.seed}", total=event.max_steps, note="")
-            ma = "-" if event.ma40 is None else f"{event.ma40:.0f}"
-            progress.update(bars[event.seed], completed=event.max_steps if event.done else event.steps,
-                            note=f"episodes {event.episodes}, MA40 {ma} J/kg")
-
-        text = _training_output(out, lambda: train_td3_command(
-            seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out, progress=update))
-    console.print(text, highlight=False, markup=False)
-
-
-@train_app.command("correction")
-def train_correction(
-    policy: str = typer.Option(None, "--policy", help="frozen actor manifest (default: the shipped chosen TD3)"),
-    out: str = typer.Option(None, "--out", help="output folder (default: a new ./policies/correction-<UTC time>;"
-                            " never the shipped policies)"),
-    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
-    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes for the k sweep"),
-    seed: int = typer.Option(0, "--seed", help="seed of the networks' initial weights"),
-) -> None:
-    """Sweep k with the frozen TD3 actor and fit the strong/weak correction networks w -> k."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-    from baselines.td3.commands import train_correction_command
-
-    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-               TimeRemainingColumn())
-    with Progress(*columns, console=console) as progress:
-        bar = progress.add_task("k sweep", total=None)
-
-        def update(done: int, total: int) -> None:
-            progress.update(bar, completed=done, total=total)
-
-        text = _training_output(out, lambda: train_correction_command(
-            policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed, progress=update))
-    console.print(text, highlight=False, markup=False)
-
-
-@train_app.command("sb3")
 def train_sb3(
     algo: str = typer.Option("SAC", "--algo", help="SAC, PPO or TD3 (stable-baselines3, default hyperparameters)"),
     suite: str = typer.Option("paper-t2", "--suite",
@@ -609,10 +446,30 @@ def train_sb3(
     from soarbench.sb3 import train_sb3_command
 
     with console.status(f"training {algo} on {suite}"):
-        text = _training_output(out, lambda: train_sb3_command(
+        text = training_output(out, lambda: train_sb3_command(
             algo=algo, suite=suite, seeds=seeds, timesteps=timesteps, out=out, fidelity=fidelity,
             stop_rule=stop_rule))
     console.print(text, highlight=False, markup=False)
+
+
+def _add_plugin_commands(target: typer.Typer) -> None:
+    """Let every installed plug-in of the entry-point group ``soarbench.commands`` register its commands.
+
+    Each entry point names a callable that receives the root app (:mod:`soarbench.cli_support`). One
+    that cannot be imported or raises gets one warning line on stderr; every other command still works.
+    """
+    for entry in sorted(importlib.metadata.entry_points(group=COMMANDS_GROUP), key=lambda ep: ep.name):
+        try:
+            entry.load()(target)
+        except Exception as error:  # noqa: BLE001 - a broken plug-in must not take the core's commands down
+            reason = " ".join(f"{type(error).__name__}: {error}".split())
+            print(f"warning: commands of plug-in {entry.name!r} ({entry.value}) not loaded: {reason}",
+                  file=sys.stderr)
+
+
+_add_plugin_commands(app)
+# the core's own training command joins the group after the plug-ins' (train td3, correction, sb3)
+command_group(app, "train", "Train learned controllers.").command("sb3")(train_sb3)
 
 
 def _terminated(signum: int, frame: object) -> None:

@@ -1,8 +1,12 @@
-"""Plain functions behind ``soarbench train td3`` and ``soarbench train correction`` (no typer here).
+"""``soarbench train td3`` and ``soarbench train correction``: the plain functions and their typer commands.
 
-Each checks its arguments (a bad one raises ``ValueError`` with one line naming the option), runs,
-and returns a plain-text summary for the CLI to print. ``progress`` is an optional callable; see
-:class:`baselines.td3.train.ProgressUpdate` and :func:`baselines.td3.optimised.train_correction`.
+The plain functions (:func:`train_td3_command`, :func:`train_correction_command`) check their
+arguments (a bad one raises ``ValueError`` with one line naming the option), run, and return a
+plain-text summary. ``progress`` is an optional callable; see :class:`baselines.td3.train.ProgressUpdate`
+and :func:`baselines.td3.optimised.train_correction`. :func:`register` adds the typer commands that
+call them to the CLI: it is the ``soarbench.commands`` entry point of ``baselines``
+(:mod:`soarbench.cli_support`), so the core CLI imports nothing of ``baselines``. torch and
+stable-baselines3 are imported only when a command runs.
 """
 
 from __future__ import annotations
@@ -11,6 +15,10 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+
+import typer
+
+from soarbench.cli_support import command_group, console, training_output
 
 FIDELITIES = ("sixdof", "pointmass")
 
@@ -85,3 +93,68 @@ def train_correction_command(policy: str | None = None, out: str | None = None, 
     return (f"correction module ({fidelity}): {summary.starts} starts, {summary.informative} informative; "
             f"strong {summary.strong_pairs} pairs, weak {summary.weak_pairs} pairs; {summary.wall_s:.0f} s\n"
             f"strong: {summary.strong_path}\nweak: {summary.weak_path}\nsweep: {summary.sweep_csv}")
+
+
+# ------------------------------------------------------------------ the typer commands
+
+
+TRAIN_HELP = "Train the learned baselines (TD3 and its correction module)."
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``soarbench train td3`` and ``soarbench train correction`` (the ``soarbench.commands`` entry point)."""
+    train_app = command_group(app, "train", TRAIN_HELP)
+    train_app.command("td3")(train_td3_cli)
+    train_app.command("correction")(train_correction_cli)
+
+
+def train_td3_cli(
+    seeds: int = typer.Option(5, "--seeds", help="agents to train (seeds 0 .. N-1; the paper trains five)"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="seeds trained side by side"),
+    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
+    max_steps: int = typer.Option(60_000, "--max-steps", help="step cap per seed when the stop rule does not fire"),
+    out: str = typer.Option(None, "--out", help="output folder (default: a new ./policies/td3-<UTC time>;"
+                            " never the shipped policies)"),
+) -> None:
+    """Train TD3 agents by the paper's brief protocol; write each seed's policy, logs and the chosen one."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn(), "{task.fields[note]}")
+    with Progress(*columns, console=console) as progress:
+        bars: dict[int, int] = {}
+
+        def update(event) -> None:
+            if event.seed not in bars:
+                bars[event.seed] = progress.add_task(f"seed {event.seed}", total=event.max_steps, note="")
+            ma = "-" if event.ma40 is None else f"{event.ma40:.0f}"
+            progress.update(bars[event.seed], completed=event.max_steps if event.done else event.steps,
+                            note=f"episodes {event.episodes}, MA40 {ma} J/kg")
+
+        text = training_output(out, lambda: train_td3_command(
+            seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out, progress=update))
+    console.print(text, highlight=False, markup=False)
+
+
+def train_correction_cli(
+    policy: str = typer.Option(None, "--policy", help="frozen actor manifest (default: the shipped chosen TD3)"),
+    out: str = typer.Option(None, "--out", help="output folder (default: a new ./policies/correction-<UTC time>;"
+                            " never the shipped policies)"),
+    fidelity: str = typer.Option("sixdof", help="sixdof (the paper's) or pointmass"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes for the k sweep"),
+    seed: int = typer.Option(0, "--seed", help="seed of the networks' initial weights"),
+) -> None:
+    """Sweep k with the frozen TD3 actor and fit the strong/weak correction networks w -> k."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn())
+    with Progress(*columns, console=console) as progress:
+        bar = progress.add_task("k sweep", total=None)
+
+        def update(done: int, total: int) -> None:
+            progress.update(bar, completed=done, total=total)
+
+        text = training_output(out, lambda: train_correction_command(
+            policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed, progress=update))
+    console.print(text, highlight=False, markup=False)

@@ -37,10 +37,8 @@ import csv
 import hashlib
 import json
 import math
-import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -59,6 +57,7 @@ from baselines.td3.policy import (
     save_network,
 )
 from soarbench.env import TORQUE_SCALE, ThermalSoaringEnv, ThermalSoaringVectorEnv, training_scenario
+from soarbench.harness.executors import process_pool
 from soarbench.scenarios import Scenario, StartState
 
 W_THRESHOLD = 0.1  # m/s, strong/weak boundary [P]
@@ -289,7 +288,7 @@ def sweep_k(actor_path: str | Path, starts: Sequence[tuple[float, float]], k_val
             if progress:
                 progress(i + 1, len(tasks))
     else:
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        with process_pool(jobs) as pool:  # spawned; an interrupt or SIGTERM kills every worker at once
             for i, result in enumerate(pool.map(_sweep_start, tasks)):
                 raw.append(result)
                 if progress:

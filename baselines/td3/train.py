@@ -48,7 +48,7 @@ import multiprocessing as mp
 import queue as queue_module
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from soarbench.harness.executors import process_pool
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "policies" / "td3"
@@ -456,9 +457,9 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
         for seed in seeds:
             results.append(train_seed(seed, config, out, progress))
     else:
-        context = mp.get_context("spawn")  # fork would copy torch/CasADi state from this process
-        with context.Manager() as manager, ProcessPoolExecutor(max_workers=min(jobs, len(seeds)),
-                                                               mp_context=context) as pool:
+        # spawned workers (fork would copy torch/CasADi state from this process), all killed at once by an
+        # interrupt or the CLI's SIGTERM (soarbench.harness.executors.process_pool, as every pool of soarbench)
+        with mp.get_context("spawn").Manager() as manager, process_pool(min(jobs, len(seeds))) as pool:
             updates = manager.Queue()
             pending = {pool.submit(train_seed, seed, config, out, updates) for seed in seeds}
             while pending:

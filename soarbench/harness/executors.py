@@ -9,6 +9,11 @@
   soarbench in this process, debugging with pdb); not offered by the CLI.
 * ``ray``: a local Ray instance, or a cluster given as ``ray://host:port`` (``--executor ray://...``).
 
+Pools of other work (the optimal references: :func:`execute`; training seeds and sweeps, which need
+futures: :func:`process_pool`) stop the same way: an interrupt (Ctrl-C, or SIGTERM, which the CLI raises
+as KeyboardInterrupt) or an error here kills every worker's process group at once, instead of waiting
+for work whose results nobody will keep.
+
 Every task is fixed before anything is flown (scenario, controller, seed, fidelity): there is no
 autoreset and no sampling of episodes by the workers, so the set of episodes, and each one's numbers,
 do not depend on the executor or the worker count. Records are written to the store as they arrive,
@@ -17,9 +22,15 @@ one transaction each, so an interrupted run keeps what it finished, and a rerun 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import multiprocessing
+import os
+import signal
+import sys
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,8 +171,9 @@ def execute(items: Sequence[Any], work: Callable[[Any], Any], keep: Callable[[An
     """Run ``work(item)`` for every item on the chosen executor and pass each result to ``keep``.
 
     ``work`` must be a top-level function (it is pickled to worker processes or Ray tasks); results
-    arrive in completion order, ``keep`` runs in this process. Used for the optimal references and the
-    training pools; episodes go through :func:`run_tasks`, which also turns a worker's death into a record.
+    arrive in completion order, ``keep`` runs in this process. Used for the optimal references (training
+    pools, which need futures, use :func:`process_pool`); episodes go through :func:`run_tasks`, which
+    also turns a worker's death into a record.
     ``jobs > 1`` runs in the isolated workers of :mod:`soarbench.harness.workers` (a worker that dies
     raises one RuntimeError line here; an interrupt kills every worker's process group).
     """
@@ -198,3 +210,53 @@ def _run_ray(items: Sequence[Any], work: Callable[[Any], Any], executor: str, jo
     finally:
         if started_here:
             ray.shutdown()
+
+
+def _pool_worker_setup(parent: int) -> None:
+    """In each :func:`process_pool` worker: its own process group, and dead with its parent (as the isolated workers).
+
+    Its own group: the parent's kill ends the worker with every process it started, and a Ctrl-C at
+    the terminal reaches only the parent, which then stops the workers itself.
+    """
+    if hasattr(os, "setsid"):
+        with contextlib.suppress(OSError):
+            os.setsid()
+    if sys.platform.startswith("linux"):
+        workers._prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: the parent killed with -9 takes its workers along
+    if os.getppid() != parent:  # the parent died before PDEATHSIG was set
+        os._exit(0)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def process_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
+    """A ``ProcessPoolExecutor`` of ``jobs`` spawned workers that stops like :func:`execute`'s pool.
+
+    For work that needs futures (training seeds side by side with progress updates, ``pool.map`` of a
+    sweep): results, their order and the exceptions work raises are the executor's own. Spawned, never
+    forked: the callers hold torch and CasADi state a fork would copy. Left normally, it waits for its
+    work as ``ProcessPoolExecutor`` does; left by an exception (KeyboardInterrupt from Ctrl-C or the
+    CLI's SIGTERM, an error of a result), it cancels what has not started and SIGKILLs every worker's
+    process group at once instead of waiting for running work nobody will keep.
+    """
+    pool = ProcessPoolExecutor(max_workers=max(1, int(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_pool_worker_setup, initargs=(os.getpid(),))
+    try:
+        yield pool
+    except BaseException:
+        # ProcessPoolExecutor has no public handle on its processes; _processes (pid -> Process) since 3.2
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        for process in processes:
+            # killed before anything reaps them: until then a pid, and so a group id, cannot be reused
+            if process.pid is not None:
+                for target in (lambda pid=process.pid: os.killpg(pid, signal.SIGKILL),
+                               lambda pid=process.pid: os.kill(pid, signal.SIGKILL)):
+                    with contextlib.suppress(OSError):
+                        target()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.join(timeout=10)
+        raise
+    else:
+        pool.shutdown(wait=True)
