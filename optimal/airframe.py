@@ -278,6 +278,24 @@ def _refine(grid: _GridNLP, finer: _GridNLP, solution: _Solution, air: np.ndarra
     return np.array(fine_states).T, fine_controls, lam_x, lam_g
 
 
+def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: float) -> tuple[float, bool, Trajectory]:
+    """Fly (alpha, bank) ``controls`` (2, N), each held ``interval`` s, open loop from the start.
+
+    RK4 with ``RESIMULATION_REFINEMENT`` times finer sub-steps than the NLP's. Returns (energy gain
+    in J/kg, whether every node 1..N is within the episode's limits, the trajectory at the nodes).
+    """
+    substeps = max(1, math.ceil(interval / MAX_SUBSTEP - 1e-9)) * RESIMULATION_REFINEMENT
+    fine = _interval_function(_rates_function(scenario), scenario.air.n_parameters, interval, substeps)
+    states = _integrate(fine, _start(scenario), controls, scenario.air.parameter_vector(), interval)
+    energy = _energy(states)
+    inside = bool(np.all(np.isfinite(states)) and np.all(states[2, 1:] >= scenario.min_altitude)
+                  and np.all((states[3, 1:] >= scenario.min_airspeed) & (states[3, 1:] <= scenario.max_airspeed)))
+    times = np.arange(controls.shape[1] + 1) * interval
+    trajectory = Trajectory.from_arrays(t=times, x=states[0], y=states[1], h=states[2], airspeed=states[3],
+                                        energy=energy)
+    return float(energy[-1] - energy[0]), inside, trajectory
+
+
 def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
                      bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
                      max_iter: int = 500, ipopt_options: dict | None = None) -> ReferenceResult:
@@ -368,24 +386,13 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     notes.append("grid values: " + ", ".join(f"{iv:g} s -> {v:.2f} J/kg" for iv, v in zip(grids, values, strict=False)))
     status, iterations, controls = solution.status, solution.iterations, solution.controls
 
-    # re-simulation with finer RK4 sub-steps, open loop from the start
-    substeps = max(1, math.ceil(grid.interval / MAX_SUBSTEP - 1e-9)) * RESIMULATION_REFINEMENT
-    fine = _interval_function(_rates_function(scenario), scenario.air.n_parameters, grid.interval, substeps)
-    sim_states = _integrate(fine, x0, controls, air, grid.interval)
-    sim_energy = _energy(sim_states)
-    sim_gain = float(sim_energy[-1] - sim_energy[0])
+    sim_gain, inside, trajectory = resimulate_controls(scenario, controls, grid.interval)
     nlp_gain = values[-1]
     discrepancy = abs(sim_gain - nlp_gain)
-    inside = bool(np.all(np.isfinite(sim_states)) and np.all(sim_states[2, 1:] >= scenario.min_altitude)
-                  and np.all((sim_states[3, 1:] >= scenario.min_airspeed)
-                             & (sim_states[3, 1:] <= scenario.max_airspeed)))
     honest = discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9) and inside
     final_status = "ok" if honest else "resimulation_mismatch"
     if honest and not converged_grid:
         final_status = "grid_not_converged"
-    times = np.arange(grid.steps + 1) * grid.interval
-    trajectory = Trajectory.from_arrays(t=times, x=sim_states[0], y=sim_states[1], h=sim_states[2],
-                                        airspeed=sim_states[3], energy=sim_energy)
     return ReferenceResult(
         status=final_status, ipopt_status=status,
         energy_gain_J_per_kg=sim_gain if final_status == "ok" else None, nlp_energy_gain=nlp_gain,

@@ -30,11 +30,22 @@ def optimal(
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference a stored"
                                  " controller beats, from its flight"),
+    shipped: str = typer.Option("builtin", "--shipped", help="shipped references to take after re-flying them:"
+                                " builtin (the package's), a file, or none (solve everything)"),
+    verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
+                                " (stores nothing)"),
 ) -> None:
-    """Compute the optimal-control references of every scenario x seed; cached by scenario and model version."""
+    """Compute the optimal-control references of every scenario x seed; cached by scenario and model version.
+
+    References of the built-in suites ship with soarbench: each is taken after its commands re-fly to its
+    energy through the simulator's own step (milliseconds), and refused, naming the scenario, otherwise.
+    """
+    from pathlib import Path
+
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from optimal.references import REFERENCES, plan, run_references
+    from optimal.shipped import SHIPPED_FILE
 
     if jobs < 1:
         fail(f"--jobs must be >= 1, got {jobs}")
@@ -50,15 +61,34 @@ def optimal(
     if max_seeds is not None and max_seeds < 1:
         fail(f"--max-seeds must be >= 1, got {max_seeds}")
     entries = [(s.name, scenario, seeds[:max_seeds]) for s in suites for scenario, seeds in s.entries]
+    shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
+    if shipped_file is not None and not shipped_file.is_file():
+        fail(f"--shipped must be builtin, none or an existing file, got {shipped!r}")
+    if shipped_file is not None:
+        from optimal.shipped import load_entries
+
+        try:
+            load_entries(shipped_file)
+        except (ValueError, KeyError, TypeError) as error:  # json.JSONDecodeError is a ValueError
+            fail(f"--shipped {shipped}: not a shipped references file ({error})")
+    if verify:
+        _verify(entries, names, starts, shipped_file)
+        return
     store = open_store(results, create=True)
     total = len(plan(entries, names, starts))
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with store, Progress(*columns, console=console) as progress:
         bar = progress.add_task("references", total=total)
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
-                                 on_task=lambda task: progress.advance(bar))
-    console.print(f"{summary.solved} solved ({summary.failures} failure records), {summary.copied} records copied"
-                  f" from other suites, {summary.skipped} already stored -> {store.path}", highlight=False)
+                                 on_task=lambda task: progress.advance(bar), shipped=shipped_file)
+    console.print(f"{summary.shipped} shipped (re-flown and checked), {summary.solved} solved"
+                  f" ({summary.failures} failure records), {summary.copied} records copied from other suites,"
+                  f" {summary.skipped} already stored -> {store.path}", highlight=False)
+    for line in summary.refused:
+        console.print(f"[bold red]REFUSED[/]: {line}", highlight=False)
+    if summary.refused:
+        console.print("a refused reference is not stored; --shipped none solves it instead", highlight=False)
+        raise typer.Exit(code=1)
     if improve:
         from optimal.references import improve_interface_references
 
@@ -73,3 +103,32 @@ def optimal(
                           highlight=False, markup=False)
         if not tried:
             console.print("no stored controller beats an interface reference", highlight=False)
+
+
+def _verify(entries, names, starts, shipped_file) -> None:
+    """``--verify``: a table of fresh solve vs shipped energy per shipped reference; exit 1 on a disagreement."""
+    from rich.table import Table
+
+    from optimal.references import verify_shipped
+
+    if shipped_file is None:
+        fail("--verify needs shipped references to compare with (--shipped builtin or a file), got none")
+    table = Table("reference", "scenario", "seed", "shipped (J/kg)", "fresh solve (J/kg)", "verdict")
+
+    def show(value: float | None) -> str:
+        return "failure" if value is None else f"{value:.3f}"
+
+    def report(v) -> None:
+        console.print(f"{v.reference} {v.scenario_name}: {v.verdict}", highlight=False, markup=False)
+        table.add_row(v.reference, v.scenario_name, "any" if v.seed is None else str(v.seed), show(v.shipped),
+                      show(v.solved), v.verdict)
+
+    done = verify_shipped(entries, names, starts, shipped_file, on_task=report)
+    if not done:
+        fail("--verify: no shipped reference of these scenarios (nothing to compare); run soarbench optimal")
+    console.print(table)
+    disagreements = sum(not v.agrees for v in done)
+    console.print(f"{len(done) - disagreements} of {len(done)} shipped references agree with a fresh solve",
+                  highlight=False)
+    if disagreements:
+        raise typer.Exit(code=1)

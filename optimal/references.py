@@ -32,6 +32,7 @@ import math
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -39,11 +40,12 @@ import soarbench
 from optimal.guesses import fly, rolled_guess
 from optimal.interface import interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult
+from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
-from soarbench.model.airframe import GRAVITY
+from soarbench.model.airframe import GRAVITY, MODEL_VERSION
 from soarbench.model.plant import SUBSTEPS, Fidelity, make_plant
 from soarbench.scenarios import Scenario
 
@@ -160,8 +162,10 @@ def _failure_message(result: ReferenceResult) -> str:
     return f"{result.status} (IPOPT: {result.ipopt_status}); starts: {tried}"
 
 
-def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
-    result = interface_optimal(flight, task.starts)
+def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
+                       ) -> list[EpisodeRecord]:
+    """The records of an interface solve (``result``; solved here when None): the commands flown."""
+    result = interface_optimal(flight, task.starts) if result is None else result
     solver = _solver_metrics(result)
     records = []
     for target in task.targets:
@@ -172,6 +176,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRec
         episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE, seed,
                                           "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
+        note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped"))
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
         if episode.message:
@@ -181,10 +186,12 @@ def _interface_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRec
     return records
 
 
-def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
+def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
+                      ) -> list[EpisodeRecord]:
+    """The records of an airframe solve (``result``; solved here when None)."""
     from optimal.airframe import airframe_optimal
 
-    result = airframe_optimal(flight, task.starts)
+    result = airframe_optimal(flight, task.starts) if result is None else result
     solver = _solver_metrics(result)
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
@@ -201,6 +208,8 @@ def _airframe_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
     metrics.update(solver)
     note = (f"3-DOF point mass, (alpha, bank) every {result.control_interval_s:g} s; IPOPT {result.ipopt_status};"
             f" {'; '.join(result.notes)}")
+    if result.notes and result.notes[0].startswith("shipped"):  # the shipped note holds the solve's own notes
+        note = f"3-DOF point mass, (alpha, bank) every {result.control_interval_s:g} s; {result.notes[0]}"
     if result.clairvoyant:
         note += "; clairvoyant: knows this seed's realised gusts"
     return [_record(task, target, Status.OK, note, metrics, trajectory, "horizon") for target in task.targets]
@@ -252,22 +261,28 @@ class ReferenceRunSummary:
     copied: int  # records copied from the same flight stored under another suite
     solved: int
     failures: int  # records stored with status solver_failure
+    shipped: int = 0  # solves taken from the shipped file after re-flying their commands
+    refused: tuple[str, ...] = ()  # one line per shipped entry that did not re-fly to its energy
 
 
 def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
                    references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
-                   on_task: Callable[[ReferenceTask], None] | None = None) -> ReferenceRunSummary:
+                   on_task: Callable[[ReferenceTask], None] | None = None,
+                   shipped: str | Path | None = SHIPPED_FILE) -> ReferenceRunSummary:
     """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
-    (digest, reference, version, seed) stored under another suite is copied, not re-solved.
+    (digest, reference, version, seed) stored under another suite is copied, not re-solved. A solve
+    in the ``shipped`` file (:mod:`optimal.shipped`; None: solve everything) is taken from it once
+    its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
     """
     from soarbench.harness.executors import execute
 
     tasks = plan(entries, references, starts)
     stored = store.keys()
     by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
-    todo, skipped, copied, solved, failures = [], 0, 0, 0, 0
+    todo, skipped, copied, solved, failures, from_file, refused = [], 0, 0, 0, 0, 0, []
+    shipped_entries = {} if shipped is None else load_entries(shipped)
     for task in tasks:
         missing = [k for k in task.keys() if k not in stored]
         if not missing:
@@ -290,6 +305,19 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
             if on_task is not None:
                 on_task(task)
             continue
+        entry = shipped_entries.get(shipped_key(task))
+        if entry is not None:
+            try:
+                records = from_shipped(task, entry)
+            except RefusedReference as refusal:
+                refused.append(str(refusal))
+            else:
+                store.write([r for r in records if r.key not in stored])
+                from_file += 1
+                failures += sum(r.status == Status.SOLVER_FAILURE for r in records)
+            if on_task is not None:
+                on_task(task)
+            continue
         todo.append(task)
 
     task_of = {task.keys()[0]: task for task in todo}  # a solve's records come back in its targets' order
@@ -303,43 +331,29 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
             on_task(task_of[records[0].key])
 
     execute(todo, solve, keep, jobs=jobs, executor=executor)
-    return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures)
+    return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused))
 
 
-def export_interface_commands(records: Sequence[EpisodeRecord], suites: Sequence[str]) -> list[dict]:
-    """The stored interface references of ``suites`` as plain data (command sequences, energies).
-
-    What ``tests/optimal/data/paper_interface_references.json`` holds, so the test suite can replay the
-    ceilings without solving them (regenerate: ``make paper``, then
-    ``python -m optimal.references results/paper tests/optimal/data/paper_interface_references.json``).
-    """
-    out = []
-    for r in records:
-        if r.controller != INTERFACE or r.suite not in suites or r.status != Status.OK:
-            continue
-        out.append({
-            "suite": r.suite, "scenario_name": r.scenario_name, "scenario_digest": r.scenario_digest,
-            "seed": r.seed, "reference_version": r.controller_version,
-            "energy_gain_J_per_kg": r.metrics["energy_gain_J_per_kg"],
-            "commands": [[float(a), float(b)] for a, b in zip(r.trajectory["pitch_cmd"][1:],
-                                                               r.trajectory["roll_cmd"][1:], strict=True)],
-        })
-    return sorted(out, key=lambda d: (d["suite"], d["scenario_name"], d["seed"]))
+def shipped_key(task: ReferenceTask) -> ShippedKey:
+    """The key of ``task``'s solve in a shipped file (:mod:`optimal.shipped`)."""
+    return ShippedKey(task.scenario.digest(), task.air_seed if is_clairvoyant(task.scenario) else None, FIDELITY,
+                      task.reference, reference_version(task.reference), MODEL_VERSION)
 
 
-if __name__ == "__main__":
-    import json
-    import sys
-
-    from soarbench.harness.store import ResultStore
-
-    with ResultStore(sys.argv[1], readonly=True) as source:
-        data = export_interface_commands(source.records(controller=INTERFACE, with_trajectories=True),
-                                         ("paper-t2", "paper-t4"))
-    with open(sys.argv[2], "w") as handle:
-        json.dump(data, handle, indent=1)
-        handle.write("\n")
-    print(f"{len(data)} interface references -> {sys.argv[2]}")
+def from_shipped(task: ReferenceTask, entry: dict) -> list[EpisodeRecord]:
+    """The records of ``task`` from its shipped entry, its commands re-flown (raises RefusedReference)."""
+    flight = task.scenario.with_seed(task.air_seed)
+    result = result_of(entry, flight)
+    if not result.ok:
+        return [_record(task, target, Status.SOLVER_FAILURE, f"{entry['how']} (shipped reference)",
+                        {"nlp_energy_gain_J_per_kg": math.nan, "discrepancy_J_per_kg": math.nan,
+                         "solve_time_s": math.nan, "ipopt_iterations": float(result.iterations),
+                         "starts_tried": float(entry["starts_tried"]),
+                         "starts_converged": float(entry["starts_converged"])}, {}, None)
+                for target in task.targets]
+    records = (_interface_records if task.reference == INTERFACE else _airframe_records)(task, flight, result)
+    tried = {"starts_tried": float(entry["starts_tried"]), "starts_converged": float(entry["starts_converged"])}
+    return [dataclasses.replace(r, metrics={**r.metrics, **tried}) for r in records]
 
 
 @dataclass(frozen=True)
@@ -422,6 +436,65 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
             store.write(new, replace=True)
+        if on_task is not None:
+            on_task(outcome)
+    return done
+
+
+@dataclass(frozen=True)
+class Verification:
+    """A fresh solve of a shipped reference (``soarbench optimal --verify``), energies in J/kg."""
+
+    reference: str
+    scenario_name: str
+    seed: int | None
+    shipped: float | None  # None: shipped as a solver failure
+    solved: float | None  # None: the fresh solve failed
+    agrees: bool
+    verdict: str
+
+
+def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str],
+                   starts: int = 2, shipped: str | Path = SHIPPED_FILE,
+                   on_task: Callable[[Verification], None] | None = None) -> list[Verification]:
+    """Solve every shipped reference of ``entries`` again from scratch and compare it with the file.
+
+    A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
+    A shipped ceiling that was re-solved from a better flight (``--improve``) may stand above a fresh
+    multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. Nothing is
+    stored.
+    """
+    from optimal.airframe import airframe_optimal
+
+    file_entries = load_entries(shipped)
+    tolerance = verify_tolerance(shipped)
+    done = []
+    for task in plan(entries, [r for r in references if r in (INTERFACE, AIRFRAME)], starts):
+        entry = file_entries.get(shipped_key(task))
+        if entry is None:
+            continue
+        flight = task.scenario.with_seed(task.air_seed)
+        result = (interface_optimal(flight, starts) if task.reference == INTERFACE
+                  else airframe_optimal(flight, starts))
+        fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
+        seed = entry["seed"]
+        if kept is None or fresh is None:
+            agrees = kept is None and fresh is None
+            verdict = ("both fail" if agrees else f"shipped {'failure' if kept is None else 'ceiling'}, fresh solve"
+                       f" {'converges' if kept is None else 'fails'} ({result.status}, IPOPT {result.ipopt_status})")
+        else:
+            gap = fresh - kept
+            allowed = tolerance * max(abs(kept), 1.0)
+            improved = "re-solved from" in entry["how"]
+            if abs(gap) <= allowed:
+                agrees, verdict = True, f"agrees ({gap:+.3f} J/kg)"
+            elif gap < 0 and improved:
+                agrees, verdict = True, f"fresh multi-start {gap:+.1f} J/kg below; the shipped one was {entry['how']}"
+            else:
+                agrees = False
+                verdict = f"DISAGREES: fresh solve {gap:+.3f} J/kg (tolerance {allowed:.3f})"
+        outcome = Verification(task.reference, task.targets[0][2], seed, kept, fresh, agrees, verdict)
+        done.append(outcome)
         if on_task is not None:
             on_task(outcome)
     return done

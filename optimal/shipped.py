@@ -1,0 +1,271 @@
+"""Shipped optimal references: the built-in suites' ceilings as data that every run re-checks.
+
+Solving the paper suite's references takes hours on two cores; re-flying them takes milliseconds. So
+the references of the built-in suites ship with the package (``optimal/data/references.json``), one
+entry per solve, keyed by
+
+    (scenario digest, seed, fidelity, reference, reference version, model version)
+
+(``seed`` is ``null`` for air without turbulence: one solve serves every seed). An interface entry
+holds the 1 s (theta_cmd, phi_cmd) sequence; an airframe entry the (alpha, bank) controls and their
+interval; both hold the re-simulated energy, the NLP's own energy, IPOPT's status and iterations and
+how the solve was made. A stored solver failure ships too (no commands, no energy), so a run lists it
+instead of spending ten minutes to fail again.
+
+Nothing is taken on trust: before a run uses an entry, its commands are flown again from the
+scenario's start through the same ``Plant.step`` the environment steps (the airframe controls through
+the airframe reference's own re-simulation), and the entry is refused, with one line naming the
+scenario, when the flown energy differs from the shipped one by more than ``RESIMULATION_TOLERANCE``
+or the flight leaves the episode's limits. A model change cannot reach a stale entry at all: the
+model and reference versions are in the key.
+
+The file is a function of a results store (:func:`export_entries`): no wall-clock time, date or path
+is in it, entries are sorted and numbers written with Python's shortest round-trip ``repr``, so the
+same solves give the same bytes (``tests/optimal/test_shipped.py``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory
+from soarbench.harness.records import EpisodeRecord, Status
+from soarbench.model.airframe import MODEL_VERSION
+from soarbench.scenarios import Scenario
+
+SHIPPED_FILE = Path(__file__).parent / "data" / "references.json"
+FORMAT = 1
+
+# The flown energy of an entry must match the shipped one to this (J/kg): the same commands through
+# the same Plant.step give the same flight to rounding (~1e-9 J/kg between compiled C and CasADi's
+# virtual machine), while one command changed by 0.01 rad moves a 100 s flight by far more.
+RESIMULATION_TOLERANCE = 1e-6
+
+# `soarbench optimal --verify`: a fresh solve agrees with a shipped ceiling within this fraction of
+# |dE| (IPOPT's tolerances on O(1)-scaled variables give ~1e-6; other compilers or BLAS may take
+# another path to the same optimum).
+VERIFY_TOLERANCE = 1e-3
+
+_KINDS = {"optimal-interface": "interface", "optimal-airframe": "airframe"}
+SHIPPED_REFERENCES = tuple(_KINDS)
+
+
+class RefusedReference(ValueError):
+    """A shipped entry whose commands do not re-fly to its energy (one line, naming the scenario)."""
+
+
+@dataclass(frozen=True)
+class ShippedKey:
+    """What a shipped entry answers; ``seed`` is None for air without turbulence."""
+
+    scenario_digest: str
+    seed: int | None
+    fidelity: str
+    reference: str
+    reference_version: str
+    model_version: str
+
+
+def _key_of(entry: Mapping[str, Any]) -> ShippedKey:
+    return ShippedKey(entry["scenario_digest"], entry["seed"], entry["fidelity"], entry["reference"],
+                      entry["reference_version"], entry["model_version"])
+
+
+def _read(path: Path) -> dict[str, Any]:
+    data = json.loads(path.read_text())
+    if data.get("format") != FORMAT:
+        raise ValueError(f"{path}: shipped references format {data.get('format')!r}, this soarbench reads {FORMAT}")
+    return data
+
+
+def load_entries(path: str | Path = SHIPPED_FILE) -> dict[ShippedKey, dict[str, Any]]:
+    """The entries of a shipped file by key (an absent file has none)."""
+    path = Path(path)
+    return {_key_of(e): e for e in _read(path)["entries"]} if path.exists() else {}
+
+
+def verify_tolerance(path: str | Path = SHIPPED_FILE) -> float:
+    """The relative tolerance a fresh solve must meet to agree with the file's ceilings (stored in it)."""
+    return float(_read(Path(path))["verify_tolerance"])
+
+
+def entry_from_record(record: EpisodeRecord, turbulent: bool) -> dict[str, Any] | None:
+    """The shipped entry of one stored reference record (None for a kind that is not shipped).
+
+    ``turbulent``: the record's air has turbulence, so the entry is for its seed only.
+    """
+    if record.controller not in _KINDS or record.status not in (Status.OK, Status.SOLVER_FAILURE):
+        return None
+    m = record.metrics
+
+    def number(name: str) -> float | None:
+        value = m.get(name)
+        return None if value is None or not math.isfinite(value) else float(value)
+
+    entry: dict[str, Any] = {
+        "reference": record.controller, "scenario_digest": record.scenario_digest,
+        "scenario_name": record.scenario_name, "seed": int(record.seed) if turbulent else None,
+        "fidelity": record.fidelity, "reference_version": record.controller_version,
+        "model_version": MODEL_VERSION, "optimal_version": OPTIMAL_VERSION, "status": record.status,
+        "how": _how_it_was_made(record.message or "", record.status),
+        "ipopt_iterations": int(m.get("ipopt_iterations", -1)),
+        "starts_tried": int(m.get("starts_tried", 0)), "starts_converged": int(m.get("starts_converged", 0)),
+        "energy_gain_J_per_kg": number("energy_gain_J_per_kg") if record.status == Status.OK else None,
+        "nlp_energy_gain_J_per_kg": number("nlp_energy_gain_J_per_kg"),
+    }
+    if record.status != Status.OK:
+        return entry
+    tr = record.trajectory
+    if record.controller == "optimal-interface":
+        entry["commands"] = [[float(a), float(b)] for a, b in zip(tr["pitch_cmd"][1:], tr["roll_cmd"][1:], strict=True)]
+    else:
+        entry["control_interval_s"] = float(tr["t"][1] - tr["t"][0])
+        entry["controls"] = [[float(a), float(b)] for a, b in zip(tr["alpha"][1:], tr["bank"][1:], strict=True)]
+    return entry
+
+
+# The parts of a reference record's message that say how it was solved, in the order they are kept.
+_HOW = ("IPOPT", "3-DOF point mass", "alpha in", "grid values", "re-solved from", "clairvoyant")
+
+
+def _how_it_was_made(message: str, status: str) -> str:
+    """How a stored reference was solved, from its message, in a canonical order (so a record made
+    from a shipped entry exports the same text again). A failure's message is kept whole."""
+    if status != Status.OK:
+        return message.removesuffix(" (shipped reference)")
+    parts = [p.strip().removeprefix("shipped: ") for p in message.split(";")]
+    kept = []
+    for prefix in _HOW:
+        kept += [p for p in dict.fromkeys(parts) if p.startswith(prefix) and p not in kept]
+    return "; ".join(kept)
+
+
+def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Scenario]) -> list[dict[str, Any]]:
+    """Shipped entries of the stored references of ``scenarios`` (digest -> scenario), one per solve.
+
+    A solve stored under several suites (or, without turbulence, several seeds) is one entry; the
+    scenario name kept is the first in (suite, name) order, for people only (the digest is the key).
+    """
+    from optimal.interface import is_clairvoyant
+    from optimal.references import reference_version
+
+    by_key: dict[ShippedKey, dict[str, Any]] = {}
+    for record in sorted(records, key=lambda r: (r.suite, r.scenario_name, r.seed)):
+        scenario = scenarios.get(record.scenario_digest)
+        if scenario is None or record.controller_version != reference_version(record.controller):
+            continue  # not of these suites, or solved by another version of the reference
+        entry = entry_from_record(record, is_clairvoyant(scenario))
+        if entry is not None:
+            by_key.setdefault(_key_of(entry), entry)
+    return sorted(by_key.values(), key=lambda e: (e["reference"], e["scenario_digest"], -1 if e["seed"] is None
+                                                  else e["seed"]))
+
+
+def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
+    """Write a shipped file: sorted, deterministic (module docstring)."""
+    data = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
+            "verify_tolerance": VERIFY_TOLERANCE, "entries": entries}
+    text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(text + "\n")
+
+
+def _where(entry: Mapping[str, Any]) -> str:
+    seed = "" if entry["seed"] is None else f" seed {entry['seed']}"
+    return f"{entry['reference']} of {entry['scenario_name']}{seed} ({entry['scenario_digest']})"
+
+
+def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
+    """The entry as a :class:`ReferenceResult`, after flying its commands again (module docstring).
+
+    Raises:
+        RefusedReference: the flown energy differs from the shipped one, or the flight leaves limits.
+    """
+    kind = _KINDS[entry["reference"]]
+    common = dict(kind=kind, scenario_name=scenario.name, scenario_digest=scenario.digest(),
+                  command_names=("pitch_cmd", "roll_cmd") if kind == "interface" else ("alpha", "bank"),
+                  solve_time_s=math.nan, iterations=int(entry["ipopt_iterations"]), starts=(),
+                  clairvoyant=entry["seed"] is not None, model_version=f"model {entry['model_version']}",
+                  notes=(f"shipped: {entry['how']}",))
+    if entry["status"] != Status.OK:
+        return ReferenceResult(status="solver_failure", ipopt_status=entry["how"], energy_gain_J_per_kg=None,
+                               nlp_energy_gain=None, discrepancy=None, commands=(), trajectory=None,
+                               control_interval_s=1.0, **common)
+    if kind == "interface":
+        commands = np.asarray(entry["commands"], dtype=float).T
+        flown, inside, trajectory, interval = _fly_interface(scenario, commands)
+    else:
+        commands = np.asarray(entry["controls"], dtype=float).T
+        interval = float(entry["control_interval_s"])
+        flown, inside, trajectory = _fly_airframe(scenario, commands, interval)
+    shipped = float(entry["energy_gain_J_per_kg"])
+    if not (math.isfinite(flown) and abs(flown - shipped) <= RESIMULATION_TOLERANCE and inside):
+        why = "leaves the episode's limits" if inside is False and math.isfinite(flown) else \
+            f"re-flies to {flown:.6f} J/kg, shipped {shipped:.6f} J/kg"
+        raise RefusedReference(f"shipped reference {_where(entry)} refused: its commands {why}"
+                               f" (the data file was changed, or the plant differs); not used")
+    nlp = entry["nlp_energy_gain_J_per_kg"]
+    return ReferenceResult(status="ok", ipopt_status=entry["how"].split(";")[0].removeprefix("IPOPT ").strip(),
+                           energy_gain_J_per_kg=flown, nlp_energy_gain=nlp,
+                           discrepancy=None if nlp is None else abs(flown - nlp),
+                           commands=tuple((float(a), float(b)) for a, b in commands.T),
+                           trajectory=trajectory, control_interval_s=interval, **common)
+
+
+def _fly_interface(scenario: Scenario, commands: np.ndarray) -> tuple[float, bool, Trajectory, float]:
+    from optimal.interface import resimulate, within_limits
+    from soarbench.model.plant import READING_NAMES, Fidelity, make_plant
+
+    if commands.shape != (2, scenario.steps):
+        raise RefusedReference(f"shipped reference of {scenario.name} refused: {commands.shape[1]} commands,"
+                               f" the horizon needs {scenario.steps}")
+    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+    states, readings = resimulate(plant, scenario, commands)
+    energy = readings[READING_NAMES.index("energy")]
+    trajectory = Trajectory.from_arrays(
+        t=states[plant.index("t")], x=states[plant.index("x")], y=states[plant.index("y")],
+        h=states[plant.index("h")], airspeed=readings[READING_NAMES.index("airspeed")], energy=energy)
+    return float(energy[-1] - energy[0]), within_limits(plant, scenario, states, readings), trajectory, 1.0
+
+
+def _fly_airframe(scenario: Scenario, controls: np.ndarray, interval: float) -> tuple[float, bool, Trajectory]:
+    from optimal.airframe import resimulate_controls
+
+    steps = scenario.horizon / interval
+    if controls.shape[0] != 2 or abs(steps - round(steps)) > 1e-9 or controls.shape[1] != round(steps):
+        raise RefusedReference(f"shipped reference of {scenario.name} refused: {controls.shape[1]} controls of"
+                               f" {interval:g} s do not span the {scenario.horizon:g} s horizon")
+    gain, inside, trajectory = resimulate_controls(scenario, controls, interval)
+    return gain, inside, trajectory
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m optimal.shipped STORE OUT SUITE[,SUITE...]``: write the shipped file of a store's references.
+
+    The maintainers' step after ``make paper`` (README, "Shipped references"): every interface and
+    airframe reference of the named suites' scenarios stored in STORE, one entry per solve.
+    """
+    import sys
+
+    from soarbench.harness.store import ResultStore
+    from soarbench.scenarios import load_suite
+
+    store_path, out, suites = (sys.argv[1:] if argv is None else argv)
+    scenarios = {sc.digest(): sc for name in suites.split(",") for sc in load_suite(name).scenarios}
+    with ResultStore(store_path, readonly=True) as store:
+        records = [r for name in SHIPPED_REFERENCES for r in store.records(controller=name, with_trajectories=True)]
+    entries = export_entries(records, scenarios)
+    write_entries(out, entries)
+    failed = sum(e["status"] != Status.OK for e in entries)
+    print(f"{len(entries)} shipped references ({failed} solver failures) -> {out}")
+
+
+if __name__ == "__main__":
+    main()

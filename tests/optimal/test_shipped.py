@@ -1,0 +1,163 @@
+"""Shipped references (optimal/shipped.py): the file is a function of the solves, every entry is re-flown
+before it is used, and a changed entry is refused with one line naming the scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+
+from optimal.references import AIRFRAME, INTERFACE, run_references
+from optimal.shipped import SHIPPED_FILE, export_entries, load_entries, write_entries
+from soarbench.harness.records import Status
+from soarbench.harness.store import ResultStore
+from soarbench.scenarios import list_suites, load_suite
+from tests.optimal.test_references import SHORT
+
+SUITE = [("tiny", SHORT, [0, 1])]
+
+
+def _solve_and_export(folder, shipped=None):
+    with ResultStore(folder / "r.sqlite") as store:
+        # one interface start (the pilot-centring flight) keeps this quick; the airframe NLP needs both
+        summary = run_references(SUITE, store, [INTERFACE], starts=1, shipped=shipped)
+        airframe = run_references(SUITE, store, [AIRFRAME], starts=2, shipped=shipped)
+        summary = dataclasses.replace(summary, solved=summary.solved + airframe.solved,
+                                      shipped=summary.shipped + airframe.shipped,
+                                      refused=summary.refused + airframe.refused)
+        records = store.records(with_trajectories=True)
+    path = folder / "references.json"
+    write_entries(path, export_entries(records, {SHORT.digest(): SHORT}))
+    return summary, records, path
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    return _solve_and_export(tmp_path_factory.mktemp("first"))
+
+
+@pytest.mark.xdist_group("short-references")
+def test_solving_again_from_scratch_writes_the_same_bytes(solved, tmp_path):
+    summary, records, path = solved
+    assert summary.solved == 2 and summary.shipped == 0  # one solve per reference, for both seeds
+    assert {(r.controller, r.seed, r.status) for r in records} == {
+        (name, seed, Status.OK) for name in (INTERFACE, AIRFRAME) for seed in (0, 1)}
+    _, _, again = _solve_and_export(tmp_path)
+    assert again.read_bytes() == path.read_bytes()
+    entries = json.loads(path.read_text())["entries"]
+    assert [e["reference"] for e in entries] == [AIRFRAME, INTERFACE] and all(e["seed"] is None for e in entries)
+    assert len(entries[1]["commands"]) == SHORT.steps
+
+
+@pytest.mark.xdist_group("short-references")
+def test_a_run_takes_shipped_references_after_re_flying_them(solved, tmp_path):
+    _, records, path = solved
+    summary, shipped_records, round_trip = _solve_and_export(tmp_path, shipped=path)
+    assert (summary.solved, summary.shipped, summary.refused) == (0, 2, ())
+    assert round_trip.read_bytes() == path.read_bytes()  # a store filled from the file exports the file
+    energy = {(r.controller, r.seed): r.metrics["energy_gain_J_per_kg"] for r in records}
+    for r in shipped_records:
+        assert r.metrics["energy_gain_J_per_kg"] == pytest.approx(energy[(r.controller, r.seed)], abs=1e-6)
+        assert "shipped" in r.message
+
+
+@pytest.mark.xdist_group("short-references")
+def test_a_tampered_shipped_reference_is_refused_naming_the_scenario(solved, tmp_path):
+    _, _, path = solved
+    data = json.loads(path.read_text())
+    interface = next(e for e in data["entries"] if e["reference"] == INTERFACE)
+    interface["commands"][10][1] += 0.05  # one bank command changed by 3 degrees
+    tampered = tmp_path / "tampered.json"
+    tampered.write_text(json.dumps(data))
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references(SUITE, store, [INTERFACE], shipped=tampered)
+        assert not store.records()  # refused: nothing stored, nothing solved
+    assert summary.shipped == 0 and summary.solved == 0 and len(summary.refused) == 1
+    (line,) = summary.refused
+    assert "\n" not in line and SHORT.name in line and SHORT.digest() in line and "refused" in line
+
+
+def test_every_shipped_entry_is_of_a_built_in_scenario_and_this_model():
+    from optimal.references import reference_version
+    from soarbench.model.airframe import MODEL_VERSION
+
+    digests = {scenario.digest() for name in list_suites() for scenario in load_suite(name).scenarios}
+    for key, entry in load_entries(SHIPPED_FILE).items():
+        assert key.scenario_digest in digests, entry["scenario_name"]
+        assert key.model_version == MODEL_VERSION and key.reference_version == reference_version(key.reference)
+        assert (entry["energy_gain_J_per_kg"] is None) == (entry["status"] != Status.OK)
+
+
+def test_a_failure_entry_is_stored_as_a_failure_without_solving(tmp_path):
+    from optimal.references import plan, shipped_key
+
+    (task,) = plan(SUITE, [INTERFACE])
+    key = dataclasses.asdict(shipped_key(task))
+    failure = {**key, "scenario_name": SHORT.name, "optimal_version": "x", "status": Status.SOLVER_FAILURE,
+               "how": "solver_failure (IPOPT: Maximum_Iterations_Exceeded); starts: a: Maximum_Iterations_Exceeded",
+               "ipopt_iterations": 300, "starts_tried": 1, "starts_converged": 0, "energy_gain_J_per_kg": None,
+               "nlp_energy_gain_J_per_kg": None}
+    path = tmp_path / "failure.json"
+    write_entries(path, [failure])
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references(SUITE, store, [INTERFACE], shipped=path)
+        records = store.records()
+    assert (summary.shipped, summary.solved, summary.failures) == (1, 0, 2)
+    assert {r.status for r in records} == {Status.SOLVER_FAILURE}
+    assert all("Maximum_Iterations_Exceeded" in r.message and "shipped" in r.message for r in records)
+
+
+SHORT_SUITE = """
+[suite]
+name = "tiny"
+
+[[scenario]]
+name = "short-round"
+x = -40.0
+y = -10.0
+h = 100.0
+horizon = 30
+seeds = [0]
+
+[[scenario.air]]
+kind = "bell_thermal"
+w_max = 4.0
+radius = 50.0
+"""
+
+
+def soarbench(*args):
+    return subprocess.run([sys.executable, "-m", "soarbench.cli", *args], capture_output=True, text=True,
+                          timeout=600, check=False)
+
+
+@pytest.mark.xdist_group("short-references")
+def test_the_cli_refuses_a_tampered_file_in_one_line_and_takes_an_intact_one(solved, tmp_path):
+    _, _, path = solved
+    suite = tmp_path / "tiny.toml"
+    suite.write_text(SHORT_SUITE)
+    assert load_suite(str(suite)).scenarios[0].digest() == SHORT.digest()
+    data = json.loads(path.read_text())
+    next(e for e in data["entries"] if e["reference"] == INTERFACE)["commands"][3][0] -= 0.05
+    tampered = tmp_path / "tampered.json"
+    tampered.write_text(json.dumps(data))
+    args = ("optimal", "--suite", str(suite), "--reference", "optimal-interface", "--results")
+    refused = soarbench(*args, str(tmp_path / "a"), "--shipped", str(tampered))
+    assert refused.returncode == 1
+    lines = [line for line in refused.stdout.splitlines() if "REFUSED" in line]
+    assert len(lines) == 1 and "short-round" in lines[0] and "Traceback" not in refused.stderr
+    taken = soarbench(*args, str(tmp_path / "b"), "--shipped", str(path))
+    assert taken.returncode == 0, taken.stderr
+    assert "1 shipped (re-flown and checked), 0 solved" in taken.stdout
+
+
+@pytest.mark.parametrize("value, why", [("no-such-file.json", "existing file"), ("garbage", "not a shipped")])
+def test_a_bad_shipped_option_gets_one_line_and_exit_2(tmp_path, value, why):
+    if value == "garbage":
+        value = str(tmp_path / "garbage.json")
+        (tmp_path / "garbage.json").write_text("{not json")
+    result = soarbench("optimal", "--suite", "paper-t2", "--results", str(tmp_path / "r"), "--shipped", value)
+    assert result.returncode == 2 and why in result.stderr and len(result.stderr.strip().splitlines()) == 1
