@@ -38,15 +38,15 @@ import numpy as np
 
 import soarbench
 from optimal.guesses import fly, rolled_guess
-from optimal.interface import interface_optimal, is_clairvoyant
-from optimal.result import OPTIMAL_VERSION, ReferenceResult
+from optimal.interface import interface_optimal, is_clairvoyant, resimulate, within_limits
+from optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
 from soarbench.model.airframe import GRAVITY, MODEL_VERSION
-from soarbench.model.plant import SUBSTEPS, Fidelity, make_plant
+from soarbench.model.plant import READING_NAMES, SUBSTEPS, Fidelity, make_plant
 from soarbench.scenarios import Scenario
 
 INTERFACE = "optimal-interface"
@@ -55,6 +55,7 @@ CIRCLING = "steady-circling"
 REFERENCES = (INTERFACE, AIRFRAME, CIRCLING)
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
 FIDELITY = "sixdof"
+_ENERGY_ROW = READING_NAMES.index("energy")
 """Every reference is stored as a ``sixdof`` result: it is the ceiling of the benchmark's main (6-DOF)
 episodes, and the normalised score pairs records of the same fidelity. The airframe reference's own
 model (3-DOF) is named in its ``message``."""
@@ -104,6 +105,10 @@ class ReferenceTask:
     air_seed: int
     targets: tuple[tuple[str, int, str], ...]
     starts: int = 2
+    # interface only: the mirror image's optimal commands, mirrored (y -> -y), and its energy (J/kg). The
+    # dynamics are mirror-symmetric, so they are this flight's optimum: flown, not solved again
+    mirror_commands: tuple[tuple[float, float], ...] = ()
+    mirror_energy: float = math.nan
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
@@ -165,7 +170,12 @@ def _failure_message(result: ReferenceResult) -> str:
 def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
                        ) -> list[EpisodeRecord]:
     """The records of an interface solve (``result``; solved here when None): the commands flown."""
-    result = interface_optimal(flight, task.starts) if result is None else result
+    mirrored = False
+    if result is None and task.mirror_commands:
+        result = mirror_result(flight, np.array(task.mirror_commands).T, task.mirror_energy)
+        mirrored = result is not None  # else the multi-start below
+    if result is None:
+        result = interface_optimal(flight, task.starts)
     solver = _solver_metrics(result)
     records = []
     for target in task.targets:
@@ -177,6 +187,8 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
                                           "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
         note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped"))
+        if mirrored:
+            note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
         if episode.message:
@@ -184,6 +196,38 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         records.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                            controller_version=reference_version(INTERFACE)))
     return records
+
+
+def mirror_result(flight: Scenario, commands: np.ndarray, energy: float) -> ReferenceResult | None:
+    """The interface reference of ``flight`` from its mirror image's optimal ``commands`` (2, N), mirrored.
+
+    Flown through ``Plant.step``; None unless the flight stays within limits and gains the mirror's
+    ``energy`` to 1e-6 of |dE| (an airframe that is not mirror-symmetric would fail this).
+    """
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    states, readings = resimulate(plant, flight, commands)
+    gain = float(readings[_ENERGY_ROW, -1] - readings[_ENERGY_ROW, 0])
+    if not (within_limits(plant, flight, states, readings) and abs(gain - energy) <= 1e-6 * max(abs(energy), 1.0)):
+        return None
+    trajectory = Trajectory.from_arrays(t=states[plant.index("t")], x=states[plant.index("x")],
+                                        y=states[plant.index("y")], h=states[plant.index("h")],
+                                        airspeed=readings[READING_NAMES.index("airspeed")],
+                                        energy=readings[_ENERGY_ROW])
+    return ReferenceResult(kind="interface", scenario_name=flight.name, scenario_digest=flight.digest(), status="ok",
+                           ipopt_status="mirror image", energy_gain_J_per_kg=gain, nlp_energy_gain=energy,
+                           discrepancy=abs(gain - energy), commands=tuple((float(a), float(b)) for a, b in commands.T),
+                           command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0, trajectory=trajectory,
+                           solve_time_s=0.0, iterations=0, starts=(), clairvoyant=is_clairvoyant(flight),
+                           model_version=model_version(plant, "interface: the mirror image's optimum"))
+
+
+def _flown_guess(flight: Scenario, commands: np.ndarray, label: str):
+    """A start for the interface NLP: ``commands`` (2, >= N) flown through the 6-DOF plant of ``flight``."""
+    plant_commands = commands[:, : flight.steps]
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    rolled, states = fly(plant, flight, lambda state, k, c=plant_commands: c[:, k])
+    direction = int(np.sign(np.mean(rolled[1]))) or 1
+    return rolled_guess(plant, flight, label, direction, rolled, states)
 
 
 def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
@@ -330,8 +374,62 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
         if on_task is not None:
             on_task(task_of[records[0].key])
 
-    execute(todo, solve, keep, jobs=jobs, executor=executor)
+    # an interface flight whose mirror image is solved too waits for it, then starts from its optimum
+    first, mirrors = _mirror_waves(todo)
+    first = [_from_stored_mirror(store, stored, task) for task in first]
+    execute(first, solve, keep, jobs=jobs, executor=executor)
+    second = []
+    for task, partner in mirrors:
+        second.append(_mirrored_from(store, task, partner))
+    task_of.update({task.keys()[0]: task for task in second})
+    execute(second, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused))
+
+
+def _flight(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:
+    """(digest, seed) of ``scenario`` flown as ``task`` flies: the seed only matters with turbulence."""
+    return scenario.digest(), task.air_seed if is_clairvoyant(scenario) else None
+
+
+def _mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], list[tuple[ReferenceTask, ReferenceTask]]]:  # noqa: E501
+    """(tasks to solve first, [(task, its mirror image's task solved first)]): one of each mirror pair waits."""
+    flight = _flight
+
+    interface = {flight(t, t.scenario): t for t in todo if t.reference == INTERFACE}
+    first, mirrors, solved_first = [], [], set()
+    for task in todo:
+        partner = interface.get(flight(task, task.scenario.mirrored())) if task.reference == INTERFACE else None
+        if partner is not None and id(partner) in solved_first:
+            mirrors.append((task, partner))
+        else:
+            first.append(task)
+            solved_first.add(id(task))
+    return first, mirrors
+
+
+def _from_stored_mirror(store, stored, task: ReferenceTask) -> ReferenceTask:
+    """``task`` to start from its mirror image's stored optimum, when one is stored (else unchanged)."""
+    if task.reference != INTERFACE:
+        return task
+    digest, seed = _flight(task, task.scenario.mirrored())
+    version = reference_version(INTERFACE)
+    key = next((k for k in stored if k.scenario_digest == digest and k.controller == INTERFACE
+                and k.controller_version == version and (seed is None or k.seed == seed)), None)
+    if key is None or digest == task.scenario.digest():
+        return task
+    return _mirrored_from(store, task, ReferenceTask(task.scenario.mirrored(), INTERFACE, key.seed,
+                                                     ((key.suite, key.seed, ""),)))
+
+
+def _mirrored_from(store, task: ReferenceTask, mirror: ReferenceTask) -> ReferenceTask:
+    """``task`` carrying the stored optimum of its mirror image ``mirror`` (unchanged when that did not solve)."""
+    key = mirror.keys()[0]
+    record = next((r for r in store.records(suite=key.suite, controller=INTERFACE) if r.key == key), None)
+    if record is None or record.status != Status.OK:
+        return task
+    trajectory = store.trajectory(key)
+    commands = tuple((a, -b) for a, b in zip(trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:], strict=True))
+    return dataclasses.replace(task, mirror_commands=commands, mirror_energy=record.metrics["energy_gain_J_per_kg"])
 
 
 def shipped_key(task: ReferenceTask) -> ShippedKey:
@@ -409,12 +507,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         commands = np.array([trajectory["pitch_cmd"][1:], sign * np.asarray(trajectory["roll_cmd"][1:])])
         beaten_by = best.controller if sign > 0 else f"{best.controller} of the mirror image"
         flight = scenario.with_seed(seed)
-        plant_commands = commands[:, : flight.steps]
-        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-        rolled, states = fly(plant, flight, lambda state, k, c=plant_commands: c[:, k])
-        direction = int(np.sign(np.mean(rolled[1]))) or 1
-        guess = rolled_guess(plant, flight, f"{beaten_by} flight", direction, rolled, states)
-        result = interface_optimal(flight, [guess])
+        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")])
         after = result.energy_gain_J_per_kg if result.ok else None
         outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference,
                               best.metrics["energy_gain_J_per_kg"], after)

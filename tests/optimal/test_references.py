@@ -206,3 +206,18 @@ def test_a_stored_solver_failure_is_re_solved_from_the_best_flight_and_replaced(
     assert len(tried) == 1 and tried[0].before == -math.inf and tried[0].beaten_by == "pilot-centring"
     assert len(stored) == 1 and stored[0].key == failed.key and stored[0].status == Status.OK
     assert stored[0].metrics["energy_gain_J_per_kg"] >= better.metrics["energy_gain_J_per_kg"]
+
+
+@pytest.mark.xdist_group("short-references")
+def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(tmp_path):
+    mirror = SHORT.mirrored()
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references([("m", SHORT, [0]), ("m", mirror, [0])], store, [INTERFACE], starts=1)
+        records = {r.scenario_name: r for r in store.records(with_trajectories=True)}
+    assert summary.solved == 2 and summary.failures == 0
+    first, second = records[SHORT.name], records[mirror.name]
+    assert "mirror image" not in first.message and "the mirror image's optimum, mirrored" in second.message
+    assert second.metrics["energy_gain_J_per_kg"] == pytest.approx(first.metrics["energy_gain_J_per_kg"], rel=1e-6)
+    assert second.metrics["ipopt_iterations"] == 0 < first.metrics["ipopt_iterations"]  # flown, not solved again
+    flown = np.array([second.trajectory["y"], first.trajectory["y"]])
+    assert np.allclose(flown[0], -flown[1], atol=1e-6)  # the mirror image's flight, y -> -y
