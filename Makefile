@@ -20,23 +20,28 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup
 
-# The main job: the paper suite with every registered controller, its optimal-control references
-# (the first run solves them, several hours on 2 cores on model v2, see README; later runs reuse
-# the stored ones; turbulence needs one
-# solve per seed, so Table 6 gets references for its first 5 seeds), the comparison report.
+# The main job: the paper suite with every registered non-expensive controller, its optimal-control
+# references (shipped with soarbench: each re-flown through the simulator and checked, not solved; turbulence
+# has references for its first 5 seeds), the comparison report. README "Quick start" has the measured times.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results -j 2 --improve
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results
 	$(VENV)/bin/soarbench results results
 	$(VENV)/bin/soarbench report results --out reports/latest
 
-# The committed reference report of the paper suite (reports/paper/), from a results store of its own.
+# The committed reference report of the paper suite (reports/paper/) and the shipped references
+# (optimal/data/references.json), from results stores of their own, every reference solved afresh
+# (hours on 2 cores: run it in the background; every step resumes where it stopped).
 paper: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results/paper -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2 --shipped none
 	$(VENV)/bin/soarbench run --suite paper-t2 --controller optimal-mpc --results results/paper -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper --improve
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper --improve --shipped none
 	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
+	$(VENV)/bin/soarbench run --suite general --controller all --results results/general -j 2
+	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general -j 2 --shipped none
+	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general --improve --shipped none
+	$(VENV)/bin/python -m optimal.shipped --suites paper,general results/paper results/general
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks docs

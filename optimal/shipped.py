@@ -247,24 +247,32 @@ def _fly_airframe(scenario: Scenario, controls: np.ndarray, interval: float) -> 
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m optimal.shipped STORE OUT SUITE[,SUITE...]``: write the shipped file of a store's references.
+    """``python -m optimal.shipped --suites paper,general STORE...``: write the shipped file of stored references.
 
     The maintainers' step after ``make paper`` (README, "Shipped references"): every interface and
-    airframe reference of the named suites' scenarios stored in STORE, one entry per solve.
+    airframe reference of the named suites' scenarios stored in the STOREs, one entry per solve
+    (a solve stored under several suites is kept once, as export_entries says).
     """
-    import sys
+    import argparse
 
     from soarbench.harness.store import ResultStore
     from soarbench.scenarios import load_suite
 
-    store_path, out, suites = (sys.argv[1:] if argv is None else argv)
-    scenarios = {sc.digest(): sc for name in suites.split(",") for sc in load_suite(name).scenarios}
-    with ResultStore(store_path, readonly=True) as store:
-        records = [r for name in SHIPPED_REFERENCES for r in store.records(controller=name, with_trajectories=True)]
+    parser = argparse.ArgumentParser(prog="python -m optimal.shipped", description=main.__doc__)
+    parser.add_argument("stores", nargs="+", help="results stores (folders or .sqlite files)")
+    parser.add_argument("--suites", required=True, help="suite names, comma separated")
+    parser.add_argument("--out", default=str(SHIPPED_FILE), help="file to write (default: the package's)")
+    args = parser.parse_args(argv)
+    scenarios = {sc.digest(): sc for name in args.suites.split(",") for sc in load_suite(name).scenarios}
+    records = []
+    for path in args.stores:
+        with ResultStore(path, readonly=True) as store:
+            for name in SHIPPED_REFERENCES:
+                records += store.records(controller=name, with_trajectories=True)
     entries = export_entries(records, scenarios)
-    write_entries(out, entries)
+    write_entries(args.out, entries)
     failed = sum(e["status"] != Status.OK for e in entries)
-    print(f"{len(entries)} shipped references ({failed} solver failures) -> {out}")
+    print(f"{len(entries)} shipped references ({failed} solver failures) -> {args.out}")
 
 
 if __name__ == "__main__":
