@@ -316,10 +316,12 @@ def export(
     """Export a results store, one row per episode, to CSV or Parquet."""
     if fmt not in ("csv", "parquet"):
         fail(f"--format must be csv or parquet, got {fmt!r}")
+    from soarbench.harness.export import export_store
+
     store = _open_store(path, create=False)
     with store:
         try:
-            store.export(out, fmt)
+            export_store(store, out, fmt)
         except ValueError as error:
             fail(str(error))
     console.print(f"wrote {out}", highlight=False)

@@ -31,12 +31,13 @@ Concurrency and crashes
     A process killed mid-write loses only its open transaction: SQLite rolls it back on the next
     open, every committed row stays complete. WAL needs a local filesystem (not NFS/SMB).
     Open one ``ResultStore`` per process; a pickled store reopens itself in the receiving process.
+
+Export to CSV or Parquet lives apart, in :mod:`soarbench.harness.export`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import json
 import operator
@@ -132,16 +133,6 @@ _RECORD_SELECT = (
 )
 _TRAJECTORY_FIELDS = ", t.columns_json, t.n_rows, t.encoding, t.data"
 _TRAJECTORY_JOIN = " LEFT JOIN trajectories t ON t.episode_id = e.id"
-
-# Column order of the episode export: identity first, provenance next, then metric.<name> sorted.
-_EXPORT_EPISODE_COLUMNS = (
-    "suite", "scenario_name", "controller", "controller_version", "seed", "fidelity", "scenario_digest",
-    "privileged", "status", "end_reason", "message", "soarbench_version", "git_commit",
-)
-_EXPORT_TRAJECTORY_KEY_COLUMNS = (
-    "suite", "scenario_name", "controller", "controller_version", "seed", "fidelity", "scenario_digest",
-)
-_FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 
 
 def resolve_store_path(path: str | os.PathLike[str]) -> Path:
@@ -455,6 +446,11 @@ class ResultStore:
         """
         return [record for record, _ in self._iter_rows(suite, controller, with_trajectories)]
 
+    def stamped_records(self, suite: str | None = None, controller: str | None = None,
+                        with_trajectories: bool = False) -> list[tuple[EpisodeRecord, str]]:
+        """:meth:`records` with each row's ``created_at`` (UTC ISO 8601 of its write), read as one snapshot."""
+        return list(self._iter_rows(suite, controller, with_trajectories))
+
     def trajectory(self, key: EpisodeKey) -> dict[str, list[float]]:
         """The trajectory of the episode ``key``: column name -> floats at 1 s. ``KeyError`` if absent."""
         row = self._connection().execute(
@@ -542,120 +538,6 @@ class ResultStore:
         except (ValueError, zlib.error) as err:
             raise self._fail(f"episode row {episode_id}: undecodable trajectory ({err})") from None
         return {name: matrix[index].tolist() for index, name in enumerate(columns)}
-
-    # ------------------------------------------------------------------------------- exporting
-
-    def export(self, out_path: str | os.PathLike[str], fmt: str | None = None, *,
-               trajectories: bool = False, suite: str | None = None, controller: str | None = None,
-               created_at: bool = False) -> int:
-        """Write the stored episodes to ``out_path`` as ``fmt`` ("csv" or "parquet"); return rows written.
-
-        ``fmt`` defaults from the suffix (.csv, .parquet). The episode table has one row per episode in
-        the order of :meth:`records`: the columns suite, scenario_name, controller, controller_version,
-        seed, fidelity, scenario_digest, privileged, status, end_reason, message, soarbench_version,
-        git_commit, [created_at], then ``metric.<name>`` sorted by name (empty where an episode lacks
-        that metric), then ``scenario`` (its JSON). ``created_at`` is off by default so that two
-        stores of the same run export byte-identical CSV. CSV floats are written with ``repr`` and
-        read back exactly; missing values are empty cells; booleans are ``true``/``false``.
-
-        ``trajectories=True`` writes the long trajectory table instead: the episode identity columns,
-        then ``t``, then the other trajectory columns sorted, one row per sample (1 s apart); a column
-        an episode lacks is empty. The file is written beside ``out_path`` and renamed into place, so a
-        failed export leaves no partial file; the store itself is never a valid target.
-        """
-        out = Path(out_path).expanduser()
-        fmt = (fmt or _FORMATS.get(out.suffix.lower(), "")).lower()
-        if fmt not in ("csv", "parquet"):
-            raise ValueError(f"export {out}: unknown format {fmt or out.suffix!r} (allowed: csv, parquet)")
-        if out.resolve() == self.path.resolve() or out.name.startswith(self.path.name + "-"):
-            raise ValueError(f"export {out}: is the results store itself (or its WAL); choose another file")
-        if out.is_dir():
-            raise ValueError(f"export {out}: is a directory; give a file name")
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            why = err.strerror or err
-            raise ValueError(f"export {out}: cannot create directory {out.parent}: {why}") from None
-        if fmt == "parquet":
-            _require_pyarrow(out)
-        temporary = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-        try:
-            if trajectories:
-                written = self._export_trajectories(temporary, fmt, suite, controller)
-            else:
-                written = self._export_episodes(temporary, fmt, suite, controller, created_at)
-            os.replace(temporary, out)
-        except OSError as err:
-            raise ValueError(f"export {out}: cannot write ({err.strerror or err})") from None
-        finally:
-            temporary.unlink(missing_ok=True)
-        return written
-
-    def _export_episodes(self, out: Path, fmt: str, suite: str | None, controller: str | None,
-                         with_created_at: bool) -> int:
-        rows = list(self._iter_rows(suite, controller, with_trajectories=False))
-        metric_names = sorted({name for record, _ in rows for name in record.metrics})
-        text_columns = [*_EXPORT_EPISODE_COLUMNS, *(["created_at"] if with_created_at else [])]
-        metric_columns = [f"metric.{name}" for name in metric_names]
-        columns = [*text_columns, *metric_columns, "scenario"]
-        table: dict[str, list[Any]] = {name: [] for name in columns}
-        for record, created_at in rows:
-            for name in _EXPORT_EPISODE_COLUMNS:
-                table[name].append(getattr(record, name))
-            if with_created_at:
-                table["created_at"].append(created_at)
-            for name in metric_names:
-                table[f"metric.{name}"].append(record.metrics.get(name))
-            table["scenario"].append(_dumps(record.scenario, "scenario"))
-        if fmt == "csv":
-            _write_csv(out, columns, zip(*(table[name] for name in columns), strict=True))
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            schema = _arrow_schema(pa, text_columns, metric_columns).append(pa.field("scenario", pa.string()))
-            pq.write_table(pa.table({name: table[name] for name in columns}, schema=schema), out)
-        return len(rows)
-
-    def _export_trajectories(self, out: Path, fmt: str, suite: str | None, controller: str | None) -> int:
-        rows = self._iter_rows(suite, controller, with_trajectories=True)
-        records = [record for record, _ in rows]
-        present = {name for record in records for name in record.trajectory}
-        clash = present & set(_EXPORT_TRAJECTORY_KEY_COLUMNS)
-        if clash:
-            raise ValueError(f"export {out}: trajectory columns {sorted(clash)} clash with the key columns")
-        data_columns = (["t"] if "t" in present else []) + sorted(present - {"t"})
-        columns = [*_EXPORT_TRAJECTORY_KEY_COLUMNS, *data_columns]
-        written = 0
-        if fmt == "csv":
-            def samples() -> Iterator[Sequence[Any]]:
-                for record in records:
-                    key = [getattr(record, name) for name in _EXPORT_TRAJECTORY_KEY_COLUMNS]
-                    traj = record.trajectory
-                    length = len(next(iter(traj.values()))) if traj else 0
-                    for index in range(length):
-                        yield key + [traj[name][index] if name in traj else None for name in data_columns]
-
-            written = _write_csv(out, columns, samples())
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            schema = _arrow_schema(pa, _EXPORT_TRAJECTORY_KEY_COLUMNS, data_columns)
-            # One row group per episode: memory stays one trajectory, not the whole store.
-            with pq.ParquetWriter(out, schema) as writer:
-                for record in records:
-                    traj = record.trajectory
-                    length = len(next(iter(traj.values()))) if traj else 0
-                    if length == 0:
-                        continue
-                    table = {name: [getattr(record, name)] * length
-                             for name in _EXPORT_TRAJECTORY_KEY_COLUMNS}
-                    table.update({name: traj.get(name, [None] * length) for name in data_columns})
-                    writer.write_table(pa.table(table, schema=schema))
-                    written += length
-        return written
-
 
 def _reopen(path: str, readonly: bool, busy_timeout_s: float) -> ResultStore:
     return ResultStore(path, readonly=readonly, busy_timeout_s=busy_timeout_s)
@@ -795,43 +677,3 @@ def _unshuffle(buffer: bytes, n_columns: int, n_rows: int) -> np.ndarray:
         raise ValueError(f"{len(buffer)} bytes, expected {expected} for {n_columns} x {n_rows} float64")
     planes = np.frombuffer(buffer, dtype=np.uint8).reshape(_FLOAT64_LE.itemsize, -1)
     return np.ascontiguousarray(planes.T).view(_FLOAT64_LE).reshape(n_columns, n_rows)
-
-
-# -------------------------------------------------------------------------------- exporting
-
-
-def _csv_cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)  # shortest text that reads back to the same float64
-    return str(value)
-
-
-def _write_csv(out: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
-    count = 0
-    # newline="" + lineterminator="\n": the same bytes on every platform, diff-friendly.
-    with open(out, "w", encoding="utf-8", newline="") as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(columns)
-        for row in rows:
-            writer.writerow([_csv_cell(value) for value in row])
-            count += 1
-    return count
-
-
-def _require_pyarrow(out: Path) -> None:
-    try:
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
-    except ImportError:
-        raise ValueError(f"export {out}: parquet export needs pyarrow (pip install pyarrow)") from None
-
-
-def _arrow_schema(pa: Any, text_columns: Sequence[str], float_columns: Sequence[str]) -> Any:
-    """Arrow schema: seed int64, privileged bool, the other identity columns strings, data float64."""
-    special = {"seed": pa.int64(), "privileged": pa.bool_()}
-    return pa.schema([pa.field(name, special.get(name, pa.string())) for name in text_columns]
-                     + [pa.field(name, pa.float64()) for name in float_columns])
