@@ -44,12 +44,12 @@ from optimal.result import (
     ReferenceResult,
     StartOutcome,
     Trajectory,
+    check_not_interrupted,
     model_version,
 )
-from soarbench.env import ROLL_LIMIT
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import specific_energy
-from soarbench.model.plant import READING_NAMES, Fidelity, initial_state, make_plant
+from soarbench.model.plant import READING_NAMES, ROLL_LIMIT, Fidelity, initial_state, make_plant
 from soarbench.model.pointmass import air_relative_dynamics
 from soarbench.scenarios import Scenario
 
@@ -233,6 +233,7 @@ def _solve(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits, x0: np.nd
     sol = grid.solver(x0=w0, p=np.concatenate([x0, [0.0], air]), **_bounds(scenario, grid, limits), **duals)
     elapsed = time.perf_counter() - started
     stats = grid.solver.stats()
+    check_not_interrupted(str(stats.get("return_status", "unknown")), f"airframe reference of {scenario.name}")
     w = np.asarray(sol["x"]).ravel()
     n = grid.steps
     nodes = w[: 6 * n].reshape((6, n), order="F") * _STATE_SCALE[:, None]

@@ -43,11 +43,11 @@ from optimal.result import (
     ReferenceResult,
     StartOutcome,
     Trajectory,
+    check_not_interrupted,
     model_version,
 )
 from soarbench.atmosphere import DrydenTurbulence
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
-from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, make_plant
 from soarbench.scenarios import Scenario
 
 ALTITUDE_MARGIN = 0.01  # m
@@ -258,6 +258,7 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         elapsed = time.perf_counter() - t0
         stats = nlp.solver.stats()
         status = str(stats.get("return_status", "unknown"))
+        check_not_interrupted(status, f"interface reference of {scenario.name}, start {guess.label}")
         iterations = int(stats.get("iter_count", -1))
         last_status = status
         if status not in CONVERGED:

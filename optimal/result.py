@@ -21,6 +21,22 @@ OPTIMAL_VERSION = "3"
 # anything else is a solver failure and is never reported as a number.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
+# IPOPT statuses that say nothing about the problem: an exception in a function evaluation (a SIGTERM
+# or Ctrl-C arrives there, as does an out-of-memory) or a stop asked for from outside. Stored as a
+# solver failure, such a solve would poison a regeneration that a busy or stopped machine interrupted.
+INTERRUPTED = ("NonIpopt_Exception_Thrown", "User_Requested_Stop", "Insufficient_Memory", "Unrecoverable_Exception")
+
+
+class SolveInterrupted(RuntimeError):
+    """IPOPT ended with a status of :data:`INTERRUPTED`: nothing is stored, the solve is to be run again."""
+
+
+def check_not_interrupted(status: str, what: str) -> None:
+    """Raise :class:`SolveInterrupted` when IPOPT's ``status`` is one of :data:`INTERRUPTED`."""
+    if status in INTERRUPTED:
+        raise SolveInterrupted(f"{what}: IPOPT stopped with {status} (interrupted, or out of memory), not a solver"
+                               f" failure; nothing stored, run it again")
+
 # Largest allowed gap between the NLP's final energy and the re-simulated one, relative to |dE| [spec].
 MAX_RELATIVE_DISCREPANCY = 0.005
 

@@ -221,3 +221,34 @@ def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(
     assert second.metrics["ipopt_iterations"] == 0 < first.metrics["ipopt_iterations"]  # flown, not solved again
     flown = np.array([second.trajectory["y"], first.trajectory["y"]])
     assert np.allclose(flown[0], -flown[1], atol=1e-6)  # the mirror image's flight, y -> -y
+
+
+def test_an_interrupted_solve_stores_nothing_instead_of_a_solver_failure(tmp_path, monkeypatch):
+    """A SIGTERM or Ctrl-C lands inside an NLP function evaluation, and IPOPT returns
+    NonIpopt_Exception_Thrown: that says nothing about the problem, so it must not become a stored failure."""
+    import optimal.interface as interface
+
+    class InterruptedSolver:  # what IPOPT returns when a signal lands in a function evaluation
+        def __call__(self, **kwargs):
+            return {"x": kwargs["x0"], "f": 0.0}
+
+        def stats(self):
+            return {"return_status": "NonIpopt_Exception_Thrown", "iter_count": 13}
+
+    class InterruptedNLP:
+        def __init__(self, nlp):
+            self.nlp, self.solver = nlp, InterruptedSolver()
+
+        def __getattr__(self, name):
+            return getattr(self.nlp, name)
+
+    real = interface._nlp
+
+    def interrupted(*args, **kwargs):
+        return InterruptedNLP(real(*args, **kwargs))
+
+    monkeypatch.setattr(interface, "_nlp", interrupted)
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        with pytest.raises(Exception, match="NonIpopt_Exception_Thrown"):
+            run_references([("t", SHORT, [0])], store, [INTERFACE], starts=1)
+        assert not store.records()
