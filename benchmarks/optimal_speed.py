@@ -10,7 +10,11 @@ For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
 * airframe-optimal as ``soarbench optimal`` does (two starts on the 0.5 s grid, then the 0.25 s grid
   warm-started from the coarse solution's primal and dual values), against a single cold start on the
   0.25 s grid;
-* the steady-circling limit.
+* the steady-circling limit;
+* what ``soarbench optimal`` does instead of solving where it can (issue 11): the mirror image of a
+  solved scenario, whose optimum is the partner's mirrored and flown (:func:`optimal.references.mirror_result`),
+  against solving the mirror image from scratch; and a shipped reference taken from the package's file after
+  its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it.
 
 The NLP functions are compiled to C once per air structure and horizon and cached on disk; the first
 ever run therefore also pays the compilation, reported separately ("compile + first solve").
@@ -22,10 +26,14 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
 from optimal.airframe import airframe_optimal
 from optimal.circling import steady_circling
 from optimal.guesses import circling_guess
 from optimal.interface import interface_optimal
+from optimal.references import INTERFACE, mirror_result, plan, shipped_key
+from optimal.shipped import load_entries, result_of
 from soarbench.model.plant import Fidelity, make_plant
 from soarbench.scenarios import load_suite
 
@@ -74,6 +82,23 @@ def main() -> None:
 
         circle, wall = timed(steady_circling, scenario.air.components[0], altitude=scenario.start.h)
         print(f"  steady circling: climb {circle.climb_rate:.3f} m/s, wall {wall:.2f} s")
+
+        reference, wall_solve = timed(interface_optimal, scenario, 2)
+        mirror = scenario.mirrored()
+        commands = np.array(reference.commands).T * np.array([[1.0], [-1.0]])
+        flown, wall_mirror = timed(mirror_result, mirror, commands, reference.energy_gain_J_per_kg)
+        mirror_solved, wall_mirror_solve = timed(interface_optimal, mirror, 2)
+        print(f"  mirror image flown from the partner's optimum: {flown.energy_gain_J_per_kg:.1f} J/kg in"
+              f" {wall_mirror:.3f} s; solved from scratch: {mirror_solved.energy_gain_J_per_kg:.1f} J/kg in"
+              f" {wall_mirror_solve:.1f} s; ratio {wall_mirror / wall_mirror_solve:.4f}")
+        (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
+        entry = load_entries().get(shipped_key(task))
+        if entry is None:
+            print("  no shipped reference of this scenario (optimal/data/references.json): make paper")
+        else:
+            shipped, wall_shipped = timed(result_of, entry, scenario)
+            print(f"  shipped reference re-flown and checked: {shipped.energy_gain_J_per_kg:.1f} J/kg in"
+                  f" {wall_shipped:.3f} s; solved: {wall_solve:.1f} s; ratio {wall_shipped / wall_solve:.5f}")
 
 
 if __name__ == "__main__":
