@@ -7,9 +7,9 @@ references all take one, and its :meth:`Scenario.digest` names it in every store
 to and from plain JSON-ready data, losslessly.
 
 A :class:`Suite` is a named, ordered set of scenarios, each with the seeds it is flown with. Suites
-are TOML files: the built-in ones ship in ``soarbench/suites/`` (``paper``, the source paper's
-Tables 2-6, and ``general``, soarbench's own benchmark), and :func:`load_suite` takes either a
-built-in name (see :func:`list_suites`) or the path of a user's file.
+are TOML files: the built-in ones ship in the package :mod:`soarbench.suites` (``paper``, the source
+paper's Tables 2-6, and ``general``, soarbench's own benchmark), whose :func:`load_suite` (re-exported
+here, as is :func:`list_suites`) takes either a built-in name or the path of a user's file.
 
 Suite file format
 -----------------
@@ -95,19 +95,15 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import functools
 import hashlib
-import importlib.resources
 import json
 import math
 import numbers
-import os
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from soarbench import ranges
 from soarbench.atmosphere import COMPONENT_TYPES, MeanWind, drifting
@@ -972,72 +968,20 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
 
 
 # --------------------------------------------------------------------------------------------------
-# built-in suites and loading
+# built-in suites and loading: soarbench.suites, beside the TOML files; re-exported here
 
 
-def _builtin_directory() -> Any:
-    return importlib.resources.files("soarbench") / "suites"
+def __getattr__(name: str) -> Any:
+    """``load_suite`` and ``list_suites`` from :mod:`soarbench.suites` (imported on first use: that
+    package imports this module, so importing it here at the top would be circular)."""
+    if name in _SUITE_FUNCTIONS:
+        from soarbench import suites
+
+        return getattr(suites, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-@functools.cache
-def _builtin_file(stem: str) -> Suite:
-    resource = _builtin_directory() / f"{stem}.toml"
-    return parse_suite(resource.read_bytes(), source=f"{stem}.toml")
+_SUITE_FUNCTIONS = ("list_suites", "load_suite")
 
-
-@functools.cache
-def _builtin_index() -> dict[str, tuple[str, str]]:
-    """Built-in name -> (file stem, sub-suite name or "")."""
-    stems = sorted(item.name[: -len(".toml")] for item in _builtin_directory().iterdir()
-                   if item.name.endswith(".toml"))
-    index: dict[str, tuple[str, str]] = {stem: (stem, "") for stem in stems}
-    for stem in stems:
-        for sub in (s.name for s in _builtin_file(stem).sub_suites):
-            if sub in index:
-                raise SuiteError(f"{stem}.toml: sub-suite {sub!r} clashes with built-in suite "
-                                 f"{index[sub][0]!r}")
-            index[sub] = (stem, sub)
-    return index
-
-
-def list_suites() -> list[str]:
-    """Names of the built-in suites and their sub-suites, sorted (e.g. "general", "paper", "paper-t2")."""
-    return sorted(_builtin_index())
-
-
-def load_suite(name_or_path: str | os.PathLike[str], *, sub_suite: str | None = None) -> Suite:
-    """A built-in suite by name (:func:`list_suites`), or a suite file by path.
-
-    A string that is a built-in name loads the built-in suite (from the package, through
-    ``importlib.resources``); anything else is read as a path to a TOML suite file.
-
-    Args:
-        name_or_path: built-in name (e.g. "paper", "paper-t3", "general") or file path.
-        sub_suite: keep only that sub-suite of the loaded file (declared in its [suite.sub_suites]).
-
-    Raises:
-        SuiteError: unknown name / missing file, or an invalid file (one line naming file, scenario
-            and field).
-    """
-    key = os.fspath(name_or_path)
-    if isinstance(name_or_path, str) and key in _builtin_index():
-        stem, sub = _builtin_index()[key]
-        suite = _builtin_file(stem)
-        if sub:
-            suite = suite.sub_suite(sub)
-    else:
-        path = Path(key)
-        try:
-            if path.is_file() and path.stat().st_size > MAX_SUITE_BYTES:
-                raise SuiteError(f"{key}: the suite file is {path.stat().st_size:,} bytes, over the limit of"
-                                 f" {MAX_SUITE_BYTES:,}")
-            data = path.read_bytes()
-        except FileNotFoundError:
-            raise SuiteError(f"{key}: no such suite file, and not a built-in suite "
-                             f"(built-in: {', '.join(list_suites())})") from None
-        except OSError as exc:
-            raise SuiteError(f"{key}: cannot read suite file: {exc.strerror or exc}") from None
-        suite = parse_suite(data, source=key)
-    if sub_suite is not None:
-        suite = suite.sub_suite(sub_suite)
-    return suite
+if TYPE_CHECKING:
+    from soarbench.suites import list_suites, load_suite  # noqa: F401
