@@ -48,7 +48,7 @@ error (with a "did you mean" hint), so a typo cannot pass silently::
                                        # neither: [0]
 
     [[scenario.air]]                   # the air: components, summed, in order (none: still air)
-    kind = "bell_thermal"              # a key of soarbench.atmosphere.COMPONENT_TYPES
+    kind = "bell_thermal"              # a built-in kind or a plug-in's (soarbench.atmosphere.registry)
     w_max = 6.0                        # that component's fields (see its class), SI units
     radius = 80.0
 
@@ -106,7 +106,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from soarbench import ranges
-from soarbench.atmosphere import COMPONENT_TYPES, MeanWind, drifting
+from soarbench.atmosphere import ComponentLoadError, MeanWind, component_class, component_kinds, drifting
 from soarbench.atmosphere.base import Air, AirComponent
 from soarbench.model.airframe import DEFAULT_AIRFRAME, MODEL_VERSION, Airframe
 
@@ -419,12 +419,16 @@ def _component(data: object, where: _Where, path: str, *, from_file: bool) -> tu
     """
     table = _table(data, where, path)
     if "kind" not in table:
-        raise where.error(f"{path}.kind is missing; known kinds: {', '.join(sorted(COMPONENT_TYPES))}")
+        raise where.error(f"{path}.kind is missing; known kinds: {', '.join(component_kinds())}")
     kind = table["kind"]
-    if not isinstance(kind, str) or kind not in COMPONENT_TYPES:
-        raise where.error(f"{path}.kind must be one of {', '.join(sorted(COMPONENT_TYPES))}, "
-                          f"got {_show(kind)}")
-    cls = COMPONENT_TYPES[kind]
+    try:  # the built-in kinds and the plug-ins of the entry-point group soarbench.air
+        cls = component_class(kind) if isinstance(kind, str) else None
+    except KeyError:
+        cls = None
+    except ComponentLoadError as exc:
+        raise where.error(f"{path}.kind: {exc}") from None
+    if cls is None:
+        raise where.error(f"{path}.kind must be one of {', '.join(component_kinds())}, got {_show(kind)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     can_drift = {"drift_north", "drift_east"} <= set(fields)
     allowed = ["kind", *fields]

@@ -123,18 +123,21 @@ def trace_style(trace: Trace) -> dict[str, Any]:
 def air_from_dict(scenario: dict):
     """Rebuild the scenario's :class:`soarbench.atmosphere.Air` from its ``Scenario.to_dict()``.
 
-    Each component is ``COMPONENT_TYPES[kind](**fields)``; JSON lists become tuples (frozen fields).
-    Raises ``ValueError`` naming the component when one cannot be rebuilt.
+    Each component is ``component_class(kind)(**fields)`` (a built-in kind or a plug-in's); JSON lists
+    become tuples (frozen fields). Raises ``ValueError`` naming the component when one cannot be rebuilt.
     """
-    from soarbench.atmosphere import COMPONENT_TYPES, Air
+    from soarbench.atmosphere import Air, component_class
 
     components = []
     for index, data in enumerate(scenario.get("air", []) or []):
-        if not isinstance(data, dict) or data.get("kind") not in COMPONENT_TYPES:
-            raise ValueError(f"air[{index}]: unknown component {data!r:.60}")
+        kind = data.get("kind") if isinstance(data, dict) else None
+        try:
+            cls = component_class(kind)  # type: ignore[arg-type]
+        except (KeyError, TypeError):
+            raise ValueError(f"air[{index}]: unknown component {data!r:.60}") from None
         fields = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k != "kind"}
         try:
-            components.append(COMPONENT_TYPES[data["kind"]](**fields))
+            components.append(cls(**fields))
         except (TypeError, ValueError) as error:
             raise ValueError(f"air[{index}] ({data['kind']}): {error}") from None
     return Air(tuple(components))
