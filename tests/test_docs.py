@@ -36,10 +36,13 @@ def test_the_report_cites_the_shipped_spec():
         assert "docs/spec.md section 1" in text and "SPEC.md section" not in text
 
 
-def test_make_bench_costs_the_same_in_the_readme_and_the_makefile():
-    (readme_time,) = re.findall(r"optimal-control references \((~?[^ ]+ [^ ]+) on two", README)
+def test_make_bench_takes_the_shipped_references_as_the_readme_says():
     makefile = (REPO / "Makefile").read_text(encoding="utf-8")
-    assert f"{readme_time} on 2 cores" in makefile
+    bench = makefile.split("\nbench:", 1)[1].split("\n\n", 1)[0]
+    optimal = [line for line in bench.splitlines() if "soarbench optimal" in line]
+    assert optimal and all("--shipped none" not in line for line in optimal)  # never solves what is shipped
+    quick_start = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    assert "shipped" in quick_start and "fresh clone" in quick_start
 
 
 def test_the_readme_solves_the_paper_references_as_make_bench_does():
