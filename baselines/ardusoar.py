@@ -129,8 +129,8 @@ import numpy as np
 
 from baselines.centring_rule import AirspeedHold, LevelPolar, level_polar, turn_direction
 from soarbench.controllers import Observation
-from soarbench.env import ROLL_LIMIT
 from soarbench.model.airframe import GRAVITY
+from soarbench.model.plant import ROLL_LIMIT
 from soarbench.scenarios import Scenario
 
 ARDUPILOT_RATE_HZ = 50.0  # ArduPlane's update_soaring task rate (ArduPlane/Plane.cpp scheduler table)

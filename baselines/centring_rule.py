@@ -77,9 +77,8 @@ import numpy as np
 
 from soarbench.atmosphere import Air
 from soarbench.controllers import Observation
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 from soarbench.model.airframe import DEFAULT_AIRFRAME, Airframe
-from soarbench.model.plant import make_plant
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, make_plant
 from soarbench.model.polar import glide_polar
 from soarbench.scenarios import Scenario
 

@@ -36,14 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from soarbench.controllers import Observation
-from soarbench.env import (
-    PITCH_MAX,
-    PITCH_MIN,
-    ROLL_LIMIT,
-    ThermalSoaringVectorEnv,
-    command_to_action,
-    training_scenario,
-)
+from soarbench.env import ThermalSoaringVectorEnv, command_to_action, training_scenario
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 from soarbench.scenarios import Scenario
 
 PITCH_STEP = math.radians(2.0)

@@ -36,8 +36,8 @@ import numpy as np
 from optimal.limits import LOAD_FACTOR_LIMIT, envelope, load_factor
 from optimal.result import CONVERGED, CirclingResult
 from soarbench.atmosphere.base import Air, AirComponent
-from soarbench.env import ROLL_LIMIT
 from soarbench.model.airframe import AIR_DENSITY, DEFAULT_AIRFRAME, GRAVITY, Airframe, trimmed_lift_coefficient
+from soarbench.model.plant import ROLL_LIMIT
 from soarbench.model.pointmass import air_relative_dynamics
 
 _ACTIVE_TOLERANCE = 1e-5  # relative distance to a bound that counts as "resting on it"

@@ -30,9 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from soarbench.atmosphere import thermals_of
-from soarbench.env import PITCH_MAX, ROLL_LIMIT
 from soarbench.model.airframe import GRAVITY
-from soarbench.model.plant import READING_NAMES, Fidelity, Plant, initial_state
+from soarbench.model.plant import PITCH_MAX, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
 from soarbench.scenarios import Scenario
 
 # Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 import casadi as ca
 from scipy.optimize import brentq, minimize_scalar
 
-from soarbench.env import ROLL_LIMIT
 from soarbench.model.airframe import (
     AIR_DENSITY,
     GRAVITY,
@@ -36,6 +35,7 @@ from soarbench.model.airframe import (
     elevator_alpha_range,
     trimmed_lift_coefficient,
 )
+from soarbench.model.plant import ROLL_LIMIT
 
 LOAD_FACTOR_LIMIT = 3.0
 

@@ -33,8 +33,7 @@ from optimal.guesses import start_state
 from optimal.interface import _nlp
 from optimal.result import CONVERGED, OPTIMAL_VERSION
 from soarbench.controllers import Observation
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
-from soarbench.model.plant import Fidelity, make_plant
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, Fidelity, make_plant
 from soarbench.scenarios import Scenario
 
 DEFAULT_HORIZON = 8  # s (nodes), the receding window [C]

@@ -87,7 +87,9 @@ def demo(
     roll_deg: float = typer.Option(30.0, help="held roll command, deg"),
 ) -> None:
     """Fly one paper-training episode at a fixed attitude and print the energy gain."""
-    from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, ThermalSoaringEnv, command_to_action
+    from soarbench.env import training_scenario
+    from soarbench.flight import Flight
+    from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 
     if fidelity not in ("sixdof", "pointmass"):
         fail(f"--fidelity must be sixdof or pointmass, got {fidelity!r}")
@@ -96,19 +98,16 @@ def demo(
         fail(f"--pitch-deg must be in [{math.degrees(PITCH_MIN):g}, {math.degrees(PITCH_MAX):g}], got {pitch_deg}")
     if not (math.isfinite(roll) and abs(roll) <= ROLL_LIMIT):
         fail(f"--roll-deg must be in [-{math.degrees(ROLL_LIMIT):g}, {math.degrees(ROLL_LIMIT):g}], got {roll_deg}")
-    env = ThermalSoaringEnv(fidelity=fidelity)
-    _, info = env.reset(seed=0)
-    energy0, total = info["energy"], 0.0
-    action = command_to_action(np.array([pitch, roll]))
-    while True:
-        _, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        if terminated or truncated:
-            break
+    flight = Flight(training_scenario(), fidelity, seed=0)
+    reading = flight.reset()
+    energy0, total = reading.energy, 0.0
+    while not reading.done:
+        reading = flight.step((pitch, roll))
+        total += reading.reward
     console.print(f"{fidelity}: fixed attitude theta = {pitch_deg:g} deg, phi = {roll_deg:g} deg, "
-                  f"{info['time']:.0f} s, end: {info['end_reason']}")
+                  f"{reading.time:.0f} s, end: {reading.end_reason}")
     console.print(f"energy gain {total:.1f} J/kg (from {energy0:.1f} J/kg), final altitude "
-                  f"{info['state']['h']:.1f} m, airspeed {info['airspeed']:.2f} m/s")
+                  f"{reading.altitude:.1f} m, airspeed {reading.airspeed:.2f} m/s")
 
 
 MAX_JOBS = 1024  # worker processes of one run

@@ -2,7 +2,10 @@
 
 ``gymnasium.make("soarbench/ThermalSoaring-v0", fidelity="sixdof" | "pointmass", scenario=...)`` and
 ``gymnasium.make_vec("soarbench/ThermalSoaring-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-both step the same compiled ``Plant.step`` Function (the vector env maps it over N gliders).
+both step the same compiled ``Plant.step`` Function (the vector env maps it over N gliders). The
+single env wraps :class:`soarbench.flight.Flight`, the public flight loop the harness drives with
+commands in rad; the vector env holds one ``Flight`` per glider (scenario, plant, start, air) and
+shares its observation and end reasons. Actions in [-1, 1] become commands here and only here.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -20,21 +22,14 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from soarbench.atmosphere import Air, AirComponent, BellThermal, DrydenTurbulence, GedeonThermal, MeanWind
-from soarbench.model import pointmass
-from soarbench.model.plant import (
-    PITCH_MAX,
-    PITCH_MIN,
-    READING_NAMES,
-    ROLL_LIMIT,
-    Fidelity,
-    Plant,
-    initial_state,
-    make_plant,
-)
+from soarbench.flight import TORQUE_SCALE, Flight, FlightObservation, end_reasons, observation
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant
 from soarbench.scenarios import Scenario, StartState, Suite, load_suite
 
-# The command box (PITCH_MIN, PITCH_MAX, ROLL_LIMIT) is the plant's: soarbench.model.plant.
-TORQUE_SCALE = 100.0  # k in tau = k (w_L - w_R) [P]
+# The command box (PITCH_MIN, PITCH_MAX, ROLL_LIMIT) is the plant's (soarbench.model.plant); the flight
+# loop, its observation [tau, w] (TORQUE_SCALE) and end reasons are soarbench.flight's. This module maps
+# actions in [-1, 1] onto commands in rad and wraps the loop in the gymnasium interfaces.
+
 # Episode seeds that an unseeded reset draws from np_random lie in [0, SEED_LIMIT): non-negative, as
 # Scenario and DrydenTurbulence require, and within a signed 64-bit integer (numpy, SQLite INTEGER).
 SEED_LIMIT = 2**63
@@ -72,12 +67,6 @@ def checked_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action must be finite, got {array.tolist()}")
     return np.clip(array, -1.0, 1.0)
-
-
-def observation(readings: np.ndarray, torque_scale: float = TORQUE_SCALE) -> np.ndarray:
-    """[tau, w] from readings (columns = gliders): tau = k (w_L - w_R), w the updraft at the glider [P]."""
-    tau = torque_scale * (readings[_READING["updraft_left"]] - readings[_READING["updraft_right"]])
-    return np.stack([tau, readings[_READING["updraft"]]]).astype(np.float32)
 
 
 def component_updraft_range(component: AirComponent) -> tuple[float, float]:
@@ -187,53 +176,6 @@ def _has_display() -> bool:
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def end_reasons(scenario: Scenario, plant: Plant, state: np.ndarray, readings: np.ndarray) -> list[str | None]:
-    """Why each glider's episode ended (columns), or None; termination only, truncation is apart."""
-    altitude = state[plant.index("h")]
-    if plant.fidelity is Fidelity.POINTMASS:
-        steep = np.abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH
-    else:
-        steep = np.zeros(state.shape[1], dtype=bool)
-    airspeed = readings[_READING["airspeed"]]
-    finite = np.all(np.isfinite(state), axis=0) & np.all(np.isfinite(readings), axis=0)
-    reasons: list[str | None] = []
-    for i in range(state.shape[1]):
-        if not finite[i]:
-            reasons.append("non_finite_state")
-        elif altitude[i] < scenario.min_altitude:
-            reasons.append("altitude_below_minimum")
-        elif airspeed[i] < scenario.min_airspeed:
-            reasons.append("airspeed_below_minimum")
-        elif airspeed[i] > scenario.max_airspeed:
-            reasons.append("airspeed_above_maximum")
-        elif steep[i]:
-            reasons.append("flight_path_beyond_point_mass")
-        else:
-            reasons.append(None)
-    return reasons
-
-
-@dataclass
-class _Flight:
-    """What both environments need to fly one scenario."""
-
-    scenario: Scenario
-    plant: Plant
-    air: Air
-    air_params: np.ndarray
-
-    @classmethod
-    def create(cls, scenario: Scenario, fidelity: Fidelity, seed: int | None) -> _Flight:
-        if seed is not None:
-            scenario = scenario.with_seed(int(seed))
-        plant = make_plant(fidelity, scenario.air, scenario.airframe)
-        return cls(scenario, plant, scenario.air, scenario.air.parameter_vector())
-
-    def start_state(self) -> np.ndarray:
-        s = self.scenario.start
-        return initial_state(self.plant, self.air, s.x, s.y, s.h, s.airspeed, s.heading, s.roll, s.pitch)
 
 
 def render_flight(scenario: Scenario, track: np.ndarray, width_px: int = 640, height_px: int = 320) -> np.ndarray:
@@ -366,10 +308,8 @@ class ThermalSoaringEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         low, high = observation_bounds(self.scenarios, self.torque_scale)
         self.observation_space = spaces.Box(low, high, shape=(2,), dtype=np.float32)
-        self._flight = _Flight.create(self.scenario, self.fidelity, None)
-        self._state = self._flight.start_state()
-        self._steps = 0
-        self._energy = 0.0
+        # the glider stands at the start until the first reset (plant, flight_scenario, render)
+        self._flight = Flight(self.scenario, self.fidelity, None, self.torque_scale)
         self._track: list[tuple[float, float, float, float]] = []
         self._window: Any = None
 
@@ -378,9 +318,19 @@ class ThermalSoaringEnv(gym.Env):
         return self._flight.plant
 
     @property
+    def flight(self) -> Flight:
+        """The episode's flight loop (:class:`soarbench.flight.Flight`), commands in rad."""
+        return self._flight
+
+    @property
     def flight_scenario(self) -> Scenario:
         """The scenario being flown, with the episode's seed applied."""
         return self._flight.scenario
+
+    @property
+    def state(self) -> np.ndarray:
+        """The glider's plant state now (a copy; names: ``plant.state_names``)."""
+        return self._flight.state
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -392,40 +342,20 @@ class ThermalSoaringEnv(gym.Env):
         else:
             scenario = self.scenario
         episode_seed = int(seed) if seed is not None else draw_seed(self.np_random)
-        self._flight = _Flight.create(scenario, self.fidelity, episode_seed)
-        self._state = self._flight.start_state()
-        self._steps = 0
-        readings = self._read(self._state)
-        self._energy = float(readings[_READING["energy"]])
+        self._flight = Flight(scenario, self.fidelity, episode_seed, self.torque_scale)
+        reading = self._flight.reset()
         self._track = [self._position()]
         if self.render_mode == "human":
             self.render()
-        return self._observe(readings), self._info(readings, None, np.full(2, np.nan))
+        return reading.paper_observation, _info(reading)
 
     def step(self, action: Any):
-        action = checked_action(action, (2,))
-        command = action_to_command(action)
-        plant, flight = self._flight.plant, self._flight
-        self._state = np.asarray(plant.native_step(self._state, command, flight.air_params), dtype=float).ravel()
-        self._steps += 1
-        readings = self._read(self._state)
-        energy = float(readings[_READING["energy"]])
-        reward = energy - self._energy
-        self._energy = energy
-        reason = end_reasons(flight.scenario, plant, self._state[:, None], readings[:, None])[0]
-        terminated = reason is not None
-        truncated = not terminated and self._steps >= flight.scenario.steps
-        if truncated:
-            reason = "horizon"
-        obs = self._observe(readings)
-        if reason == "non_finite_state":
-            obs = np.zeros(2, dtype=np.float32)
-            reward = 0.0
-        else:
+        reading = self._flight.step(action_to_command(checked_action(action, (2,))))
+        if reading.end_reason != "non_finite_state":
             self._track.append(self._position())
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), terminated, truncated, self._info(readings, reason, command)
+        return reading.paper_observation, reading.reward, reading.terminated, reading.truncated, _info(reading)
 
     def render(self) -> np.ndarray | None:
         """The flight so far as an RGB array ("rgb_array"), or shown in a window ("human")."""
@@ -456,27 +386,22 @@ class ThermalSoaringEnv(gym.Env):
         super().close()
 
     def _position(self) -> tuple[float, float, float, float]:
-        names = self._flight.plant.state_names
-        return tuple(float(self._state[names.index(name)]) for name in ("t", "x", "y", "h"))  # type: ignore[return-value]
+        names, state = self._flight.plant.state_names, self._flight.state
+        return tuple(float(state[names.index(name)]) for name in ("t", "x", "y", "h"))  # type: ignore[return-value]
 
-    def _read(self, state: np.ndarray) -> np.ndarray:
-        return np.asarray(self._flight.plant.native_readings(state, self._flight.air_params), dtype=float).ravel()
 
-    def _observe(self, readings: np.ndarray) -> np.ndarray:
-        return observation(readings[:, None], self.torque_scale)[:, 0]
-
-    def _info(self, readings: np.ndarray, reason: str | None, command: np.ndarray) -> dict[str, Any]:
-        names = self._flight.plant.state_names
-        return {
-            "state": dict(zip(names, self._state.tolist(), strict=True)),
-            "time": float(self._state[names.index("t")]),
-            "energy": float(readings[_READING["energy"]]),
-            "airspeed": float(readings[_READING["airspeed"]]),
-            "updraft_left": float(readings[_READING["updraft_left"]]),
-            "updraft_right": float(readings[_READING["updraft_right"]]),
-            "command": tuple(float(c) for c in command),
-            "end_reason": reason,
-        }
+def _info(reading: FlightObservation) -> dict[str, Any]:
+    """The single env's ``info`` (its docstring's Info) from the flight's observation."""
+    return {
+        "state": dict(reading.state),
+        "time": reading.time,
+        "energy": reading.energy,
+        "airspeed": reading.airspeed,
+        "updraft_left": reading.updraft_left,
+        "updraft_right": reading.updraft_right,
+        "command": reading.command,
+        "end_reason": reading.end_reason,
+    }
 
 
 class ThermalSoaringVectorEnv(VectorEnv):
@@ -513,9 +438,10 @@ class ThermalSoaringVectorEnv(VectorEnv):
         self.single_observation_space = spaces.Box(low, high, shape=(2,), dtype=np.float32)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
-        self._flights = [_Flight.create(self.scenario, self.fidelity, None) for _ in range(self.num_envs)]
+        # one Flight per glider holds its scenario, plant and air; the gliders step together, mapped
+        self._flights = [Flight(self.scenario, self.fidelity, None, self.torque_scale) for _ in range(self.num_envs)]
         self._plant = self._flights[0].plant
-        self._states = np.column_stack([f.start_state() for f in self._flights])
+        self._states = np.column_stack([f.state for f in self._flights])
         self._air = np.column_stack([f.air_params for f in self._flights]) if self._plant.n_air else \
             np.zeros((0, self.num_envs))
         self._steps = np.zeros(self.num_envs, dtype=int)
@@ -536,8 +462,8 @@ class ThermalSoaringVectorEnv(VectorEnv):
             scenario = self.scenarios[int(self.np_random.integers(len(self.scenarios)))] \
                 if len(self.scenarios) > 1 else self.scenario
         episode_seed = int(seed) if seed is not None else draw_seed(self.np_random)
-        self._flights[i] = _Flight.create(scenario, self.fidelity, episode_seed)
-        self._states[:, i] = self._flights[i].start_state()
+        self._flights[i] = Flight(scenario, self.fidelity, episode_seed, self.torque_scale)
+        self._states[:, i] = self._flights[i].state
         if self._plant.n_air:
             self._air[:, i] = self._flights[i].air_params
         self._steps[i] = 0

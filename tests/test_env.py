@@ -19,6 +19,7 @@ from soarbench.env import (
     end_reasons,
     training_scenario,
 )
+from soarbench.model.plant import PITCH_MAX, ROLL_LIMIT
 from soarbench.model.pointmass import MAX_FLIGHT_PATH
 from soarbench.scenarios import Scenario, StartState, load_suite
 
@@ -69,7 +70,7 @@ def test_env_vector_env_and_raw_function_agree(fidelity, make_scenario):
     env = ThermalSoaringEnv(scenario=scenario, fidelity=fidelity)
     env.reset(seed=7)
     env_rewards = [env.step(a)[1] for a in actions]
-    env_state = np.array(list(env.unwrapped._state))
+    env_state = env.unwrapped.state
 
     venv = soarbench.env.ThermalSoaringVectorEnv(num_envs=2, scenario=scenario, fidelity=fidelity)
     venv.reset(seed=[7, 7])
@@ -182,7 +183,7 @@ def test_action_mapping_round_trip():
     actions = np.random.default_rng(0).uniform(-1, 1, (2, 50))
     np.testing.assert_allclose(command_to_action(action_to_command(actions)), actions, atol=1e-12)
     pitch, roll = action_to_command(np.array([1.0, -1.0]))
-    assert pitch == pytest.approx(soarbench.env.PITCH_MAX) and roll == pytest.approx(-soarbench.env.ROLL_LIMIT)
+    assert pitch == PITCH_MAX and roll == -ROLL_LIMIT  # exactly: the box's corners, which Flight's clip keeps
 
 
 # --- seeding per gymnasium's convention (issue 9, defect 6) ---------------------------------------

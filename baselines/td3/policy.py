@@ -36,7 +36,8 @@ import torch
 from torch import nn
 
 import soarbench
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, TORQUE_SCALE, action_to_command
+from soarbench.env import TORQUE_SCALE, action_to_command
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 
 FORMAT = "soarbench-policy"
 FORMAT_VERSION = 1

@@ -1,7 +1,8 @@
 """The episode runner: one scenario, one controller, one seed -> one EpisodeRecord.
 
-No autoreset, one explicit seed per episode. The runner records the trajectory at 1 s (every state,
-the commands, tau, w, energy, reward) and computes the metrics from it afterwards.
+No autoreset, one explicit seed per episode. The runner drives :class:`soarbench.flight.Flight` with
+the controller's commands in rad, records the trajectory at 1 s (every state, the commands flown,
+tau, w, energy, reward) and computes the metrics from it afterwards.
 
 Fault isolation: a controller that raises (``SystemExit`` included), returns NaN/inf or the wrong
 shape ends only its own episode, recorded with status ``controller_error`` and a one-line message; one
@@ -34,7 +35,7 @@ import numpy as np
 
 import soarbench
 from soarbench.controllers import Controller, Observation, controller_version, is_privileged, trained_fidelities
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, ThermalSoaringEnv, command_to_action
+from soarbench.flight import Flight, FlightObservation
 from soarbench.harness import workers
 from soarbench.harness.metrics import OFF_TRAINING_FIDELITY, TIME_BUDGET, compute_metrics, off_training_fidelity
 from soarbench.harness.records import EpisodeRecord, Status
@@ -100,6 +101,7 @@ def git_commit() -> str:
 
 
 def _checked_command(output: Any) -> np.ndarray:
+    """The controller's output as (theta_cmd, phi_cmd) in rad; Flight.step clips it to the plant's box."""
     try:
         command = np.asarray(output, dtype=float)
     except (TypeError, ValueError):
@@ -108,24 +110,20 @@ def _checked_command(output: Any) -> np.ndarray:
         raise ControllerFault(f"act() must return 2 numbers (pitch_cmd, roll_cmd), got shape {command.shape}")
     if not np.all(np.isfinite(command)):
         raise ControllerFault(f"act() returned a non-finite command {command.tolist()}")
-    # inside the action ranges, as the environment would clip it
-    return np.array([np.clip(command[0], PITCH_MIN, PITCH_MAX), np.clip(command[1], -ROLL_LIMIT, ROLL_LIMIT)])
+    return command
 
 
-def _observation(env: ThermalSoaringEnv, obs: np.ndarray, info: dict[str, Any], previous_energy: float,
-                 privileged: bool) -> Observation:
-    state = info["state"]
-    heading = state["yaw"] if "yaw" in state else state["heading"]
-    readings = env.plant.read(env.unwrapped._state, env._flight.air_params)
+def _observation(reading: FlightObservation, previous_energy: float, scenario: Scenario | None) -> Observation:
+    """What the controller gets of the flight's reading; ``scenario`` only for a privileged controller."""
     return Observation(
-        time=info["time"], tau=float(obs[0]), updraft=float(obs[1]),
-        updraft_left=info["updraft_left"], updraft_right=info["updraft_right"],
-        airspeed=info["airspeed"], altitude=state["h"], x=state["x"], y=state["y"],
-        roll=state["roll"], pitch=state["pitch"], heading=heading,
-        climb_rate=readings["climb_rate"],
-        energy_rate=(info["energy"] - previous_energy) / GRAVITY,
-        energy=info["energy"],
-        scenario=env.flight_scenario if privileged else None,
+        time=reading.time, tau=reading.tau, updraft=reading.updraft,
+        updraft_left=reading.updraft_left, updraft_right=reading.updraft_right,
+        airspeed=reading.airspeed, altitude=reading.altitude, x=reading.x, y=reading.y,
+        roll=reading.roll, pitch=reading.pitch, heading=reading.heading,
+        climb_rate=reading.climb_rate,
+        energy_rate=(reading.energy - previous_energy) / GRAVITY,
+        energy=reading.energy,
+        scenario=scenario,
     )
 
 
@@ -185,45 +183,45 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     columns: dict[str, list[float]] = {}
     decision_times: list[float] = []
     status, end_reason, message = Status.OK, None, None
-    env = None
+    flight = None
 
-    def record(obs: np.ndarray, info: dict[str, Any], command: tuple[float, float], reward: float) -> None:
+    def record(reading: FlightObservation) -> None:
         for name in names:
-            columns[name].append(info["state"][name])
-        columns["pitch_cmd"].append(command[0])
-        columns["roll_cmd"].append(command[1])
-        columns["tau"].append(float(obs[0]))
-        columns["w"].append(float(obs[1]))
-        columns["energy"].append(info["energy"])
-        columns["reward"].append(reward)
+            columns[name].append(reading.state[name])
+        columns["pitch_cmd"].append(reading.command[0])
+        columns["roll_cmd"].append(reading.command[1])
+        columns["tau"].append(reading.tau)
+        columns["w"].append(reading.updraft)
+        columns["energy"].append(reading.energy)
+        columns["reward"].append(reading.reward)
 
     try:
-        env = ThermalSoaringEnv(scenario=task.scenario, fidelity=task.fidelity)
-        obs, info = env.reset(seed=task.seed)
-        names = env.plant.state_names
+        flight = Flight(task.scenario, task.fidelity, seed=task.seed)
+        reading = flight.reset()
+        names = flight.plant.state_names
         columns.update({name: [] for name in names})
         for extra in ("pitch_cmd", "roll_cmd", "tau", "w", "energy", "reward"):
             columns[extra] = []
-        record(obs, info, (math.nan, math.nan), 0.0)
+        record(reading)  # t = 0: no command yet (nan), reward 0
         # a controller that plans (an optimiser) may declare longer budgets; its decision times are recorded
         decision_budget = max(task.time_budget_s, float(getattr(controller, "decision_time_budget_s", 0.0)))
         reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR,
                            float(getattr(controller, "reset_time_budget_s", 0.0)))
         _call("reset", reset_budget, 0.0, controller.reset,
-              env.flight_scenario if privileged else _public(env.flight_scenario), task.seed)
-        previous_energy = info["energy"]
+              flight.scenario if privileged else _public(flight.scenario), task.seed)
+        previous_energy = reading.energy
         while True:
-            observation = _observation(env, obs, info, previous_energy, privileged)
+            observation = _observation(reading, previous_energy, flight.scenario if privileged else None)
             output, elapsed = _call("act", decision_budget, observation.time, controller.act, observation)
             decision_times.append(elapsed)
             command = _checked_command(output)
-            previous_energy = info["energy"]
-            obs, reward, terminated, truncated, info = env.step(command_to_action(command))
-            record(obs, info, (float(command[0]), float(command[1])), reward)
-            if terminated:
-                status, end_reason = Status.TERMINATED, info["end_reason"]
+            previous_energy = reading.energy
+            reading = flight.step(command)  # clipped to the plant's box; the record holds what was flown
+            record(reading)
+            if reading.terminated:
+                status, end_reason = Status.TERMINATED, reading.end_reason
                 break
-            if truncated:
+            if reading.truncated:
                 end_reason = "horizon"
                 break
     except ControllerTimeout as fault:
@@ -232,8 +230,8 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         status, message = Status.CONTROLLER_ERROR, str(fault)
     except Exception as error:  # soarbench's own code (simulator, compiled library): not the controller's fault
         status, message = Status.INFRASTRUCTURE_ERROR, _one_line(error)
-    if env is not None and names:
-        metrics = compute_metrics(env.flight_scenario.air, columns, decision_times)
+    if flight is not None and names:
+        metrics = compute_metrics(flight.scenario.air, columns, decision_times)
     else:
         metrics = {}
     # flying a plant the controller was not trained for is allowed, and marked in every record

@@ -15,8 +15,9 @@ from baselines.fixed_attitude import (
     tune_fixed_attitude,
 )
 from soarbench.controllers import is_privileged
-from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, training_scenario
+from soarbench.env import training_scenario
 from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 from soarbench.scenarios import load_suite
 
 

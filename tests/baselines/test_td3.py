@@ -287,7 +287,7 @@ def test_controllers_fly_a_paper_t2_episode(name, start):
 
 def test_policy_maps_are_arrays_in_rad():
     from baselines.td3.optimised import OptimisedTD3
-    from soarbench.env import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
+    from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 
     tau, w = np.meshgrid(np.linspace(-20, 20, 9), np.linspace(0, 8, 5))
     for controller in (TD3Controller(), OptimisedTD3()):

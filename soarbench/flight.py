@@ -1,0 +1,237 @@
+"""One glider's flight: the loop the gymnasium environments wrap and the harness drives.
+
+A :class:`Flight` is one episode of one scenario on the shared plant (:mod:`soarbench.model.plant`)::
+
+    flight = Flight(scenario, "sixdof", seed=0)
+    observation = flight.reset()                  # the glider at the scenario's start, t = 0
+    while not observation.done:
+        observation = flight.step((theta_cmd, phi_cmd))   # rad, held 1 s [P]
+
+A command is clipped to the plant's box, theta_cmd in [PITCH_MIN, PITCH_MAX] and phi_cmd in
+[-ROLL_LIMIT, ROLL_LIMIT]; each step returns a :class:`FlightObservation`: the paper's [tau, w], the
+readings a real glider has, the command flown, the reward and why the episode ended (:func:`end_reasons`,
+or "horizon"). Actions in [-1, 1] are the gymnasium environments' business (:mod:`soarbench.env`),
+never this module's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from soarbench.model import pointmass
+from soarbench.model.plant import (
+    PITCH_MAX,
+    PITCH_MIN,
+    READING_NAMES,
+    ROLL_LIMIT,
+    Fidelity,
+    Plant,
+    initial_state,
+    make_plant,
+)
+from soarbench.scenarios import Scenario
+
+__all__ = [
+    "PITCH_MAX", "PITCH_MIN", "ROLL_LIMIT", "TORQUE_SCALE", "Flight", "FlightObservation",
+    "clip_command", "end_reasons", "observation",
+]
+
+TORQUE_SCALE = 100.0  # k in tau = k (w_L - w_R) [P]
+COMMAND_LOW = np.array([PITCH_MIN, -ROLL_LIMIT])  # (theta_cmd, phi_cmd) lower bounds, rad
+COMMAND_HIGH = np.array([PITCH_MAX, ROLL_LIMIT])  # upper bounds, rad
+
+_READING = {name: i for i, name in enumerate(READING_NAMES)}
+
+
+def observation(readings: np.ndarray, torque_scale: float = TORQUE_SCALE) -> np.ndarray:
+    """[tau, w] from readings (columns = gliders): tau = k (w_L - w_R), w the updraft at the glider [P].
+
+    float32, as the gymnasium environments' observation space is.
+    """
+    tau = torque_scale * (readings[_READING["updraft_left"]] - readings[_READING["updraft_right"]])
+    return np.stack([tau, readings[_READING["updraft"]]]).astype(np.float32)
+
+
+def end_reasons(scenario: Scenario, plant: Plant, state: np.ndarray, readings: np.ndarray) -> list[str | None]:
+    """Why each glider's episode ended (columns), or None; termination only, truncation is apart.
+
+    In order: a non-finite state or reading, h < ``scenario.min_altitude``, airspeed outside
+    [``min_airspeed``, ``max_airspeed``], and for the point mass a flight path steeper than
+    ``pointmass.MAX_FLIGHT_PATH``, where it stops being a model of the glider [C].
+    """
+    altitude = state[plant.index("h")]
+    if plant.fidelity is Fidelity.POINTMASS:
+        steep = np.abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH
+    else:
+        steep = np.zeros(state.shape[1], dtype=bool)
+    airspeed = readings[_READING["airspeed"]]
+    finite = np.all(np.isfinite(state), axis=0) & np.all(np.isfinite(readings), axis=0)
+    reasons: list[str | None] = []
+    for i in range(state.shape[1]):
+        if not finite[i]:
+            reasons.append("non_finite_state")
+        elif altitude[i] < scenario.min_altitude:
+            reasons.append("altitude_below_minimum")
+        elif airspeed[i] < scenario.min_airspeed:
+            reasons.append("airspeed_below_minimum")
+        elif airspeed[i] > scenario.max_airspeed:
+            reasons.append("airspeed_above_maximum")
+        elif steep[i]:
+            reasons.append("flight_path_beyond_point_mass")
+        else:
+            reasons.append(None)
+    return reasons
+
+
+def clip_command(command: Sequence[float] | np.ndarray) -> np.ndarray:
+    """(theta_cmd, phi_cmd) in rad as float64, clipped to the plant's box; a wrong shape or NaN/inf
+    raises ``ValueError``."""
+    array = np.asarray(command, dtype=float)
+    if array.shape != (2,):
+        raise ValueError(f"command must be (theta_cmd, phi_cmd) in rad, shape (2,), got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"command must be finite, got {array.tolist()}")
+    return np.clip(array, COMMAND_LOW, COMMAND_HIGH)
+
+
+@dataclass(frozen=True)
+class FlightObservation:
+    """What one glider reads after a reset or a step (SI units, angles in rad).
+
+    ``tau`` and ``updraft`` are the paper's observation [P] as the environments give it (float32
+    values; 0 after a non-finite state); the rest is what a real glider measures, the plant state,
+    the command flown over the step and how the episode stands.
+    """
+
+    time: float  # s since the start
+    tau: float  # k (w_L - w_R), m/s [P]
+    updraft: float  # w at the glider, m/s [P]
+    updraft_left: float  # m/s at the left wing tip
+    updraft_right: float  # m/s at the right wing tip
+    airspeed: float  # m/s
+    altitude: float  # h, m
+    x: float  # north, m
+    y: float  # east, m
+    roll: float  # phi, rad (plant state)
+    pitch: float  # theta, rad (plant state)
+    heading: float  # psi (yaw), rad
+    climb_rate: float  # dh/dt, m/s (variometer)
+    energy: float  # g h + V^2/2, J/kg
+    reward: float  # energy gain over the step, J/kg [P]; 0 at a reset and after a non-finite state
+    command: tuple[float, float]  # (theta_cmd, phi_cmd) flown over the step, rad; (nan, nan) at a reset
+    state: dict[str, float]  # the plant state by name (Plant.state_names)
+    terminated: bool  # a limit ended the episode (end_reason names it)
+    truncated: bool  # the horizon ended it (end_reason "horizon")
+    end_reason: str | None  # None while flying
+
+    @property
+    def done(self) -> bool:
+        """Whether the episode has ended (terminated or truncated)."""
+        return self.terminated or self.truncated
+
+    @property
+    def paper_observation(self) -> np.ndarray:
+        """[tau, w] as float32, the gymnasium environments' observation [P]."""
+        return np.array([self.tau, self.updraft], dtype=np.float32)
+
+
+class Flight:
+    """One episode of ``scenario`` on the ``fidelity`` plant, the air seeded with ``seed``.
+
+    ``seed`` None flies the scenario's own seed; otherwise ``scenario.with_seed(seed)`` (the
+    harness's episode seed). ``torque_scale`` is k of tau = k (w_L - w_R). The glider stands at the
+    scenario's start from construction; :meth:`reset` returns its first observation and must come
+    before :meth:`step`. Stepping on after the episode ended integrates on (the environments'
+    behaviour); the harness stops at the first end.
+    """
+
+    def __init__(self, scenario: Scenario, fidelity: str | Fidelity = "sixdof", seed: int | None = None,
+                 torque_scale: float = TORQUE_SCALE) -> None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a soarbench Scenario, got {type(scenario).__name__}")
+        self.scenario = scenario.with_seed(int(seed)) if seed is not None else scenario
+        self.fidelity = Fidelity(fidelity)
+        self.torque_scale = float(torque_scale)
+        self.plant = make_plant(self.fidelity, self.scenario.air, self.scenario.airframe)
+        self.air_params = self.scenario.air.parameter_vector()
+        self._state = self.start_state()
+        self._steps = 0
+        self._energy = math.nan
+        self._started = False
+
+    def start_state(self) -> np.ndarray:
+        """The plant state at the scenario's start (:func:`soarbench.model.plant.initial_state`)."""
+        s = self.scenario.start
+        return initial_state(self.plant, self.scenario.air, s.x, s.y, s.h, s.airspeed, s.heading, s.roll, s.pitch)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The plant state now (a copy; names: ``plant.state_names``)."""
+        return self._state.copy()
+
+    @property
+    def steps(self) -> int:
+        """1 s steps flown since the reset."""
+        return self._steps
+
+    def reset(self) -> FlightObservation:
+        """Put the glider back at the scenario's start; its observation at t = 0."""
+        self._state = self.start_state()
+        self._steps = 0
+        readings = self._read()
+        self._energy = float(readings[_READING["energy"]])
+        self._started = True
+        return self._observe(readings, (math.nan, math.nan), 0.0, None, False, False)
+
+    def step(self, command: Sequence[float] | np.ndarray) -> FlightObservation:
+        """Hold ``command`` = (theta_cmd, phi_cmd) in rad, clipped to the plant's box, for 1 s [P].
+
+        Raises ``ValueError`` for a command of the wrong shape or not finite, ``RuntimeError``
+        before :meth:`reset`.
+        """
+        if not self._started:
+            raise RuntimeError("Flight.step() before reset()")
+        flown = clip_command(command)
+        self._state = np.asarray(self.plant.native_step(self._state, flown, self.air_params), dtype=float).ravel()
+        self._steps += 1
+        readings = self._read()
+        energy = float(readings[_READING["energy"]])
+        reward = energy - self._energy
+        self._energy = energy
+        reason = end_reasons(self.scenario, self.plant, self._state[:, None], readings[:, None])[0]
+        terminated = reason is not None
+        truncated = not terminated and self._steps >= self.scenario.steps
+        if truncated:
+            reason = "horizon"
+        if reason == "non_finite_state":
+            reward = 0.0
+        return self._observe(readings, (float(flown[0]), float(flown[1])), float(reward), reason,
+                             terminated, truncated)
+
+    def _read(self) -> np.ndarray:
+        return np.asarray(self.plant.native_readings(self._state, self.air_params), dtype=float).ravel()
+
+    def _observe(self, readings: np.ndarray, command: tuple[float, float], reward: float, reason: str | None,
+                 terminated: bool, truncated: bool) -> FlightObservation:
+        state: dict[str, Any] = dict(zip(self.plant.state_names, self._state.tolist(), strict=True))
+        if reason == "non_finite_state":
+            tau = updraft = 0.0
+        else:
+            tau, updraft = (float(v) for v in observation(readings[:, None], self.torque_scale)[:, 0])
+        return FlightObservation(
+            time=state["t"], tau=tau, updraft=updraft,
+            updraft_left=float(readings[_READING["updraft_left"]]),
+            updraft_right=float(readings[_READING["updraft_right"]]),
+            airspeed=float(readings[_READING["airspeed"]]),
+            altitude=state["h"], x=state["x"], y=state["y"], roll=state["roll"], pitch=state["pitch"],
+            heading=state["yaw"] if "yaw" in state else state["heading"],
+            climb_rate=float(readings[_READING["climb_rate"]]),
+            energy=float(readings[_READING["energy"]]),
+            reward=reward, command=command, state=state,
+            terminated=terminated, truncated=truncated, end_reason=reason,
+        )
