@@ -48,6 +48,11 @@ FORMAT = 1
 # virtual machine), while one command changed by 0.01 rad moves a 100 s flight by far more.
 RESIMULATION_TOLERANCE = 1e-6
 
+# A stored record's energy and its commands re-flown may differ by this much (J/kg): records flown before
+# the runner drove the plant directly saw each command through a [-1, 1] action and back (~1e-13 rad),
+# which turbulence amplifies to ~1e-3 J/kg over 100 s. The file holds the re-flown value.
+EXPORT_TOLERANCE = 0.05
+
 # `soarbench optimal --verify`: a fresh solve agrees with a shipped ceiling within this fraction of
 # |dE| (IPOPT's tolerances on O(1)-scaled variables give ~1e-6; other compilers or BLAS may take
 # another path to the same optimum).
@@ -162,8 +167,17 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
         if scenario is None or record.controller_version != reference_version(record.controller):
             continue  # not of these suites, or solved by another version of the reference
         entry = entry_from_record(record, is_clairvoyant(scenario))
-        if entry is not None:
-            by_key.setdefault(_key_of(entry), entry)
+        if entry is None or _key_of(entry) in by_key:
+            continue
+        if entry["reference"] == "optimal-interface" and entry["status"] == Status.OK:
+            # the shipped energy is what the commands fly to through Plant.step, as result_of checks it
+            flight = scenario.with_seed(int(record.seed))
+            flown, _, _, _ = _fly_interface(flight, np.asarray(entry["commands"], dtype=float).T)
+            if abs(flown - entry["energy_gain_J_per_kg"]) > EXPORT_TOLERANCE:
+                raise ValueError(f"{_where(entry)}: its commands fly to {flown:.6f} J/kg, its record says"
+                                 f" {entry['energy_gain_J_per_kg']:.6f}: not exported")
+            entry["energy_gain_J_per_kg"] = flown
+        by_key[_key_of(entry)] = entry
     return sorted(by_key.values(), key=lambda e: (e["reference"], e["scenario_digest"], -1 if e["seed"] is None
                                                   else e["seed"]))
 
