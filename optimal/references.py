@@ -554,21 +554,32 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
 
     A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
     A shipped ceiling that was re-solved from a better flight (``--improve``) may stand above a fresh
-    multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. Nothing is
-    stored.
+    multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. The mirror
+    image of a freshly solved scenario is that fresh optimum mirrored, as in :func:`run_references`.
+    Nothing is stored.
     """
     from optimal.airframe import airframe_optimal
 
     file_entries = load_entries(shipped)
     tolerance = verify_tolerance(shipped)
     done = []
-    for task in plan(entries, [r for r in references if r in (INTERFACE, AIRFRAME)], starts):
-        entry = file_entries.get(shipped_key(task))
-        if entry is None:
-            continue
+    tasks = [t for t in plan(entries, [r for r in references if r in (INTERFACE, AIRFRAME)], starts)
+             if shipped_key(t) in file_entries]
+    first, mirrors = _mirror_waves(tasks)
+    fresh_results: dict[int, ReferenceResult] = {}
+    partner_of = {id(task): partner for task, partner in mirrors}
+    for task in first + [task for task, _ in mirrors]:
+        entry = file_entries[shipped_key(task)]
         flight = task.scenario.with_seed(task.air_seed)
-        result = (interface_optimal(flight, starts) if task.reference == INTERFACE
-                  else airframe_optimal(flight, starts))
+        partner = fresh_results.get(id(partner_of.get(id(task))))
+        result = None
+        if partner is not None and partner.ok:  # the mirror image of a fresh solve, as run_references does
+            commands = np.array(partner.commands).T * np.array([[1.0], [-1.0]])
+            result = mirror_result(flight, commands, partner.energy_gain_J_per_kg)
+        if result is None:
+            result = (interface_optimal(flight, starts) if task.reference == INTERFACE
+                      else airframe_optimal(flight, starts))
+        fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]
         if kept is None or fresh is None:

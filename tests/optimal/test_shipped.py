@@ -161,3 +161,13 @@ def test_a_bad_shipped_option_gets_one_line_and_exit_2(tmp_path, value, why):
         (tmp_path / "garbage.json").write_text("{not json")
     result = soarbench("optimal", "--suite", "paper-t2", "--results", str(tmp_path / "r"), "--shipped", value)
     assert result.returncode == 2 and why in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.xdist_group("short-references")
+def test_verify_agrees_with_a_file_written_from_the_same_solves(solved):
+    from optimal.references import verify_shipped
+
+    _, _, path = solved
+    (outcome,) = verify_shipped(SUITE, [INTERFACE], starts=1, shipped=path)
+    assert outcome.agrees and outcome.verdict.startswith("agrees"), outcome.verdict
+    assert outcome.solved == pytest.approx(outcome.shipped, rel=1e-9)  # the same solve, the same machine
