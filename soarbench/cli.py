@@ -231,10 +231,63 @@ def _print_unwrapped(table: Table) -> None:
     Console(width=max(console.width, needed)).print(table)
 
 
+def _recompute_metrics(store) -> None:
+    """``results --recompute``: every registered metric from each stored trajectory, written back.
+
+    Records without a trajectory (a solver failure, steady circling, a flight that never started) are
+    left as they are; one (suite, controller) at a time, so only its trajectories are in memory.
+    """
+    import warnings
+
+    from soarbench.harness.metrics import has_trajectory, recompute_record, registered_metrics
+
+    with warnings.catch_warnings(record=True) as caught:  # a plug-in that cannot load: its one line, once
+        warnings.simplefilter("always")
+        specs = registered_metrics()
+    for warning in caught:
+        print(f"warning: {warning.message}", file=sys.stderr)
+    groups = sorted({(r.suite, r.controller) for r in store.records()})
+    changed = unchanged = left = 0
+    for suite_name, controller in groups:
+        updates = []
+        for record in store.records(suite=suite_name, controller=controller, with_trajectories=True):
+            if not has_trajectory(record):
+                left += 1
+                continue
+            try:
+                outcome = recompute_record(record)
+            except (ValueError, KeyError) as error:  # a scenario this soarbench cannot rebuild (a missing plug-in)
+                print(f"warning: {suite_name}/{record.scenario_name}/{controller}/{record.seed}: not recomputed"
+                      f" ({' '.join(str(error).split())})", file=sys.stderr)
+                left += 1
+                continue
+            assert outcome is not None
+            new, failures = outcome
+            for line in failures:
+                print(f"warning: {suite_name}/{record.scenario_name}/{controller}/{record.seed}: metric {line};"
+                      " stored as NaN", file=sys.stderr)
+            if _same_metrics(new, record):
+                unchanged += 1
+            else:
+                updates.append(new)
+        changed += store.update_metrics(updates)
+    print(f"recomputed {len(specs)} metrics from the stored trajectories: {changed} records changed,"
+          f" {unchanged} unchanged, {left} without a trajectory left as they are", file=sys.stderr)
+
+
+def _same_metrics(a, b) -> bool:
+    """Whether two records hold the same metrics bit for bit (NaN equal to NaN) and the same versions."""
+    return a.metrics_version == b.metrics_version and a.metrics.keys() == b.metrics.keys() and all(
+        np.float64(a.metrics[name]).tobytes() == np.float64(b.metrics[name]).tobytes() for name in a.metrics)
+
+
 @app.command()
 def results(
     path: str = typer.Argument(..., help="results store"),
     as_json: bool = typer.Option(False, "--json", help="JSON lines, one per episode"),
+    recompute: bool = typer.Option(False, "--recompute",
+                                   help="compute every registered metric again from the stored trajectories"
+                                        " and store them (nothing is flown again)"),
 ) -> None:
     """Summarise a results store: a row per suite x controller x fidelity, or JSON lines with --json."""
     import json
@@ -245,6 +298,8 @@ def results(
     store = _open_store(path, create=False)
     with store:
         try:
+            if recompute:
+                _recompute_metrics(store)
             records = store.records()
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))

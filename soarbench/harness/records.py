@@ -47,7 +47,9 @@ class EpisodeRecord:
 
     ``metrics`` maps metric names to floats (J/kg, m, m/s, s; see ``soarbench.harness.metrics``);
     ``trajectory`` maps column names (``t``, state names, ``pitch_cmd``, ``roll_cmd``, ``tau``, ``w``,
-    ``energy``, ``reward``) to equal-length lists of floats at 1 s.
+    ``energy``, ``reward``) to equal-length lists of floats at 1 s. ``metrics_version`` maps each
+    metric computed from the trajectory to the version of its ``MetricSpec`` ({} for a record stored
+    before metrics had versions, and for metrics not from a trajectory).
     """
 
     suite: str
@@ -66,6 +68,7 @@ class EpisodeRecord:
     trajectory: dict[str, list[float]] = field(repr=False)
     soarbench_version: str = ""
     git_commit: str = ""
+    metrics_version: dict[str, int] = field(default_factory=dict, repr=False)
 
     @property
     def off_training_fidelity(self) -> bool:

@@ -37,7 +37,14 @@ import soarbench
 from soarbench.controllers import Controller, Observation, controller_version, is_privileged, trained_fidelities
 from soarbench.flight import Flight, FlightObservation
 from soarbench.harness import workers
-from soarbench.harness.metrics import OFF_TRAINING_FIDELITY, TIME_BUDGET, compute_metrics, off_training_fidelity
+from soarbench.harness.metrics import (
+    OFF_TRAINING_FIDELITY,
+    TIME_BUDGET,
+    decision_time_metrics,
+    evaluate_metrics,
+    failure_note,
+    off_training_fidelity,
+)
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.model.airframe import GRAVITY
 from soarbench.scenarios import Scenario
@@ -230,8 +237,13 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         status, message = Status.CONTROLLER_ERROR, str(fault)
     except Exception as error:  # soarbench's own code (simulator, compiled library): not the controller's fault
         status, message = Status.INFRASTRUCTURE_ERROR, _one_line(error)
+    versions: dict[str, int] = {}
     if flight is not None and names:
-        metrics = compute_metrics(flight.scenario.air, columns, decision_times)
+        # every registered metric (a plug-in's included); one that raises is NaN and said in the message
+        computed = evaluate_metrics(flight.scenario.air, columns, task.scenario.to_dict())
+        metrics, versions = {**computed.values, **decision_time_metrics(decision_times)}, computed.versions
+        if computed.failures:
+            message = "; ".join(filter(None, [message, failure_note(computed.failures)]))
     else:
         metrics = {}
     # flying a plant the controller was not trained for is allowed, and marked in every record
@@ -243,7 +255,7 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         controller_version=controller_version(controller), privileged=privileged, seed=task.seed,
         fidelity=task.fidelity, status=status, end_reason=end_reason, message=message,
         metrics=metrics, trajectory=columns, soarbench_version=soarbench.__version__,
-        git_commit=git_commit(),
+        git_commit=git_commit(), metrics_version=versions,
     )
 
 

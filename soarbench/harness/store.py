@@ -14,7 +14,9 @@ Schema (version 1)
         one row per :class:`EpisodeKey`, ``UNIQUE(scenario_digest, controller, controller_version,
         seed, fidelity, suite)``, plus ``scenario_name``, ``scenario_json``, ``privileged``
         (0/1), ``status``, ``end_reason``, ``message``, ``metrics_json`` (JSON object of floats in
-        the units of ``soarbench.harness.metrics``), ``soarbench_version``, ``git_commit`` and
+        the units of ``soarbench.harness.metrics``, and under the key ``metrics_version`` an object
+        metric name -> version of each metric computed from the trajectory; absent in rows written
+        before metrics had versions), ``soarbench_version``, ``git_commit`` and
         ``created_at`` (UTC ISO 8601 of the write; provenance only, never compared or exported by
         default).
     ``trajectories``
@@ -74,6 +76,7 @@ _FLOAT64_LE = np.dtype("<f8")
 _INT64_RANGE = (-(2**63), 2**63 - 1)  # SQLite INTEGER is a signed 64-bit integer
 _KNOWN_STATUSES = frozenset(value for name, value in vars(Status).items() if name.isupper())
 
+_METRICS_VERSION = "metrics_version"  # soarbench.harness.metrics.METRICS_VERSION_KEY (the store imports no metric)
 _KEY_COLUMNS = ("scenario_digest", "controller", "controller_version", "seed", "fidelity", "suite")
 # The one deterministic order of records() and of every export; the trailing key columns break ties
 # between two digests or versions that share a scenario name.
@@ -414,6 +417,33 @@ class ResultStore:
         conn.execute(_TRAJECTORY_INSERT, (cursor.lastrowid, *trajectory_row))
         return 1
 
+    def update_metrics(self, records: Iterable[EpisodeRecord]) -> int:
+        """Store the metrics (and metric versions) of ``records`` over those of their stored rows; nothing else.
+
+        One transaction; a record whose key is not stored is not written. Returns how many rows were
+        updated. What ``soarbench results --recompute`` writes: the episode key, the trajectory and
+        everything else of a row stay as they are.
+        """
+        if self.readonly:
+            raise self._fail("opened readonly=True; cannot write")
+        updates = []
+        for record in records:
+            where = f"record {record.scenario_name!r} / {record.controller!r} seed {record.seed!r}"
+            updates.append((_encode_metrics(record, where), *_key_values(record.key)))
+        if not updates:
+            return 0
+        conn = self._connection()
+        sql = f"UPDATE episodes SET metrics_json = ? WHERE {' AND '.join(f'{name} = ?' for name in _KEY_COLUMNS)}"
+        updated = 0
+        try:
+            with _transaction(conn, "BEGIN IMMEDIATE"):
+                for row in updates:
+                    updated += conn.execute(sql, row).rowcount
+        except sqlite3.Error as err:
+            err.add_note(f"results store {self.path}")
+            raise
+        return updated
+
     # --------------------------------------------------------------------------------- reading
 
     def keys(self) -> set[EpisodeKey]:
@@ -513,7 +543,7 @@ class ResultStore:
          created_at, episode_id) = row[:17]
         try:
             scenario = json.loads(scenario_json)
-            metrics = {name: float(value) for name, value in json.loads(metrics_json).items()}
+            metrics, versions = _decode_metrics(json.loads(metrics_json))
         except (ValueError, TypeError, AttributeError) as err:
             raise self._fail(f"episode row {episode_id}: undecodable JSON ({err})") from None
         trajectory = self._decode_trajectory(episode_id, *row[17:]) if with_trajectories else {}
@@ -522,7 +552,7 @@ class ResultStore:
             controller=controller_id, controller_version=version, privileged=bool(privileged),
             seed=int(seed), fidelity=fidelity, status=status, end_reason=end_reason, message=message,
             metrics=metrics, trajectory=trajectory, soarbench_version=soarbench_version,
-            git_commit=git_commit,
+            git_commit=git_commit, metrics_version=versions,
         )
         return record, created_at
 
@@ -616,24 +646,50 @@ def _encode_record(record: EpisodeRecord, created_at: str) -> tuple[tuple[Any, .
     if not isinstance(record.scenario, dict):
         raise ValueError(f"{where}: scenario must be a dict (Scenario.to_dict()),"
                          f" got {type(record.scenario).__name__}")
-    if not isinstance(record.metrics, dict):
-        raise ValueError(f"{where}: metrics must be a dict of floats, got {type(record.metrics).__name__}")
-    metrics: dict[str, float] = {}
-    for name, value in record.metrics.items():
-        if not isinstance(name, str):
-            raise ValueError(f"{where}: metric names must be strings, got {name!r}")
-        try:
-            metrics[name] = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{where}: metric {name!r} must be a real number, got {value!r}") from None
+    metrics_json = _encode_metrics(record, where)
     episode_row = (
         record.scenario_digest, record.controller, record.controller_version, seed, record.fidelity,
         text("suite"), text("scenario_name"), _dumps(record.scenario, f"{where}: scenario"),
         int(bool(record.privileged)), record.status, text("end_reason", optional=True),
-        text("message", optional=True), _dumps(metrics, f"{where}: metrics"),
+        text("message", optional=True), metrics_json,
         text("soarbench_version"), text("git_commit"), created_at,
     )
     return episode_row, _encode_trajectory(record.trajectory, where)
+
+
+def _encode_metrics(record: EpisodeRecord, where: str) -> str:
+    """``metrics_json``: the metrics as floats, with the metric versions under ``metrics_version``."""
+    if not isinstance(record.metrics, dict):
+        raise ValueError(f"{where}: metrics must be a dict of floats, got {type(record.metrics).__name__}")
+    metrics: dict[str, Any] = {}
+    for name, value in record.metrics.items():
+        if not isinstance(name, str):
+            raise ValueError(f"{where}: metric names must be strings, got {name!r}")
+        if name == _METRICS_VERSION:
+            raise ValueError(f"{where}: {_METRICS_VERSION!r} is not a metric name (it holds the metric versions)")
+        try:
+            metrics[name] = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: metric {name!r} must be a real number, got {value!r}") from None
+    versions = record.metrics_version
+    if not isinstance(versions, dict) or not all(
+            isinstance(name, str) and isinstance(version, int) and not isinstance(version, bool)
+            for name, version in versions.items()):
+        raise ValueError(f"{where}: metrics_version must map metric names to integer versions, got {versions!r:.80}")
+    if versions:
+        metrics[_METRICS_VERSION] = dict(versions)
+    return _dumps(metrics, f"{where}: metrics")
+
+
+def _decode_metrics(data: Any) -> tuple[dict[str, float], dict[str, int]]:
+    """(metrics, metric versions) of a row's parsed ``metrics_json``; ``ValueError`` if it is not that."""
+    if not isinstance(data, dict):
+        raise ValueError("metrics_json is not an object")
+    versions = data.pop(_METRICS_VERSION, {})
+    if not isinstance(versions, dict):
+        raise ValueError(f"{_METRICS_VERSION} is not an object")
+    return ({name: float(value) for name, value in data.items()},
+            {str(name): int(version) for name, version in versions.items()})
 
 
 def _encode_trajectory(trajectory: dict[str, Sequence[float]], where: str) -> tuple[str, int, str, bytes]:
