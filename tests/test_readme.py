@@ -97,3 +97,77 @@ def test_readme_controller_runs_as_written_through_the_installed_command(tmp_pat
     assert {r["fidelity"] for r in rows} == {"sixdof"}
     assert all(r["status"] in ("ok", "terminated") for r in rows)
     assert all(isinstance(r["energy_gain_J_per_kg"], float) for r in rows)
+
+
+METRIC_SUITE = """[suite]
+name = "metric-check"
+
+[[scenario]]
+name = "thermal-ahead"
+x = -60.0
+y = 0.0
+horizon = 30
+
+[[scenario.air]]
+kind = "bell_thermal"
+w_max = 3.0
+radius = 60.0
+"""
+
+
+def test_readme_add_a_metric_recomputes_a_store_flown_before_it(tmp_path):
+    """The README's "Add a metric" example, as written: a store flown without it gets it by --recompute.
+
+    ``pip install -e .`` of the reader's package is stood in for by what it leaves on the import path
+    (the module and a ``*.dist-info`` folder holding ``entry_points.txt``), on ``PYTHONPATH`` of the
+    installed command, as tests/atmosphere/test_air_plugins.py does for "Add a thermal".
+    """
+    import math
+    import os
+
+    import numpy as np
+
+    from soarbench.harness.metrics import ENTRY_POINT_GROUP
+    from soarbench.harness.store import ResultStore
+
+    text = section("Add a metric")
+    (code,) = code_blocks(text, "python")
+    (table,) = code_blocks(text, "toml")
+    (command,) = [line for line in code_blocks(text, "")[0].splitlines() if line.strip()]
+    assert len(code.strip().splitlines()) <= 20
+    entry_points = tomllib.loads(table)["project"]["entry-points"][ENTRY_POINT_GROUP]
+    site = tmp_path / "site"
+    info = site / "my_metrics-0.1.dist-info"
+    info.mkdir(parents=True)
+    (site / "my_metrics.py").write_text(code)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my_metrics\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(
+        f"[{ENTRY_POINT_GROUP}]\n" + "".join(f"{name} = {target}\n" for name, target in entry_points.items()))
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "metric-check.toml").write_text(METRIC_SUITE)
+    # flown before the metric is installed
+    soarbench("run", "--suite", "metric-check.toml", "--controller", "wings-level", "--results", "results/",
+              "--fidelity", "pointmass", cwd=work)
+    with ResultStore(work / "results", readonly=True) as store:
+        (before,) = store.records()
+    (name,) = entry_points
+    assert name not in before.metrics and name not in before.metrics_version
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")]))}
+    args = shlex.split(command)
+    assert args[:2] == ["soarbench", "results"] and "--recompute" in args
+    done = subprocess.run([installed_soarbench(), *args[1:]], capture_output=True, text=True, cwd=work, env=env,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "1 records changed" in done.stderr and "warning" not in done.stderr, done.stderr
+    with ResultStore(work / "results", readonly=True) as store:
+        (after,) = store.records(with_trajectories=True)
+    t, w = np.array(after.trajectory["t"]), np.array(after.trajectory["w"])
+    assert after.metrics[name] == float(np.sum(np.diff(t)[w[1:] > 0.0])) > 0.0  # it starts inside the thermal
+    assert after.metrics_version == {**before.metrics_version, name: 1}
+    # every other metric as flown, bit for bit
+    assert {k: v for k, v in after.metrics.items() if k != name}.keys() == before.metrics.keys()
+    for key, value in before.metrics.items():
+        assert np.float64(after.metrics[key]).tobytes() == np.float64(value).tobytes() or (
+            math.isnan(value) and math.isnan(after.metrics[key])), key
