@@ -55,7 +55,19 @@ ENERGY = "energy_gain_J_per_kg"
 MIN_SCORE_SPAN = GRAVITY * 10.0
 # A controller "beats" E_opt when S exceeds 1 by more than this: the reference is then wrong (docs/spec.md section 2).
 BEATS_REFERENCE_TOLERANCE = 1e-3
-THERMAL_KINDS = ("bell_thermal", "gedeon_thermal", "allen_thermal")
+
+
+@functools.cache
+def is_thermal_kind(kind: object) -> bool:
+    """Whether air component ``kind`` (a suite file's ``kind``) is a :class:`~soarbench.atmosphere.Thermal`:
+    a built-in one or a registered plug-in's (entry-point group ``soarbench.air``); unknown: False."""
+    from soarbench.atmosphere import Thermal
+    from soarbench.atmosphere.registry import component_class
+
+    try:
+        return isinstance(kind, str) and issubclass(component_class(kind), Thermal)
+    except Exception:  # an unknown kind or a plug-in that does not load draws no thermal: never a crash
+        return False
 
 FLOWN = (Status.OK, Status.TERMINATED)
 
@@ -294,7 +306,7 @@ def turn_direction(record: EpisodeRecord, window_s: float = CAPTURE_WINDOW_S) ->
 def first_thermal(scenario: dict) -> dict | None:
     """The first thermal component of a ``Scenario.to_dict()``, or None."""
     for component in scenario.get("air", []) or []:
-        if isinstance(component, dict) and component.get("kind") in THERMAL_KINDS:
+        if isinstance(component, dict) and is_thermal_kind(component.get("kind")):
             return component
     return None
 

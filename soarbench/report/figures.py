@@ -164,7 +164,7 @@ def updraft_grid(scenario: dict, north: np.ndarray, east: np.ndarray, altitude: 
 def _thermal_centres(scenario: dict) -> list[tuple[float, float]]:
     centres = []
     for component in scenario.get("air", []) or []:
-        if isinstance(component, dict) and component.get("kind") in an.THERMAL_KINDS:
+        if isinstance(component, dict) and an.is_thermal_kind(component.get("kind")):
             try:
                 centres.append((float(component.get("x", 0.0)), float(component.get("y", 0.0))))
             except (TypeError, ValueError):
