@@ -89,10 +89,12 @@ def demo(
     """Fly one paper-training episode at a fixed attitude and print the energy gain."""
     from soarbench.env import training_scenario
     from soarbench.flight import Flight
-    from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
+    from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, check_fidelity
 
-    if fidelity not in ("sixdof", "pointmass"):
-        fail(f"--fidelity must be sixdof or pointmass, got {fidelity!r}")
+    try:
+        check_fidelity(fidelity)
+    except ValueError as error:
+        fail(str(error))
     pitch, roll = math.radians(pitch_deg), math.radians(roll_deg)
     if not (math.isfinite(pitch) and PITCH_MIN <= pitch <= PITCH_MAX):
         fail(f"--pitch-deg must be in [{math.degrees(PITCH_MIN):g}, {math.degrees(PITCH_MAX):g}], got {pitch_deg}")
@@ -134,9 +136,12 @@ def run(
     from soarbench.harness.executors import controller_versions, episode_pool, pending_tasks, run_tasks
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
     from soarbench.harness.runner import EpisodeTask, check_time_budget
+    from soarbench.model.plant import check_fidelity
 
-    if fidelity not in ("sixdof", "pointmass"):
-        fail(f"--fidelity must be sixdof or pointmass, got {fidelity!r}")
+    try:
+        check_fidelity(fidelity)
+    except ValueError as error:
+        fail(str(error))
     if not 1 <= jobs <= MAX_JOBS:
         fail(f"--jobs must be in [1, {MAX_JOBS}], got {jobs}")
     try:

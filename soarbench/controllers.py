@@ -215,7 +215,6 @@ def controller_version(controller: Any) -> str:
     return "0"
 
 
-FIDELITIES = ("sixdof", "pointmass")
 
 
 def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
@@ -224,6 +223,8 @@ def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
     if declared is None:
         return None
     names = (declared,) if isinstance(declared, str) else tuple(declared)
+    from soarbench.model.plant import FIDELITIES
+
     unknown = [name for name in names if name not in FIDELITIES]
     if unknown:
         raise ControllerLoadError(f"controller {getattr(controller, 'name', controller)!r}: trained_fidelities"

@@ -241,8 +241,9 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
     for option, value, low in (("--seeds", seeds, 1), ("--timesteps", timesteps, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{option} must be an integer >= {low}, got {value!r}")
-    if fidelity not in ("sixdof", "pointmass"):
-        raise ValueError(f"--fidelity must be sixdof or pointmass, got {fidelity!r}")
+    from soarbench.model.plant import check_fidelity
+
+    check_fidelity(fidelity)
     suite_obj = load_suite(suite)  # SuiteError (a ValueError) names a bad suite
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)

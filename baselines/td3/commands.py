@@ -20,8 +20,6 @@ import typer
 
 from soarbench.cli_support import command_group, console, training_output
 
-FIDELITIES = ("sixdof", "pointmass")
-
 
 def default_out_dir(kind: str, now: datetime | None = None) -> Path:
     """Where a training run writes without ``--out``: ``./policies/<kind>-<UTC time>`` in the working directory.
@@ -45,9 +43,9 @@ def _check_int(value: Any, option: str, low: int) -> int:
 
 
 def _check_fidelity(fidelity: Any) -> str:
-    if fidelity not in FIDELITIES:
-        raise ValueError(f"--fidelity must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
-    return str(fidelity)
+    from soarbench.model.plant import check_fidelity  # here: the CLI starts without CasADi
+
+    return str(check_fidelity(fidelity))
 
 
 def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", max_steps: int = 60_000,

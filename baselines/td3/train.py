@@ -57,6 +57,7 @@ import numpy as np
 import torch
 
 from soarbench.harness.executors import process_pool
+from soarbench.model.plant import check_fidelity
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "policies" / "td3"
@@ -92,8 +93,7 @@ class TrainingConfig:
     keep: str = "best"  # "best" evaluated snapshot or "final" actor [C]
 
     def __post_init__(self) -> None:
-        if self.fidelity not in ("sixdof", "pointmass"):
-            raise ValueError(f"fidelity must be 'sixdof' or 'pointmass', got {self.fidelity!r}")
+        check_fidelity(self.fidelity, "fidelity")
         if not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {self.max_steps!r}")
         if self.keep not in ("best", "final"):

@@ -63,6 +63,16 @@ class Fidelity(enum.StrEnum):
     POINTMASS = "pointmass"
 
 
+FIDELITIES = tuple(f.value for f in Fidelity)  # ("sixdof", "pointmass")
+
+
+def check_fidelity(value: object, field: str = "--fidelity") -> Fidelity:
+    """``value`` as a :class:`Fidelity`, or ValueError in one line naming ``field`` and what is allowed."""
+    if not isinstance(value, str) or value not in FIDELITIES:
+        raise ValueError(f"{field} must be {' or '.join(FIDELITIES)}, got {value!r}")
+    return Fidelity(value)
+
+
 # RK4 sub-steps per 1 s hold (dt = 1/SUBSTEPS s); see tests/model/test_integration.py.
 SUBSTEPS = {Fidelity.SIXDOF: 50, Fidelity.POINTMASS: 20}
 
