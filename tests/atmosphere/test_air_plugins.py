@@ -133,6 +133,17 @@ def test_the_readme_thermal_flies_through_the_cli_and_its_metrics_are_computed(t
         if name not in TIMING_METRICS:
             assert value == metrics[name] or (math.isnan(value) and math.isnan(metrics[name])), name
 
+    # an optimal reference of the plug-in thermal (the steady-circling limit: milliseconds) and a report figure
+    _soarbench("optimal", "--suite", "my-thermal.toml", "--reference", "steady-circling", "--results", "results",
+               cwd=work, site=plugin_site)
+    with ResultStore(work / "results", readonly=True) as store:
+        (circling,) = store.records(controller="steady-circling")
+    assert circling.status == "ok" and math.isfinite(circling.metrics["mean_climb_rate_m_s"])
+    assert circling.metrics["updraft_m_s"] <= thermal.w_max
+    _soarbench("report", "results", "--out", "report", cwd=work, site=plugin_site)
+    figures = sorted(p.name for p in (work / "report" / "figures").iterdir())
+    assert any(name.endswith(".svg") or name.endswith(".png") for name in figures), figures
+
 
 def _suite_with(kind: str) -> str:
     return (f'[suite]\nname = "s"\n\n[[scenario]]\nname = "one"\n\n[[scenario.air]]\nkind = "{kind}"\n'
