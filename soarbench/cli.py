@@ -296,9 +296,6 @@ def results(
 ) -> None:
     """Summarise a results store: a row per suite x controller x fidelity, or JSON lines with --json."""
     import json
-    from collections import defaultdict
-
-    from soarbench.harness.records import FAILED_STATUSES
 
     store = _open_store(path, create=False)
     with store:
@@ -331,32 +328,18 @@ def results(
         for line in scores.beats:
             print(f"warning: {line}", file=sys.stderr)
         return
-    # fidelity is part of every group: a 6-DOF and a point-mass flight of one controller are different results
-    groups: dict[tuple[str, str, str], list[int]] = defaultdict(list)
-    for i, r in enumerate(records):
-        label = (r.controller + (" (privileged)" if r.privileged else "")
-                 + (f" (not trained on {r.fidelity})" if r.off_training_fidelity else ""))
-        groups[(r.suite, r.fidelity, label)].append(i)
-    table = Table("suite", "controller", "fidelity", "episodes", "mean dE (J/kg)", "min", "max", "mean S",
-                  "mean regret (J/kg)", "ok", "terminated", "errors", "solver failures")
-    for (suite_name, fidelity_name, name), rows in sorted(groups.items()):
-        chosen = [records[i] for i in rows]
-        gains = np.array([r.metrics.get("energy_gain_J_per_kg", np.nan) for r in chosen
-                          if r.status in ("ok", "terminated")], dtype=float)
-        s_values = [scores.scores[i] for i in rows if i in scores.scores]
-        r_values = [regret[i] for i in rows if i in regret]
-        statuses = [r.status for r in chosen]
-        table.add_row(suite_name, name, fidelity_name, str(len(rows)),
-                      f"{np.mean(gains):.1f}" if gains.size else "-",
-                      f"{np.min(gains):.1f}" if gains.size else "-",
-                      f"{np.max(gains):.1f}" if gains.size else "-",
-                      f"{np.mean(s_values):.3f}" if s_values else "-",
-                      f"{np.mean(r_values):.1f}" if r_values else "-",
-                      str(statuses.count("ok")), str(statuses.count("terminated")),
-                      # errors: controller_error, timeout, controller_crashed, infrastructure_error
-                      str(sum(statuses.count(status) for status in FAILED_STATUSES)),
-                      str(statuses.count("solver_failure")))
+    # the report's own summary (soarbench.report.build.summary): one definition of every column
+    from soarbench.report.build import OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
+
+    summary_table, notes = summary(records)
+    table = Table(*summary_table.header)
+    for row in summary_table.rows:
+        table.add_row(*(escape(c.text) for c in row))
     _print_unwrapped(table)
+    console.print(f"{PRIVILEGED_MARK} privileged (reads the true air: a ceiling, not a competitor); {OFF_FIDELITY_MARK}"
+                  " flown on a fidelity it was not trained for. dE is scored: a flight ended at a limit is charged"
+                  " the still-air minimum-sink loss for the rest of the horizon (soarbench report has the legend)",
+                  highlight=False, markup=False)
     if scores.missing:
         console.print("S and regret need the wings-level and optimal-interface records"
                       " (soarbench run --controller wings-level; soarbench optimal):", highlight=False)

@@ -123,7 +123,8 @@ def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
               "wings-level,tests.harness.faulty_controllers:SixdofOnly", "--results", results,
               "--fidelity", "pointmass", cwd=REPO)
     table = soarbench("results", results).stdout
-    assert "tests.harness.faulty_controllers:SixdofOnly (not trained on pointmass)" in table
+    assert "tests.harness.faulty_controllers:SixdofOnly ‡" in table
+    assert "‡ flown on a fidelity it was not trained" in table
     rows = [json.loads(line) for line in soarbench("results", results, "--json").stdout.splitlines()]
     marks = {r["controller"]: r["off_training_fidelity"] for r in rows}
     assert marks == {"wings-level": None, "tests.harness.faulty_controllers:SixdofOnly": True}

@@ -38,6 +38,6 @@ def test_results_counts_every_failed_status_as_an_error(tmp_path):
                          text=True, cwd=REPO, timeout=600)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
-    header = [cell.strip() for cell in re.split("[│┃]", next(line for line in lines if "errors" in line))]
+    header = [cell.strip() for cell in re.split("[│┃]", next(line for line in lines if "controller errors" in line))]
     row = [cell.strip() for cell in re.split("[│┃]", next(line for line in lines if " td3 " in line))]
-    assert row[header.index("errors")] == "3", (header, row)
+    assert row[header.index("controller errors")] == "3", (header, row)

@@ -145,6 +145,14 @@ class _Job:
     build: Callable[[], object]
 
 
+@dataclass(frozen=True)
+class ScoreSetLines:
+    """The lines a summary reader needs beside the table: why S is missing, and beaten references."""
+
+    missing: tuple[str, ...]
+    beats: tuple[str, ...]
+
+
 @dataclass
 class _Context:
     records: list[EpisodeRecord]
@@ -884,6 +892,27 @@ def _provenance_section(context: _Context, n_resamples: int) -> Section:
     return Section("provenance", "Provenance", blocks)
 
 
+def _context(records: Sequence[EpisodeRecord], roles: dict[str, str] | None, n_resamples: int) -> _Context:
+    ordered = _sorted_records(records)
+    context = _Context(
+        records=ordered, labels=an.controller_labels(ordered), privileged=an.privileged_ids(ordered),
+        roles=dict(paper.default_roles(ordered), **(roles or {})), scores=an.normalised_scores(ordered),
+        n_resamples=n_resamples,
+    )
+    context.off_fidelity = {(an.controller_id(r), r.fidelity) for r in ordered if r.off_training_fidelity}
+    return context
+
+
+def summary(records: Sequence[EpisodeRecord], n_resamples: int = st.DEFAULT_RESAMPLES) -> tuple[Table, ScoreSetLines]:
+    """The report's summary table of ``records`` and its score notes: what ``soarbench results`` prints.
+
+    One summary, computed once: the terminal and the report show the same numbers.
+    """
+    context = _context(records, None, n_resamples)
+    table = next(block for block in _summary_section(context).blocks if isinstance(block, Table))
+    return table, ScoreSetLines(context.scores.missing, context.scores.beats)
+
+
 def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: str = DEFAULT_TITLE, *,
                  roles: dict[str, str] | None = None, progress: Progress | None = None,
                  n_resamples: int = st.DEFAULT_RESAMPLES,
@@ -912,13 +941,8 @@ def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: s
         :class:`ReportFiles`: the paths written and the "missing or failed" lines.
     """
     out = Path(out_dir)
-    ordered = _sorted_records(records)
-    context = _Context(
-        records=ordered, labels=an.controller_labels(ordered), privileged=an.privileged_ids(ordered),
-        roles=dict(paper.default_roles(ordered), **(roles or {})), scores=an.normalised_scores(ordered),
-        n_resamples=n_resamples,
-    )
-    context.off_fidelity = {(an.controller_id(r), r.fidelity) for r in ordered if r.off_training_fidelity}
+    context = _context(records, roles, n_resamples)
+    ordered = context.records
     ids = _ordered_ids(context, ordered)
     plain = [cid for cid in ids
              if cid[0] != an.REFERENCE_CONTROLLER and not an.is_reference(cid[0])]

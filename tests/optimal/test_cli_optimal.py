@@ -68,4 +68,4 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     assert "crashed-early" not in result.stderr
     table = soarbench("results", str(tmp_path / "r.sqlite"))
     assert "REFERENCE BEATEN" in table.stdout and "too-good" in table.stdout
-    assert "optimal-interface (privileged)" in table.stdout
+    assert "optimal-interface †" in table.stdout and "† privileged" in table.stdout
