@@ -39,17 +39,53 @@ from soarbench.harness.metrics import CAPTURE_WINDOW_S  # the window of the ``ca
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.model.airframe import GRAVITY
 
-REFERENCE_CONTROLLER = "wings-level"  # E_ref: the fixed trivial glide (baselines.fixed_attitude)
-OPTIMAL_CONTROLLER = "optimal-interface"  # E_opt: the interface-optimal reference (docs/spec.md section 2)
-# The optimal-control references (optimal.references): drawn as references, never flagged for being
-# above E_opt (the airframe and steady-circling ceilings are looser by design). ``optimal-mpc`` is a
-# privileged *controller*, scored and flagged like any other.
-REFERENCE_NAMES = ("optimal-interface", "optimal-airframe", "steady-circling")
+# The score roles are declared by the plug-ins that provide them, through this entry-point group:
+#   E_ref      the trivial glide's controller (baselines: wings-level),
+#   E_opt      the interface-optimal reference record (optimal: optimal-interface),
+#   references every optimal-control reference record (optimal): drawn as references, never flagged for
+#              being above E_opt (the airframe and steady-circling ceilings are looser by design).
+# ``optimal-mpc`` is a privileged *controller*, scored and flagged like any other. Read them as
+# REFERENCE_CONTROLLER, OPTIMAL_CONTROLLER and REFERENCE_NAMES (module attributes, resolved on first use).
+SCORE_ROLES_GROUP = "soarbench.score_roles"
+_ROLE_ATTRIBUTES = {"REFERENCE_CONTROLLER": "E_ref", "OPTIMAL_CONTROLLER": "E_opt", "REFERENCE_NAMES": "references"}
+
+
+@functools.cache
+def score_roles() -> dict[str, str | tuple[str, ...]]:
+    """The declared roles: E_ref and E_opt a controller name each, references a tuple of names.
+
+    An entry point may name a string, a tuple of strings or a controller class (its ``name``). A role no
+    installed plug-in declares is a name no record carries, so S is "not computed" and says why; a
+    plug-in that fails to load is one warning line.
+    """
+    import importlib.metadata
+    import warnings
+
+    roles: dict[str, str | tuple[str, ...]] = {
+        "E_ref": "(no plug-in declares E_ref)", "E_opt": "(no plug-in declares E_opt)", "references": ()}
+    for entry in sorted(importlib.metadata.entry_points(group=SCORE_ROLES_GROUP), key=lambda ep: ep.name):
+        if entry.name not in roles:
+            continue
+        try:
+            value = entry.load()
+        except Exception as error:  # a broken plug-in: the role stays undeclared
+            warnings.warn(f"score role {entry.name} ({entry.value}) not loaded: {type(error).__name__}: {error}",
+                          stacklevel=2)
+            continue
+        value = getattr(value, "name", value)
+        roles[entry.name] = tuple(value) if entry.name == "references" else str(value)
+    return roles
+
+
+def __getattr__(name: str) -> str | tuple[str, ...]:  # PEP 562: the roles resolve on first use
+    if name in _ROLE_ATTRIBUTES:
+        return score_roles()[_ROLE_ATTRIBUTES[name]]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def is_reference(name: str) -> bool:
-    """True for the optimal-control reference records (module constant ``REFERENCE_NAMES``)."""
-    return name in REFERENCE_NAMES
+    """True for the optimal-control reference records (the ``references`` score role)."""
+    return name in score_roles()["references"]
 ENERGY = "energy_gain_J_per_kg"
 # S needs a span E_opt - E_ref that means something: at least the energy of 10 m of height [C].
 MIN_SCORE_SPAN = GRAVITY * 10.0
@@ -159,10 +195,11 @@ def controller_sort_key(name: str, roles: Sequence[str] = ()) -> tuple[int, int,
     """Order of controllers in every table: paper roles, the rest, then the references."""
     if name in roles:
         return (0, list(roles).index(name), name)
-    if name == REFERENCE_CONTROLLER:
+    roles_declared = score_roles()
+    if name == roles_declared["E_ref"]:
         return (2, 0, name)
     if is_reference(name):
-        return (3, REFERENCE_NAMES.index(name), name)
+        return (3, roles_declared["references"].index(name), name)
     return (1, 0, name)
 
 
@@ -214,8 +251,9 @@ def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[Pai
 
 def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
     """S = (E - E_ref) / (E_opt - E_ref) for every flown record (module docstring)."""
-    e_ref = _reference_energies(records, REFERENCE_CONTROLLER)
-    e_opt = _reference_energies(records, OPTIMAL_CONTROLLER)
+    reference, optimal = score_roles()["E_ref"], score_roles()["E_opt"]
+    e_ref = _reference_energies(records, reference)
+    e_opt = _reference_energies(records, optimal)
     scores: dict[int, float] = {}
     counts: dict[tuple[str, str, str], int] = defaultdict(int)
     totals: dict[tuple[str, str], int] = defaultdict(int)
@@ -230,10 +268,10 @@ def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
         totals[group] += 1
         key = pair_key(record)
         if key not in e_ref:
-            counts[(*group, f"no flown {REFERENCE_CONTROLLER} record (E_ref)")] += 1
+            counts[(*group, f"no flown {reference} record (E_ref)")] += 1
             continue
         if key not in e_opt:
-            counts[(*group, f"no flown {OPTIMAL_CONTROLLER} record (E_opt)")] += 1
+            counts[(*group, f"no flown {optimal} record (E_opt)")] += 1
             continue
         span = e_opt[key] - e_ref[key]
         if span < MIN_SCORE_SPAN:
@@ -248,7 +286,7 @@ def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
                 and record.status == Status.OK):
             beats.append(f"{record.suite} / {record.scenario_name} / {record.fidelity} / seed {record.seed}:"
                          f" {record.controller}"
-                         f" scores S = {score:.3f} > 1, above {OPTIMAL_CONTROLLER}: that reference is wrong"
+                         f" scores S = {score:.3f} > 1, above {optimal}: that reference is wrong"
                          " there (docs/spec.md section 2)")
     missing = tuple(f"{suite} ({fidelity}): S not computed for {count} of {totals[(suite, fidelity)]} flown"
                     f" episodes: {reason}" for (suite, fidelity, reason), count in sorted(counts.items()))
@@ -327,7 +365,7 @@ def start_of(scenario: dict) -> tuple[float, float]:
 def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
     """Regret E_opt - E (J/kg) of every flown record with a flown ``optimal-interface`` record on the
     same scenario digest, seed and fidelity; keyed by the record's position in ``records``."""
-    e_opt = _reference_energies(records, OPTIMAL_CONTROLLER)
+    e_opt = _reference_energies(records, score_roles()["E_opt"])
     out: dict[int, float] = {}
     for index, record in enumerate(records):
         energy = energy_gain(record)
