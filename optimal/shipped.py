@@ -183,12 +183,15 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
 
 
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
-    """Write a shipped file: sorted, deterministic (module docstring)."""
-    data = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
-            "verify_tolerance": VERIFY_TOLERANCE, "entries": entries}
-    text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)
+    """Write a shipped file: sorted, deterministic (module docstring), one entry per line."""
+    header = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
+              "verify_tolerance": VERIFY_TOLERANCE}
+    lines = [json.dumps(e, sort_keys=True, separators=(",", ":"), allow_nan=False) for e in entries]
+    head = json.dumps(header, sort_keys=True, allow_nan=False)[:-1]  # one entry per line: a diff shows the solve
+    text = head + ', "entries": [\n' + ",\n".join(lines) + "\n]}\n"
+    json.loads(text)  # the file is plain JSON
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(text + "\n")
+    Path(path).write_text(text)
 
 
 def _where(entry: Mapping[str, Any]) -> str:
