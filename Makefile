@@ -25,7 +25,7 @@ test: $(STAMP)
 # has references for its first 5 seeds), the comparison report. README "Quick start" has the measured times.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results --shipped-only
 	$(VENV)/bin/soarbench results results
 	$(VENV)/bin/soarbench report results --out reports/latest
 

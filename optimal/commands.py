@@ -34,6 +34,8 @@ def optimal(
                                 " builtin (the package's), a file, or none (solve everything)"),
     verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
                                 " (stores nothing)"),
+    shipped_only: bool = typer.Option(False, "--shipped-only", help="take the shipped references and solve no"
+                                      " NLP: what is not shipped is listed, not solved"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version.
 
@@ -62,6 +64,8 @@ def optimal(
         fail(f"--max-seeds must be >= 1, got {max_seeds}")
     entries = [(s.name, scenario, seeds[:max_seeds]) for s in suites for scenario, seeds in s.entries]
     shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
+    if shipped_only and shipped_file is None:
+        fail("--shipped-only needs shipped references (--shipped builtin or a file), got --shipped none")
     if shipped_file is not None and not shipped_file.is_file():
         fail(f"--shipped must be builtin, none or an existing file, got {shipped!r}")
     if shipped_file is not None:
@@ -80,10 +84,16 @@ def optimal(
     with store, Progress(*columns, console=console) as progress:
         bar = progress.add_task("references", total=total)
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
-                                 on_task=lambda task: progress.advance(bar), shipped=shipped_file)
+                                 on_task=lambda task: progress.advance(bar), shipped=shipped_file,
+                                 solve_missing=not shipped_only)
     console.print(f"{summary.shipped} shipped (re-flown and checked), {summary.solved} solved"
                   f" ({summary.failures} failure records), {summary.copied} records copied from other suites,"
                   f" {summary.skipped} already stored -> {store.path}", highlight=False)
+    if summary.not_shipped:
+        console.print(f"{len(summary.not_shipped)} references not shipped and not solved (--shipped-only; without it"
+                      " soarbench optimal solves them):", highlight=False)
+        for line in summary.not_shipped:
+            console.print(f"  {line}", highlight=False, markup=False)
     for line in summary.refused:
         console.print(f"[bold red]REFUSED[/]: {line}", highlight=False)
     if summary.refused:

@@ -307,25 +307,28 @@ class ReferenceRunSummary:
     failures: int  # records stored with status solver_failure
     shipped: int = 0  # solves taken from the shipped file after re-flying their commands
     refused: tuple[str, ...] = ()  # one line per shipped entry that did not re-fly to its energy
+    not_shipped: tuple[str, ...] = ()  # with solve_missing=False: the NLP solves left undone, one line each
 
 
 def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
                    references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
                    on_task: Callable[[ReferenceTask], None] | None = None,
-                   shipped: str | Path | None = SHIPPED_FILE) -> ReferenceRunSummary:
+                   shipped: str | Path | None = SHIPPED_FILE, solve_missing: bool = True) -> ReferenceRunSummary:
     """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
     (digest, reference, version, seed) stored under another suite is copied, not re-solved. A solve
     in the ``shipped`` file (:mod:`optimal.shipped`; None: solve everything) is taken from it once
     its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
+    With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
+    either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
     """
     from soarbench.harness.executors import execute
 
     tasks = plan(entries, references, starts)
     stored = store.keys()
     by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
-    todo, skipped, copied, solved, failures, from_file, refused = [], 0, 0, 0, 0, 0, []
+    todo, skipped, copied, solved, failures, from_file, refused, not_shipped = [], 0, 0, 0, 0, 0, [], []
     shipped_entries = {} if shipped is None else load_entries(shipped)
     for task in tasks:
         missing = [k for k in task.keys() if k not in stored]
@@ -362,6 +365,13 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
             if on_task is not None:
                 on_task(task)
             continue
+        if not solve_missing and task.reference != CIRCLING:
+            suite, seed, name = task.targets[0]
+            seeds = "" if not is_clairvoyant(task.scenario) else f" seed {task.air_seed}"
+            not_shipped.append(f"{task.reference} of {suite}/{name}{seeds}: not shipped, not solved")
+            if on_task is not None:
+                on_task(task)
+            continue
         todo.append(task)
 
     task_of = {task.keys()[0]: task for task in todo}  # a solve's records come back in its targets' order
@@ -383,7 +393,8 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
         second.append(_mirrored_from(store, task, partner))
     task_of.update({task.keys()[0]: task for task in second})
     execute(second, solve, keep, jobs=jobs, executor=executor)
-    return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused))
+    return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused),
+                               tuple(not_shipped))
 
 
 def _flight(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:

@@ -40,7 +40,8 @@ def test_make_bench_takes_the_shipped_references_as_the_readme_says():
     makefile = (REPO / "Makefile").read_text(encoding="utf-8")
     bench = makefile.split("\nbench:", 1)[1].split("\n\n", 1)[0]
     optimal = [line for line in bench.splitlines() if "soarbench optimal" in line]
-    assert optimal and all("--shipped none" not in line for line in optimal)  # never solves what is shipped
+    # takes what is shipped, solves nothing (a turbulent seed without a shipped reference would take an hour)
+    assert optimal and all("--shipped none" not in line and "--shipped-only" in line for line in optimal)
     quick_start = README.split("## Quick start", 1)[1].split("\n## ", 1)[0]
     assert "shipped" in quick_start and "fresh clone" in quick_start
 

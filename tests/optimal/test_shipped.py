@@ -171,3 +171,14 @@ def test_verify_agrees_with_a_file_written_from_the_same_solves(solved):
     (outcome,) = verify_shipped(SUITE, [INTERFACE], starts=1, shipped=path)
     assert outcome.agrees and outcome.verdict.startswith("agrees"), outcome.verdict
     assert outcome.solved == pytest.approx(outcome.shipped, rel=1e-9)  # the same solve, the same machine
+
+
+def test_shipped_only_solves_nothing_and_lists_what_is_missing(tmp_path):
+    empty = tmp_path / "empty.json"
+    write_entries(empty, [])
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references(SUITE, store, [INTERFACE, AIRFRAME], shipped=empty, solve_missing=False)
+        assert not store.records()
+    assert (summary.solved, summary.shipped) == (0, 0)
+    assert summary.not_shipped == (f"optimal-interface of tiny/{SHORT.name}: not shipped, not solved",
+                                   f"optimal-airframe of tiny/{SHORT.name}: not shipped, not solved")
