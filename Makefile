@@ -21,8 +21,8 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup
 
 # The main job: the paper suite with every registered non-expensive controller, its optimal-control
-# references (shipped with soarbench: each re-flown through the simulator and checked, not solved; turbulence
-# has references for its first 5 seeds), the comparison report. README "Quick start" has the measured times.
+# references (shipped with soarbench: each re-flown through the simulator and checked; nothing is solved, and
+# what is not shipped yet is listed), the comparison report. README "Quick start" has the measured times.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
 	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results --shipped-only
