@@ -85,8 +85,8 @@ def main() -> None:
 
         reference, wall_solve = timed(interface_optimal, scenario, 2)
         mirror = scenario.mirrored()
-        commands = np.array(reference.commands).T * np.array([[1.0], [-1.0]])
-        flown, wall_mirror = timed(mirror_result, mirror, commands, reference.energy_gain_J_per_kg)
+        flown, wall_mirror = timed(mirror_result, mirror, np.array(reference.commands).T,
+                                   reference.energy_gain_J_per_kg)
         mirror_solved, wall_mirror_solve = timed(interface_optimal, mirror, 2)
         print(f"  mirror image flown from the partner's optimum: {flown.energy_gain_J_per_kg:.1f} J/kg in"
               f" {wall_mirror:.3f} s; solved from scratch: {mirror_solved.energy_gain_J_per_kg:.1f} J/kg in"

@@ -202,6 +202,20 @@ def resimulate(plant: Plant, scenario: Scenario, commands: np.ndarray) -> tuple[
     return states_array, readings
 
 
+def fly_commands(plant: Plant, scenario: Scenario, commands: np.ndarray) -> tuple[float, bool, Trajectory]:
+    """Fly ``commands`` (2, N) through ``plant.step`` from the start (:func:`resimulate`).
+
+    Returns (energy gain in J/kg, whether the environment would let the flight run to the horizon
+    (:func:`within_limits`), the trajectory at the nodes).
+    """
+    states, readings = resimulate(plant, scenario, commands)
+    trajectory = Trajectory.from_arrays(
+        t=states[plant.index("t")], x=states[plant.index("x")], y=states[plant.index("y")],
+        h=states[plant.index("h")], airspeed=readings[_AIRSPEED], energy=readings[_ENERGY])
+    gain = float(readings[_ENERGY, -1] - readings[_ENERGY, 0])
+    return gain, within_limits(plant, scenario, states, readings), trajectory
+
+
 def within_limits(plant: Plant, scenario: Scenario, states: np.ndarray, readings: np.ndarray) -> bool:
     """Whether the environment would let this flight run to the horizon (nodes 1..N) [P]."""
     h, v = states[plant.index("h"), 1:], readings[_AIRSPEED, 1:]
@@ -266,10 +280,9 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             continue
         states, commands = nlp.unpack(np.asarray(solution["x"]).ravel(), x0)
         nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
-        sim_states, sim_readings = resimulate(plant, scenario, commands)
-        sim_gain = float(sim_readings[_ENERGY, -1] - sim_readings[_ENERGY, 0])
+        sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
         outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations, elapsed))
-        candidate = (sim_gain, status, iterations, nlp_gain, commands, sim_states, sim_readings)
+        candidate = (sim_gain, status, iterations, nlp_gain, commands, inside, trajectory)
         if best is None or sim_gain > best[0]:
             best = candidate
 
@@ -282,13 +295,9 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
                                nlp_energy_gain=None, discrepancy=None, commands=(), trajectory=None,
                                solve_time_s=time.perf_counter() - started,
                                iterations=outcomes[-1].iterations, **common)
-    sim_gain, status, iterations, nlp_gain, commands, sim_states, sim_readings = best
+    sim_gain, status, iterations, nlp_gain, commands, inside, trajectory = best
     discrepancy = abs(sim_gain - nlp_gain)
-    honest = (discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9)
-              and within_limits(plant, scenario, sim_states, sim_readings))
-    trajectory = Trajectory.from_arrays(
-        t=sim_states[plant.index("t")], x=sim_states[plant.index("x")], y=sim_states[plant.index("y")],
-        h=sim_states[plant.index("h")], airspeed=sim_readings[_AIRSPEED], energy=sim_readings[_ENERGY])
+    honest = discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9) and inside
     return ReferenceResult(
         status="ok" if honest else "resimulation_mismatch", ipopt_status=status,
         energy_gain_J_per_kg=sim_gain if honest else None, nlp_energy_gain=nlp_gain,

@@ -38,15 +38,15 @@ import numpy as np
 
 import soarbench
 from optimal.guesses import fly, rolled_guess
-from optimal.interface import interface_optimal, is_clairvoyant, resimulate, within_limits
-from optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory, model_version
+from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
+from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
 from soarbench.model.airframe import GRAVITY, MODEL_VERSION
-from soarbench.model.plant import READING_NAMES, SUBSTEPS, Fidelity, make_plant
+from soarbench.model.plant import SUBSTEPS, Fidelity, make_plant
 from soarbench.scenarios import Scenario
 
 INTERFACE = "optimal-interface"
@@ -55,7 +55,6 @@ CIRCLING = "steady-circling"
 REFERENCES = (INTERFACE, AIRFRAME, CIRCLING)
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
 FIDELITY = "sixdof"
-_ENERGY_ROW = READING_NAMES.index("energy")
 """Every reference is stored as a ``sixdof`` result: it is the ceiling of the benchmark's main (6-DOF)
 episodes, and the normalised score pairs records of the same fidelity. The airframe reference's own
 model (3-DOF) is named in its ``message``."""
@@ -105,8 +104,8 @@ class ReferenceTask:
     air_seed: int
     targets: tuple[tuple[str, int, str], ...]
     starts: int = 2
-    # interface only: the mirror image's optimal commands, mirrored (y -> -y), and its energy (J/kg). The
-    # dynamics are mirror-symmetric, so they are this flight's optimum: flown, not solved again
+    # interface only: the mirror image's optimal commands (as flown there) and energy (J/kg). The dynamics
+    # are mirror-symmetric, so mirrored (y -> -y) they are this flight's optimum: flown, not solved again
     mirror_commands: tuple[tuple[float, float], ...] = ()
     mirror_energy: float = math.nan
 
@@ -198,21 +197,18 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
     return records
 
 
-def mirror_result(flight: Scenario, commands: np.ndarray, energy: float) -> ReferenceResult | None:
-    """The interface reference of ``flight`` from its mirror image's optimal ``commands`` (2, N), mirrored.
+def mirror_result(flight: Scenario, mirror_commands: np.ndarray, energy: float) -> ReferenceResult | None:
+    """The interface reference of ``flight`` from its mirror image's optimum: ``mirror_commands`` (2, N)
+    as flown there, mirrored (bank negated), and the ``energy`` they gained (J/kg).
 
     Flown through ``Plant.step``; None unless the flight stays within limits and gains the mirror's
     ``energy`` to 1e-6 of |dE| (an airframe that is not mirror-symmetric would fail this).
     """
+    commands = np.asarray(mirror_commands, dtype=float) * np.array([[1.0], [-1.0]])
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    states, readings = resimulate(plant, flight, commands)
-    gain = float(readings[_ENERGY_ROW, -1] - readings[_ENERGY_ROW, 0])
-    if not (within_limits(plant, flight, states, readings) and abs(gain - energy) <= 1e-6 * max(abs(energy), 1.0)):
+    gain, inside, trajectory = fly_commands(plant, flight, commands)
+    if not (inside and abs(gain - energy) <= 1e-6 * max(abs(energy), 1.0)):
         return None
-    trajectory = Trajectory.from_arrays(t=states[plant.index("t")], x=states[plant.index("x")],
-                                        y=states[plant.index("y")], h=states[plant.index("h")],
-                                        airspeed=readings[READING_NAMES.index("airspeed")],
-                                        energy=readings[_ENERGY_ROW])
     return ReferenceResult(kind="interface", scenario_name=flight.name, scenario_digest=flight.digest(), status="ok",
                            ipopt_status="mirror image", energy_gain_J_per_kg=gain, nlp_energy_gain=energy,
                            discrepancy=abs(gain - energy), commands=tuple((float(a), float(b)) for a, b in commands.T),
@@ -390,7 +386,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     execute(first, solve, keep, jobs=jobs, executor=executor)
     second = []
     for task, partner in mirrors:
-        second.append(_mirrored_from(store, task, partner))
+        second.append(_mirrored_from(store, task, partner.keys()[0]))
     task_of.update({task.keys()[0]: task for task in second})
     execute(second, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused),
@@ -404,12 +400,10 @@ def _flight(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:
 
 def _mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], list[tuple[ReferenceTask, ReferenceTask]]]:  # noqa: E501
     """(tasks to solve first, [(task, its mirror image's task solved first)]): one of each mirror pair waits."""
-    flight = _flight
-
-    interface = {flight(t, t.scenario): t for t in todo if t.reference == INTERFACE}
+    interface = {_flight(t, t.scenario): t for t in todo if t.reference == INTERFACE}
     first, mirrors, solved_first = [], [], set()
     for task in todo:
-        partner = interface.get(flight(task, task.scenario.mirrored())) if task.reference == INTERFACE else None
+        partner = interface.get(_flight(task, task.scenario.mirrored())) if task.reference == INTERFACE else None
         if partner is not None and id(partner) in solved_first:
             mirrors.append((task, partner))
         else:
@@ -428,18 +422,16 @@ def _from_stored_mirror(store, stored, task: ReferenceTask) -> ReferenceTask:
                 and k.controller_version == version and (seed is None or k.seed == seed)), None)
     if key is None or digest == task.scenario.digest():
         return task
-    return _mirrored_from(store, task, ReferenceTask(task.scenario.mirrored(), INTERFACE, key.seed,
-                                                     ((key.suite, key.seed, ""),)))
+    return _mirrored_from(store, task, key)
 
 
-def _mirrored_from(store, task: ReferenceTask, mirror: ReferenceTask) -> ReferenceTask:
-    """``task`` carrying the stored optimum of its mirror image ``mirror`` (unchanged when that did not solve)."""
-    key = mirror.keys()[0]
-    record = next((r for r in store.records(suite=key.suite, controller=INTERFACE) if r.key == key), None)
+def _mirrored_from(store, task: ReferenceTask, mirror: EpisodeKey) -> ReferenceTask:
+    """``task`` carrying the stored optimum of its mirror image, record ``mirror`` (unchanged when it did not solve)."""
+    record = next((r for r in store.records(suite=mirror.suite, controller=INTERFACE) if r.key == mirror), None)
     if record is None or record.status != Status.OK:
         return task
-    trajectory = store.trajectory(key)
-    commands = tuple((a, -b) for a, b in zip(trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:], strict=True))
+    trajectory = store.trajectory(mirror)
+    commands = tuple(zip(trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:], strict=True))
     return dataclasses.replace(task, mirror_commands=commands, mirror_energy=record.metrics["energy_gain_J_per_kg"])
 
 
@@ -453,15 +445,11 @@ def from_shipped(task: ReferenceTask, entry: dict) -> list[EpisodeRecord]:
     """The records of ``task`` from its shipped entry, its commands re-flown (raises RefusedReference)."""
     flight = task.scenario.with_seed(task.air_seed)
     result = result_of(entry, flight)
+    tried = {"starts_tried": float(entry["starts_tried"]), "starts_converged": float(entry["starts_converged"])}
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, f"{entry['how']} (shipped reference)",
-                        {"nlp_energy_gain_J_per_kg": math.nan, "discrepancy_J_per_kg": math.nan,
-                         "solve_time_s": math.nan, "ipopt_iterations": float(result.iterations),
-                         "starts_tried": float(entry["starts_tried"]),
-                         "starts_converged": float(entry["starts_converged"])}, {}, None)
-                for target in task.targets]
+                        {**_solver_metrics(result), **tried}, {}, None) for target in task.targets]
     records = (_interface_records if task.reference == INTERFACE else _airframe_records)(task, flight, result)
-    tried = {"starts_tried": float(entry["starts_tried"]), "starts_converged": float(entry["starts_converged"])}
     return [dataclasses.replace(r, metrics={**r.metrics, **tried}) for r in records]
 
 
@@ -585,8 +573,7 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
         partner = fresh_results.get(id(partner_of.get(id(task))))
         result = None
         if partner is not None and partner.ok:  # the mirror image of a fresh solve, as run_references does
-            commands = np.array(partner.commands).T * np.array([[1.0], [-1.0]])
-            result = mirror_result(flight, commands, partner.energy_gain_J_per_kg)
+            result = mirror_result(flight, np.array(partner.commands).T, partner.energy_gain_J_per_kg)
         if result is None:
             result = (interface_optimal(flight, starts) if task.reference == INTERFACE
                       else airframe_optimal(flight, starts))

@@ -172,7 +172,7 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
         if entry["reference"] == "optimal-interface" and entry["status"] == Status.OK:
             # the shipped energy is what the commands fly to through Plant.step, as result_of checks it
             flight = scenario.with_seed(int(record.seed))
-            flown, _, _, _ = _fly_interface(flight, np.asarray(entry["commands"], dtype=float).T)
+            flown, _, _ = _fly_interface(flight, np.asarray(entry["commands"], dtype=float).T)
             if abs(flown - entry["energy_gain_J_per_kg"]) > EXPORT_TOLERANCE:
                 raise ValueError(f"{_where(entry)}: its commands fly to {flown:.6f} J/kg, its record says"
                                  f" {entry['energy_gain_J_per_kg']:.6f}: not exported")
@@ -216,15 +216,15 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
                                nlp_energy_gain=None, discrepancy=None, commands=(), trajectory=None,
                                control_interval_s=1.0, **common)
     if kind == "interface":
-        commands = np.asarray(entry["commands"], dtype=float).T
-        flown, inside, trajectory, interval = _fly_interface(scenario, commands)
+        commands, interval = np.asarray(entry["commands"], dtype=float).T, 1.0
+        flown, inside, trajectory = _fly_interface(scenario, commands)
     else:
         commands = np.asarray(entry["controls"], dtype=float).T
         interval = float(entry["control_interval_s"])
         flown, inside, trajectory = _fly_airframe(scenario, commands, interval)
     shipped = float(entry["energy_gain_J_per_kg"])
     if not (math.isfinite(flown) and abs(flown - shipped) <= RESIMULATION_TOLERANCE and inside):
-        why = "leaves the episode's limits" if inside is False and math.isfinite(flown) else \
+        why = "leaves the episode's limits" if not inside and math.isfinite(flown) else \
             f"re-flies to {flown:.6f} J/kg, shipped {shipped:.6f} J/kg"
         raise RefusedReference(f"shipped reference {_where(entry)} refused: its commands {why}"
                                f" (the data file was changed, or the plant differs); not used")
@@ -236,20 +236,14 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
                            trajectory=trajectory, control_interval_s=interval, **common)
 
 
-def _fly_interface(scenario: Scenario, commands: np.ndarray) -> tuple[float, bool, Trajectory, float]:
-    from optimal.interface import resimulate, within_limits
-    from soarbench.model.plant import READING_NAMES, Fidelity, make_plant
+def _fly_interface(scenario: Scenario, commands: np.ndarray) -> tuple[float, bool, Trajectory]:
+    from optimal.interface import fly_commands
+    from soarbench.model.plant import Fidelity, make_plant
 
     if commands.shape != (2, scenario.steps):
         raise RefusedReference(f"shipped reference of {scenario.name} refused: {commands.shape[1]} commands,"
                                f" the horizon needs {scenario.steps}")
-    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
-    states, readings = resimulate(plant, scenario, commands)
-    energy = readings[READING_NAMES.index("energy")]
-    trajectory = Trajectory.from_arrays(
-        t=states[plant.index("t")], x=states[plant.index("x")], y=states[plant.index("y")],
-        h=states[plant.index("h")], airspeed=readings[READING_NAMES.index("airspeed")], energy=energy)
-    return float(energy[-1] - energy[0]), within_limits(plant, scenario, states, readings), trajectory, 1.0
+    return fly_commands(make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe), scenario, commands)
 
 
 def _fly_airframe(scenario: Scenario, controls: np.ndarray, interval: float) -> tuple[float, bool, Trajectory]:

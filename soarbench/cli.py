@@ -305,11 +305,11 @@ def results(
             records = store.records()
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))
-    from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
-
-    scores = normalised_scores(records)
-    regret = regrets(records)
     if as_json:
+        from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
+
+        scores = normalised_scores(records)
+        regret = regrets(records)
         for i, r in enumerate(records):
             print(json.dumps({
                 "suite": r.suite, "controller": r.controller, "privileged": r.privileged,
@@ -331,7 +331,7 @@ def results(
     # the report's own summary (soarbench.report.build.summary): one definition of every column
     from soarbench.report.build import OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
 
-    summary_table, notes = summary(records)
+    summary_table, scores = summary(records)
     table = Table(*summary_table.header)
     for row in summary_table.rows:
         table.add_row(*(escape(c.text) for c in row))

@@ -145,14 +145,6 @@ class _Job:
     build: Callable[[], object]
 
 
-@dataclass(frozen=True)
-class ScoreSetLines:
-    """The lines a summary reader needs beside the table: why S is missing, and beaten references."""
-
-    missing: tuple[str, ...]
-    beats: tuple[str, ...]
-
-
 @dataclass
 class _Context:
     records: list[EpisodeRecord]
@@ -903,14 +895,14 @@ def _context(records: Sequence[EpisodeRecord], roles: dict[str, str] | None, n_r
     return context
 
 
-def summary(records: Sequence[EpisodeRecord], n_resamples: int = st.DEFAULT_RESAMPLES) -> tuple[Table, ScoreSetLines]:
-    """The report's summary table of ``records`` and its score notes: what ``soarbench results`` prints.
+def summary(records: Sequence[EpisodeRecord], n_resamples: int = st.DEFAULT_RESAMPLES) -> tuple[Table, an.ScoreSet]:
+    """The report's summary table of ``records`` and the scores it rests on: what ``soarbench results`` prints.
 
     One summary, computed once: the terminal and the report show the same numbers.
     """
     context = _context(records, None, n_resamples)
     table = next(block for block in _summary_section(context).blocks if isinstance(block, Table))
-    return table, ScoreSetLines(context.scores.missing, context.scores.beats)
+    return table, context.scores
 
 
 def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: str = DEFAULT_TITLE, *,
