@@ -13,6 +13,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+from tests.plugin_site import install_plugin
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -137,12 +139,7 @@ def test_readme_add_a_metric_recomputes_a_store_flown_before_it(tmp_path):
     assert len(code.strip().splitlines()) <= 20
     entry_points = tomllib.loads(table)["project"]["entry-points"][ENTRY_POINT_GROUP]
     site = tmp_path / "site"
-    info = site / "my_metrics-0.1.dist-info"
-    info.mkdir(parents=True)
-    (site / "my_metrics.py").write_text(code)
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my_metrics\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(
-        f"[{ENTRY_POINT_GROUP}]\n" + "".join(f"{name} = {target}\n" for name, target in entry_points.items()))
+    install_plugin(site, "my_metrics", ENTRY_POINT_GROUP, entry_points, "my_metrics", code)
     work = tmp_path / "work"
     work.mkdir()
     (work / "metric-check.toml").write_text(METRIC_SUITE)

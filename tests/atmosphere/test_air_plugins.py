@@ -36,6 +36,7 @@ from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.runner import TIMING_METRICS
 from soarbench.harness.store import ResultStore
 from soarbench.scenarios import Scenario, SuiteError, parse_suite
+from tests.plugin_site import install_plugin
 from tests.test_readme import code_blocks, installed_soarbench, section
 
 MODULE = "my_thermals"
@@ -61,14 +62,7 @@ def _soarbench(*args: str, cwd: Path, site: Path) -> subprocess.CompletedProcess
 
 def _install(site: Path, distribution: str, entry_points: dict[str, str], module_code: str | None = None) -> None:
     """What ``pip install`` leaves in ``site``: the module (if any) and the distribution's metadata."""
-    site.mkdir(parents=True, exist_ok=True)
-    if module_code is not None:
-        (site / f"{MODULE}.py").write_text(module_code)
-    info = site / f"{distribution}-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {distribution}\nVersion: 0.1\n")
-    lines = [f"{name} = {target}" for name, target in entry_points.items()]
-    (info / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\n" + "\n".join(lines) + "\n")
+    install_plugin(site, distribution, ENTRY_POINT_GROUP, entry_points, MODULE, module_code)
 
 
 @pytest.fixture

@@ -33,6 +33,7 @@ from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.harness.store import ResultStore
 from soarbench.scenarios import Scenario, StartState
+from tests.plugin_site import install_plugin
 
 HELPERS = "tests.harness.faulty_controllers"
 SCENARIO = Scenario("near", air=Air((BellThermal(radius=50.0),)), start=StartState(x=0.0, y=-40.0), horizon=12.0)
@@ -76,13 +77,8 @@ def test_a_metric_that_raises_is_nan_for_that_metric_only(monkeypatch):
 
 
 def _install(site, entry_points: dict[str, str], module_code: str) -> None:
-    """What ``pip install`` of a metrics package leaves on the import path (as in test_air_plugins)."""
-    info = site / "my_broken_metrics-0.1.dist-info"
-    info.mkdir(parents=True)
-    (site / "my_broken_metrics.py").write_text(module_code)
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my_broken_metrics\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(
-        f"[{ENTRY_POINT_GROUP}]\n" + "".join(f"{name} = {target}\n" for name, target in entry_points.items()))
+    """What ``pip install`` of a metrics package leaves on the import path."""
+    install_plugin(site, "my_broken_metrics", ENTRY_POINT_GROUP, entry_points, "my_broken_metrics", module_code)
 
 
 def test_a_plugin_that_cannot_be_used_is_one_warning_line_and_the_rest_still_computes(tmp_path, monkeypatch):
