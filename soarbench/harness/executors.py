@@ -27,7 +27,6 @@ import dataclasses
 import multiprocessing
 import os
 import signal
-import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -212,23 +211,6 @@ def _run_ray(items: Sequence[Any], work: Callable[[Any], Any], executor: str, jo
             ray.shutdown()
 
 
-def _pool_worker_setup(parent: int) -> None:
-    """In each :func:`process_pool` worker: its own process group, and dead with its parent (as the isolated workers).
-
-    Its own group: the parent's kill ends the worker with every process it started, and a Ctrl-C at
-    the terminal reaches only the parent, which then stops the workers itself.
-    """
-    if hasattr(os, "setsid"):
-        with contextlib.suppress(OSError):
-            os.setsid()
-    if sys.platform.startswith("linux"):
-        workers._prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: the parent killed with -9 takes its workers along
-    if os.getppid() != parent:  # the parent died before PDEATHSIG was set
-        os._exit(0)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 @contextlib.contextmanager
 def process_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     """A ``ProcessPoolExecutor`` of ``jobs`` spawned workers that stops like :func:`execute`'s pool.
@@ -241,7 +223,7 @@ def process_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     process group at once instead of waiting for running work nobody will keep.
     """
     pool = ProcessPoolExecutor(max_workers=max(1, int(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_pool_worker_setup, initargs=(os.getpid(),))
+                               initializer=workers.setup_worker_process, initargs=(os.getpid(),))
     try:
         yield pool
     except BaseException:

@@ -80,19 +80,30 @@ def _prctl(option: int, value: int) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(option, value, 0, 0, 0)
 
 
-def _worker_main(conn: Connection, shared: Any, work: Callable[[Any], Any], parent: int) -> None:
-    global _shared
+def setup_worker_process(parent: int, subreaper: bool = False) -> None:
+    """In a worker process: its own process group, dead with its ``parent``, default signal handlers.
+
+    Its own group: the parent's killpg ends it with every process it started, and a Ctrl-C at the
+    terminal reaches only the parent, which then stops the workers itself. ``subreaper``: orphaned
+    grandchildren become this worker's children (so a controller's stray process is reaped here).
+    """
     if hasattr(os, "setsid"):
         with contextlib.suppress(OSError):
-            os.setsid()  # its own process group: killpg ends it with everything it started
+            os.setsid()
     if sys.platform.startswith("linux"):
         _prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: the parent killed with -9 takes its workers along
-        _prctl(36, 1)  # PR_SET_CHILD_SUBREAPER: orphaned grandchildren become this worker's children
+        if subreaper:
+            _prctl(36, 1)  # PR_SET_CHILD_SUBREAPER
     if os.getppid() != parent:  # the parent died before PDEATHSIG was set
         os._exit(0)
-    _shared = shared
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a forked worker inherited the CLI's handler
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _worker_main(conn: Connection, shared: Any, work: Callable[[Any], Any], parent: int) -> None:
+    global _shared
+    setup_worker_process(parent, subreaper=True)
+    _shared = shared
     while True:
         try:
             message = conn.recv()
