@@ -26,6 +26,12 @@ from soarbench.model.compiled import cached_library, compiler
 
 # -O1: the Hessian code of a 50-sub-step fold is ~10 MB of C; -O2 compiles ~3x longer for ~10 % speed.
 NLP_COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
+# A source above LARGE_SOURCE_BYTES is compiled at -O0. The NLPs through Dryden turbulence (64 Fourier
+# modes in every RK4 stage) are ~120 MB of C: gcc 12 at -O1 ran for over 20 min past 10 GB and was
+# stopped, at -O0 it took 2 min 37 s and 10.8 GB (2-core machine). Same IEEE arithmetic (no fast-math,
+# and the baseline x86-64 target has no FMA to contract into), slower code.
+LARGE_SOURCE_BYTES = 40_000_000
+LARGE_NLP_COMPILER_FLAGS = ("-O0", "-fPIC", "-shared")
 
 
 def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
@@ -43,7 +49,6 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
     cc = compiler()
     if cc is None or os.environ.get("SOARBENCH_NO_COMPILE"):
         return generator
-    flags = (*NLP_COMPILER_FLAGS, "-fopenmp") if openmp else NLP_COMPILER_FLAGS
     with tempfile.TemporaryDirectory() as tmp:
         c_name = f"{name}.c"
         cwd = os.getcwd()
@@ -53,5 +58,12 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
         finally:
             os.chdir(cwd)
         source = Path(tmp, c_name).read_bytes()
+    flags = nlp_compiler_flags(len(source), openmp)
     library = cached_library(source, f"nlp_{name}", flags, cc)
     return generator if library is None else ca.nlpsol(name, "ipopt", str(library), options)
+
+
+def nlp_compiler_flags(source_bytes: int, openmp: bool = False) -> tuple[str, ...]:
+    """The compiler flags for an NLP's C source of ``source_bytes`` (-O0 above LARGE_SOURCE_BYTES)."""
+    flags = LARGE_NLP_COMPILER_FLAGS if source_bytes > LARGE_SOURCE_BYTES else NLP_COMPILER_FLAGS
+    return (*flags, "-fopenmp") if openmp else flags
