@@ -14,7 +14,9 @@ For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
 * what ``soarbench optimal`` does instead of solving where it can (issue 11): the mirror image of a
   solved scenario, whose optimum is the partner's mirrored and flown (:func:`optimal.references.mirror_result`),
   against solving the mirror image from scratch; and a shipped reference taken from the package's file after
-  its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it.
+  its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it;
+* with ``--warm``: paper-t4 w_max = 7 solved from two cold starts, against the warm start from
+  w_max = 8's shipped optimum (:mod:`optimal.references`, "Warm starts").
 
 The NLP functions are compiled to C once per air structure and horizon and cached on disk; the first
 ever run therefore also pays the compilation, reported separately ("compile + first solve").
@@ -55,6 +57,8 @@ def describe(label: str, result, wall: float) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenarios", type=int, default=1)
+    parser.add_argument("--warm", action="store_true",
+                        help="also time the warm start from the nearest solved scenario (paper-t4 w_max 7 from 8)")
     args = parser.parse_args()
     for scenario in load_suite("paper-t2").scenarios[: args.scenarios]:
         print(f"{scenario.name} (horizon {scenario.horizon:g} s)")
@@ -99,6 +103,28 @@ def main() -> None:
             shipped, wall_shipped = timed(result_of, entry, scenario)
             print(f"  shipped reference re-flown and checked: {shipped.energy_gain_J_per_kg:.1f} J/kg in"
                   f" {wall_shipped:.3f} s; solved: {wall_solve:.1f} s; ratio {wall_shipped / wall_solve:.5f}")
+    if args.warm:
+        warm_start()
+
+
+def warm_start() -> None:
+    """paper-t4 w_max = 7: two cold starts against the warm start from w_max = 8's shipped optimum."""
+    from optimal.references import solve_interface
+
+    suite = {s.name: s for s in load_suite("paper-t4").scenarios}
+    source, target = suite["t4-wmax-8"], suite["t4-wmax-7"]
+    (task,) = plan([("paper-t4", source, [0])], [INTERFACE])
+    entry = load_entries().get(shipped_key(task))
+    if entry is None:
+        print("no shipped reference of t4-wmax-8 (optimal/data/references.json): make paper")
+        return
+    optimum = result_of(entry, source)
+    print(f"{target.name}, warm start from {source.name}'s shipped optimum ({optimum.energy_gain_J_per_kg:.1f} J/kg)")
+    cold, wall_cold = timed(interface_optimal, target, 2)
+    print(describe("interface, 2 cold starts", cold, wall_cold))
+    (warm, alone), wall_warm = timed(solve_interface, target, 2, source.name, optimum.commands)
+    print(describe(f"interface, warm start{' alone' if alone else ' in the pool'}", warm, wall_warm))
+    print(f"  ratio interface wall time, warm / cold: {wall_warm / wall_cold:.2f}")
 
 
 if __name__ == "__main__":

@@ -194,6 +194,21 @@ def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess:
     return rolled_guess(plant, scenario, f"{name}-{'R' if direction > 0 else 'L'}", direction, commands, states)
 
 
+def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:
+    """The starts of a solve that has a ``warm`` start (a solved neighbour's optimum flown here).
+
+    ``warm`` alone when it is feasible and gains at least as much as every flight of ``pool``: the
+    NLP then continues from a neighbouring optimum (continuation), in a fraction of the iterations
+    (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that two cold
+    starts reached in 272). Otherwise the ``count`` best of the pool with ``warm`` in it
+    (:func:`pick_starts`), as without a neighbour.
+    """
+    best = max((g.energy_gain for g in pool if g.feasible), default=-math.inf)
+    if warm.feasible and warm.energy_gain >= best:
+        return [warm]
+    return pick_starts(sorted([*pool, warm], key=lambda g: (not g.feasible, -g.energy_gain)), count)
+
+
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:
     """The ``count`` best guesses, alternating turn directions so that both are always tried."""
     by_direction: dict[int, list[Guess]] = {}

@@ -22,6 +22,14 @@ plant's integration settings (:func:`reference_version`), so a stored reference 
 model it was solved on. A scenario without turbulence is solved once for all its seeds and every suite
 that holds it (the digest is the same); with turbulence, once per seed: the reference knows that
 seed's realised gusts (clairvoyant).
+
+Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its partner's optimum
+mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
+flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
+that one is solved, its optimum is flown here; it is the only start when it gains at least as much
+as every simple flight of :func:`optimal.guesses.candidate_guesses`, else one more guess in the pool
+(:func:`optimal.guesses.warm_or_multistart`). A flight waits for the solve it starts from, so the
+result does not depend on how many jobs run or on a run being resumed.
 """
 
 from __future__ import annotations
@@ -37,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 import soarbench
-from optimal.guesses import fly, rolled_guess
+from optimal.guesses import candidate_guesses, fly, rolled_guess, warm_or_multistart
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
@@ -108,6 +116,10 @@ class ReferenceTask:
     # are mirror-symmetric, so mirrored (y -> -y) they are this flight's optimum: flown, not solved again
     mirror_commands: tuple[tuple[float, float], ...] = ()
     mirror_energy: float = math.nan
+    # interface only: the optimal commands of the nearest solved scenario of the run (:func:`neighbours`),
+    # flown here as a warm start (:func:`optimal.guesses.warm_or_multistart`), and that scenario's name
+    warm_commands: tuple[tuple[float, float], ...] = ()
+    warm_name: str = ""
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
@@ -173,8 +185,9 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
     if result is None and task.mirror_commands:
         result = mirror_result(flight, np.array(task.mirror_commands).T, task.mirror_energy)
         mirrored = result is not None  # else the multi-start below
+    warmed = False
     if result is None:
-        result = interface_optimal(flight, task.starts)
+        result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands)
     solver = _solver_metrics(result)
     records = []
     for target in task.targets:
@@ -188,6 +201,8 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped"))
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
+        if warmed:
+            note += f"; warm start: the optimum of {task.warm_name}, the nearest solved scenario, flown here"
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
         if episode.message:
@@ -195,6 +210,59 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         records.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                            controller_version=reference_version(INTERFACE)))
     return records
+
+
+def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
+                     warm_commands: Sequence[tuple[float, float]] = ()) -> tuple[ReferenceResult, bool]:
+    """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
+    optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so.
+    Returns (the result, whether the warm start was the only start)."""
+    if not warm_commands:
+        return interface_optimal(flight, starts), False
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    warm = _flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}")
+    chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
+    return interface_optimal(flight, chosen), chosen == [warm]
+
+
+def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
+    """How far flight ``b`` is from flight ``a``, for warm starts; None where ``b``'s commands cannot
+    fly ``a`` (another air structure, airframe, horizon or limits).
+
+    The sum of the start's differences (positions and altitude per 100 m, airspeed per 10 m/s, angles
+    in rad) and of the air parameters' relative differences (|a - b| / max(|a|, |b|, 1)) [C].
+    """
+    same = (a.air.structure() == b.air.structure() and a.airframe == b.airframe and a.horizon == b.horizon
+            and (a.min_altitude, a.min_airspeed, a.max_airspeed) == (b.min_altitude, b.min_airspeed, b.max_airspeed))
+    if not same:
+        return None
+    sa, sb = a.start, b.start
+    heading = math.remainder(sa.heading - sb.heading, 2 * math.pi)
+    start = (abs(sa.x - sb.x) / 100 + abs(sa.y - sb.y) / 100 + abs(sa.h - sb.h) / 100
+             + abs(sa.airspeed - sb.airspeed) / 10 + abs(heading) + abs(sa.roll - sb.roll) + abs(sa.pitch - sb.pitch))
+    pa, pb = a.air.parameter_vector(), b.air.parameter_vector()
+    air = np.abs(pa - pb) / np.maximum(1.0, np.maximum(np.abs(pa), np.abs(pb)))
+    return float(start + np.sum(air))
+
+
+def neighbours(tasks: Sequence[ReferenceTask]) -> dict[int, ReferenceTask]:
+    """id(interface task) -> the nearest interface task before it in ``tasks`` (:func:`neighbour_distance`;
+    the first of equals), whose optimum it starts from once solved. Fixed by the plan alone, so a
+    resumed or regenerated run warm-starts every solve from the same neighbour."""
+    interface = [t for t in tasks if t.reference == INTERFACE]
+    flights = [t.scenario.with_seed(t.air_seed) for t in interface]
+    found = {}
+    for i, task in enumerate(interface):
+        best = None
+        for j in range(i):
+            if flights[j].digest() == flights[i].digest():
+                continue
+            distance = neighbour_distance(flights[i], flights[j])
+            if distance is not None and (best is None or distance < best[0]):
+                best = (distance, interface[j])
+        if best is not None:
+            found[id(task)] = best[1]
+    return found
 
 
 def mirror_result(flight: Scenario, mirror_commands: np.ndarray, energy: float) -> ReferenceResult | None:
@@ -380,15 +448,14 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
         if on_task is not None:
             on_task(task_of[records[0].key])
 
-    # an interface flight whose mirror image is solved too waits for it, then starts from its optimum
-    first, mirrors = _mirror_waves(todo)
-    first = [_from_stored_mirror(store, stored, task) for task in first]
-    execute(first, solve, keep, jobs=jobs, executor=executor)
-    second = []
-    for task, partner in mirrors:
-        second.append(_mirrored_from(store, task, partner.keys()[0]))
-    task_of.update({task.keys()[0]: task for task in second})
-    execute(second, solve, keep, jobs=jobs, executor=executor)
+    # an interface flight whose mirror image or nearest neighbour is solved in this run waits for it,
+    # then flies the mirror's optimum mirrored or starts from the neighbour's (_warm_started)
+    nearest = neighbours(tasks)
+    for level in _levels(todo, nearest):
+        keys = store.keys()
+        wave = [_warm_started(store, keys, task, nearest.get(id(task))) for task in level]
+        task_of.update({task.keys()[0]: task for task in wave})
+        execute(wave, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused),
                                tuple(not_shipped))
 
@@ -412,27 +479,53 @@ def _mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], l
     return first, mirrors
 
 
-def _from_stored_mirror(store, stored, task: ReferenceTask) -> ReferenceTask:
-    """``task`` to start from its mirror image's stored optimum, when one is stored (else unchanged)."""
+def _levels(todo: Sequence[ReferenceTask], nearest: dict[int, ReferenceTask]) -> list[list[ReferenceTask]]:
+    """``todo`` in waves: a task comes one wave after the task it starts from (its mirror image's, else
+    its neighbour's, when that one is in ``todo``); every dependency is earlier in the plan."""
+    first, mirrors = _mirror_waves(todo)
+    depends = {id(task): partner for task, partner in mirrors}
+    waiting = {id(task) for task in todo}
+    for task in first:
+        neighbour = nearest.get(id(task))
+        if neighbour is not None and id(neighbour) in waiting:
+            depends[id(task)] = neighbour
+    level: dict[int, int] = {}
+    for task in todo:  # in plan order, so a dependency's level is known first
+        partner = depends.get(id(task))
+        level[id(task)] = 0 if partner is None else level[id(partner)] + 1
+    waves: list[list[ReferenceTask]] = [[] for _ in range(max(level.values(), default=-1) + 1)]
+    for task in todo:
+        waves[level[id(task)]].append(task)
+    return waves
+
+
+def _warm_started(store, keys, task: ReferenceTask, neighbour: ReferenceTask | None) -> ReferenceTask:
+    """``task`` with its mirror image's stored optimum, and its ``neighbour``'s, where ``keys`` hold them."""
     if task.reference != INTERFACE:
         return task
-    digest, seed = _flight(task, task.scenario.mirrored())
     version = reference_version(INTERFACE)
-    key = next((k for k in stored if k.scenario_digest == digest and k.controller == INTERFACE
-                and k.controller_version == version and (seed is None or k.seed == seed)), None)
-    if key is None or digest == task.scenario.digest():
-        return task
-    return _mirrored_from(store, task, key)
+    digest, seed = _flight(task, task.scenario.mirrored())
+    if digest != task.scenario.digest():
+        key = next((k for k in keys if k.scenario_digest == digest and k.controller == INTERFACE
+                    and k.controller_version == version and (seed is None or k.seed == seed)), None)
+        found = None if key is None else _stored_optimum(store, key)
+        if found is not None:
+            task = dataclasses.replace(task, mirror_commands=found[0], mirror_energy=found[1])
+    if neighbour is not None and neighbour.keys()[0] in keys:
+        found = _stored_optimum(store, neighbour.keys()[0])
+        if found is not None:
+            task = dataclasses.replace(task, warm_commands=found[0], warm_name=neighbour.targets[0][2])
+    return task
 
 
-def _mirrored_from(store, task: ReferenceTask, mirror: EpisodeKey) -> ReferenceTask:
-    """``task`` carrying the stored optimum of its mirror image, record ``mirror`` (unchanged when it did not solve)."""
-    record = next((r for r in store.records(suite=mirror.suite, controller=INTERFACE) if r.key == mirror), None)
+def _stored_optimum(store, key: EpisodeKey) -> tuple[tuple[tuple[float, float], ...], float] | None:
+    """(commands, energy gain in J/kg) of the stored interface reference ``key``; None unless it solved."""
+    record = next((r for r in store.records(suite=key.suite, controller=INTERFACE) if r.key == key), None)
     if record is None or record.status != Status.OK:
-        return task
-    trajectory = store.trajectory(mirror)
+        return None
+    trajectory = store.trajectory(key)
     commands = tuple(zip(trajectory["pitch_cmd"][1:], trajectory["roll_cmd"][1:], strict=True))
-    return dataclasses.replace(task, mirror_commands=commands, mirror_energy=record.metrics["energy_gain_J_per_kg"])
+    return commands, float(record.metrics["energy_gain_J_per_kg"])
 
 
 def shipped_key(task: ReferenceTask) -> ShippedKey:
@@ -554,8 +647,8 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
     A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
     A shipped ceiling that was re-solved from a better flight (``--improve``) may stand above a fresh
     multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. The mirror
-    image of a freshly solved scenario is that fresh optimum mirrored, as in :func:`run_references`.
-    Nothing is stored.
+    image of a freshly solved scenario is that fresh optimum mirrored, and a neighbour's fresh optimum
+    is its warm start, as in :func:`run_references`. Nothing is stored.
     """
     from optimal.airframe import airframe_optimal
 
@@ -564,19 +657,27 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
     done = []
     tasks = [t for t in plan(entries, [r for r in references if r in (INTERFACE, AIRFRAME)], starts)
              if shipped_key(t) in file_entries]
-    first, mirrors = _mirror_waves(tasks)
-    fresh_results: dict[int, ReferenceResult] = {}
+    _, mirrors = _mirror_waves(tasks)
     partner_of = {id(task): partner for task, partner in mirrors}
-    for task in first + [task for task, _ in mirrors]:
+    nearest = neighbours(tasks)
+    fresh_results: dict[int, ReferenceResult] = {}
+    for task in [task for level in _levels(tasks, nearest) for task in level]:
         entry = file_entries[shipped_key(task)]
         flight = task.scenario.with_seed(task.air_seed)
+        # the mirror image and warm start of a fresh solve, as run_references does
         partner = fresh_results.get(id(partner_of.get(id(task))))
         result = None
-        if partner is not None and partner.ok:  # the mirror image of a fresh solve, as run_references does
+        if partner is not None and partner.ok:
             result = mirror_result(flight, np.array(partner.commands).T, partner.energy_gain_J_per_kg)
+        if result is None and task.reference == INTERFACE:
+            neighbour = nearest.get(id(task))
+            warm = fresh_results.get(id(neighbour))
+            if warm is not None and warm.ok:
+                result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands)
+            else:
+                result, _ = solve_interface(flight, starts)
         if result is None:
-            result = (interface_optimal(flight, starts) if task.reference == INTERFACE
-                      else airframe_optimal(flight, starts))
+            result = airframe_optimal(flight, starts)
         fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]

@@ -252,3 +252,58 @@ def test_an_interrupted_solve_stores_nothing_instead_of_a_solver_failure(tmp_pat
         with pytest.raises(Exception, match="NonIpopt_Exception_Thrown"):
             run_references([("t", SHORT, [0])], store, [INTERFACE], starts=1)
         assert not store.records()
+
+
+def _guess(label: str, gain: float, feasible: bool = True, direction: int = 1):
+    from optimal.guesses import Guess
+
+    return Guess(label, direction, np.zeros((2, 3)), np.zeros((14, 4)), np.array([0.0, 0.0, 0.0, gain]), feasible)
+
+
+def test_a_warm_start_alone_only_where_it_beats_every_simple_flight():
+    from optimal.guesses import warm_or_multistart
+
+    pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("crash", 900.0, False)]
+    warm = _guess("warm-neighbour", 600.0)
+    assert warm_or_multistart(pool, warm, 2) == [warm]  # the infeasible 900 J/kg flight does not count
+    weaker = _guess("warm-neighbour", 450.0)
+    assert [g.label for g in warm_or_multistart(pool, weaker, 2)] == ["circling-R", "circling-L"]
+    assert [g.label for g in warm_or_multistart(pool, weaker, 3)] == ["circling-R", "circling-L", "warm-neighbour"]
+    assert warm_or_multistart(pool, _guess("warm-neighbour", 600.0, feasible=False), 1)[0].label == "circling-R"
+
+
+def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
+    from optimal.references import _levels, neighbour_distance, neighbours
+
+    def bell(name: str, w_max: float, x: float = -40.0) -> Scenario:
+        return dataclasses.replace(SHORT, name=name, air=Air((BellThermal(w_max=w_max, radius=50.0),)),
+                                   start=dataclasses.replace(SHORT.start, x=x))
+
+    two = Scenario("two", air=Air((BellThermal(w_max=4.0, radius=50.0), BellThermal(w_max=2.0, radius=50.0, x=300.0))),
+                   start=SHORT.start, horizon=30.0)
+    flights = [bell("w4", 4.0), bell("w8", 8.0), two, bell("w4.5", 4.5), bell("w4-far", 4.0, x=-300.0)]
+    tasks = plan([("s", f, [0]) for f in flights], [INTERFACE, CIRCLING])
+    nearest = {t.scenario.name: n.scenario.name for t in tasks for k, n in neighbours(tasks).items() if k == id(t)}
+    assert nearest == {"w8": "w4", "w4.5": "w4", "w4-far": "w4"}  # "two": another air structure, no neighbour
+    assert neighbour_distance(flights[0], flights[2]) is None
+    assert neighbour_distance(flights[0], flights[3]) == pytest.approx(0.5 / 4.5)  # w_max 4 vs 4.5, relative
+    waves = [[t.scenario.name for t in wave if t.reference == INTERFACE] for wave in _levels(tasks, neighbours(tasks))]
+    assert waves == [["w4", "two"], ["w8", "w4.5", "w4-far"]]
+    # a flight already stored is no wave's dependency: its neighbours start at once
+    later = [t for t in tasks if t.scenario.name != "w4"]
+    assert [len(wave) for wave in _levels(later, neighbours(tasks))] == [len(later)]
+
+
+@pytest.mark.xdist_group("short-references")
+def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so(tmp_path):
+    stronger = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        summary = run_references([("w", SHORT, [0]), ("w", stronger, [0])], store, [INTERFACE], starts=2)
+        records = {r.scenario_name: r for r in store.records()}
+    assert summary.solved == 2 and summary.failures == 0
+    first, second = records[SHORT.name], records[stronger.name]
+    assert "warm start" not in first.message and first.metrics["starts_tried"] == 2
+    assert f"warm start: the optimum of {SHORT.name}" in second.message
+    assert second.metrics["starts_tried"] == 1
+    # the same start position in a stronger thermal: the continued optimum gains more
+    assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
