@@ -50,7 +50,7 @@ from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
-from soarbench.harness.metrics import compute_metrics
+from soarbench.harness.metrics import decision_time_metrics, evaluate_metrics, failure_note
 from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
 from soarbench.model.airframe import GRAVITY, MODEL_VERSION
@@ -153,14 +153,16 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
 
 
 def _record(task: ReferenceTask, target: tuple[str, int, str], status: str, message: str | None,
-            metrics: dict[str, float], trajectory: dict[str, list[float]], end_reason: str | None) -> EpisodeRecord:
+            metrics: dict[str, float], trajectory: dict[str, list[float]], end_reason: str | None,
+            metrics_version: dict[str, int] | None = None) -> EpisodeRecord:
     suite, seed, name = target
     return EpisodeRecord(
         suite=suite, scenario_name=name, scenario_digest=task.scenario.digest(),
         scenario=task.scenario.to_dict(), controller=task.reference,
         controller_version=reference_version(task.reference), privileged=True, seed=seed,
         fidelity=FIDELITY, status=status, end_reason=end_reason, message=message,
-        metrics=metrics, trajectory=trajectory, soarbench_version=soarbench.__version__, git_commit=git_commit())
+        metrics=metrics, trajectory=trajectory, soarbench_version=soarbench.__version__, git_commit=git_commit(),
+        metrics_version=metrics_version or {})
 
 
 def _solver_metrics(result: ReferenceResult) -> dict[str, float]:
@@ -311,16 +313,20 @@ def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceRe
                   "airspeed": list(tr.airspeed), "energy": list(tr.energy),
                   # the control of each interval, recorded at its end (as the harness records commands)
                   "alpha": [math.nan, *commands[:, 0]], "bank": [math.nan, *commands[:, 1]]}
-    metrics = compute_metrics(flight.air, {**trajectory, "pitch_cmd": trajectory["alpha"],
-                                           "roll_cmd": trajectory["bank"]}, [])
-    metrics.update(solver)
+    # every registered metric, with its version, as the harness computes them for a flown episode
+    computed = evaluate_metrics(flight.air, {**trajectory, "pitch_cmd": trajectory["alpha"],
+                                             "roll_cmd": trajectory["bank"]}, flight.to_dict())
+    metrics = {**computed.values, **decision_time_metrics([]), **solver}
     note = (f"3-DOF point mass, (alpha, bank) every {result.control_interval_s:g} s; IPOPT {result.ipopt_status};"
             f" {'; '.join(result.notes)}")
     if result.notes and result.notes[0].startswith("shipped"):  # the shipped note holds the solve's own notes
         note = f"3-DOF point mass, (alpha, bank) every {result.control_interval_s:g} s; {result.notes[0]}"
     if result.clairvoyant:
         note += "; clairvoyant: knows this seed's realised gusts"
-    return [_record(task, target, Status.OK, note, metrics, trajectory, "horizon") for target in task.targets]
+    if computed.failures:
+        note += f"; {failure_note(computed.failures)}"
+    return [_record(task, target, Status.OK, note, metrics, trajectory, "horizon", computed.versions)
+            for target in task.targets]
 
 
 def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:

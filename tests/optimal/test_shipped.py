@@ -50,6 +50,11 @@ def test_solving_again_from_scratch_writes_the_same_bytes(solved, tmp_path):
     entries = json.loads(path.read_text())["entries"]
     assert [e["reference"] for e in entries] == [AIRFRAME, INTERFACE] and all(e["seed"] is None for e in entries)
     assert len(entries[1]["commands"]) == SHORT.steps
+    # every flown reference says which version of each registered metric it holds, as an episode does
+    from soarbench.harness.metrics import registered_metrics
+
+    versions = {name: spec.version for name, spec in registered_metrics().items()}
+    assert all(r.metrics_version == versions for r in records if r.controller in (INTERFACE, AIRFRAME))
 
 
 @pytest.mark.xdist_group("short-references")
