@@ -135,7 +135,7 @@ def run(
     from soarbench.controllers import ControllerLoadError
     from soarbench.harness.executors import controller_versions, episode_pool, pending_tasks, run_tasks
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
-    from soarbench.harness.runner import EpisodeTask, check_time_budget
+    from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask, check_time_budget
     from soarbench.model.plant import check_fidelity
 
     try:
@@ -160,9 +160,10 @@ def run(
             controllers = everyday_controllers()
         if not controllers:
             fail("--controller must name at least one controller (soarbench list controllers)")
-        # every controller is built once here, before the store is opened: one that cannot be built
-        # (unknown, unimportable, its constructor raises) is one line, exit 2, and no store is created
-        versions = controller_versions(controllers)
+        # every controller is built once (in an isolated worker) before the store is opened: one that
+        # cannot be built (unknown, unimportable, its constructor raises, hangs past the episodes' build
+        # limit or kills its process) is one line, exit 2, and no store is created
+        versions = controller_versions(controllers, build_limit_s=BUILD_WALL_LIMIT_S)
     except ControllerLoadError as error:
         fail(str(error))
     tasks = [

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import soarbench
-from soarbench.controllers import controller_version, is_privileged, make_controller
+from soarbench.controllers import ControllerLoadError, controller_version, is_privileged, make_controller
 from soarbench.harness import workers
 from soarbench.harness.metrics import TIME_BUDGET
 from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES, EpisodeKey, EpisodeRecord, Status
@@ -59,14 +59,51 @@ def task_key(task: EpisodeTask, version: str) -> EpisodeKey:
 _PRIVILEGED: dict[str, bool] = {}  # controller name -> privileged, learnt when its version is
 
 
-def controller_versions(names: Iterable[str]) -> dict[str, str]:
-    """Each controller's version, from one instance built here (also checks it can be built)."""
+def controller_versions(names: Iterable[str], build_limit_s: float | None = None) -> dict[str, str]:
+    """Each controller's version, from one instance built (also checks it can be built).
+
+    ``build_limit_s`` None: built in this process. A number: each is built in an isolated worker
+    (:mod:`soarbench.harness.workers`) that is killed when building takes longer than that, so a
+    constructor that hangs or kills its process is a :class:`ControllerLoadError` like one that raises,
+    not a run that never starts (``soarbench run`` passes the episodes' own build limit).
+    """
+    ordered = sorted(set(names))
+    if build_limit_s is None:
+        described = [_describe_controller(name) for name in ordered]
+    else:
+        described = []
+
+        def failed(item: tuple[str, float], failure: workers.WorkerFailure) -> tuple:
+            name, limit = item
+            if failure.kind == "leftover":  # built, but it left threads or processes behind: the version stands
+                return failure.result
+            why = (f"building it did not finish within {limit:g} s" if failure.kind == "timeout"
+                   else failure.detail)
+            return name, None, None, f"controller {name!r} could not be built: {why}"
+
+        workers.run_isolated([(name, build_limit_s) for name in ordered], _describe_in_worker, described.append,
+                             jobs=1, on_failure=failed)
     versions = {}
-    for name in sorted(set(names)):
-        controller = make_controller(name)
-        versions[name] = controller_version(controller)
-        _PRIVILEGED[name] = is_privileged(controller)
+    for name, version, privileged, error in described:
+        if error is not None:
+            raise ControllerLoadError(error)
+        versions[name], _PRIVILEGED[name] = version, privileged
     return versions
+
+
+def _describe_controller(name: str) -> tuple[str, str | None, bool | None, str | None]:
+    """(name, version, privileged, None), or (name, None, None, the one-line error) when it cannot be built."""
+    try:
+        controller = make_controller(name)
+    except ControllerLoadError as error:
+        return name, None, None, str(error)
+    return name, controller_version(controller), is_privileged(controller), None
+
+
+def _describe_in_worker(item: tuple[str, float]) -> tuple[str, str | None, bool | None, str | None]:
+    name, limit = item
+    with workers.watched("build", limit):
+        return _describe_controller(name)
 
 
 def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,

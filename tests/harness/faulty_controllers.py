@@ -1,6 +1,7 @@
 """Controllers that break the interface in each way the harness must survive (test helpers)."""
 
 import math
+import os
 import time
 
 
@@ -256,3 +257,21 @@ def dies_on_three(x):
     if x == 3:
         os._exit(7)
     return x
+
+
+class HangingConstructor(_Base):
+    """Never finishes being built (a download that never returns, a deadlock)."""
+
+    name = "hanging-constructor"
+
+    def __init__(self):
+        time.sleep(3600.0)
+
+
+class DyingConstructor(_Base):
+    """Kills its own process while it is being built (a native library that aborts)."""
+
+    name = "dying-constructor"
+
+    def __init__(self):
+        os._exit(3)

@@ -114,3 +114,25 @@ def test_a_bad_trained_fidelities_claim_is_refused_in_one_line():
 
     with pytest.raises(ControllerLoadError, match="trained_fidelities must name sixdof or pointmass, got 'hovercraft'"):
         make_controller(f"{HELPERS}:BadFidelityClaim")
+
+
+def test_a_controller_whose_constructor_hangs_or_dies_is_one_error_not_a_run_that_never_starts():
+    """``soarbench run`` builds every controller once for its version before anything flies; that build
+    is isolated like an episode's, so a hanging or dying constructor ends in a ControllerLoadError."""
+    from soarbench.controllers import ControllerLoadError, controller_version, make_controller
+    from soarbench.harness.executors import controller_versions
+
+    hanging = "tests.harness.faulty_controllers:HangingConstructor"
+    with pytest.raises(ControllerLoadError, match=f"controller '{hanging}' could not be built: building it did not"
+                                                   " finish within 1 s"):
+        controller_versions(["wings-level", hanging], build_limit_s=1.0)
+    dying = "tests.harness.faulty_controllers:DyingConstructor"
+    with pytest.raises(ControllerLoadError, match=f"controller '{dying}' could not be built: the worker exited with"
+                                                   " code 3"):
+        controller_versions([dying], build_limit_s=60.0)
+    broken = "tests.harness.faulty_controllers:BrokenConstructor"
+    with pytest.raises(ControllerLoadError, match="could not be built: RuntimeError: no weights at /nowhere"):
+        controller_versions([broken], build_limit_s=60.0)
+    isolated = controller_versions(["wings-level", "pilot-centring"], build_limit_s=60.0)
+    assert isolated == {name: controller_version(make_controller(name)) for name in ("wings-level", "pilot-centring")}
+    assert isolated == controller_versions(["pilot-centring", "wings-level"])  # built here: the same versions
