@@ -224,7 +224,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
     warm = _flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}")
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
-    return interface_optimal(flight, chosen), chosen == [warm]
+    return interface_optimal(flight, chosen), len(chosen) == 1 and chosen[0] is warm
 
 
 def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
@@ -253,11 +253,12 @@ def neighbours(tasks: Sequence[ReferenceTask]) -> dict[int, ReferenceTask]:
     resumed or regenerated run warm-starts every solve from the same neighbour."""
     interface = [t for t in tasks if t.reference == INTERFACE]
     flights = [t.scenario.with_seed(t.air_seed) for t in interface]
+    digests = [flight.digest() for flight in flights]  # once each: a digest hashes the whole scenario
     found = {}
     for i, task in enumerate(interface):
         best = None
         for j in range(i):
-            if flights[j].digest() == flights[i].digest():
+            if digests[j] == digests[i]:
                 continue
             distance = neighbour_distance(flights[i], flights[j])
             if distance is not None and (best is None or distance < best[0]):
