@@ -29,6 +29,7 @@ NLP's. The result is a local optimum: another controller that beats it shows the
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 
@@ -46,8 +47,17 @@ from optimal.result import (
     check_not_interrupted,
     model_version,
 )
-from soarbench.atmosphere import DrydenTurbulence
-from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, make_plant
+from soarbench.atmosphere import Air, DrydenTurbulence
+from soarbench.model.plant import (
+    PITCH_MAX,
+    PITCH_MIN,
+    READING_NAMES,
+    ROLL_LIMIT,
+    Fidelity,
+    Plant,
+    make_plant,
+    realisation_step,
+)
 from soarbench.scenarios import Scenario
 
 ALTITUDE_MARGIN = 0.01  # m
@@ -87,7 +97,7 @@ class _IntervalNLP:
     """
 
     def __init__(self, plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
-                 ipopt_options: tuple = ()) -> None:
+                 ipopt_options: tuple = (), realisation: Air | None = None) -> None:
         self.plant, self.steps = plant, steps
         names = plant.state_names
         self.time_index = plant.index("t")
@@ -108,7 +118,10 @@ class _IntervalNLP:
         nodes = ca.vertcat(*rows)  # x_1 .. x_N
         previous = ca.horzcat(x0, nodes[:, : n - 1])  # x_0 .. x_{N-1}
         air_columns = ca.repmat(air, 1, n)
-        step = plant.step.map(n, "openmp") if openmp else plant.step.map(n)
+        # through turbulence, the step of this one realisation with its winds called (realisation_step):
+        # written out, its derivatives are ~120 MB of C that gcc -O1 cannot build within 10 GB
+        hold = plant.step if realisation is None else realisation_step(plant, realisation)
+        step = hold.map(n, "openmp") if openmp else hold.map(n)
         predicted = step(previous, u, air_columns)
         continuity = (free_states - predicted[self.free, :]) / ca.repmat(scale, 1, n)
         readings = plant.readings.map(n)(nodes, air_columns)
@@ -133,8 +146,10 @@ class _IntervalNLP:
             "ipopt.mu_strategy": "adaptive",
         }
         options.update({f"ipopt.{k}": v for k, v in ipopt_options})
-        self.solver = compiled_nlpsol(f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}", nlp, options,
-                                      openmp=openmp)
+        name = f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}"
+        if realisation is not None:
+            name += "_" + _air_digest(realisation)
+        self.solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
         self.readings = plant.readings
         self.n_free = nf
 
@@ -178,13 +193,19 @@ class _IntervalNLP:
 _NLPS: dict[tuple, _IntervalNLP] = {}
 
 
+def _air_digest(air: Air) -> str:
+    """Short hash of the air's numbers: names the NLP of one realisation."""
+    return hashlib.sha256(air.parameter_vector().tobytes()).hexdigest()[:12]
+
+
 def _nlp(plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
-         ipopt_options: tuple = ()) -> _IntervalNLP:
-    """The NLP for this plant (by its cache key: plants are cached per air structure) and horizon."""
+         ipopt_options: tuple = (), realisation: Air | None = None) -> _IntervalNLP:
+    """The NLP for this plant (by its cache key: plants are cached per air structure) and horizon; with a
+    ``realisation``, the NLP of that air alone (:func:`realisation_step`)."""
     key = (plant.fidelity, plant.airframe, plant.settings, plant.air_structure, steps, hessian, openmp, max_iter,
-           ipopt_options)
+           ipopt_options, None if realisation is None else _air_digest(realisation))
     if key not in _NLPS:
-        _NLPS[key] = _IntervalNLP(plant, steps, hessian, openmp, max_iter, ipopt_options)
+        _NLPS[key] = _IntervalNLP(plant, steps, hessian, openmp, max_iter, ipopt_options, realisation)
     return _NLPS[key]
 
 
@@ -254,7 +275,10 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         guesses = list(starts)
         if not guesses:
             raise ValueError("starts must name at least one guess")
-    nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), tuple(sorted((ipopt_options or {}).items())))
+    # one NLP per turbulence realisation (its winds called); one per air structure otherwise
+    realisation = scenario.air if is_clairvoyant(scenario) else None
+    nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), tuple(sorted((ipopt_options or {}).items())),
+               realisation)
     x0 = start_state(plant, scenario)
     air = scenario.air.parameter_vector()
     parameters = np.concatenate([x0, air])
@@ -286,7 +310,8 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         if best is None or sim_gain > best[0]:
             best = candidate
 
-    version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian")
+    called = "; the realisation's winds called" if realisation is not None else ""
+    version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian{called}")
     common = dict(kind="interface", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0,
                   starts=tuple(outcomes), clairvoyant=is_clairvoyant(scenario), model_version=version)

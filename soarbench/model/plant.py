@@ -240,6 +240,63 @@ def make_plant(fidelity: Fidelity | str, air: Air | None = None, airframe: Airfr
     return plant
 
 
+# jac_penalty of the called wind Function and of its reverse derivative [C]: below CasADi's default (2),
+# so that a derivative in many directions (16 for the Lagrangian's Hessian, 30 for the Jacobian) is taken
+# through the wind's 3 x 4 Jacobian rather than direction by direction (benchmarks/optimal_speed.py).
+_CALLED_WIND_JAC_PENALTY = 0.5
+
+
+class _CapturedWind:
+    """Stands in for an :class:`Air` while the 6-DOF equations are built: each wind it is asked for is a
+    fresh symbol, and the point (and time) it was asked at is kept, so that the winds can be called."""
+
+    def __init__(self) -> None:
+        self.points: list[Any] = []
+        self.winds: list[Any] = []
+
+    def wind(self, params: Any, position: Any, t: Any) -> Any:
+        symbol = ca.SX.sym(f"wind_{len(self.winds)}", 3)
+        self.points.append(ca.vertcat(position, t))
+        self.winds.append(symbol)
+        return symbol
+
+
+def realisation_step(plant: Plant, air: Air) -> ca.Function:
+    """``plant.step`` for this one ``air`` (its numbers fixed), built for optimisers that differentiate it.
+
+    Same arguments and the same arithmetic as ``plant.step`` (its ``air`` argument is ignored: the numbers
+    are constants), but every wind the 6-DOF equations evaluate (centre and both wing tips, in each RK4
+    stage) is a call of one ``wind(position, t)`` Function instead of being written out. Through Dryden
+    turbulence (64 Fourier modes per point) the written-out step's derivatives are what make its NLP
+    ~120 MB of C: the Lagrangian's Hessian propagates 16 directions through every cosine. Called, the
+    wind's derivatives go through its own 3 x 4 Jacobian and Hessian, built once. Only the 6-DOF plant
+    (the interface reference's).
+    """
+    if plant.fidelity is not Fidelity.SIXDOF:
+        raise ValueError(f"realisation_step is for the 6-DOF plant, got {plant.fidelity.value}")
+    if air.structure() != plant.air_structure:
+        raise ValueError("realisation_step: the air's structure is not the plant's")
+    n_state = plant.n_state
+    state = ca.SX.sym("state", n_state)
+    command = ca.SX.sym("command", 2)
+    captured = _CapturedWind()
+    state_dot, _ = sixdof.dynamics(plant.airframe, plant.settings, captured, state, command, ca.SX(0, 1))
+    options = {"cse": True}
+    points = ca.Function("wind_points", [state], [ca.horzcat(*captured.points)], options)
+    rates = ca.Function("rates_given_winds", [state, command, ca.horzcat(*captured.winds)], [state_dot], options)
+    point = ca.SX.sym("point", 4)
+    penalty = {"jac_penalty": _CALLED_WIND_JAC_PENALTY}
+    wind = ca.Function("wind", [point], [air.wind(ca.DM(air.parameter_vector()), point[:3], point[3])],
+                       {**options, **penalty, "forward_options": penalty, "reverse_options": penalty})
+    s, u = ca.MX.sym("state", n_state), ca.MX.sym("command", 2)
+    unused = ca.MX.sym("air", plant.n_air)
+    at = points(s)
+    winds = ca.horzcat(*[wind(at[:, i]) for i in range(at.shape[1])])
+    derivative = ca.Function("derivative_called_wind", [s, u, unused], [rates(s, u, winds)])
+    substep = ca.Function("substep_called_wind", [s, u, unused], [_rk4(derivative, s, u, unused, plant.dt)])
+    return _hold(substep, n_state, plant.n_air, plant.substeps, "step_called_wind")
+
+
 def initial_state(plant: Plant, air: Air, x: float, y: float, h: float, airspeed: float,
                   heading: float = 0.0, roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
     """State at rest in the air: flying at ``airspeed`` along the body x axis (alpha = beta = 0) [P].
