@@ -16,6 +16,7 @@ the virtual machine (same numbers, slower).
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -26,11 +27,14 @@ from soarbench.model.compiled import cached_library, compiler
 
 # -O1: the Hessian code of a 50-sub-step fold is ~10 MB of C; -O2 compiles ~3x longer for ~10 % speed.
 NLP_COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
-# A source above LARGE_SOURCE_BYTES is compiled at -O0. The NLPs through Dryden turbulence (64 Fourier
-# modes in every RK4 stage) are ~120 MB of C: gcc 12 at -O1 ran for over 20 min past 10 GB and was
-# stopped, at -O0 it took 2 min 37 s and 10.8 GB (2-core machine). Same IEEE arithmetic (no fast-math,
-# and the baseline x86-64 target has no FMA to contract into), slower code.
-LARGE_SOURCE_BYTES = 40_000_000
+# A source whose largest function is above LARGE_FUNCTION_BYTES is compiled at -O0: gcc's time and
+# memory grow faster than linearly with the size of one function, not with the file's. Measured on
+# this 2-core machine (gcc 12): the paper-t6 interface NLP with the Dryden step written out (123 MB, its
+# Hessian piece alone 23.5 MB) ran past 20 min and 10 GB at -O1 and was stopped, and built at -O0 in
+# 2 min 37 s (10.8 GB); with its winds called (realisation_step: 72 MB, largest function 9.1 MB) it
+# builds at -O1 in 127 s (1.7 GB); a thermal's NLP is 13 MB (largest 2.8 MB). -O0 is the same IEEE
+# arithmetic (no fast-math, and the baseline x86-64 target has no FMA to contract into), slower code.
+LARGE_FUNCTION_BYTES = 15_000_000
 LARGE_NLP_COMPILER_FLAGS = ("-O0", "-fPIC", "-shared")
 
 
@@ -58,12 +62,23 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
         finally:
             os.chdir(cwd)
         source = Path(tmp, c_name).read_bytes()
-    flags = nlp_compiler_flags(len(source), openmp)
+    flags = nlp_compiler_flags(source, openmp)
     library = cached_library(source, f"nlp_{name}", flags, cc)
     return generator if library is None else ca.nlpsol(name, "ipopt", str(library), options)
 
 
-def nlp_compiler_flags(source_bytes: int, openmp: bool = False) -> tuple[str, ...]:
-    """The compiler flags for an NLP's C source of ``source_bytes`` (-O0 above LARGE_SOURCE_BYTES)."""
-    flags = LARGE_NLP_COMPILER_FLAGS if source_bytes > LARGE_SOURCE_BYTES else NLP_COMPILER_FLAGS
+def nlp_compiler_flags(source: bytes, openmp: bool = False) -> tuple[str, ...]:
+    """The compiler flags for an NLP's C ``source``: -O0 where one function is above LARGE_FUNCTION_BYTES."""
+    flags = LARGE_NLP_COMPILER_FLAGS if largest_function_bytes(source) > LARGE_FUNCTION_BYTES else NLP_COMPILER_FLAGS
     return (*flags, "-fopenmp") if openmp else flags
+
+
+def largest_function_bytes(source: bytes) -> int:
+    """Bytes from one generated function's definition to the next one's (CasADi writes them one after another)."""
+    starts = [m.start() for m in _FUNCTION_START.finditer(source)]
+    if not starts:
+        return len(source)
+    return max(end - start for start, end in zip(starts, [*starts[1:], len(source)], strict=True))
+
+
+_FUNCTION_START = re.compile(rb"^static int casadi_f\d+\(", re.MULTILINE)
