@@ -36,7 +36,7 @@ import numpy as np
 
 from optimal._compile import compiled_nlpsol
 from optimal.guesses import candidate_guesses, pick_starts
-from optimal.interface import ENERGY_SCALE, is_clairvoyant
+from optimal.interface import ENERGY_SCALE, realisation_digest, is_clairvoyant
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
     CONVERGED,
@@ -49,7 +49,7 @@ from optimal.result import (
 )
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import specific_energy
-from soarbench.model.plant import READING_NAMES, ROLL_LIMIT, Fidelity, initial_state, make_plant
+from soarbench.model.plant import READING_NAMES, ROLL_LIMIT, Fidelity, initial_state, make_plant, realisation_wind
 from soarbench.model.pointmass import air_relative_dynamics
 from soarbench.scenarios import Scenario
 
@@ -75,12 +75,37 @@ def _rates_function(scenario: Scenario) -> ca.Function:
                        {"cse": True})
 
 
-def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int) -> ca.Function:
-    """RK4 over one control interval of ``interval`` s in ``substeps`` steps, the control held."""
+def _realisation_rates(scenario: Scenario) -> ca.Function:
+    """``_rates_function`` for this one air realisation, its wind and the wind's gradient one called
+    Function (:func:`soarbench.model.plant.realisation_wind`; the ``air`` argument is not used).
+
+    Through Dryden turbulence the rates hold the gust's gradient (the wind's rate along the path), so
+    the NLP's Hessian holds its third derivatives; written out, for 64 Fourier modes, that NLP was a
+    91 MB library and had not converged its first grid after ~20 CPU-min. Called, they go through the
+    small Function's own derivatives.
+    """
     s = ca.SX.sym("s", 6)
     c = ca.SX.sym("c", 2)
-    p = ca.SX.sym("air", n_air)
-    t0 = ca.SX.sym("t0")
+    t = ca.SX.sym("t")
+    given = (ca.SX.sym("wind", 3), ca.SX.sym("wind_gradient", 3, 3), ca.SX.sym("wind_time_rate", 3))
+    rates, _ = air_relative_dynamics(scenario.airframe, scenario.air, None, s[0:3], s[3], s[4], s[5], t, c[0], c[1],
+                                     wind=given)
+    given_rates = ca.Function("pointmass_rates_given_wind", [s, c, t, *given], [rates], {"cse": True})
+    wind = realisation_wind(scenario.air, gradient=True)
+    S, C, T = ca.MX.sym("s", 6), ca.MX.sym("c", 2), ca.MX.sym("t")
+    unused = ca.MX.sym("air", scenario.air.n_parameters)
+    return ca.Function("pointmass_rates_called_wind", [S, C, unused, T],
+                       [given_rates(S, C, T, *wind(ca.vertcat(S[0:3], T)))], ["state", "control", "air", "t"], ["rate"])
+
+
+def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int,
+                       symbol: type = ca.SX) -> ca.Function:
+    """RK4 over one control interval of ``interval`` s in ``substeps`` steps, the control held
+    (``symbol`` ``ca.MX`` for rates that call Functions)."""
+    s = symbol.sym("s", 6)
+    c = symbol.sym("c", 2)
+    p = symbol.sym("air", n_air)
+    t0 = symbol.sym("t0")
     h = interval / substeps
     x, t = s, t0
     for _ in range(substeps):
@@ -90,8 +115,8 @@ def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps
         k4 = rates(x + h * k3, c, p, t + h)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         t = t + h
-    return ca.Function("pointmass_interval", [s, c, p, t0], [x], ["state", "control", "air", "t0"], ["next"],
-                       {"cse": True})
+    options = {"cse": True} if symbol is ca.SX else {}
+    return ca.Function("pointmass_interval", [s, c, p, t0], [x], ["state", "control", "air", "t0"], ["next"], options)
 
 
 @dataclass
@@ -110,13 +135,18 @@ _NLPS: dict[tuple, _GridNLP] = {}
 def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_iter: int,
               ipopt_options: tuple = (), warm: bool = False) -> _GridNLP:
     steps = int(round(scenario.horizon / interval))
-    key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm)
+    # through turbulence one NLP per realisation, its winds called (_realisation_rates); else one per air structure
+    realisation = realisation_digest(scenario.air) if is_clairvoyant(scenario) else None
+    key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm,
+           realisation)
     if key in _NLPS:
         return _NLPS[key]
     rates = _rates_function(scenario)
     n_air = scenario.air.n_parameters
     substeps = max(1, math.ceil(interval / MAX_SUBSTEP - 1e-9))
-    advance = _interval_function(rates, n_air, interval, substeps)
+    advance = _interval_function(rates, n_air, interval, substeps)  # also integrates guesses, in numbers
+    shooting = advance if realisation is None else _interval_function(_realisation_rates(scenario), n_air, interval,
+                                                                      substeps, ca.MX)
 
     z = ca.MX.sym("z", 6, steps)  # scaled states at nodes 1..N
     u = ca.MX.sym("u", 2, steps)  # (alpha, mu) on intervals 0..N-1
@@ -126,7 +156,7 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     nodes = z * ca.repmat(scale, 1, steps)
     previous = ca.horzcat(x0, nodes[:, : steps - 1])
     times = t0 + interval * ca.DM(np.arange(steps)).T
-    predicted = advance.map(steps)(previous, u, ca.repmat(air, 1, steps), times)
+    predicted = shooting.map(steps)(previous, u, ca.repmat(air, 1, steps), times)
     continuity = (nodes - predicted) / ca.repmat(scale, 1, steps)
     loads = load_factor(scenario.airframe, previous[3, :], u[0, :])
     energy = specific_energy(nodes[2, steps - 1], nodes[3, steps - 1], GRAVITY)
@@ -140,7 +170,7 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
                         "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
                         "ipopt.warm_start_slack_bound_push": 1e-6})
     options.update({f"ipopt.{k}": v for k, v in ipopt_options})
-    solver = compiled_nlpsol(f"airframe_{steps}", nlp, options)
+    solver = compiled_nlpsol(f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}"), nlp, options)
     grid = _GridNLP(steps, interval, solver, advance)
     _NLPS[key] = grid
     return grid
@@ -357,7 +387,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         if solution.gain is not None and (best is None or solution.gain > best.gain):
             best = solution
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
-                            f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s")
+                            f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
+                            + ("; the realisation's winds called" if is_clairvoyant(scenario) else ""))
 
     def failure(status: str, interval: float, iterations: int) -> ReferenceResult:
         return ReferenceResult(status="solver_failure", ipopt_status=status, energy_gain_J_per_kg=None,

@@ -148,7 +148,7 @@ class _IntervalNLP:
         options.update({f"ipopt.{k}": v for k, v in ipopt_options})
         name = f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}"
         if realisation is not None:
-            name += "_" + _air_digest(realisation)
+            name += "_" + realisation_digest(realisation)
         self.solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
         self.readings = plant.readings
         self.n_free = nf
@@ -193,7 +193,7 @@ class _IntervalNLP:
 _NLPS: dict[tuple, _IntervalNLP] = {}
 
 
-def _air_digest(air: Air) -> str:
+def realisation_digest(air: Air) -> str:
     """Short hash of the air's numbers: names the NLP of one realisation."""
     return hashlib.sha256(air.parameter_vector().tobytes()).hexdigest()[:12]
 
@@ -203,7 +203,7 @@ def _nlp(plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
     """The NLP for this plant (by its cache key: plants are cached per air structure) and horizon; with a
     ``realisation``, the NLP of that air alone (:func:`realisation_step`)."""
     key = (plant.fidelity, plant.airframe, plant.settings, plant.air_structure, steps, hessian, openmp, max_iter,
-           ipopt_options, None if realisation is None else _air_digest(realisation))
+           ipopt_options, None if realisation is None else realisation_digest(realisation))
     if key not in _NLPS:
         _NLPS[key] = _IntervalNLP(plant, steps, hessian, openmp, max_iter, ipopt_options, realisation)
     return _NLPS[key]

@@ -261,6 +261,17 @@ class _CapturedWind:
         return symbol
 
 
+def realisation_wind(air: Air, gradient: bool = False) -> ca.Function:
+    """``wind(point = (x, y, h, t)) -> W`` (north, east, up; m/s) of this one ``air``, its numbers constants,
+    for optimisers to call; with ``gradient``, also dW/d(x, y, h) (3 x 3, 1/s) and dW/dt (3, m/s^2)."""
+    point = ca.SX.sym("point", 4)
+    wind = air.wind(ca.DM(air.parameter_vector()), point[:3], point[3])
+    outputs = [wind, ca.jacobian(wind, point[:3]), ca.jacobian(wind, point[3])] if gradient else [wind]
+    penalty = {"jac_penalty": _CALLED_WIND_JAC_PENALTY}
+    return ca.Function("wind_and_gradient" if gradient else "wind", [point], outputs,
+                       {"cse": True, **penalty, "forward_options": penalty, "reverse_options": penalty})
+
+
 def realisation_step(plant: Plant, air: Air) -> ca.Function:
     """``plant.step`` for this one ``air`` (its numbers fixed), built for optimisers that differentiate it.
 
@@ -284,10 +295,7 @@ def realisation_step(plant: Plant, air: Air) -> ca.Function:
     options = {"cse": True}
     points = ca.Function("wind_points", [state], [ca.horzcat(*captured.points)], options)
     rates = ca.Function("rates_given_winds", [state, command, ca.horzcat(*captured.winds)], [state_dot], options)
-    point = ca.SX.sym("point", 4)
-    penalty = {"jac_penalty": _CALLED_WIND_JAC_PENALTY}
-    wind = ca.Function("wind", [point], [air.wind(ca.DM(air.parameter_vector()), point[:3], point[3])],
-                       {**options, **penalty, "forward_options": penalty, "reverse_options": penalty})
+    wind = realisation_wind(air)
     s, u = ca.MX.sym("state", n_state), ca.MX.sym("command", 2)
     unused = ca.MX.sym("air", plant.n_air)
     at = points(s)

@@ -95,13 +95,15 @@ def elevator_limited_alpha(alpha: Any, low: float, high: float,
 
 def air_relative_dynamics(airframe: Airframe, air: Air, air_params: Any, position: Any, airspeed: Any,
                           flight_path: Any, heading: Any, t: Any, alpha: Any, bank: Any,
-                          ) -> tuple[Any, dict[str, Any]]:
+                          wind: tuple[Any, Any, Any] | None = None) -> tuple[Any, dict[str, Any]]:
     """Translational point-mass dynamics for a given angle of attack and bank (module docstring).
 
     Args:
         position: (x north, y east, h up) in m; airspeed V in m/s; flight_path gamma, heading chi,
             angle of attack alpha and wind-axis bank mu in rad; t in s. ``position`` and ``t`` must be
             symbolic (CasADi SX/MX symbols) where the wind is differentiated.
+        wind: (W at the centre (3), dW/dposition (3 x 3), dW/dt (3)) given instead of taken from
+            ``air`` (an optimiser that calls one realisation's wind; ``air`` is then not used).
 
     Returns:
         (d/dt of [x, y, h, V, gamma, chi], extras): the rates in m/s, m/s^2 and rad/s; extras hold
@@ -115,15 +117,18 @@ def air_relative_dynamics(airframe: Airframe, air: Air, air_params: Any, positio
     e_right = ca.vertcat(-sx, cx, 0)
     v_air = airspeed * e_speed
 
-    wind_centre = air.wind(air_params, position, t)
+    if wind is None:
+        wind_centre = air.wind(air_params, position, t)
+        wind_jacobian, wind_time_rate = ca.jacobian(wind_centre, position), ca.jacobian(wind_centre, t)
+    else:
+        wind_centre, wind_jacobian, wind_time_rate = wind
     dynamic_pressure_area = 0.5 * AIR_DENSITY * airspeed**2 * airframe.wing_area
     lift = dynamic_pressure_area * trimmed_lift_coefficient(airframe, alpha)
     drag = dynamic_pressure_area * drag_coefficient(airframe, alpha)
     aero_force = lift * (ca.cos(bank) * e_climb + ca.sin(bank) * e_right) - drag * e_speed
 
     inertial_velocity = v_air + wind_centre
-    wind_jacobian = ca.jacobian(wind_centre, position)
-    wind_rate = ca.jacobian(wind_centre, t) + wind_jacobian @ inertial_velocity
+    wind_rate = wind_time_rate + wind_jacobian @ inertial_velocity
     accel_air = aero_force / airframe.mass + ca.vertcat(0, 0, -GRAVITY) - wind_rate
 
     rates = ca.vertcat(

@@ -1,0 +1,52 @@
+"""The airframe NLP through turbulence shoots with its realisation's winds called: the same rates, value
+and derivatives, as the written-out 3-DOF equations the rest of the reference integrates."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from optimal.airframe import _interval_function, _rates_function, _realisation_rates
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind
+from soarbench.scenarios import Scenario
+
+AIR = Air((BellThermal(w_max=3.0, radius=60.0, x=20.0), MeanWind(north=1.5),
+           DrydenTurbulence(intensity="moderate", seed=5, drift_north=1.5)))
+
+
+def _scenario() -> Scenario:
+    return Scenario(name="dryden-check", air=AIR)
+
+
+def test_called_rates_are_the_written_out_rates_with_their_derivatives():
+    scenario = _scenario()
+    written, called = _rates_function(scenario), _realisation_rates(scenario)
+    params = ca.DM(AIR.parameter_vector())
+    s, c, lam = ca.MX.sym("s", 6), ca.MX.sym("c", 2), ca.MX.sym("lam", 6)
+    sc = ca.vertcat(s, c)
+
+    def derivatives(rates):
+        value = rates(s, c, params, 12.5)
+        return ca.Function("d", [s, c, lam], [value, ca.jacobian(value, sc), ca.hessian(ca.dot(lam, value), sc)[0]])
+
+    state, control, weights = np.array([-30.0, 15.0, 95.0, 9.5, -0.05, 0.7]), np.array([0.09, 0.4]), np.arange(1, 7.0)
+    ours = [np.asarray(m, dtype=float) for m in derivatives(called)(state, control, weights)]
+    theirs = [np.asarray(m, dtype=float) for m in derivatives(written)(state, control, weights)]
+    for a, b in zip(ours, theirs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.max(np.abs(b)))
+    # the gust's gradient is in the rates: a different realisation gives other ones
+    other = Scenario(name="other", air=Air((*AIR.components[:2], DrydenTurbulence(intensity="moderate", seed=6,
+                                                                                  drift_north=1.5))))
+    rates_other = np.asarray(_realisation_rates(other)(state, control, params, 12.5), dtype=float)
+    assert np.max(np.abs(rates_other - ours[0])) > 1e-3
+
+
+def test_called_interval_integrates_like_the_written_out_one():
+    scenario = _scenario()
+    n_air = AIR.n_parameters
+    written = _interval_function(_rates_function(scenario), n_air, 0.5, 4)
+    called = _interval_function(_realisation_rates(scenario), n_air, 0.5, 4, ca.MX)
+    state, control = np.array([-30.0, 15.0, 95.0, 9.5, -0.05, 0.7]), np.array([0.09, 0.4])
+    args = (state, control, AIR.parameter_vector(), 3.0)
+    np.testing.assert_allclose(np.asarray(called(*args), dtype=float), np.asarray(written(*args), dtype=float),
+                               rtol=1e-12, atol=1e-12)
