@@ -36,7 +36,7 @@ import numpy as np
 
 from optimal._compile import compiled_nlpsol
 from optimal.guesses import candidate_guesses, pick_starts
-from optimal.interface import ENERGY_SCALE, realisation_digest, is_clairvoyant
+from optimal.interface import ENERGY_SCALE, is_clairvoyant, realisation_digest
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
     CONVERGED,
