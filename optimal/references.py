@@ -35,6 +35,7 @@ result does not depend on how many jobs run or on a run being resumed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 from collections import defaultdict
@@ -576,7 +577,9 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     the reference is the best flight the optimiser found). The mirror image's reference, mirrored, is a
     rival flight too. Under turbulence each seed is its own flight (the reference knows its gusts).
     A stored solver failure is re-solved the same way, from the best rival flight (every flight beats
-    no reference); a converged result replaces the failure record, a failed one leaves it stored.
+    no reference), and for a failure the stored optima of the other flights with the same airframe,
+    horizon and limits, flown here, are rivals too; a converged result replaces the failure record, a
+    failed one leaves it stored.
     Returns what was tried.
     """
     records = store.records()
@@ -593,23 +596,24 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         # rival flights: stored controllers on this flight, and the reference of its mirror image
         # (y -> -y; the dynamics are mirror-symmetric, so the mirrored flight gains the same energy)
         mirror = scenario.mirrored().digest()
-        rivals = [(r, 1.0) for r in records if r.scenario_digest == digest and int(r.seed) == seed
+        rivals = [_Rival(r.metrics["energy_gain_J_per_kg"], functools.partial(_commands_of, store, r), r.controller)
+                  for r in records if r.scenario_digest == digest and int(r.seed) == seed
                   and r.fidelity == "sixdof" and r.status == Status.OK  # flew the whole horizon
                   and r.controller not in REFERENCES]
-        rivals += [(r, -1.0) for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
-        rivals = [(r, sign) for r, sign in rivals
-                  if r.metrics.get("energy_gain_J_per_kg", -math.inf) > reference + tolerance]
+        rivals += [_Rival(r.metrics["energy_gain_J_per_kg"], functools.partial(_commands_of, store, r, mirrored=True),
+                          f"{r.controller} of the mirror image")
+                   for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
+        if not solved:  # a failure: every other stored optimum that can fly here is a start, flown here
+            rivals += _transferred(store, scenario.with_seed(seed), references)
+        rivals = [r for r in rivals if r.energy > reference + tolerance]
         if not rivals:
             continue
-        best, sign = max(rivals, key=lambda pair: pair[0].metrics["energy_gain_J_per_kg"])
-        trajectory = store.trajectory(best.key)
-        commands = np.array([trajectory["pitch_cmd"][1:], sign * np.asarray(trajectory["roll_cmd"][1:])])
-        beaten_by = best.controller if sign > 0 else f"{best.controller} of the mirror image"
+        best = max(rivals, key=lambda rival: rival.energy)
+        commands, beaten_by = best.commands(), best.label
         flight = scenario.with_seed(seed)
         result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")])
         after = result.energy_gain_J_per_kg if result.ok else None
-        outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference,
-                              best.metrics["energy_gain_J_per_kg"], after)
+        outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference, best.energy, after)
         done.append(outcome)
         if after is not None and after > reference:  # a failure (-inf) is replaced by any converged solve
             targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
@@ -631,6 +635,46 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         if on_task is not None:
             on_task(outcome)
     return done
+
+
+@dataclass(frozen=True)
+class _Rival:
+    """A flight that may start a re-solve: its energy gain here (J/kg), its commands (2, N) when asked
+    (read from the store only for the rival chosen), who flew it."""
+
+    energy: float
+    commands: Callable[[], np.ndarray]
+    label: str
+
+
+def _commands_of(store, record: EpisodeRecord, mirrored: bool = False) -> np.ndarray:
+    """The (pitch, roll) commands (2, N) of a stored six-DOF flight; bank negated for its mirror image."""
+    trajectory = store.trajectory(record.key)
+    sign = -1.0 if mirrored else 1.0
+    return np.array([trajectory["pitch_cmd"][1:], sign * np.asarray(trajectory["roll_cmd"][1:])])
+
+
+def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -> list[_Rival]:
+    """The stored interface optima of other flights that this one's commands can fly (same airframe, horizon
+    and limits; any air), each flown here through ``Plant.step``: those that stay within the limits.
+
+    A failed solve's multi-start only tried simple flights; another scenario's optimum is often a far better
+    start (wind-allen-drift, a thermal carried by a 3 m/s wind, is allen-moderate's flight in the air's frame).
+    """
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    limits = (flight.airframe, flight.horizon, flight.min_altitude, flight.min_airspeed, flight.max_airspeed)
+    digest, rivals, seen = flight.digest(), [], set()
+    for record in references:
+        other = Scenario.from_dict(record.scenario)
+        same = (other.airframe, other.horizon, other.min_altitude, other.min_airspeed, other.max_airspeed) == limits
+        if not same or record.scenario_digest == digest or (record.scenario_digest, int(record.seed)) in seen:
+            continue
+        seen.add((record.scenario_digest, int(record.seed)))
+        commands = _commands_of(store, record)
+        gain, inside, _ = fly_commands(plant, flight, commands)
+        if inside:
+            rivals.append(_Rival(gain, lambda c=commands: c, f"the optimum of {record.scenario_name}, flown here"))
+    return rivals
 
 
 @dataclass(frozen=True)

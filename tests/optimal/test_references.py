@@ -208,6 +208,34 @@ def test_a_stored_solver_failure_is_re_solved_from_the_best_flight_and_replaced(
     assert stored[0].metrics["energy_gain_J_per_kg"] >= better.metrics["energy_gain_J_per_kg"]
 
 
+def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there(tmp_path):
+    """No controller flew the failed flight, but another flight's stored optimum can: flown there, it
+    is the start (wind-allen-drift is allen-moderate's flight in the air's frame)."""
+    from optimal.references import improve_interface_references, reference_version
+
+    shifted = dataclasses.replace(SHORT, name="short-shifted", start=dataclasses.replace(SHORT.start, y=-5.0))
+    # another flight's stored optimum (here pilot-centring's commands on SHORT, stored as its reference)
+    centring = run_episode(EpisodeTask("t", SHORT, "pilot-centring", 0, "sixdof"))
+    commands = list(zip(centring.trajectory["pitch_cmd"][1:], centring.trajectory["roll_cmd"][1:], strict=True))
+    other = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0), controller=ReplayCommands(commands))
+    other = dataclasses.replace(other, controller_version=reference_version(INTERFACE))
+    flown = run_episode(EpisodeTask("t", shifted, INTERFACE, 0, "sixdof", 60.0),
+                        controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
+    failed = dataclasses.replace(flown, controller_version=reference_version(INTERFACE),
+                                 status=Status.SOLVER_FAILURE, end_reason=None, trajectory={},
+                                 metrics={}, message="solver_failure (IPOPT: Maximum_Iterations_Exceeded)")
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([other, failed])
+        tried = improve_interface_references(store)
+        stored = {r.scenario_name: r for r in store.records() if r.controller == INTERFACE}
+    assert len(tried) == 1 and tried[0].beaten_by == f"the optimum of {SHORT.name}, flown here"
+    assert tried[0].before == -math.inf and tried[0].after is not None
+    assert stored["short-shifted"].status == Status.OK and stored["short-shifted"].key == failed.key
+    assert stored["short-shifted"].metrics["energy_gain_J_per_kg"] >= tried[0].flight - 1e-6
+    # a solved reference is left as it is (only failures take other flights' optima)
+    assert stored[SHORT.name].metrics["energy_gain_J_per_kg"] == other.metrics["energy_gain_J_per_kg"]
+
+
 @pytest.mark.xdist_group("short-references")
 def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(tmp_path):
     mirror = SHORT.mirrored()
