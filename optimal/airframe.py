@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 
 from optimal._compile import compiled_nlpsol
-from optimal.guesses import candidate_guesses, pick_starts
+from optimal.guesses import candidate_guesses, mean_air, pick_starts
 from optimal.interface import ENERGY_SCALE, is_clairvoyant, realisation_digest
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
@@ -375,10 +375,19 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     first = _grid_nlp(scenario, grids[0], limits, max_iter, extra)
     best: _Solution | None = None
     last_status = ""
+    initial = []
     for label, guess_gain, per_second in _plant_guesses(scenario, limits, starts):
         ratio = int(round(1.0 / grids[0])) if grids[0] <= 1 else 1
-        controls = (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
-                    else per_second[:, :: int(round(grids[0]))])[:, : first.steps]
+        initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
+                                            else per_second[:, :: int(round(grids[0]))])[:, : first.steps]))
+    if is_clairvoyant(scenario):  # through turbulence, first the optimum of the same flight in its mean air
+        calm = airframe_optimal(mean_air(scenario), starts, grids=grids[:1], bank_limit=bank_limit,
+                                load_factor_limit=load_factor_limit, max_iter=max_iter, ipopt_options=ipopt_options)
+        if calm.ok:
+            controls = np.array(calm.commands, dtype=float).T
+            energy = _energy(_integrate(first.advance, x0, controls, air, first.interval))
+            initial = [("mean-air-optimum", float(energy[-1] - energy[0]), controls), *initial[: max(0, starts - 1)]]
+    for label, guess_gain, controls in initial:
         states = _integrate(first.advance, x0, controls, air, first.interval)
         solution = _solve(scenario, first, limits, x0, states, controls)
         last_status = solution.status

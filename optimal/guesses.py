@@ -24,12 +24,13 @@ say which starts were tried. Turn direction: "R" = right = clockwise seen from a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from soarbench.atmosphere import thermals_of
+from soarbench.atmosphere import Air, DrydenTurbulence, thermals_of
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import PITCH_MAX, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
 from soarbench.scenarios import Scenario
@@ -192,6 +193,17 @@ def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess:
     commands, states = fly(plant, scenario, lambda state, k: flown[k])
     direction = int(np.sign(np.mean(commands[1]))) or 1
     return rolled_guess(plant, scenario, f"{name}-{'R' if direction > 0 else 'L'}", direction, commands, states)
+
+
+def mean_air(scenario: Scenario) -> Scenario:
+    """``scenario`` with its turbulence taken out: the same start, thermals and mean wind.
+
+    A flight through Dryden gusts starts from this deterministic flight's optimum (continuation): the
+    simple flights of the pool all fly a fixed pitch, and through gusts alone (paper-t6) every one of
+    them ends below the floor or outside the airspeed limits (seed 0: the best loses 713 J/kg).
+    """
+    calm = tuple(c for c in scenario.air.components if not isinstance(c, DrydenTurbulence))
+    return dataclasses.replace(scenario, name=f"{scenario.name} (mean air)", air=Air(calm))
 
 
 def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 import soarbench
-from optimal.guesses import candidate_guesses, fly, rolled_guess, warm_or_multistart
+from optimal.guesses import candidate_guesses, fly, mean_air, rolled_guess, warm_or_multistart
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
@@ -205,7 +205,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if warmed:
-            note += f"; warm start: the optimum of {task.warm_name}, the nearest solved scenario, flown here"
+            note += f"; warm start: {_warm_label(result, task)}, flown here"
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
         if episode.message:
@@ -215,17 +215,46 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
     return records
 
 
+def _warm_label(result: ReferenceResult, task: ReferenceTask) -> str:
+    """What the only start of a warm-started solve was (its start's label says)."""
+    if result.starts and result.starts[0].label == "mean-air-optimum":
+        return "the optimum of this flight in its mean air (turbulence taken out)"
+    return f"the optimum of {task.warm_name}, the nearest solved scenario"
+
+
 def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
                      warm_commands: Sequence[tuple[float, float]] = ()) -> tuple[ReferenceResult, bool]:
     """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
-    optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so.
-    Returns (the result, whether the warm start was the only start)."""
-    if not warm_commands:
+    optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
+    turbulence the warm start is the better flown of that optimum and the flight's own optimum in its
+    mean air (:func:`mean_air_optimum`). Returns (the result, whether the warm start was the only start)."""
+    warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
+                                                        f"warm-{warm_name}")
+    if is_clairvoyant(flight):  # through turbulence, also the optimum of the same flight in its mean air
+        calm = mean_air_optimum(flight)
+        if calm is not None:
+            flown = _flown_guess(flight, calm, "mean-air-optimum")
+            if warm is None or (flown.feasible, flown.energy_gain) > (warm.feasible, warm.energy_gain):
+                warm = flown
+    if warm is None:
         return interface_optimal(flight, starts), False
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    warm = _flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}")
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
     return interface_optimal(flight, chosen), len(chosen) == 1 and chosen[0] is warm
+
+
+_MEAN_AIR_OPTIMA: dict[str, np.ndarray | None] = {}
+
+
+def mean_air_optimum(flight: Scenario, starts: int = 2) -> np.ndarray | None:
+    """The interface optimum's commands (2, N) of ``flight`` in its mean air (:func:`optimal.guesses.mean_air`),
+    solved once per process for all the seeds of a scenario; None if that solve failed."""
+    calm = mean_air(flight)
+    digest = calm.digest()
+    if digest not in _MEAN_AIR_OPTIMA:
+        result = interface_optimal(calm, starts)
+        _MEAN_AIR_OPTIMA[digest] = np.array(result.commands, dtype=float).T if result.ok else None
+    return _MEAN_AIR_OPTIMA[digest]
 
 
 def neighbour_distance(a: Scenario, b: Scenario) -> float | None:

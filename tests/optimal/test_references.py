@@ -335,3 +335,19 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
     assert second.metrics["starts_tried"] == 1
     # the same start position in a stronger thermal: the continued optimum gains more
     assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
+
+
+def test_mean_air_takes_out_the_turbulence_and_nothing_else():
+    """Through gusts, a reference starts from the optimum of the same flight in its mean air."""
+    from optimal.guesses import mean_air
+    from optimal.interface import is_clairvoyant
+    from soarbench.atmosphere import MeanWind
+
+    gusty = dataclasses.replace(SHORT, air=Air((*SHORT.air.components, MeanWind(north=2.0),
+                                                DrydenTurbulence(intensity="light", seed=4))))
+    calm = mean_air(gusty)
+    assert calm.air.components == (*SHORT.air.components, MeanWind(north=2.0))
+    assert (calm.start, calm.horizon, calm.airframe, calm.min_altitude) == (
+        gusty.start, gusty.horizon, gusty.airframe, gusty.min_altitude)
+    assert not is_clairvoyant(calm) and is_clairvoyant(gusty)
+    assert mean_air(SHORT).air == SHORT.air
