@@ -16,7 +16,11 @@ For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
   against solving the mirror image from scratch; and a shipped reference taken from the package's file after
   its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it;
 * with ``--warm``: paper-t4 w_max = 7 solved from two cold starts, against the warm start from
-  w_max = 8's shipped optimum (:mod:`optimal.references`, "Warm starts").
+  w_max = 8's shipped optimum (:mod:`optimal.references`, "Warm starts");
+* with ``--dryden``: paper-t6 seed 0's interface NLP, built with its winds called
+  (:func:`soarbench.model.plant.realisation_step`, as ``soarbench optimal`` builds it) against the
+  step written out (the former build), each timed over the same few IPOPT iterations from the same
+  start: build time and seconds per iteration. The written-out build compiles at -O0 and needs ~11 GB.
 
 The NLP functions are compiled to C once per air structure and horizon and cached on disk; the first
 ever run therefore also pays the compilation, reported separately ("compile + first solve").
@@ -59,7 +63,12 @@ def main() -> None:
     parser.add_argument("--scenarios", type=int, default=1)
     parser.add_argument("--warm", action="store_true",
                         help="also time the warm start from the nearest solved scenario (paper-t4 w_max 7 from 8)")
+    parser.add_argument("--dryden", action="store_true",
+                        help="only time paper-t6's interface NLP per iteration, winds called against written out")
     args = parser.parse_args()
+    if args.dryden:
+        dryden_iterations()
+        return
     for scenario in load_suite("paper-t2").scenarios[: args.scenarios]:
         print(f"{scenario.name} (horizon {scenario.horizon:g} s)")
         # compile (cached) with a first call of each NLP, so the comparisons below time solving only
@@ -125,6 +134,28 @@ def warm_start() -> None:
     (warm, alone), wall_warm = timed(solve_interface, target, 2, source.name, optimum.commands)
     print(describe(f"interface, warm start{' alone' if alone else ' in the pool'}", warm, wall_warm))
     print(f"  ratio interface wall time, warm / cold: {wall_warm / wall_cold:.2f}")
+
+
+def dryden_iterations(iterations: int = 5) -> None:
+    """paper-t6 seed 0: build time and s per IPOPT iteration, the winds called against written out."""
+    from optimal import interface
+    from optimal.guesses import candidate_guesses, start_state
+
+    scenario = load_suite("paper-t6").scenarios[0].with_seed(0)
+    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+    guess = candidate_guesses(plant, scenario)[0]
+    parameters = np.concatenate([start_state(plant, scenario), scenario.air.parameter_vector()])
+    print(f"{scenario.name} seed 0: {iterations} IPOPT iterations from {guess.label}")
+    per_iteration = {}
+    for label, realisation in (("winds called", scenario.air), ("written out", None)):
+        nlp, build = timed(interface._nlp, plant, scenario.steps, "exact", False, iterations, (), realisation)
+        _, wall = timed(nlp.solver, x0=nlp.pack(guess.states, guess.commands), p=parameters, **nlp.bounds(scenario))
+        count = max(1, int(nlp.solver.stats().get("iter_count", 0)))
+        per_iteration[label] = wall / count
+        print(f"  {label:<13} build (generate + compile, cached) {build:7.1f} s;"
+              f" {count} iterations in {wall:6.1f} s: {wall / count:6.2f} s per iteration")
+    print(f"  ratio s per iteration, winds called / written out: "
+          f"{per_iteration['winds called'] / per_iteration['written out']:.3f}")
 
 
 if __name__ == "__main__":
