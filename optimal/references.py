@@ -226,16 +226,13 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
                      warm_commands: Sequence[tuple[float, float]] = ()) -> tuple[ReferenceResult, bool]:
     """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
     optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
-    turbulence the warm start is the better flown of that optimum and the flight's own optimum in its
-    mean air (:func:`mean_air_optimum`). Returns (the result, whether the warm start was the only start)."""
+    turbulence (no neighbour: :func:`neighbour_distance`) the warm start is the flight's own optimum in
+    its mean air (:func:`mean_air_optimum`). Returns (the result, whether the warm start was the only start)."""
     warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
                                                         f"warm-{warm_name}")
-    if is_clairvoyant(flight):  # through turbulence, also the optimum of the same flight in its mean air
+    if is_clairvoyant(flight) and warm is None:  # through turbulence: the same flight's optimum in its mean air
         calm = mean_air_optimum(flight)
-        if calm is not None:
-            flown = _flown_guess(flight, calm, "mean-air-optimum")
-            if warm is None or (flown.feasible, flown.energy_gain) > (warm.feasible, warm.energy_gain):
-                warm = flown
+        warm = None if calm is None else _flown_guess(flight, calm, "mean-air-optimum")
     if warm is None:
         return interface_optimal(flight, starts), False
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
@@ -263,7 +260,12 @@ def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
 
     The sum of the start's differences (positions and altitude per 100 m, airspeed per 10 m/s, angles
     in rad) and of the air parameters' relative differences (|a - b| / max(|a|, |b|, 1)) [C].
+    None where either flies through turbulence: another seed's gusts are another problem, and such a
+    flight starts from its own optimum in its mean air instead (:func:`solve_interface`), so its seeds
+    are solved independently (in one wave, in parallel with ``-j``).
     """
+    if is_clairvoyant(a) or is_clairvoyant(b):
+        return None
     same = (a.air.structure() == b.air.structure() and a.airframe == b.airframe and a.horizon == b.horizon
             and (a.min_altitude, a.min_airspeed, a.max_airspeed) == (b.min_altitude, b.min_airspeed, b.max_airspeed))
     if not same:

@@ -320,6 +320,13 @@ def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same
     # a flight already stored is no wave's dependency: its neighbours start at once
     later = [t for t in tasks if t.scenario.name != "w4"]
     assert [len(wave) for wave in _levels(later, neighbours(tasks))] == [len(later)]
+    # through turbulence each seed is its own problem (it starts from its mean air's optimum): no
+    # neighbour, so all seeds are solved in one wave
+    gusty = dataclasses.replace(flights[0], name="gusty", air=Air((*flights[0].air.components,
+                                                                  DrydenTurbulence(intensity="light"))))
+    seeds = plan([("s", gusty, [0, 1, 2])], [INTERFACE])
+    assert neighbours(seeds) == {} and neighbour_distance(gusty.with_seed(1), gusty.with_seed(0)) is None
+    assert [len(wave) for wave in _levels(seeds, neighbours(seeds))] == [3]
 
 
 @pytest.mark.xdist_group("short-references")
