@@ -27,6 +27,7 @@ Why this is not always above the interface reference: see ``docs`` in :func:`air
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ import numpy as np
 
 from optimal._compile import compiled_nlpsol
 from optimal.guesses import candidate_guesses, mean_air, pick_starts
-from optimal.interface import ENERGY_SCALE, is_clairvoyant, realisation_digest
+from optimal.interface import ENERGY_SCALE, TURBULENT_LIMITED_MEMORY_ITERATIONS, is_clairvoyant, realisation_digest
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
     CONVERGED,
@@ -133,12 +134,12 @@ _NLPS: dict[tuple, _GridNLP] = {}
 
 
 def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_iter: int,
-              ipopt_options: tuple = (), warm: bool = False) -> _GridNLP:
+              ipopt_options: tuple = (), warm: bool = False, limited_memory: bool = False) -> _GridNLP:
     steps = int(round(scenario.horizon / interval))
     # through turbulence one NLP per realisation, its winds called (_realisation_rates); else one per air structure
     realisation = realisation_digest(scenario.air) if is_clairvoyant(scenario) else None
     key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm,
-           realisation)
+           realisation, limited_memory)
     if key in _NLPS:
         return _NLPS[key]
     rates = _rates_function(scenario)
@@ -165,12 +166,16 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
            "g": ca.vertcat(ca.vec(continuity), loads.T)}
     options = {"ipopt.max_iter": max_iter, "ipopt.tol": 1e-8, "ipopt.print_level": 0, "ipopt.sb": "yes",
                "print_time": False, "ipopt.mu_strategy": "adaptive"}
+    if limited_memory:
+        options["ipopt.hessian_approximation"] = "limited-memory"
     if warm:  # a refinement starts from the coarse grid's primal and dual solution
         options.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                         "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
                         "ipopt.warm_start_slack_bound_push": 1e-6})
     options.update({f"ipopt.{k}": v for k, v in ipopt_options})
-    solver = compiled_nlpsol(f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}"), nlp, options)
+    name = f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}")
+    name += "_lbfgs" if limited_memory else ""
+    solver = compiled_nlpsol(name, nlp, options)
     grid = _GridNLP(steps, interval, solver, advance)
     _NLPS[key] = grid
     return grid
@@ -381,15 +386,27 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
                                             else per_second[:, :: int(round(grids[0]))])[:, : first.steps]))
     if is_clairvoyant(scenario):  # through turbulence, first the optimum of the same flight in its mean air
-        calm = airframe_optimal(mean_air(scenario), starts, grids=grids[:1], bank_limit=bank_limit,
+        # two starts (both turn directions) whatever ``starts`` is: in still air (paper-t6's mean air) the
+        # right-turning simple flight does not converge in 500 iterations, the left-turning one does in 271
+        calm = airframe_optimal(mean_air(scenario), 2, grids=grids[:1], bank_limit=bank_limit,
                                 load_factor_limit=load_factor_limit, max_iter=max_iter, ipopt_options=ipopt_options)
         if calm.ok:
             controls = np.array(calm.commands, dtype=float).T
             energy = _energy(_integrate(first.advance, x0, controls, air, first.interval))
             initial = [("mean-air-optimum", float(energy[-1] - energy[0]), controls), *initial[: max(0, starts - 1)]]
+    # through turbulence each start first takes limited-memory iterations (as the interface reference does)
+    rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True)
+             if is_clairvoyant(scenario) else None)
     for label, guess_gain, controls in initial:
         states = _integrate(first.advance, x0, controls, air, first.interval)
+        rough_iterations, rough_elapsed = 0, 0.0
+        if rough is not None:
+            rough_solution = _solve(scenario, rough, limits, x0, states, controls)
+            states, controls = rough_solution.states, rough_solution.controls
+            rough_iterations, rough_elapsed = rough_solution.iterations, rough_solution.elapsed
         solution = _solve(scenario, first, limits, x0, states, controls)
+        solution = dataclasses.replace(solution, iterations=solution.iterations + rough_iterations,
+                                       elapsed=solution.elapsed + rough_elapsed)
         last_status = solution.status
         outcomes.append(StartOutcome(f"{label} @ {grids[0]:g} s", guess_gain, solution.status, solution.gain,
                                      None, solution.iterations, solution.elapsed))
@@ -397,7 +414,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             best = solution
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
                             f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
-                            + ("; the realisation's winds called" if is_clairvoyant(scenario) else ""))
+                            + (f"; the realisation's winds called; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
+                               " limited-memory iterations" if is_clairvoyant(scenario) else ""))
 
     def failure(status: str, interval: float, iterations: int) -> ReferenceResult:
         return ReferenceResult(status="solver_failure", ipopt_status=status, energy_gain_J_per_kg=None,

@@ -64,6 +64,13 @@ ALTITUDE_MARGIN = 0.01  # m
 AIRSPEED_MARGIN = 0.01  # m/s
 ENERGY_SCALE = 100.0  # J/kg per unit of the NLP objective
 
+# Through turbulence a start first takes up to this many limited-memory (L-BFGS) iterations, then the
+# exact-Hessian NLP continues from wherever they stopped [C]. The gusts make the Lagrangian's Hessian
+# strongly indefinite, and with it IPOPT regularises and crawls: paper-t6 seed 0 from its mean air's
+# optimum lost 773 -> 650 J/kg in 75 exact iterations (~4 s each), and hit the 300-iteration cap; L-BFGS
+# reached a gain of +667 J/kg, nearly feasible, in 320 iterations (~1.5 s each).
+TURBULENT_LIMITED_MEMORY_ITERATIONS = 400
+
 _STATE_SCALE = {
     "x": 100.0, "y": 100.0, "h": 100.0, "u_body": 10.0, "v_body": 1.0, "w_body": 1.0,
     "roll": 1.0, "pitch": 1.0, "yaw": 1.0, "p": 1.0, "q": 1.0, "r": 1.0,
@@ -277,8 +284,12 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             raise ValueError("starts must name at least one guess")
     # one NLP per turbulence realisation (its winds called); one per air structure otherwise
     realisation = scenario.air if is_clairvoyant(scenario) else None
-    nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), tuple(sorted((ipopt_options or {}).items())),
-               realisation)
+    extra = tuple(sorted((ipopt_options or {}).items()))
+    nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), extra, realisation)
+    rough = None
+    if realisation is not None and hessian == "exact":
+        rough = _nlp(plant, steps, "limited-memory", bool(openmp), TURBULENT_LIMITED_MEMORY_ITERATIONS, extra,
+                     realisation)
     x0 = start_state(plant, scenario)
     air = scenario.air.parameter_vector()
     parameters = np.concatenate([x0, air])
@@ -292,12 +303,18 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         if guess.commands.shape != (2, steps):
             raise ValueError(f"guess {guess.label!r} has {guess.commands.shape[1]} commands, the horizon needs {steps}")
         t0 = time.perf_counter()
-        solution = nlp.solver(x0=nlp.pack(guess.states, guess.commands), p=parameters, **bounds)
+        start, rough_iterations = nlp.pack(guess.states, guess.commands), 0
+        if rough is not None:  # through turbulence: limited-memory iterations first, from wherever they stop
+            start = np.asarray(rough.solver(x0=start, p=parameters, **bounds)["x"]).ravel()
+            rough_status = str(rough.solver.stats().get("return_status", "unknown"))
+            check_not_interrupted(rough_status, f"interface reference of {scenario.name}, start {guess.label}")
+            rough_iterations = int(rough.solver.stats().get("iter_count", 0))
+        solution = nlp.solver(x0=start, p=parameters, **bounds)
         elapsed = time.perf_counter() - t0
         stats = nlp.solver.stats()
         status = str(stats.get("return_status", "unknown"))
         check_not_interrupted(status, f"interface reference of {scenario.name}, start {guess.label}")
-        iterations = int(stats.get("iter_count", -1))
+        iterations = rough_iterations + int(stats.get("iter_count", -1))
         last_status = status
         if status not in CONVERGED:
             outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
@@ -310,7 +327,9 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         if best is None or sim_gain > best[0]:
             best = candidate
 
-    called = "; the realisation's winds called" if realisation is not None else ""
+    called = "" if realisation is None else "; the realisation's winds called"
+    if rough is not None:
+        called += f"; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations"
     version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian{called}")
     common = dict(kind="interface", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0,
