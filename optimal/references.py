@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 import soarbench
-from optimal.guesses import candidate_guesses, fly, mean_air, rolled_guess, warm_or_multistart
+from optimal.guesses import candidate_guesses, fly, mean_air, pick_starts, rolled_guess, warm_or_multistart
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
@@ -226,16 +226,24 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
                      warm_commands: Sequence[tuple[float, float]] = ()) -> tuple[ReferenceResult, bool]:
     """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
     optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
-    turbulence (no neighbour: :func:`neighbour_distance`) the warm start is the flight's own optimum in
-    its mean air (:func:`mean_air_optimum`). Returns (the result, whether the warm start was the only start)."""
+    turbulence (no neighbour: :func:`neighbour_distance`) the first start is the flight's own optimum in
+    its mean air (:func:`mean_air_optimum`), then ``starts - 1`` simple flights. Returns (the result,
+    whether the warm start was the only start)."""
     warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
                                                         f"warm-{warm_name}")
-    if is_clairvoyant(flight) and warm is None:  # through turbulence: the same flight's optimum in its mean air
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    if is_clairvoyant(flight) and warm is None:
+        # through turbulence: first the same flight's optimum in its mean air (continuation), then the
+        # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
+        # worse than a simple flight (paper-t6 seed 0: -929 J/kg against optimised TD3's -713, both
+        # outside the limits) and still the better start: IPOPT climbs from it to a gain
         calm = mean_air_optimum(flight)
-        warm = None if calm is None else _flown_guess(flight, calm, "mean-air-optimum")
+        if calm is not None:
+            first = _flown_guess(flight, calm, "mean-air-optimum")
+            chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
+            return interface_optimal(flight, chosen), starts == 1
     if warm is None:
         return interface_optimal(flight, starts), False
-    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
     return interface_optimal(flight, chosen), len(chosen) == 1 and chosen[0] is warm
 
