@@ -63,6 +63,11 @@ from soarbench.scenarios import Scenario
 ALTITUDE_MARGIN = 0.01  # m
 AIRSPEED_MARGIN = 0.01  # m/s
 ENERGY_SCALE = 100.0  # J/kg per unit of the NLP objective
+# rad. Through turbulence the flight is chaotic: paper-t6 seed 0's optimal commands, perturbed by 1e-10 rad,
+# fly ~5 J/kg differently over 100 s, by 1e-8 rad ~100 J/kg (that optimum's NLP value 734.5 J/kg; its
+# commands, clipped to the box where IPOPT's bound relaxation had left them ~1e-8 outside, flew 629.1).
+# So its NLP keeps the commands this far inside the box, and every optimum is clipped before it is flown.
+COMMAND_MARGIN = 1e-6
 
 # Through turbulence a start first takes up to this many limited-memory (L-BFGS) iterations, then the
 # exact-Hessian NLP continues from wherever they stopped [C]. The gusts make the Lagrangian's Hessian
@@ -169,8 +174,11 @@ class _IntervalNLP:
         for name, (low, high) in _SAFEGUARD.items():
             i = self.free.index(self.plant.index(name))
             lbz[i, :], ubz[i, :] = low / self.scale[i], high / self.scale[i]
-        lbu = np.tile([[PITCH_MIN], [-ROLL_LIMIT]], (1, n))
-        ubu = np.tile([[PITCH_MAX], [ROLL_LIMIT]], (1, n))
+        # through turbulence the commands keep COMMAND_MARGIN inside the box: IPOPT relaxes bounds by ~1e-8,
+        # and a flight clips its commands to the box, which a chaotic flight does not forgive
+        margin = COMMAND_MARGIN if is_clairvoyant(scenario) else 0.0
+        lbu = np.tile([[PITCH_MIN + margin], [-ROLL_LIMIT + margin]], (1, n))
+        ubu = np.tile([[PITCH_MAX - margin], [ROLL_LIMIT - margin]], (1, n))
         lbg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.min_airspeed + AIRSPEED_MARGIN)])
         ubg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.max_airspeed - AIRSPEED_MARGIN)])
         return {
@@ -320,6 +328,9 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
             continue
         states, commands = nlp.unpack(np.asarray(solution["x"]).ravel(), x0)
+        # flown as any flight flies them: clipped to the box (soarbench.flight.clip_command)
+        commands = np.vstack([np.clip(commands[0], PITCH_MIN, PITCH_MAX),
+                              np.clip(commands[1], -ROLL_LIMIT, ROLL_LIMIT)])
         nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
         sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
         outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations, elapsed))
