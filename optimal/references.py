@@ -665,9 +665,10 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                                                   seed, "sixdof", REPLAY_BUDGET_S),
                                       controller=ReplayCommands(result.commands))
                 gusts = "; clairvoyant: knows this seed's realised gusts" if result.clairvoyant else ""
+                why = (f"which beat the multi-start reference ({reference:.3f} J/kg)" if math.isfinite(reference)
+                       else "the multi-start having stopped at IPOPT's cap")
                 note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg{gusts}; re-solved from the"
-                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), which beat the multi-start"
-                        f" reference ({reference:.3f} J/kg)")
+                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
             store.write(new, replace=True)

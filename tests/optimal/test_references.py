@@ -232,6 +232,7 @@ def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there
     assert tried[0].before == -math.inf and tried[0].after is not None
     assert stored["short-shifted"].status == Status.OK and stored["short-shifted"].key == failed.key
     assert stored["short-shifted"].metrics["energy_gain_J_per_kg"] >= tried[0].flight - 1e-6
+    assert "the multi-start having stopped at IPOPT's cap" in stored["short-shifted"].message
     # a solved reference is left as it is (only failures take other flights' optima)
     assert stored[SHORT.name].metrics["energy_gain_J_per_kg"] == other.metrics["energy_gain_J_per_kg"]
 
