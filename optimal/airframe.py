@@ -332,6 +332,21 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     return float(energy[-1] - energy[0]), inside, trajectory
 
 
+_MEAN_AIR_OPTIMA: dict[tuple, ReferenceResult] = {}
+
+
+def _mean_air_optimum(calm: Scenario, interval: float, bank_limit: float, load_factor_limit: float,
+                      max_iter: int, ipopt_options: tuple) -> ReferenceResult:
+    """The airframe optimum of a turbulent flight's mean air on one grid, two starts, solved once per
+    process for all the seeds of a scenario (as :func:`optimal.references.mean_air_optimum`)."""
+    key = (calm.digest(), interval, bank_limit, load_factor_limit, max_iter, ipopt_options)
+    if key not in _MEAN_AIR_OPTIMA:
+        _MEAN_AIR_OPTIMA[key] = airframe_optimal(calm, 2, grids=(interval,), bank_limit=bank_limit,
+                                                 load_factor_limit=load_factor_limit, max_iter=max_iter,
+                                                 ipopt_options=dict(ipopt_options))
+    return _MEAN_AIR_OPTIMA[key]
+
+
 def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
                      bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
                      max_iter: int = 500, ipopt_options: dict | None = None) -> ReferenceResult:
@@ -388,8 +403,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     if is_clairvoyant(scenario):  # through turbulence, first the optimum of the same flight in its mean air
         # two starts (both turn directions) whatever ``starts`` is: in still air (paper-t6's mean air) the
         # right-turning simple flight does not converge in 500 iterations, the left-turning one does in 271
-        calm = airframe_optimal(mean_air(scenario), 2, grids=grids[:1], bank_limit=bank_limit,
-                                load_factor_limit=load_factor_limit, max_iter=max_iter, ipopt_options=ipopt_options)
+        calm = _mean_air_optimum(mean_air(scenario), grids[0], bank_limit, load_factor_limit, max_iter, extra)
         if calm.ok:
             controls = np.array(calm.commands, dtype=float).T
             energy = _energy(_integrate(first.advance, x0, controls, air, first.interval))

@@ -203,7 +203,9 @@ def mean_air(scenario: Scenario) -> Scenario:
     them ends below the floor or outside the airspeed limits (seed 0: the best loses 713 J/kg).
     """
     calm = tuple(c for c in scenario.air.components if not isinstance(c, DrydenTurbulence))
-    return dataclasses.replace(scenario, name=f"{scenario.name} (mean air)", air=Air(calm))
+    # seed 0: without turbulence the seed draws nothing, and every seed's mean air is then one flight
+    # (one digest), solved once for all of them
+    return dataclasses.replace(scenario, name=f"{scenario.name} (mean air)", air=Air(calm), seed=0)
 
 
 def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:

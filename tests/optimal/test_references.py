@@ -359,3 +359,5 @@ def test_mean_air_takes_out_the_turbulence_and_nothing_else():
         gusty.start, gusty.horizon, gusty.airframe, gusty.min_altitude)
     assert not is_clairvoyant(calm) and is_clairvoyant(gusty)
     assert mean_air(SHORT).air == SHORT.air
+    # every seed's mean air is one flight, so its optimum is solved once for all the seeds
+    assert mean_air(gusty.with_seed(3)).digest() == mean_air(gusty.with_seed(0)).digest()
