@@ -48,16 +48,8 @@ from optimal.result import (
     model_version,
 )
 from soarbench.atmosphere import Air, DrydenTurbulence
-from soarbench.model.plant import (
-    PITCH_MAX,
-    PITCH_MIN,
-    READING_NAMES,
-    ROLL_LIMIT,
-    Fidelity,
-    Plant,
-    make_plant,
-    realisation_step,
-)
+from soarbench.flight import COMMAND_HIGH, COMMAND_LOW
+from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant, realisation_step
 from soarbench.scenarios import Scenario
 
 ALTITUDE_MARGIN = 0.01  # m
@@ -177,8 +169,8 @@ class _IntervalNLP:
         # through turbulence the commands keep COMMAND_MARGIN inside the box: IPOPT relaxes bounds by ~1e-8,
         # and a flight clips its commands to the box, which a chaotic flight does not forgive
         margin = COMMAND_MARGIN if is_clairvoyant(scenario) else 0.0
-        lbu = np.tile([[PITCH_MIN + margin], [-ROLL_LIMIT + margin]], (1, n))
-        ubu = np.tile([[PITCH_MAX - margin], [ROLL_LIMIT - margin]], (1, n))
+        lbu = np.tile((COMMAND_LOW + margin)[:, None], (1, n))
+        ubu = np.tile((COMMAND_HIGH - margin)[:, None], (1, n))
         lbg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.min_airspeed + AIRSPEED_MARGIN)])
         ubg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.max_airspeed - AIRSPEED_MARGIN)])
         return {
@@ -190,8 +182,7 @@ class _IntervalNLP:
     def pack(self, states: np.ndarray, commands: np.ndarray) -> np.ndarray:
         """Decision vector from full states at nodes 0..N (n_state, N+1) and commands (2, N)."""
         z = states[self.free, 1:] / self.scale[:, None]
-        clipped = np.vstack([np.clip(commands[0], PITCH_MIN, PITCH_MAX), np.clip(commands[1], -ROLL_LIMIT, ROLL_LIMIT)])
-        return np.concatenate([z.ravel(order="F"), clipped.ravel(order="F")])
+        return np.concatenate([z.ravel(order="F"), in_box(commands).ravel(order="F")])
 
     def unpack(self, w: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(full states at nodes 0..N, commands (2, N)) from the decision vector."""
@@ -206,6 +197,11 @@ class _IntervalNLP:
 
 
 _NLPS: dict[tuple, _IntervalNLP] = {}
+
+
+def in_box(commands: np.ndarray) -> np.ndarray:
+    """Commands (2, N) clipped to the plant's box, as a flight clips each one (soarbench.flight.clip_command)."""
+    return np.clip(commands, COMMAND_LOW[:, None], COMMAND_HIGH[:, None])
 
 
 def realisation_digest(air: Air) -> str:
@@ -328,9 +324,7 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
             continue
         states, commands = nlp.unpack(np.asarray(solution["x"]).ravel(), x0)
-        # flown as any flight flies them: clipped to the box (soarbench.flight.clip_command)
-        commands = np.vstack([np.clip(commands[0], PITCH_MIN, PITCH_MAX),
-                              np.clip(commands[1], -ROLL_LIMIT, ROLL_LIMIT)])
+        commands = in_box(commands)  # flown as any flight flies them
         nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
         sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
         outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations, elapsed))

@@ -262,6 +262,12 @@ def mean_air_optimum(flight: Scenario, starts: int = 2) -> np.ndarray | None:
     return _MEAN_AIR_OPTIMA[digest]
 
 
+def _commands_fit(a: Scenario, b: Scenario) -> bool:
+    """Whether ``b``'s command sequence can fly ``a``: the same airframe, horizon and episode limits."""
+    return (a.airframe, a.horizon, a.min_altitude, a.min_airspeed, a.max_airspeed) == (
+        b.airframe, b.horizon, b.min_altitude, b.min_airspeed, b.max_airspeed)
+
+
 def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
     """How far flight ``b`` is from flight ``a``, for warm starts; None where ``b``'s commands cannot
     fly ``a`` (another air structure, airframe, horizon or limits).
@@ -274,9 +280,7 @@ def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
     """
     if is_clairvoyant(a) or is_clairvoyant(b):
         return None
-    same = (a.air.structure() == b.air.structure() and a.airframe == b.airframe and a.horizon == b.horizon
-            and (a.min_altitude, a.min_airspeed, a.max_airspeed) == (b.min_altitude, b.min_airspeed, b.max_airspeed))
-    if not same:
+    if a.air.structure() != b.air.structure() or not _commands_fit(a, b):
         return None
     sa, sb = a.start, b.start
     heading = math.remainder(sa.heading - sb.heading, 2 * math.pi)
@@ -702,12 +706,11 @@ def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -
     start (wind-allen-drift, a thermal carried by a 3 m/s wind, is allen-moderate's flight in the air's frame).
     """
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    limits = (flight.airframe, flight.horizon, flight.min_altitude, flight.min_airspeed, flight.max_airspeed)
     digest, rivals, seen = flight.digest(), [], set()
     for record in references:
-        other = Scenario.from_dict(record.scenario)
-        same = (other.airframe, other.horizon, other.min_altitude, other.min_airspeed, other.max_airspeed) == limits
-        if not same or record.scenario_digest == digest or (record.scenario_digest, int(record.seed)) in seen:
+        if record.scenario_digest == digest or (record.scenario_digest, int(record.seed)) in seen:
+            continue
+        if not _commands_fit(flight, Scenario.from_dict(record.scenario)):
             continue
         seen.add((record.scenario_digest, int(record.seed)))
         commands = _commands_of(store, record)
