@@ -83,9 +83,16 @@ def optimal(
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with store, Progress(*columns, console=console) as progress:
         bar = progress.add_task("references", total=total)
+
+        def finished(task) -> None:
+            progress.advance(bar)
+            if not console.is_terminal:  # a log has no live bar: one line per finished solve instead
+                done = int(progress.tasks[0].completed)
+                console.print(f"{done}/{total} {task.reference} {task.scenario.name} seed {task.air_seed}"
+                              f" done at {progress.tasks[0].elapsed:.0f} s", highlight=False, markup=False)
+
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
-                                 on_task=lambda task: progress.advance(bar), shipped=shipped_file,
-                                 solve_missing=not shipped_only)
+                                 on_task=finished, shipped=shipped_file, solve_missing=not shipped_only)
     console.print(f"{summary.shipped} shipped (re-flown and checked), {summary.solved} solved"
                   f" ({summary.failures} failure records), {summary.copied} records copied from other suites,"
                   f" {summary.skipped} already stored -> {store.path}", highlight=False)
