@@ -25,6 +25,13 @@ Honesty: the NLP is solved from several starts (real flights of simple controlle
 both turn directions, :mod:`optimal.guesses`); every converged command sequence is re-simulated
 through ``Plant.step`` from x_0 and the re-simulated energy is what is reported, with its gap to the
 NLP's. The result is a local optimum: another controller that beats it shows the reference is wrong.
+
+Through turbulence the flight is chaotic (``COMMAND_MARGIN``), so a KKT point certifies nothing that
+its flight does not: there the reference is the best *flight* among IPOPT's iterates [C]. Every
+iterate's commands are flown through ``Plant.step`` as they are found (:class:`_FlownIterates`; paper-t6:
+0.13 s of CPU per flight, 100 steps at 1.25 ms, against ~1.5 s per limited-memory iteration), and the best one that stays within the limits is reported, whether or
+not IPOPT converged: a command sequence that really flies that energy, so a lower bound of the
+interface ceiling, labelled with the iterate it came from.
 """
 
 from __future__ import annotations
@@ -93,6 +100,62 @@ def is_clairvoyant(scenario: Scenario) -> bool:
     return any(isinstance(c, DrydenTurbulence) for c in scenario.air.components)
 
 
+class _FlownIterates(ca.Callback):
+    """IPOPT's iteration callback: hands every iterate's decision vector (and objective) to ``watch``."""
+
+    def __init__(self, name: str, n_w: int, n_g: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": n_w, "lam_x": n_w, "g": n_g, "lam_g": n_g, "lam_p": n_p, "f": 1}
+        self.watch = None  # set around one solve (_BestFlight), None otherwise
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        size = self.sizes.get(ca.nlpsol_out(i), 0)
+        return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        if self.watch is not None:
+            self.watch(np.asarray(arg[0]).ravel(), float(arg[1]))
+        return [0]
+
+
+class _BestFlight:
+    """The best flight among the iterates of one start: each iterate's commands, clipped, flown from x_0."""
+
+    def __init__(self, nlp: _IntervalNLP, plant: Plant, scenario: Scenario, x0: np.ndarray) -> None:
+        self.nlp, self.plant, self.scenario, self.x0 = nlp, plant, scenario, x0
+        self.phase, self.iteration = "", 0
+        self.best: tuple | None = None  # (flown gain, commands, trajectory, NLP gain, phase, iteration)
+
+    def __call__(self, w: np.ndarray, objective: float) -> None:
+        _, commands = self.nlp.unpack(w, self.x0)
+        commands = in_box(commands)
+        gain, inside, trajectory = fly_commands(self.plant, self.scenario, commands)
+        if inside and (self.best is None or gain > self.best[0]):
+            self.best = (gain, commands, trajectory, -objective * ENERGY_SCALE, self.phase, self.iteration)
+        self.iteration += 1
+
+    def solve(self, nlp: _IntervalNLP, phase: str, **arguments) -> dict:
+        """``nlp.solver(**arguments)`` with every iterate flown (counted from 0 in each ``phase``)."""
+        self.phase, self.iteration, nlp.flown.watch = phase, 0, self
+        try:
+            return nlp.solver(**arguments)
+        finally:
+            nlp.flown.watch = None
+
+
 class _IntervalNLP:
     """The multiple-shooting NLP of one plant and horizon, built and compiled once (module docstring).
 
@@ -151,8 +214,12 @@ class _IntervalNLP:
         }
         options.update({f"ipopt.{k}": v for k, v in ipopt_options})
         name = f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}"
+        self.flown = None
         if realisation is not None:
             name += "_" + realisation_digest(realisation)
+            # through turbulence every iterate is flown (module docstring); the generated C is unchanged
+            self.flown = _FlownIterates(f"{name}_flown", self.n_w, nf * n + n, plant.n_state + plant.n_air)
+            options["iteration_callback"] = self.flown
         self.solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
         self.readings = plant.readings
         self.n_free = nf
@@ -308,18 +375,32 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             raise ValueError(f"guess {guess.label!r} has {guess.commands.shape[1]} commands, the horizon needs {steps}")
         t0 = time.perf_counter()
         start, rough_iterations = nlp.pack(guess.states, guess.commands), 0
+        flights = None if realisation is None else _BestFlight(nlp, plant, scenario, x0)
         if rough is not None:  # through turbulence: limited-memory iterations first, from wherever they stop
-            start = np.asarray(rough.solver(x0=start, p=parameters, **bounds)["x"]).ravel()
+            start = np.asarray(flights.solve(rough, "limited-memory", x0=start, p=parameters, **bounds)["x"]).ravel()
             rough_status = str(rough.solver.stats().get("return_status", "unknown"))
             check_not_interrupted(rough_status, f"interface reference of {scenario.name}, start {guess.label}")
             rough_iterations = int(rough.solver.stats().get("iter_count", 0))
-        solution = nlp.solver(x0=start, p=parameters, **bounds)
+        arguments = dict(x0=start, p=parameters, **bounds)
+        solution = nlp.solver(**arguments) if flights is None else flights.solve(nlp, hessian, **arguments)
         elapsed = time.perf_counter() - t0
         stats = nlp.solver.stats()
         status = str(stats.get("return_status", "unknown"))
         check_not_interrupted(status, f"interface reference of {scenario.name}, start {guess.label}")
         iterations = rough_iterations + int(stats.get("iter_count", -1))
         last_status = status
+        if flights is not None:  # through turbulence: the best flight among the iterates (module docstring)
+            if flights.best is None:
+                outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
+                continue
+            sim_gain, commands, trajectory, nlp_gain, phase, k = flights.best
+            outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations,
+                                         elapsed))
+            where = (f"best flown iterate: {phase} iteration {k} of start {guess.label}, IPOPT then ended with"
+                     f" {status}; a flight of these commands, a lower bound of the ceiling, not a KKT point")
+            if best is None or sim_gain > best[0]:
+                best = (sim_gain, status, iterations, nlp_gain, commands, True, trajectory, where)
+            continue
         if status not in CONVERGED:
             outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
             continue
@@ -328,11 +409,11 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
         sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
         outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations, elapsed))
-        candidate = (sim_gain, status, iterations, nlp_gain, commands, inside, trajectory)
+        candidate = (sim_gain, status, iterations, nlp_gain, commands, inside, trajectory, "")
         if best is None or sim_gain > best[0]:
             best = candidate
 
-    called = "" if realisation is None else "; the realisation's winds called"
+    called = "" if realisation is None else "; the realisation's winds called; the best flown iterate"
     if rough is not None:
         called += f"; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations"
     version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian{called}")
@@ -344,12 +425,13 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
                                nlp_energy_gain=None, discrepancy=None, commands=(), trajectory=None,
                                solve_time_s=time.perf_counter() - started,
                                iterations=outcomes[-1].iterations, **common)
-    sim_gain, status, iterations, nlp_gain, commands, inside, trajectory = best
+    sim_gain, status, iterations, nlp_gain, commands, inside, trajectory, where = best
     discrepancy = abs(sim_gain - nlp_gain)
-    honest = discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9) and inside
+    # a flown iterate's energy is its flight's own, whatever the NLP's value at that iterate
+    honest = inside and (realisation is not None or discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9))
     return ReferenceResult(
         status="ok" if honest else "resimulation_mismatch", ipopt_status=status,
         energy_gain_J_per_kg=sim_gain if honest else None, nlp_energy_gain=nlp_gain,
         discrepancy=discrepancy, commands=tuple((float(a), float(b)) for a, b in commands.T),
         trajectory=trajectory, solve_time_s=time.perf_counter() - started, iterations=iterations,
-        notes=(f"energy at the start {energy0:.3f} J/kg",), **common)
+        notes=(f"energy at the start {energy0:.3f} J/kg", *((where,) if where else ())), **common)

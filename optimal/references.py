@@ -201,7 +201,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE, seed,
                                           "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
-        note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped"))
+        note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped")) + _iterate_note(result)
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if warmed:
@@ -213,6 +213,11 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         records.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                            controller_version=reference_version(INTERFACE)))
     return records
+
+
+def _iterate_note(result: ReferenceResult) -> str:
+    """'; best flown iterate: ...' where the reference is one of IPOPT's iterates (through turbulence), else ''."""
+    return "".join(f"; {n}" for n in result.notes if n.startswith("best flown iterate"))
 
 
 def _warm_label(result: ReferenceResult, task: ReferenceTask) -> str:
@@ -672,7 +677,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                 why = (f"which beat the multi-start reference ({reference:.3f} J/kg)" if math.isfinite(reference)
                        else "the multi-start having stopped at IPOPT's cap")
                 note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg{gusts}; re-solved from the"
-                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}")
+                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}{_iterate_note(result)}")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
             store.write(new, replace=True)

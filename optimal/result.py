@@ -110,7 +110,10 @@ class ReferenceResult:
         status: ``"ok"``; ``"solver_failure"`` (no start converged: IPOPT's status is in
             ``ipopt_status``); or ``"resimulation_mismatch"`` (converged, but the re-simulated energy
             differs from the NLP's by more than 0.5 % of |dE|, or the re-simulated flight leaves the
-            episode's limits). Only ``"ok"`` carries an energy.
+            episode's limits). Only ``"ok"`` carries an energy. Through turbulence (``clairvoyant``) an
+            interface reference is ``"ok"`` when any IPOPT iterate's commands fly within the limits: its
+            energy is the best such flight's, converged or not (:mod:`optimal.interface`; ``notes`` say
+            which iterate).
         ipopt_status: IPOPT's return status of the reported solve (the best converged start, or the
             last failure).
         energy_gain_J_per_kg: re-simulated E(T) - E(0) in J/kg, E = g h + V^2/2 with V the airspeed

@@ -1,0 +1,54 @@
+"""Through turbulence the interface reference is the best flight among IPOPT's iterates.
+
+The flight is chaotic there (optimal.interface.COMMAND_MARGIN), so the reference is not the KKT point
+but the best command sequence IPOPT visited that flies within the limits: its energy must be its own
+flight's, it must exist when IPOPT stops at its cap, and more iterations can only add flights to pick
+from. A 10 s flight keeps the realisation's NLP small (it is compiled once, cached on disk).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optimal import interface
+from optimal.guesses import candidate_guesses, pick_starts
+from optimal.interface import fly_commands, interface_optimal
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
+from soarbench.model.plant import Fidelity, make_plant
+from soarbench.scenarios import Scenario, StartState
+
+GUSTY = Scenario("gusty-short", air=Air((BellThermal(w_max=3.0, radius=60.0),
+                                         DrydenTurbulence(intensity="moderate", seed=2))),
+                 start=StartState(x=-30.0, y=0.0, h=100.0), horizon=10.0)
+
+
+@pytest.fixture(scope="module")
+def start():
+    plant = make_plant(Fidelity.SIXDOF, GUSTY.air, GUSTY.airframe)
+    return pick_starts(candidate_guesses(plant, GUSTY), 1)
+
+
+def _solve(start, monkeypatch, limited_memory: int, exact: int):
+    monkeypatch.setattr(interface, "TURBULENT_LIMITED_MEMORY_ITERATIONS", limited_memory)
+    return interface_optimal(GUSTY, start, max_iter=exact)
+
+
+def test_a_turbulent_reference_stopped_at_the_cap_is_its_best_flown_iterate(start, monkeypatch):
+    result = _solve(start, monkeypatch, limited_memory=4, exact=3)
+    assert result.clairvoyant and result.ok
+    assert result.ipopt_status == "Maximum_Iterations_Exceeded"
+    # the number is the flight of the stored commands, to the last bit, and that flight keeps the limits
+    plant = make_plant(Fidelity.SIXDOF, GUSTY.air, GUSTY.airframe)
+    flown, inside, _ = fly_commands(plant, GUSTY, np.array(result.commands).T)
+    assert inside and flown == result.energy_gain_J_per_kg
+    assert any(n.startswith("best flown iterate") and "lower bound" in n for n in result.notes)
+    assert "best flown iterate" in result.model_version
+
+
+def test_more_iterations_only_add_flights_to_choose_from(start, monkeypatch):
+    few = _solve(start, monkeypatch, limited_memory=4, exact=3)
+    more = _solve(start, monkeypatch, limited_memory=4, exact=12)
+    # the same start, the same first iterates: the best of a longer run can only be as good or better
+    assert more.energy_gain_J_per_kg >= few.energy_gain_J_per_kg
+    assert more.iterations > few.iterations
