@@ -28,10 +28,11 @@ NLP's. The result is a local optimum: another controller that beats it shows the
 
 Through turbulence the flight is chaotic (``COMMAND_MARGIN``), so a KKT point certifies nothing that
 its flight does not: there the reference is the best *flight* among IPOPT's iterates [C]. Every
-iterate's commands are flown through ``Plant.step`` as they are found (:class:`_FlownIterates`; paper-t6:
-0.13 s of CPU per flight, 100 steps at 1.25 ms, against ~1.5 s per limited-memory iteration), and the best one that stays within the limits is reported, whether or
-not IPOPT converged: a command sequence that really flies that energy, so a lower bound of the
-interface ceiling, labelled with the iterate it came from.
+iterate's commands are flown through ``Plant.step`` as they are found (:class:`_FlownIterates`;
+paper-t6: 0.13 s of CPU per flight, 100 steps at 1.25 ms, against ~1.5 s per limited-memory
+iteration), and the best one that stays within the limits is reported, whether or not IPOPT
+converged: a command sequence that really flies that energy, so a lower bound of the interface
+ceiling, labelled with the iterate it came from.
 """
 
 from __future__ import annotations

@@ -52,3 +52,16 @@ def test_more_iterations_only_add_flights_to_choose_from(start, monkeypatch):
     # the same start, the same first iterates: the best of a longer run can only be as good or better
     assert more.energy_gain_J_per_kg >= few.energy_gain_J_per_kg
     assert more.iterations > few.iterations
+
+
+def test_a_shipped_entry_keeps_which_iterate_its_reference_is():
+    from optimal.shipped import _how_it_was_made
+
+    message = ("IPOPT Maximum_Iterations_Exceeded; re-simulated 636.000 J/kg; best flown iterate: limited-memory"
+               " iteration 384 of start mean-air-optimum, IPOPT then ended with Maximum_Iterations_Exceeded; a flight"
+               " of these commands, a lower bound of the ceiling, not a KKT point; clairvoyant: knows this seed's"
+               " realised gusts")
+    how = _how_it_was_made(message, "ok")
+    assert how.startswith("IPOPT Maximum_Iterations_Exceeded; best flown iterate: limited-memory iteration 384")
+    assert "a lower bound of the ceiling" in how and how.endswith("clairvoyant: knows this seed's realised gusts")
+    assert "re-simulated" not in how  # the number is the entry's own field
