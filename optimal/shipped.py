@@ -16,8 +16,9 @@ Nothing is taken on trust: before a run uses an entry, its commands are flown ag
 scenario's start through the same ``Plant.step`` the environment steps (the airframe controls through
 the airframe reference's own re-simulation), and the entry is refused, with one line naming the
 scenario, when the flown energy differs from the shipped one by more than ``RESIMULATION_TOLERANCE``
-or the flight leaves the episode's limits. A model change cannot reach a stale entry at all: the
-model and reference versions are in the key.
+(``TURBULENT_RESIMULATION_TOLERANCE`` for a turbulent seed, whose flight is chaotic) or the flight
+leaves the episode's limits. A model change cannot reach a stale entry at all: the model and
+reference versions are in the key.
 
 The file is a function of a results store (:func:`export_entries`): no wall-clock time, date or path
 is in it, entries are sorted and numbers written with Python's shortest round-trip ``repr``, so the
@@ -47,6 +48,13 @@ FORMAT = 1
 # the same Plant.step give the same flight to rounding (~1e-9 J/kg between compiled C and CasADi's
 # virtual machine), while one command changed by 0.01 rad moves a 100 s flight by far more.
 RESIMULATION_TOLERANCE = 1e-6
+# The same for a turbulent entry (seed given), whose flight is chaotic. Measured on paper-t6 seeds 0 and 1
+# (2026-12-20): compiled C and the virtual machine still fly them bit-identically, but every command moved
+# by one ulp (random signs) moves the energy by up to 1.0e-6 J/kg, and by 1e-12 rad up to 0.04 J/kg; the
+# first command alone moved by 1e-9 rad, by 13-44 J/kg (the 90th: by 1e-7 J/kg, little time is left to
+# amplify it). So a machine whose libm rounds one cosine differently could miss 1e-6; 1e-3 J/kg keeps
+# ~1000x that margin, and an entry is still used only where its commands fly its energy to 1e-3 J/kg.
+TURBULENT_RESIMULATION_TOLERANCE = 1e-3
 
 # A stored record's energy and its commands re-flown may differ by this much (J/kg): records flown before
 # the runner drove the plant directly saw each command through a [-1, 1] action and back (~1e-13 rad),
@@ -186,6 +194,7 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
     """Write a shipped file: sorted, deterministic (module docstring), one entry per line."""
     header = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
+              "turbulent_resimulation_tolerance_J_per_kg": TURBULENT_RESIMULATION_TOLERANCE,
               "verify_tolerance": VERIFY_TOLERANCE}
     lines = [json.dumps(e, sort_keys=True, separators=(",", ":"), allow_nan=False) for e in entries]
     head = json.dumps(header, sort_keys=True, allow_nan=False)[:-1]  # one entry per line: a diff shows the solve
@@ -224,7 +233,8 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
         interval = float(entry["control_interval_s"])
         flown, inside, trajectory = _fly_airframe(scenario, commands, interval)
     shipped = float(entry["energy_gain_J_per_kg"])
-    if not (math.isfinite(flown) and abs(flown - shipped) <= RESIMULATION_TOLERANCE and inside):
+    tolerance = RESIMULATION_TOLERANCE if entry["seed"] is None else TURBULENT_RESIMULATION_TOLERANCE
+    if not (math.isfinite(flown) and abs(flown - shipped) <= tolerance and inside):
         why = "leaves the episode's limits" if not inside and math.isfinite(flown) else \
             f"re-flies to {flown:.6f} J/kg, shipped {shipped:.6f} J/kg"
         raise RefusedReference(f"shipped reference {_where(entry)} refused: its commands {why}"

@@ -65,3 +65,23 @@ def test_a_shipped_entry_keeps_which_iterate_its_reference_is():
     assert how.startswith("IPOPT Maximum_Iterations_Exceeded; best flown iterate: limited-memory iteration 384")
     assert "a lower bound of the ceiling" in how and how.endswith("clairvoyant: knows this seed's realised gusts")
     assert "re-simulated" not in how  # the number is the entry's own field
+
+
+def test_every_shipped_turbulent_reference_re_flies_and_one_moved_command_is_refused():
+    from optimal.shipped import RefusedReference, load_entries, result_of
+    from soarbench.scenarios import load_suite
+
+    scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}
+    turbulent = [e for e in load_entries().values() if e["seed"] is not None and e["status"] == "ok"
+                 and e["reference"] == "optimal-interface"]
+    assert turbulent, "the shipped file holds turbulent interface references (paper-t6)"
+    for entry in turbulent:
+        flight = scenarios[entry["scenario_digest"]].with_seed(entry["seed"])
+        result = result_of(entry, flight)
+        assert result.clairvoyant and result.energy_gain_J_per_kg == pytest.approx(entry["energy_gain_J_per_kg"],
+                                                                                   abs=1e-3)
+        # chaos makes the check sharp: the first roll command moved by 1e-9 rad flies >1 J/kg differently
+        moved = {**entry, "commands": [list(c) for c in entry["commands"]]}
+        moved["commands"][0][1] += 1e-9
+        with pytest.raises(RefusedReference, match=entry["scenario_name"]):
+            result_of(moved, flight)
