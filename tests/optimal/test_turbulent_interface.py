@@ -3,7 +3,7 @@
 The flight is chaotic there (optimal.interface.COMMAND_MARGIN), so the reference is not the KKT point
 but the best command sequence IPOPT visited that flies within the limits: its energy must be its own
 flight's, it must exist when IPOPT stops at its cap, and more iterations can only add flights to pick
-from. A 10 s flight keeps the realisation's NLP small (it is compiled once, cached on disk).
+from. A 6 s flight through 4 modes per field keeps the realisation's NLPs small (compiled once, cached).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from soarbench.model.plant import Fidelity, make_plant
 from soarbench.scenarios import Scenario, StartState
 
 GUSTY = Scenario("gusty-short", air=Air((BellThermal(w_max=3.0, radius=60.0),
-                                         DrydenTurbulence(intensity="moderate", seed=2))),
-                 start=StartState(x=-30.0, y=0.0, h=100.0), horizon=10.0)
+                                         DrydenTurbulence(intensity="moderate", seed=2, n_modes=4))),
+                 start=StartState(x=-30.0, y=0.0, h=100.0), horizon=6.0)
 
 
 @pytest.fixture(scope="module")
