@@ -14,10 +14,11 @@ attack and the wind-axis bank as controls instead of the commanded attitude:
                h >= min_altitude, min_airspeed <= V <= max_airspeed        (every node)
 
 Direct multiple shooting with one node per control interval and classic RK4 sub-steps of at most
-0.125 s inside each interval. The grid is refined (halving the interval, warm-started from the
-coarser solution) until the optimum moves by less than 0.5 %; the value on the finest grid is
-reported. Every optimum is re-simulated with 8x finer RK4 sub-steps from the start state, and the
-gap is reported as the discrepancy.
+0.125 s inside each interval; through turbulence at most the 3-DOF plant's own sub-step (0.05 s), what
+the gust field's shortest wave needs (:data:`TURBULENT_MAX_SUBSTEP`). The grid is refined (halving the
+interval, warm-started from the coarser solution) until the optimum moves by less than 0.5 %; the
+value on the finest grid is reported. Every optimum is re-simulated with 8x finer RK4 sub-steps from
+the start state, and the gap is reported as the discrepancy.
 
 Initial guesses are the simple flights of :mod:`optimal.guesses` flown in the 3-DOF *plant*
 (theta, phi interface), converted to (alpha, bank) controls and re-integrated on the grid.
@@ -50,13 +51,28 @@ from optimal.result import (
 )
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import specific_energy
-from soarbench.model.plant import READING_NAMES, ROLL_LIMIT, Fidelity, initial_state, make_plant, realisation_wind
+from soarbench.model.plant import (
+    READING_NAMES,
+    ROLL_LIMIT,
+    SUBSTEPS,
+    Fidelity,
+    initial_state,
+    make_plant,
+    realisation_wind,
+)
 from soarbench.model.pointmass import air_relative_dynamics
 from soarbench.scenarios import Scenario
 
 STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading")
 _STATE_SCALE = np.array([100.0, 100.0, 100.0, 10.0, 1.0, 10.0])
 MAX_SUBSTEP = 0.125  # s, RK4 sub-step of the shooting integrator
+# s, through turbulence: the 3-DOF plant's own sub-step, chosen for the gust field's shortest wave
+# (soarbench.atmosphere.dryden.MAX_WAVENUMBER). Measured on paper-t6 seeds 0-4, the mean-air
+# optimum's controls flown on the 0.5 s grid: at 0.125 s the gains (91.6, -73.7, -973.6, -854.4,
+# 821.3 J/kg) are up to 103 J/kg from the 8x finer re-simulation's (95.7, -81.9, -978.8, -751.7,
+# 819.5), far outside its check; at 0.05 s within 0.08 J/kg (1.6 where the flight goes below the
+# ground, seed 2). The flight is not chaotic: one control moved by 1e-9 rad moves it by ~1e-6 J/kg.
+TURBULENT_MAX_SUBSTEP = 1.0 / SUBSTEPS[Fidelity.POINTMASS]
 RESIMULATION_REFINEMENT = 8  # the re-simulation's sub-steps are this much finer
 DEFAULT_GRIDS = (0.5, 0.25, 0.125)  # s, control intervals tried in turn
 GUESS_BANK_LIMIT = math.radians(35.0)  # bank of the 3-DOF plant flights that seed the NLP [C]
@@ -97,6 +113,12 @@ def _realisation_rates(scenario: Scenario) -> ca.Function:
     unused = ca.MX.sym("air", scenario.air.n_parameters)
     return ca.Function("pointmass_rates_called_wind", [S, C, unused, T],
                        [given_rates(S, C, T, *wind(ca.vertcat(S[0:3], T)))], ["state", "control", "air", "t"], ["rate"])
+
+
+def _substeps(scenario: Scenario, interval: float) -> int:
+    """RK4 sub-steps per control interval of ``interval`` s: MAX_SUBSTEP, through turbulence TURBULENT_MAX_SUBSTEP."""
+    longest = TURBULENT_MAX_SUBSTEP if is_clairvoyant(scenario) else MAX_SUBSTEP
+    return max(1, math.ceil(interval / longest - 1e-9))
 
 
 def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int,
@@ -144,7 +166,7 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
         return _NLPS[key]
     rates = _rates_function(scenario)
     n_air = scenario.air.n_parameters
-    substeps = max(1, math.ceil(interval / MAX_SUBSTEP - 1e-9))
+    substeps = _substeps(scenario, interval)
     advance = _interval_function(rates, n_air, interval, substeps)  # also integrates guesses, in numbers
     shooting = advance if realisation is None else _interval_function(_realisation_rates(scenario), n_air, interval,
                                                                       substeps, ca.MX)
@@ -320,7 +342,7 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     RK4 with ``RESIMULATION_REFINEMENT`` times finer sub-steps than the NLP's. Returns (energy gain
     in J/kg, whether every node 1..N is within the episode's limits, the trajectory at the nodes).
     """
-    substeps = max(1, math.ceil(interval / MAX_SUBSTEP - 1e-9)) * RESIMULATION_REFINEMENT
+    substeps = _substeps(scenario, interval) * RESIMULATION_REFINEMENT
     fine = _interval_function(_rates_function(scenario), scenario.air.n_parameters, interval, substeps)
     states = _integrate(fine, _start(scenario), controls, scenario.air.parameter_vector(), interval)
     energy = _energy(states)
@@ -428,7 +450,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             best = solution
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
                             f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
-                            + (f"; the realisation's winds called; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
+                            + (f"; the realisation's winds called, RK4 <= {TURBULENT_MAX_SUBSTEP:g} s; first up to"
+                               f" {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
                                " limited-memory iterations" if is_clairvoyant(scenario) else ""))
 
     def failure(status: str, interval: float, iterations: int) -> ReferenceResult:

@@ -1,12 +1,26 @@
 """The airframe NLP through turbulence shoots with its realisation's winds called: the same rates, value
-and derivatives, as the written-out 3-DOF equations the rest of the reference integrates."""
+and derivatives, as the written-out 3-DOF equations the rest of the reference integrates; and at the
+3-DOF plant's sub-step, fine enough for the gust field that its flights pass the re-simulation check."""
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
 
-from optimal.airframe import _interval_function, _rates_function, _realisation_rates
+from optimal.airframe import (
+    MAX_SUBSTEP,
+    _energy,
+    _integrate,
+    _interval_function,
+    _rates_function,
+    _realisation_rates,
+    _start,
+    _substeps,
+    resimulate_controls,
+)
+from optimal.result import MAX_RELATIVE_DISCREPANCY
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind
 from soarbench.scenarios import Scenario
 
@@ -50,3 +64,22 @@ def test_called_interval_integrates_like_the_written_out_one():
     args = (state, control, AIR.parameter_vector(), 3.0)
     np.testing.assert_allclose(np.asarray(called(*args), dtype=float), np.asarray(written(*args), dtype=float),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_through_turbulence_the_grid_integrates_as_finely_as_the_re_simulation_checks():
+    # 40 s of a steady left turn through moderate gusts, on the first (0.5 s) grid
+    scenario = Scenario(name="dryden-check", air=AIR, horizon=40.0)
+    controls = np.vstack([np.full(80, 0.10), np.full(80, 0.5)])
+    x0, air, rates = _start(scenario), AIR.parameter_vector(), _rates_function(scenario)
+
+    def gain(substeps: int) -> float:
+        energy = _energy(_integrate(_interval_function(rates, AIR.n_parameters, 0.5, substeps), x0, controls, air, 0.5))
+        return float(energy[-1] - energy[0])
+
+    resimulated, inside, _ = resimulate_controls(scenario, controls, 0.5)
+    assert inside
+    nlp_error = abs(gain(_substeps(scenario, 0.5)) - resimulated)
+    assert nlp_error <= 0.1 * MAX_RELATIVE_DISCREPANCY * abs(resimulated)
+    # the deterministic flights' sub-step misses the gusts' short waves: far more than the plant's does
+    coarse = math.ceil(0.5 / MAX_SUBSTEP)
+    assert abs(gain(coarse) - resimulated) > 10 * nlp_error
