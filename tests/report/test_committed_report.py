@@ -1,11 +1,18 @@
-"""The committed paper report (reports/paper/, model v2): no normalised score above 1 unless flagged."""
+"""The committed paper report (reports/paper/, model v2): no normalised score above 1 unless flagged, and
+its turbulent rows are what the code flies now."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
+import numpy as np
+import pytest
+
+from soarbench.harness.records import Status
+from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.report.analysis import BEATS_REFERENCE_TOLERANCE, REFERENCE_NAMES
+from soarbench.scenarios import load_suite
 
 REPORT = Path(__file__).resolve().parents[2] / "reports" / "paper" / "report.md"
 
@@ -44,3 +51,23 @@ def test_no_score_above_one_unless_the_report_flags_a_beaten_reference():
         assert (suite, controller.rstrip(" †‡")) in flagged, (suite, controller, score)
     # and no score is blown up by a tiny span (model v1's committed report reached S = 6.8)
     assert min(scores.values()) > -10.0
+
+
+@pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude"])
+def test_the_committed_paper_t6_rows_are_what_the_code_flies_now(controller):
+    # Through paper-t6's gusts a 1e-9 rad change of one command moves the energy by tens of J/kg
+    # (optimal/shipped.py), so any change to the flight loop (plant, runner, action round trip) shows
+    # in these means: re-flying all 20 seeds must give the committed figure to its printed digit, or
+    # the report must be regenerated with the change (README, "make paper").
+    summary = _table_after(REPORT.read_text(), "*Every suite x controller x fidelity")
+    row = next(r for r in summary if (r["suite"], r["controller"], r["fidelity"]) == ("paper-t6", controller, "sixdof"))
+    committed = float(row["mean raw ΔE at end (J/kg)"])
+    suite = load_suite("paper-t6")
+    scenario, = suite.scenarios
+    gains = []
+    for seed in suite.seeds(scenario.name):
+        record = run_episode(EpisodeTask(suite.name, scenario, controller, seed, "sixdof"))
+        assert record.status in (Status.OK, Status.TERMINATED), record.message
+        gains.append(record.metrics["energy_gain_J_per_kg"])
+    assert len(gains) == 20
+    assert float(np.mean(gains)) == pytest.approx(committed, abs=0.05 + 1e-9)
