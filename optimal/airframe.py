@@ -17,8 +17,10 @@ Direct multiple shooting with one node per control interval and classic RK4 sub-
 0.125 s inside each interval; through turbulence at most the 3-DOF plant's own sub-step (0.05 s), what
 the gust field's shortest wave needs (:data:`TURBULENT_MAX_SUBSTEP`). The grid is refined (halving the
 interval, warm-started from the coarser solution) until the optimum moves by less than 0.5 %; the
-value on the finest grid is reported. Every optimum is re-simulated with 8x finer RK4 sub-steps from
-the start state, and the gap is reported as the discrepancy.
+value on the finest grid is reported. Through turbulence only the first grid is solved
+(:data:`TURBULENT_GRIDS`): its optimum is a lower bound of the finer grids' ceilings, whose controls
+include it. Every optimum is re-simulated with 8x finer RK4 sub-steps from the start state, and the gap
+is reported as the discrepancy.
 
 Initial guesses are the simple flights of :mod:`optimal.guesses` flown in the 3-DOF *plant*
 (theta, phi interface), converted to (alpha, bank) controls and re-integrated on the grid.
@@ -75,6 +77,11 @@ MAX_SUBSTEP = 0.125  # s, RK4 sub-step of the shooting integrator
 TURBULENT_MAX_SUBSTEP = 1.0 / SUBSTEPS[Fidelity.POINTMASS]
 RESIMULATION_REFINEMENT = 8  # the re-simulation's sub-steps are this much finer
 DEFAULT_GRIDS = (0.5, 0.25, 0.125)  # s, control intervals tried in turn
+# Through turbulence the first grid only [C]: paper-t6 seed 0's 0.5 s grid converged (736 iterations,
+# L-BFGS then exact, 380 s beside two solves), its 0.25 s refinement, warm-started from it, did not
+# (IPOPT's 500-iteration cap, 1260 s: the gusts' exact Hessian is indefinite, as for the interface NLP).
+# A coarser grid's controls are feasible on every finer one, so its optimum is a lower bound there.
+TURBULENT_GRIDS = DEFAULT_GRIDS[:1]
 GUESS_BANK_LIMIT = math.radians(35.0)  # bank of the 3-DOF plant flights that seed the NLP [C]
 GRID_TOLERANCE = 0.005  # relative change of the optimum between two grids [spec]
 ALTITUDE_MARGIN = 0.01  # m, as in the interface reference
@@ -379,7 +386,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         starts: initial guesses solved on the first grid (best simple flights, both turn directions);
             the best optimum is then refined.
         grids: control intervals (s), coarse to fine; each must divide the horizon and the previous
-            interval. Refinement stops as soon as two successive grids agree within 0.5 %.
+            interval. Refinement stops as soon as two successive grids agree within 0.5 %. Through
+            turbulence only the first is solved (TURBULENT_GRIDS).
         bank_limit: |mu| bound (rad); default the agents' ROLL_LIMIT.
         load_factor_limit: n bound (default 3.0, see :mod:`optimal.limits`).
         max_iter: IPOPT iteration limit per solve.
@@ -400,6 +408,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     started = time.perf_counter()
     if not grids:
         raise ValueError("grids must name at least one control interval")
+    if is_clairvoyant(scenario):
+        grids = grids[: len(TURBULENT_GRIDS)]
     for interval in grids:
         steps = scenario.horizon / interval
         if interval <= 0 or abs(steps - round(steps)) > 1e-9:
@@ -451,8 +461,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
                             f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
                             + (f"; the realisation's winds called, RK4 <= {TURBULENT_MAX_SUBSTEP:g} s; first up to"
-                               f" {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
-                               " limited-memory iterations" if is_clairvoyant(scenario) else ""))
+                               f" {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations; the first grid"
+                               " only" if is_clairvoyant(scenario) else ""))
 
     def failure(status: str, interval: float, iterations: int) -> ReferenceResult:
         return ReferenceResult(status="solver_failure", ipopt_status=status, energy_gain_J_per_kg=None,
@@ -480,6 +490,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             converged_grid = True
             break
     notes.append("grid values: " + ", ".join(f"{iv:g} s -> {v:.2f} J/kg" for iv, v in zip(grids, values, strict=False)))
+    if is_clairvoyant(scenario):
+        notes.append(f"through turbulence the {grids[0]:g} s grid only: a lower bound of finer grids' optima")
     status, iterations, controls = solution.status, solution.iterations, solution.controls
 
     sim_gain, inside, trajectory = resimulate_controls(scenario, controls, grid.interval)

@@ -146,7 +146,7 @@ def entry_from_record(record: EpisodeRecord, turbulent: bool) -> dict[str, Any] 
 
 # The parts of a reference record's message that say how it was solved, in the order they are kept.
 _HOW = ("IPOPT", "best flown iterate", "a flight of these commands", "3-DOF point mass", "alpha in", "grid values",
-        "re-solved from", "warm start", "the mirror image", "clairvoyant")
+        "through turbulence", "re-solved from", "warm start", "the mirror image", "clairvoyant")
 
 
 def _how_it_was_made(message: str, status: str) -> str:

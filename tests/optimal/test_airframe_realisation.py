@@ -9,6 +9,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from optimal import airframe
 from optimal.airframe import (
     MAX_SUBSTEP,
     _energy,
@@ -22,7 +23,8 @@ from optimal.airframe import (
 )
 from optimal.result import MAX_RELATIVE_DISCREPANCY
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind
-from soarbench.scenarios import Scenario
+from soarbench.harness.records import Status
+from soarbench.scenarios import Scenario, StartState
 
 AIR = Air((BellThermal(w_max=3.0, radius=60.0, x=20.0), MeanWind(north=1.5),
            DrydenTurbulence(intensity="moderate", seed=5, drift_north=1.5)))
@@ -83,3 +85,26 @@ def test_through_turbulence_the_grid_integrates_as_finely_as_the_re_simulation_c
     # the deterministic flights' sub-step misses the gusts' short waves: far more than the plant's does
     coarse = math.ceil(0.5 / MAX_SUBSTEP)
     assert abs(gain(coarse) - resimulated) > 10 * nlp_error
+
+
+def test_a_turbulent_airframe_reference_is_its_first_grid_a_flight_that_says_so(monkeypatch):
+    # 6 s through 4 Dryden modes per field: small NLPs, solved in CasADi's virtual machine (no compile)
+    monkeypatch.setenv("SOARBENCH_NO_COMPILE", "1")
+    monkeypatch.setattr(airframe, "TURBULENT_LIMITED_MEMORY_ITERATIONS", 30)
+    gusty = Scenario("gusty-short", air=Air((BellThermal(w_max=3.0, radius=60.0),
+                                             DrydenTurbulence(intensity="moderate", seed=2, n_modes=4))),
+                     start=StartState(x=-30.0, y=0.0, h=100.0), horizon=6.0)
+    result = airframe.airframe_optimal(gusty, 1)
+    assert result.clairvoyant and result.ok, (result.status, result.ipopt_status)
+    assert result.control_interval_s == airframe.TURBULENT_GRIDS[-1] == airframe.DEFAULT_GRIDS[0]
+    assert any("grid only" in n and "lower bound" in n for n in result.notes)
+    assert "the first grid only" in result.model_version
+    # its energy is the re-simulated flight of its controls, which keeps the limits
+    flown, inside, _ = resimulate_controls(gusty, np.array(result.commands).T, result.control_interval_s)
+    assert inside and flown == result.energy_gain_J_per_kg
+    assert result.discrepancy <= MAX_RELATIVE_DISCREPANCY * abs(flown)
+    # and a shipped entry of it keeps that it is the first grid only
+    from optimal.shipped import _how_it_was_made
+
+    message = f"3-DOF point mass, (alpha, bank) every 0.5 s; IPOPT {result.ipopt_status}; {'; '.join(result.notes)}"
+    assert "through turbulence the 0.5 s grid only" in _how_it_was_made(message, Status.OK)
