@@ -13,6 +13,7 @@ from optimal import airframe
 from optimal.airframe import (
     MAX_SUBSTEP,
     _energy,
+    _folded_interval_function,
     _integrate,
     _interval_function,
     _rates_function,
@@ -108,3 +109,12 @@ def test_a_turbulent_airframe_reference_is_its_first_grid_a_flight_that_says_so(
 
     message = f"3-DOF point mass, (alpha, bank) every 0.5 s; IPOPT {result.ipopt_status}; {'; '.join(result.notes)}"
     assert "through turbulence the 0.5 s grid only" in _how_it_was_made(message, Status.OK)
+
+
+def test_the_folded_re_simulation_integrates_to_the_bit_as_the_written_out_one():
+    scenario = _scenario()
+    n_air, rates = AIR.n_parameters, _rates_function(scenario)
+    args = (np.array([-30.0, 15.0, 95.0, 9.5, -0.05, 0.7]), np.array([0.09, 0.4]), AIR.parameter_vector(), 3.0)
+    written = np.asarray(_interval_function(rates, n_air, 0.5, 16)(*args), dtype=float)
+    folded = np.asarray(_folded_interval_function(rates, n_air, 0.5, 16)(*args), dtype=float)
+    assert np.array_equal(folded, written)
