@@ -110,7 +110,8 @@ def optimal(
         from optimal.references import improve_interface_references
 
         with open_store(results, create=False) as improving:
-            tried = improve_interface_references(improving)
+            flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
+            tried = improve_interface_references(improving, flights=flights)
         for item in tried:
             after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
             before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \

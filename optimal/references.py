@@ -39,7 +39,7 @@ import functools
 import hashlib
 import math
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -615,7 +615,8 @@ class Improvement:
 
 
 def improve_interface_references(store, tolerance: float = 1e-3,
-                                 on_task: Callable[[Improvement], None] | None = None) -> list[Improvement]:
+                                 on_task: Callable[[Improvement], None] | None = None,
+                                 flights: Collection[tuple[str, int]] | None = None) -> list[Improvement]:
     """Re-solve every stored interface reference that a stored controller flight beats, from that flight.
 
     A local NLP optimum is not a proof (SPEC 2): when a controller (the clairvoyant ``optimal-mpc``,
@@ -627,7 +628,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     A stored solver failure is re-solved the same way, from the best rival flight (every flight beats
     no reference), and for a failure the stored optima of the other flights with the same airframe,
     horizon and limits, flown here, are rivals too; a converged result replaces the failure record, a
-    failed one leaves it stored.
+    failed one leaves it stored. ``flights``: only the references of these (scenario digest, seed)
+    pairs (the suites and seeds a command names; None: every stored one).
     Returns what was tried.
     """
     records = store.records()
@@ -635,7 +637,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     failures = [r for r in records if r.controller == INTERFACE and r.status == Status.SOLVER_FAILURE]
     by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
     for r in references + failures:
-        by_flight[(r.scenario_digest, int(r.seed))].append(r)
+        if flights is None or (r.scenario_digest, int(r.seed)) in flights:
+            by_flight[(r.scenario_digest, int(r.seed))].append(r)
     done: list[Improvement] = []
     for (digest, seed), group in sorted(by_flight.items()):
         scenario = Scenario.from_dict(group[0].scenario)

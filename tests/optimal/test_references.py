@@ -361,3 +361,19 @@ def test_mean_air_takes_out_the_turbulence_and_nothing_else():
     assert mean_air(SHORT).air == SHORT.air
     # every seed's mean air is one flight, so its optimum is solved once for all the seeds
     assert mean_air(gusty.with_seed(3)).digest() == mean_air(gusty.with_seed(0)).digest()
+
+
+def test_improving_is_limited_to_the_flights_asked_for(tmp_path):
+    from optimal.references import improve_interface_references, reference_version
+
+    # a beaten reference, but the command asked for another scenario's (soarbench optimal --suite ...)
+    weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+                       controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
+    weak = dataclasses.replace(weak, controller_version=reference_version(INTERFACE))
+    better = run_episode(EpisodeTask("t", SHORT, "pilot-centring", 0, "sixdof"))
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([weak, better])
+        assert improve_interface_references(store, flights={("0123456789abcdef", 0), (SHORT.digest(), 1)}) == []
+        stored = [r for r in store.records() if r.controller == INTERFACE]
+    assert len(stored) == 1 and stored[0].message == weak.message  # untouched
+    assert stored[0].metrics["energy_gain_J_per_kg"] == weak.metrics["energy_gain_J_per_kg"]
