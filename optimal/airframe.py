@@ -14,8 +14,9 @@ attack and the wind-axis bank as controls instead of the commanded attitude:
                h >= min_altitude, min_airspeed <= V <= max_airspeed        (every node)
 
 Direct multiple shooting with one node per control interval and classic RK4 sub-steps of at most
-0.125 s inside each interval; through turbulence at most the 3-DOF plant's own sub-step (0.05 s), what
-the gust field's shortest wave needs (:data:`TURBULENT_MAX_SUBSTEP`). The grid is refined (halving the
+0.125 s inside each interval; through turbulence first the 3-DOF plant's own sub-step (0.05 s), then,
+warm-started from that optimum, a 4x finer one (:data:`TURBULENT_MAX_SUBSTEP`), which the gust field's
+shortest waves need at the optimum's speeds. The grid is refined (halving the
 interval, warm-started from the coarser solution) until the optimum moves by less than 0.5 %; the
 value on the finest grid is reported. Through turbulence only the first grid is solved
 (:data:`TURBULENT_GRIDS`): its optimum is a lower bound of the finer grids' ceilings, whose controls
@@ -68,13 +69,19 @@ from soarbench.scenarios import Scenario
 STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading")
 _STATE_SCALE = np.array([100.0, 100.0, 100.0, 10.0, 1.0, 10.0])
 MAX_SUBSTEP = 0.125  # s, RK4 sub-step of the shooting integrator
-# s, through turbulence: the 3-DOF plant's own sub-step, chosen for the gust field's shortest wave
-# (soarbench.atmosphere.dryden.MAX_WAVENUMBER). Measured on paper-t6 seeds 0-4, the mean-air
-# optimum's controls flown on the 0.5 s grid: at 0.125 s the gains (91.6, -73.7, -973.6, -854.4,
-# 821.3 J/kg) are up to 103 J/kg from the 8x finer re-simulation's (95.7, -81.9, -978.8, -751.7,
-# 819.5), far outside its check; at 0.05 s within 0.08 J/kg (1.6 where the flight goes below the
-# ground, seed 2). The flight is not chaotic: one control moved by 1e-9 rad moves it by ~1e-6 J/kg.
-TURBULENT_MAX_SUBSTEP = 1.0 / SUBSTEPS[Fidelity.POINTMASS]
+# s, through turbulence the search's sub-step: the 3-DOF plant's own, chosen for the gust field's
+# shortest wave at 10 m/s (soarbench.atmosphere.dryden.MAX_WAVENUMBER). Measured on paper-t6 seeds 0-4,
+# the mean-air optimum's controls flown on the 0.5 s grid: at 0.125 s the gains (91.6, -73.7, -973.6,
+# -854.4, 821.3 J/kg) are up to 103 J/kg from the 8x finer re-simulation's (95.7, -81.9, -978.8,
+# -751.7, 819.5); at 0.05 s within 0.08 J/kg (1.6 where the flight goes below the ground, seed 2).
+# The flight is not chaotic: one control moved by 1e-9 rad moves it by ~1e-6 J/kg.
+TURBULENT_SEARCH_SUBSTEP = 1.0 / SUBSTEPS[Fidelity.POINTMASS]
+# s, through turbulence the final sub-step. The optimum found at 0.05 s exploits that step's error:
+# paper-t6 seed 0's (NLP +1309.7 J/kg, up to 13.7 m/s, where the 2 m wave passes in 0.15 s) flies
+# 1294.7 / 1291.9 / 1291.7 / 1291.705 J/kg with 0.025 / 0.0125 / 0.00625 / 0.003125 s sub-steps
+# (1.4 % above, and its airspeed at a node 4.62 m/s, below the 5 m/s limit); at 0.0125 s its error is
+# 0.2 J/kg (0.016 %), well inside the re-simulation check.
+TURBULENT_MAX_SUBSTEP = TURBULENT_SEARCH_SUBSTEP / 4
 RESIMULATION_REFINEMENT = 8  # the re-simulation's sub-steps are this much finer
 DEFAULT_GRIDS = (0.5, 0.25, 0.125)  # s, control intervals tried in turn
 # Through turbulence the first grid only [C]: paper-t6 seed 0's 0.5 s grid converged (736 iterations,
@@ -122,9 +129,13 @@ def _realisation_rates(scenario: Scenario) -> ca.Function:
                        [given_rates(S, C, T, *wind(ca.vertcat(S[0:3], T)))], ["state", "control", "air", "t"], ["rate"])
 
 
-def _substeps(scenario: Scenario, interval: float) -> int:
-    """RK4 sub-steps per control interval of ``interval`` s: MAX_SUBSTEP, through turbulence TURBULENT_MAX_SUBSTEP."""
-    longest = TURBULENT_MAX_SUBSTEP if is_clairvoyant(scenario) else MAX_SUBSTEP
+def _substeps(scenario: Scenario, interval: float, search: bool = False) -> int:
+    """RK4 sub-steps per control interval of ``interval`` s: MAX_SUBSTEP, through turbulence
+    TURBULENT_MAX_SUBSTEP (``search``: TURBULENT_SEARCH_SUBSTEP)."""
+    if not is_clairvoyant(scenario):
+        longest = MAX_SUBSTEP
+    else:
+        longest = TURBULENT_SEARCH_SUBSTEP if search else TURBULENT_MAX_SUBSTEP
     return max(1, math.ceil(interval / longest - 1e-9))
 
 
@@ -149,21 +160,23 @@ def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps
     return ca.Function("pointmass_interval", [s, c, p, t0], [x], ["state", "control", "air", "t0"], ["next"], options)
 
 
-def _folded_interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int) -> ca.Function:
+def _folded_interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int,
+                              symbol: type = ca.SX) -> ca.Function:
     """``_interval_function``'s RK4, the same arithmetic, as one sub-step folded ``substeps`` times.
 
-    For the re-simulation's many sub-steps: written out, the 80 sub-steps of a paper-t6 interval (64
-    gust modes) take ~10 s to build and are rebuilt per call; folded, 0.2 s, and the flight is the same
-    to the last bit.
+    For many sub-steps: written out, the 80 sub-steps of a paper-t6 interval (64 gust modes) take ~10 s
+    to build; folded, 0.2 s, and the flight is the same to the last bit. In an NLP its generated code
+    is a loop, not ``substeps`` copies (``symbol`` ``ca.MX`` for rates that call Functions).
     """
-    s, c, p, t = ca.SX.sym("s", 6), ca.SX.sym("c", 2), ca.SX.sym("air", n_air), ca.SX.sym("t")
+    s, c, p, t = symbol.sym("s", 6), symbol.sym("c", 2), symbol.sym("air", n_air), symbol.sym("t")
     h = interval / substeps
     k1 = rates(s, c, p, t)
     k2 = rates(s + h / 2 * k1, c, p, t + h / 2)
     k3 = rates(s + h / 2 * k2, c, p, t + h / 2)
     k4 = rates(s + h * k3, c, p, t + h)
     substep = ca.Function("pointmass_substep", [ca.vertcat(s, t), c, p],
-                          [ca.vertcat(s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h)], {"cse": True})
+                          [ca.vertcat(s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h)],
+                          {"cse": True} if symbol is ca.SX else {})
     S, C, P, T0 = ca.MX.sym("s", 6), ca.MX.sym("c", 2), ca.MX.sym("air", n_air), ca.MX.sym("t0")
     end = substep.fold(substeps)(ca.vertcat(S, T0), ca.repmat(C, 1, substeps), ca.repmat(P, 1, substeps))
     return ca.Function("pointmass_interval_folded", [S, C, P, T0], [end[:6]], ["state", "control", "air", "t0"],
@@ -184,20 +197,32 @@ _NLPS: dict[tuple, _GridNLP] = {}
 
 
 def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_iter: int,
-              ipopt_options: tuple = (), warm: bool = False, limited_memory: bool = False) -> _GridNLP:
+              ipopt_options: tuple = (), warm: bool = False, limited_memory: bool = False,
+              search: bool = False) -> _GridNLP:
+    """The NLP on one grid; ``search``: through turbulence, with the search's coarser sub-step."""
     steps = int(round(scenario.horizon / interval))
     # through turbulence one NLP per realisation, its winds called (_realisation_rates); else one per air structure
     realisation = realisation_digest(scenario.air) if is_clairvoyant(scenario) else None
+    substeps = _substeps(scenario, interval, search)
     key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm,
-           realisation, limited_memory)
+           realisation, limited_memory, substeps)
     if key in _NLPS:
         return _NLPS[key]
     rates = _rates_function(scenario)
     n_air = scenario.air.n_parameters
-    substeps = _substeps(scenario, interval)
-    advance = _interval_function(rates, n_air, interval, substeps)  # also integrates guesses, in numbers
-    shooting = advance if realisation is None else _interval_function(_realisation_rates(scenario), n_air, interval,
-                                                                      substeps, ca.MX)
+    if realisation is None:
+        advance = _interval_function(rates, n_air, interval, substeps)  # also integrates guesses, in numbers
+        shooting = advance
+    elif search:
+        advance = _folded_interval_function(rates, n_air, interval, substeps)
+        shooting = _interval_function(_realisation_rates(scenario), n_air, interval, substeps, ca.MX)
+    else:
+        # the final sub-step's NLP folds its sub-steps: its code holds one, not 40 per interval. Not the
+        # search's: with folded shooting paper-t6 seed 0's search stopped at IPOPT's cap (900
+        # iterations, 537 s) where the written-out one converged (736, 353 s): other derivative code,
+        # another path
+        advance = _folded_interval_function(rates, n_air, interval, substeps)
+        shooting = _folded_interval_function(_realisation_rates(scenario), n_air, interval, substeps, ca.MX)
 
     z = ca.MX.sym("z", 6, steps)  # scaled states at nodes 1..N
     u = ca.MX.sym("u", 2, steps)  # (alpha, mu) on intervals 0..N-1
@@ -225,6 +250,7 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     options.update({f"ipopt.{k}": v for k, v in ipopt_options})
     name = f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}")
     name += "_lbfgs" if limited_memory else ""
+    name += "_fine" if realisation is not None and not search else ""
     solver = compiled_nlpsol(name, nlp, options)
     grid = _GridNLP(steps, interval, solver, advance)
     _NLPS[key] = grid
@@ -445,7 +471,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     common = dict(kind="airframe", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("alpha", "bank"), clairvoyant=is_clairvoyant(scenario))
 
-    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra)
+    turbulent = is_clairvoyant(scenario)
+    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent)
     best: _Solution | None = None
     last_status = ""
     initial = []
@@ -462,8 +489,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             energy = _energy(_integrate(first.advance, x0, controls, air, first.interval))
             initial = [("mean-air-optimum", float(energy[-1] - energy[0]), controls), *initial[: max(0, starts - 1)]]
     # through turbulence each start first takes limited-memory iterations (as the interface reference does)
-    rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True)
-             if is_clairvoyant(scenario) else None)
+    rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True,
+                       search=True) if turbulent else None)
     for label, guess_gain, controls in initial:
         states = _integrate(first.advance, x0, controls, air, first.interval)
         rough_iterations, rough_elapsed = 0, 0.0
@@ -481,9 +508,10 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             best = solution
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
                             f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
-                            + (f"; the realisation's winds called, RK4 <= {TURBULENT_MAX_SUBSTEP:g} s; first up to"
-                               f" {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations; the first grid"
-                               " only" if is_clairvoyant(scenario) else ""))
+                            + (f"; the realisation's winds called; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
+                               f" limited-memory iterations; RK4 <= {TURBULENT_SEARCH_SUBSTEP:g} s, then"
+                               f" <= {TURBULENT_MAX_SUBSTEP:g} s warm-started; the first grid only"
+                               if turbulent else ""))
 
     def failure(status: str, interval: float, iterations: int) -> ReferenceResult:
         return ReferenceResult(status="solver_failure", ipopt_status=status, energy_gain_J_per_kg=None,
@@ -495,7 +523,15 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     if best is None:
         return failure(last_status, grids[0], outcomes[-1].iterations)
     grid, solution = first, best
-    values = [best.gain]
+    if turbulent:  # the search's optimum, warm-started (primal and dual) with the final sub-step
+        final = _grid_nlp(scenario, grids[0], limits, max_iter, extra, warm=True)
+        fine = _solve(scenario, final, limits, x0, best.states, best.controls, best.lam_x, best.lam_g)
+        outcomes.append(StartOutcome(f"sub-steps <= {TURBULENT_MAX_SUBSTEP:g} s @ {grids[0]:g} s", best.gain,
+                                     fine.status, fine.gain, None, fine.iterations, fine.elapsed))
+        if fine.gain is None:
+            return failure(fine.status, grids[0], fine.iterations)
+        grid, solution = final, fine
+    values = [solution.gain]
     converged_grid = len(grids) == 1
     for interval in grids[1:]:
         finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True)

@@ -100,6 +100,9 @@ def test_a_turbulent_airframe_reference_is_its_first_grid_a_flight_that_says_so(
     assert result.control_interval_s == airframe.TURBULENT_GRIDS[-1] == airframe.DEFAULT_GRIDS[0]
     assert any("grid only" in n and "lower bound" in n for n in result.notes)
     assert "the first grid only" in result.model_version
+    # searched with the plant's sub-step, then solved again, warm, with the final one
+    assert result.starts[-1].label.startswith(f"sub-steps <= {airframe.TURBULENT_MAX_SUBSTEP:g} s")
+    assert result.starts[-1].ipopt_status == "Solve_Succeeded"
     # its energy is the re-simulated flight of its controls, which keeps the limits
     flown, inside, _ = resimulate_controls(gusty, np.array(result.commands).T, result.control_interval_s)
     assert inside and flown == result.energy_gain_J_per_kg
