@@ -28,8 +28,8 @@ def optimal(
     starts: int = typer.Option(2, "--starts", help="initial guesses per solve (both turn directions from 2)"),
     max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
                                   " (turbulence: one solve per seed)"),
-    improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference a stored"
-                                 " controller beats, from its flight"),
+    improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
+                                 " suites and seeds that a stored controller beats, from its flight"),
     shipped: str = typer.Option("builtin", "--shipped", help="shipped references to take after re-flying them:"
                                 " builtin (the package's), a file, or none (solve everything)"),
     verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
