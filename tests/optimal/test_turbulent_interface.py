@@ -80,8 +80,13 @@ def test_every_shipped_turbulent_reference_re_flies_and_one_moved_command_is_ref
         result = result_of(entry, flight)
         assert result.clairvoyant and result.energy_gain_J_per_kg == pytest.approx(entry["energy_gain_J_per_kg"],
                                                                                    abs=1e-3)
-        # chaos makes the check sharp: the first roll command moved by 1e-9 rad flies >1 J/kg differently
-        moved = {**entry, "commands": [list(c) for c in entry["commands"]]}
-        moved["commands"][0][1] += 1e-9
-        with pytest.raises(RefusedReference, match=entry["scenario_name"]):
-            result_of(moved, flight)
+        # a tampered entry (one command changed) is refused, naming the scenario; on paper-t6 seed 0's
+        # chaotic flight even the first roll command moved by 1e-9 rad flies >1e-3 J/kg apart (not every
+        # flight is that sharp: bell-dryden-light's, in a thermal, or paper-t6 seed 1's re-solved one)
+        sharp = (entry["scenario_name"], entry["seed"]) == ("t6-dryden-moderate", 0)
+        for change in (1e-2, 1e-9) if sharp else (1e-2,):
+            moved = {**entry, "commands": [list(c) for c in entry["commands"]]}
+            roll = moved["commands"][0][1]  # moved towards 0: a command at the box's bound would be clipped back
+            moved["commands"][0][1] = roll - change if roll > 0 else roll + change
+            with pytest.raises(RefusedReference, match=entry["scenario_name"]):
+                result_of(moved, flight)
