@@ -16,9 +16,9 @@ attack and the wind-axis bank as controls instead of the commanded attitude:
 Direct multiple shooting with one node per control interval and classic RK4 sub-steps of at most
 0.125 s inside each interval; through turbulence first the 3-DOF plant's own sub-step (0.05 s), then,
 warm-started from that optimum, a 4x finer one (:data:`TURBULENT_MAX_SUBSTEP`), which the gust field's
-shortest waves need at the optimum's speeds. The grid is refined (halving the
-interval, warm-started from the coarser solution) until the optimum moves by less than 0.5 %; the
-value on the finest grid is reported. Through turbulence only the first grid is solved
+shortest waves need at the optimum's speeds. The grid is refined (halving the interval, warm-started
+from the coarser solution) until the optimum moves by less than 0.5 %; the value on the finest grid is
+reported. Through turbulence only the first grid is solved
 (:data:`TURBULENT_GRIDS`): its optimum is a lower bound of the finer grids' ceilings, whose controls
 include it. Every optimum is re-simulated with 8x finer RK4 sub-steps from the start state, and the gap
 is reported as the discrepancy.
