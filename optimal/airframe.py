@@ -139,6 +139,15 @@ def _substeps(scenario: Scenario, interval: float, search: bool = False) -> int:
     return max(1, math.ceil(interval / longest - 1e-9))
 
 
+def _rk4_substep(rates: ca.Function, x, c, p, t, h: float):
+    """One classic RK4 sub-step of ``h`` s of the time-dependent ``rates`` from state ``x`` at time ``t``."""
+    k1 = rates(x, c, p, t)
+    k2 = rates(x + h / 2 * k1, c, p, t + h / 2)
+    k3 = rates(x + h / 2 * k2, c, p, t + h / 2)
+    k4 = rates(x + h * k3, c, p, t + h)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps: int,
                        symbol: type = ca.SX) -> ca.Function:
     """RK4 over one control interval of ``interval`` s in ``substeps`` steps, the control held
@@ -150,11 +159,7 @@ def _interval_function(rates: ca.Function, n_air: int, interval: float, substeps
     h = interval / substeps
     x, t = s, t0
     for _ in range(substeps):
-        k1 = rates(x, c, p, t)
-        k2 = rates(x + h / 2 * k1, c, p, t + h / 2)
-        k3 = rates(x + h / 2 * k2, c, p, t + h / 2)
-        k4 = rates(x + h * k3, c, p, t + h)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = _rk4_substep(rates, x, c, p, t, h)
         t = t + h
     options = {"cse": True} if symbol is ca.SX else {}
     return ca.Function("pointmass_interval", [s, c, p, t0], [x], ["state", "control", "air", "t0"], ["next"], options)
@@ -170,12 +175,8 @@ def _folded_interval_function(rates: ca.Function, n_air: int, interval: float, s
     """
     s, c, p, t = symbol.sym("s", 6), symbol.sym("c", 2), symbol.sym("air", n_air), symbol.sym("t")
     h = interval / substeps
-    k1 = rates(s, c, p, t)
-    k2 = rates(s + h / 2 * k1, c, p, t + h / 2)
-    k3 = rates(s + h / 2 * k2, c, p, t + h / 2)
-    k4 = rates(s + h * k3, c, p, t + h)
     substep = ca.Function("pointmass_substep", [ca.vertcat(s, t), c, p],
-                          [ca.vertcat(s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h)],
+                          [ca.vertcat(_rk4_substep(rates, s, c, p, t, h), t + h)],
                           {"cse": True} if symbol is ca.SX else {})
     S, C, P, T0 = ca.MX.sym("s", 6), ca.MX.sym("c", 2), ca.MX.sym("air", n_air), ca.MX.sym("t0")
     end = substep.fold(substeps)(ca.vertcat(S, T0), ca.repmat(C, 1, substeps), ca.repmat(P, 1, substeps))
@@ -213,16 +214,14 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     if realisation is None:
         advance = _interval_function(rates, n_air, interval, substeps)  # also integrates guesses, in numbers
         shooting = advance
-    elif search:
-        advance = _folded_interval_function(rates, n_air, interval, substeps)
-        shooting = _interval_function(_realisation_rates(scenario), n_air, interval, substeps, ca.MX)
     else:
+        advance = _folded_interval_function(rates, n_air, interval, substeps)
         # the final sub-step's NLP folds its sub-steps: its code holds one, not 40 per interval. Not the
         # search's: with folded shooting paper-t6 seed 0's search stopped at IPOPT's cap (900
         # iterations, 537 s) where the written-out one converged (736, 353 s): other derivative code,
         # another path
-        advance = _folded_interval_function(rates, n_air, interval, substeps)
-        shooting = _folded_interval_function(_realisation_rates(scenario), n_air, interval, substeps, ca.MX)
+        integrator = _interval_function if search else _folded_interval_function
+        shooting = integrator(_realisation_rates(scenario), n_air, interval, substeps, ca.MX)
 
     z = ca.MX.sym("z", 6, steps)  # scaled states at nodes 1..N
     u = ca.MX.sym("u", 2, steps)  # (alpha, mu) on intervals 0..N-1
@@ -455,7 +454,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     started = time.perf_counter()
     if not grids:
         raise ValueError("grids must name at least one control interval")
-    if is_clairvoyant(scenario):
+    turbulent = is_clairvoyant(scenario)
+    if turbulent:
         grids = grids[: len(TURBULENT_GRIDS)]
     for interval in grids:
         steps = scenario.horizon / interval
@@ -469,9 +469,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     notes: list[str] = [f"alpha in [{math.degrees(limits.alpha_min):.2f}, {math.degrees(limits.alpha_max):.2f}] deg, "
                         f"|bank| <= {math.degrees(limits.bank_limit):.1f} deg, n <= {limits.load_factor_limit:g}"]
     common = dict(kind="airframe", scenario_name=scenario.name, scenario_digest=scenario.digest(),
-                  command_names=("alpha", "bank"), clairvoyant=is_clairvoyant(scenario))
+                  command_names=("alpha", "bank"), clairvoyant=turbulent)
 
-    turbulent = is_clairvoyant(scenario)
     first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent)
     best: _Solution | None = None
     last_status = ""
@@ -480,7 +479,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         ratio = int(round(1.0 / grids[0])) if grids[0] <= 1 else 1
         initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
                                             else per_second[:, :: int(round(grids[0]))])[:, : first.steps]))
-    if is_clairvoyant(scenario):  # through turbulence, first the optimum of the same flight in its mean air
+    if turbulent:  # through turbulence, first the optimum of the same flight in its mean air
         # two starts (both turn directions) whatever ``starts`` is: in still air (paper-t6's mean air) the
         # right-turning simple flight does not converge in 500 iterations, the left-turning one does in 271
         calm = _mean_air_optimum(mean_air(scenario), grids[0], bank_limit, load_factor_limit, max_iter, extra)
@@ -547,7 +546,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             converged_grid = True
             break
     notes.append("grid values: " + ", ".join(f"{iv:g} s -> {v:.2f} J/kg" for iv, v in zip(grids, values, strict=False)))
-    if is_clairvoyant(scenario):
+    if turbulent:
         notes.append(f"through turbulence the {grids[0]:g} s grid only: a lower bound of finer grids' optima")
     status, iterations, controls = solution.status, solution.iterations, solution.controls
 

@@ -55,8 +55,8 @@ def test_no_score_above_one_unless_the_report_flags_a_beaten_reference():
 
 @pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude"])
 def test_the_committed_paper_t6_rows_are_what_the_code_flies_now(controller):
-    # Through paper-t6's gusts a 1e-9 rad change of one command moves the energy by tens of J/kg
-    # (optimal/shipped.py), so any change to the flight loop (plant, runner, action round trip) shows
+    # Through paper-t6's gusts a 1e-9 rad change of one command can move the energy by tens of J/kg
+    # (seed 0: optimal/shipped.py), so any change to the flight loop (plant, runner, action round trip) shows
     # in these means: re-flying all 20 seeds must give the committed figure to its printed digit, or
     # the report must be regenerated with the change (README, "make paper").
     summary = _table_after(REPORT.read_text(), "*Every suite x controller x fidelity")
