@@ -527,6 +527,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         fine = _solve(scenario, final, limits, x0, best.states, best.controls, best.lam_x, best.lam_g)
         outcomes.append(StartOutcome(f"sub-steps <= {TURBULENT_MAX_SUBSTEP:g} s @ {grids[0]:g} s", best.gain,
                                      fine.status, fine.gain, None, fine.iterations, fine.elapsed))
+        # its iterations are the search's and the warm solve's together (the warm solve alone takes 3-5)
+        fine = dataclasses.replace(fine, iterations=best.iterations + fine.iterations)
         if fine.gain is None:
             return failure(fine.status, grids[0], fine.iterations)
         grid, solution = final, fine

@@ -48,12 +48,14 @@ FORMAT = 1
 # the same Plant.step give the same flight to rounding (~1e-9 J/kg between compiled C and CasADi's
 # virtual machine), while one command changed by 0.01 rad moves a 100 s flight by far more.
 RESIMULATION_TOLERANCE = 1e-6
-# The same for a turbulent entry (seed given), whose flight is chaotic. Measured on paper-t6 seeds 0 and 1
-# (2026-12-20): compiled C and the virtual machine still fly them bit-identically, but every command moved
-# by one ulp (random signs) moves the energy by up to 1.0e-6 J/kg, and by 1e-12 rad up to 0.04 J/kg; the
-# first command alone moved by 1e-9 rad, by 13-44 J/kg (the 90th: by 1e-7 J/kg, little time is left to
-# amplify it). So a machine whose libm rounds one cosine differently could miss 1e-6; 1e-3 J/kg keeps
-# ~1000x that margin, and an entry is still used only where its commands fly its energy to 1e-3 J/kg.
+# The same for a turbulent entry (seed given), whose flight can be chaotic. Measured on paper-t6 seeds 0 and 1
+# as first solved (2026-12-20): compiled C and the virtual machine still fly them bit-identically, but every
+# command moved by one ulp (random signs) moves the energy by up to 1.0e-6 J/kg, and by 1e-12 rad up to
+# 0.04 J/kg; the first command alone moved by 1e-9 rad, by 13-44 J/kg (the 90th: by 1e-7 J/kg, little time
+# is left to amplify it). Chaos belongs to the flight, not to the scenario: seed 1's re-solved flight and the
+# bell-dryden entries re-fly within 1e-3 J/kg after that 1e-9 rad change. So a machine whose libm rounds one
+# cosine differently could miss 1e-6; 1e-3 J/kg keeps ~1000x that margin over the sharpest flight measured,
+# and an entry is still used only where its commands fly its energy to 1e-3 J/kg.
 TURBULENT_RESIMULATION_TOLERANCE = 1e-3
 
 # A stored record's energy and its commands re-flown may differ by this much (J/kg): records flown before

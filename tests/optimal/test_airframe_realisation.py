@@ -103,6 +103,9 @@ def test_a_turbulent_airframe_reference_is_its_first_grid_a_flight_that_says_so(
     # searched with the plant's sub-step, then solved again, warm, with the final one
     assert result.starts[-1].label.startswith(f"sub-steps <= {airframe.TURBULENT_MAX_SUBSTEP:g} s")
     assert result.starts[-1].ipopt_status == "Solve_Succeeded"
+    # its iterations count the search's and the warm solve's (the warm solve alone takes a handful)
+    searched = max((s for s in result.starts[:-1] if s.nlp_energy_gain is not None), key=lambda s: s.nlp_energy_gain)
+    assert result.iterations == searched.iterations + result.starts[-1].iterations > result.starts[-1].iterations
     # its energy is the re-simulated flight of its controls, which keeps the limits
     flown, inside, _ = resimulate_controls(gusty, np.array(result.commands).T, result.control_interval_s)
     assert inside and flown == result.energy_gain_J_per_kg

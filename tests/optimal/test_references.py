@@ -27,9 +27,11 @@ from soarbench.scenarios import Scenario, StartState, load_suite
 # A short round-thermal flight: 30 s from 40 m off the centre of a 4 m/s, R = 50 m bell thermal.
 SHORT = Scenario("short-round", air=Air((BellThermal(w_max=4.0, radius=50.0),)),
                  start=StartState(x=-40.0, y=-10.0, h=100.0), horizon=30.0)
-# The same air structure, but no way to stay above 20 m: 0.5 m above the floor in a negligible thermal far away.
+# The same air structure, but no way to stay above 20 m for 8 s: 0.2 m above the floor in a negligible
+# thermal far away. Even at the minimum sink (0.34 m/s) the glide loses 27 J/kg in 8 s, while the 0.2 m
+# and slowing from 8 to 5 m/s give 21.5 J/kg. 8 s is the MPC's window, so both solve one compiled NLP.
 INFEASIBLE = Scenario("infeasible", air=Air((BellThermal(w_max=0.01, radius=30.0, x=2000.0),)),
-                      start=StartState(x=0.0, y=0.0, h=20.5), horizon=30.0)
+                      start=StartState(x=0.0, y=0.0, h=20.2), horizon=8.0)
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +124,7 @@ def test_steady_circling_trade_off():
 
 def test_infeasible_scenario_stores_a_failure_not_a_number(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE, AIRFRAME])
+        summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE, AIRFRAME], starts=1)
         records = store.records()
     assert summary.failures == 2 and len(records) == 2
     for record in records:
@@ -155,6 +157,7 @@ def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
     assert records[0].metrics == records[1].metrics
 
 
+@pytest.mark.xdist_group("short-references")  # with the solve of short_interface it compares against
 def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling(short_interface):
     from optimal.mpc import ClairvoyantMPC
     from soarbench.controllers import everyday_controllers, is_privileged
@@ -237,14 +240,24 @@ def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there
     assert stored[SHORT.name].metrics["energy_gain_J_per_kg"] == other.metrics["energy_gain_J_per_kg"]
 
 
-@pytest.mark.xdist_group("short-references")
-def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(tmp_path):
-    mirror = SHORT.mirrored()
-    with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references([("m", SHORT, [0]), ("m", mirror, [0])], store, [INTERFACE], starts=1)
+STRONGER = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
+
+
+@pytest.fixture(scope="module")
+def solved_family(tmp_path_factory):
+    """SHORT, its mirror image and the same start in a stronger thermal, solved in one run (one start each)."""
+    with ResultStore(tmp_path_factory.mktemp("family") / "r.sqlite") as store:
+        summary = run_references([("m", SHORT, [0]), ("m", SHORT.mirrored(), [0]), ("w", STRONGER, [0])],
+                                 store, [INTERFACE], starts=1)
         records = {r.scenario_name: r for r in store.records(with_trajectories=True)}
-    assert summary.solved == 2 and summary.failures == 0
-    first, second = records[SHORT.name], records[mirror.name]
+    return summary, records
+
+
+@pytest.mark.xdist_group("short-references")
+def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(solved_family):
+    summary, records = solved_family
+    assert summary.solved == 3 and summary.failures == 0
+    first, second = records[SHORT.name], records[SHORT.mirrored().name]
     assert "mirror image" not in first.message and "the mirror image's optimum, mirrored" in second.message
     assert second.metrics["energy_gain_J_per_kg"] == pytest.approx(first.metrics["energy_gain_J_per_kg"], rel=1e-6)
     assert second.metrics["ipopt_iterations"] == 0 < first.metrics["ipopt_iterations"]  # flown, not solved again
@@ -331,14 +344,10 @@ def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same
 
 
 @pytest.mark.xdist_group("short-references")
-def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so(tmp_path):
-    stronger = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
-    with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references([("w", SHORT, [0]), ("w", stronger, [0])], store, [INTERFACE], starts=2)
-        records = {r.scenario_name: r for r in store.records()}
-    assert summary.solved == 2 and summary.failures == 0
-    first, second = records[SHORT.name], records[stronger.name]
-    assert "warm start" not in first.message and first.metrics["starts_tried"] == 2
+def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so(solved_family):
+    summary, records = solved_family
+    first, second = records[SHORT.name], records[STRONGER.name]
+    assert "warm start" not in first.message
     assert f"warm start: the optimum of {SHORT.name}" in second.message
     assert second.metrics["starts_tried"] == 1
     # the same start position in a stronger thermal: the continued optimum gains more

@@ -3,7 +3,7 @@
 The flight is chaotic there (optimal.interface.COMMAND_MARGIN), so the reference is not the KKT point
 but the best command sequence IPOPT visited that flies within the limits: its energy must be its own
 flight's, it must exist when IPOPT stops at its cap, and more iterations can only add flights to pick
-from. A 6 s flight through 4 modes per field keeps the realisation's NLPs small (compiled once, cached).
+from. A 6 s flight through 4 modes per field keeps the realisation's NLPs small enough for CasADi's virtual machine.
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ def start():
 
 
 def _solve(start, monkeypatch, limited_memory: int, exact: int):
+    # in CasADi's virtual machine (the same numbers): compiling this NLP would cost ~1 min of a cold cache,
+    # more than the two tests' solves take uncompiled (~20 s)
+    monkeypatch.setenv("SOARBENCH_NO_COMPILE", "1")
     monkeypatch.setattr(interface, "TURBULENT_LIMITED_MEMORY_ITERATIONS", limited_memory)
     return interface_optimal(GUSTY, start, max_iter=exact)
 
