@@ -29,7 +29,8 @@ SHORT = Scenario("short-round", air=Air((BellThermal(w_max=4.0, radius=50.0),)),
                  start=StartState(x=-40.0, y=-10.0, h=100.0), horizon=30.0)
 # The same air structure, but no way to stay above 20 m for 8 s: 0.2 m above the floor in a negligible
 # thermal far away. Even at the minimum sink (0.34 m/s) the glide loses 27 J/kg in 8 s, while the 0.2 m
-# and slowing from 8 to 5 m/s give 21.5 J/kg. 8 s is the MPC's window, so both solve one compiled NLP.
+# and slowing from 8 to 5 m/s give 21.5 J/kg. 8 s is the MPC's window, so both solve one compiled NLP
+# (IPOPT detects the infeasibility in 79 iterations, ~12 s).
 INFEASIBLE = Scenario("infeasible", air=Air((BellThermal(w_max=0.01, radius=30.0, x=2000.0),)),
                       start=StartState(x=0.0, y=0.0, h=20.2), horizon=8.0)
 
@@ -46,9 +47,14 @@ def short_airframe():
 
 @pytest.fixture(scope="module")
 def paper_airframe():
-    """The point-mass optimum of paper-t2's first start: one solve for the two tests that read it."""
+    """The point-mass optimum of paper-t2's first start, as shipped (this solver's, model and reference
+    versions in its key), flown again from its controls: solving it here took ~85 s of a cold cache."""
+    from optimal.references import shipped_key
+    from optimal.shipped import load_entries, result_of
+
     scenario = load_suite("paper-t2").scenarios[0]
-    return scenario, airframe_optimal(scenario, starts=2)
+    (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
+    return scenario, result_of(load_entries()[shipped_key(task)], scenario)
 
 
 @pytest.mark.xdist_group("short-references")
@@ -91,17 +97,17 @@ def test_airframe_reference_is_within_1_percent_of_the_interface_ceiling(short_i
     assert short_airframe.energy_gain_J_per_kg >= 0.99 * short_interface.energy_gain_J_per_kg
 
 
-@pytest.mark.xdist_group("paper-airframe")
-def test_airframe_mesh_refinement_and_resimulation_on_a_paper_thermal(paper_airframe):
-    _, result = paper_airframe
+@pytest.mark.xdist_group("short-references")
+def test_airframe_mesh_refinement_and_resimulation(short_airframe):
+    result = short_airframe
     assert result.ok, result.notes
     assert result.relative_discrepancy <= 0.005  # re-simulated with 8x finer RK4 sub-steps
     values = [float(v.split("->")[1].split()[0]) for v in result.notes[-1].split(": ", 1)[1].split(", ")]
     assert len(values) >= 2 and abs(values[-1] - values[-2]) <= 0.005 * abs(values[-1])
     assert result.energy_gain_J_per_kg == pytest.approx(values[-1], rel=0.005)
+    assert result.control_interval_s == 0.25  # the refined grid's controls
 
 
-@pytest.mark.xdist_group("paper-airframe")
 def test_long_horizon_climb_of_the_point_mass_optimum_meets_the_steady_circling_limit(paper_airframe):
     scenario, result = paper_airframe
     circling = steady_circling(scenario.air.components[0], altitude=scenario.start.h)
@@ -124,9 +130,12 @@ def test_steady_circling_trade_off():
 
 def test_infeasible_scenario_stores_a_failure_not_a_number(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE, AIRFRAME], starts=1)
+        summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE], starts=1)
+        # the airframe reference over 30 s: the grid of SHORT's airframe NLP, compiled once for both
+        longer = dataclasses.replace(INFEASIBLE, name="infeasible-30s", horizon=30.0)
+        airframe = run_references([("bad", longer, [0])], store, [AIRFRAME], starts=1)
         records = store.records()
-    assert summary.failures == 2 and len(records) == 2
+    assert summary.failures == airframe.failures == 1 and len(records) == 2
     for record in records:
         assert record.status == Status.SOLVER_FAILURE
         assert "IPOPT" in record.message
