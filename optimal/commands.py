@@ -7,6 +7,7 @@ user's package would register one; CasADi and the references are imported only w
 from __future__ import annotations
 
 import math
+import os
 
 import typer
 
@@ -36,6 +37,9 @@ def optimal(
                                 " (stores nothing)"),
     shipped_only: bool = typer.Option(False, "--shipped-only", help="take the shipped references and solve no"
                                       " NLP: what is not shipped is listed, not solved"),
+    openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an interface NLP's nodes in parallel"
+                                " (OpenMP threads; the same numbers). Default: on where one solve runs at a time"
+                                " (-j 1, local) on a machine with more than one core"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version.
 
@@ -75,8 +79,10 @@ def optimal(
             load_entries(shipped_file)
         except (ValueError, KeyError, TypeError) as error:  # json.JSONDecodeError is a ValueError
             fail(f"--shipped {shipped}: not a shipped references file ({error})")
+    if openmp is None:
+        openmp = parallel_nodes_by_default(jobs, executor)
     if verify:
-        _verify(entries, names, starts, shipped_file)
+        _verify(entries, names, starts, shipped_file, openmp)
         return
     store = open_store(results, create=True)
     total = len(plan(entries, names, starts))
@@ -92,7 +98,8 @@ def optimal(
                               f" done at {progress.tasks[0].elapsed:.0f} s", highlight=False, markup=False)
 
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
-                                 on_task=finished, shipped=shipped_file, solve_missing=not shipped_only)
+                                 on_task=finished, shipped=shipped_file, solve_missing=not shipped_only,
+                                 openmp=openmp)
     console.print(f"{summary.shipped} shipped (re-flown and checked), {summary.solved} solved"
                   f" ({summary.failures} failure records), {summary.copied} records copied from other suites,"
                   f" {summary.skipped} already stored -> {store.path}", highlight=False)
@@ -111,7 +118,7 @@ def optimal(
 
         with open_store(results, create=False) as improving:
             flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
-            tried = improve_interface_references(improving, flights=flights)
+            tried = improve_interface_references(improving, flights=flights, openmp=openmp)
         for item in tried:
             after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
             before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
@@ -123,7 +130,17 @@ def optimal(
             console.print("no stored controller beats an interface reference", highlight=False)
 
 
-def _verify(entries, names, starts, shipped_file) -> None:
+def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None) -> bool:
+    """Whether ``soarbench optimal`` evaluates an interface NLP's nodes in parallel when not told: where
+    one solve runs at a time on this machine and a core is left for the threads. Measured on 2 cores
+    (paper-t2, one start, idle): 82.5 s against 143.6 s serial, the same 141 iterations and energy to the
+    bit. Two solves at once (-j 2) already take both cores, and a Ray worker's cores are not known here."""
+    if cores is None:
+        cores = os.cpu_count() or 1
+    return jobs == 1 and executor == "local" and cores > 1
+
+
+def _verify(entries, names, starts, shipped_file, openmp) -> None:
     """``--verify``: a table of fresh solve vs shipped energy per shipped reference; exit 1 on a disagreement."""
     from rich.table import Table
 
@@ -141,7 +158,7 @@ def _verify(entries, names, starts, shipped_file) -> None:
         table.add_row(v.reference, v.scenario_name, "any" if v.seed is None else str(v.seed), show(v.shipped),
                       show(v.solved), v.verdict)
 
-    done = verify_shipped(entries, names, starts, shipped_file, on_task=report)
+    done = verify_shipped(entries, names, starts, shipped_file, on_task=report, openmp=openmp)
     if not done:
         fail("--verify: no shipped reference of these scenarios (nothing to compare); run soarbench optimal")
     console.print(table)

@@ -121,6 +121,9 @@ class ReferenceTask:
     # flown here as a warm start (:func:`optimal.guesses.warm_or_multistart`), and that scenario's name
     warm_commands: tuple[tuple[float, float], ...] = ()
     warm_name: str = ""
+    # interface only: evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same
+    # numbers, ~0.57x the serial time of one solve alone on two cores: README, Speed)
+    openmp: bool = False
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
@@ -190,7 +193,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         mirrored = result is not None  # else the multi-start below
     warmed = False
     if result is None:
-        result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands)
+        result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands, task.openmp)
     solver = _solver_metrics(result)
     records = []
     for target in task.targets:
@@ -228,12 +231,14 @@ def _warm_label(result: ReferenceResult, task: ReferenceTask) -> str:
 
 
 def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
-                     warm_commands: Sequence[tuple[float, float]] = ()) -> tuple[ReferenceResult, bool]:
+                     warm_commands: Sequence[tuple[float, float]] = (),
+                     openmp: bool = False) -> tuple[ReferenceResult, bool]:
     """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
     optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
     turbulence (no neighbour: :func:`neighbour_distance`) the first start is the flight's own optimum in
-    its mean air (:func:`mean_air_optimum`), then ``starts - 1`` simple flights. Returns (the result,
-    whether the warm start was the only start)."""
+    its mean air (:func:`mean_air_optimum`), then ``starts - 1`` simple flights. ``openmp``: the nodes
+    in parallel (:func:`optimal.interface.interface_optimal`). Returns (the result, whether the warm start
+    was the only start)."""
     warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
                                                         f"warm-{warm_name}")
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
@@ -242,27 +247,27 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
         # worse than a simple flight (paper-t6 seed 0: -929 J/kg against optimised TD3's -713, both
         # outside the limits) and still the better start: IPOPT climbs from it to a gain
-        calm = mean_air_optimum(flight)
+        calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
             chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
-            return interface_optimal(flight, chosen), starts == 1
+            return interface_optimal(flight, chosen, openmp=openmp), starts == 1
     if warm is None:
-        return interface_optimal(flight, starts), False
+        return interface_optimal(flight, starts, openmp=openmp), False
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
-    return interface_optimal(flight, chosen), len(chosen) == 1 and chosen[0] is warm
+    return interface_optimal(flight, chosen, openmp=openmp), len(chosen) == 1 and chosen[0] is warm
 
 
 _MEAN_AIR_OPTIMA: dict[str, np.ndarray | None] = {}
 
 
-def mean_air_optimum(flight: Scenario, starts: int = 2) -> np.ndarray | None:
+def mean_air_optimum(flight: Scenario, starts: int = 2, openmp: bool = False) -> np.ndarray | None:
     """The interface optimum's commands (2, N) of ``flight`` in its mean air (:func:`optimal.guesses.mean_air`),
     solved once per process for all the seeds of a scenario; None if that solve failed."""
     calm = mean_air(flight)
     digest = calm.digest()
     if digest not in _MEAN_AIR_OPTIMA:
-        result = interface_optimal(calm, starts)
+        result = interface_optimal(calm, starts, openmp=openmp)
         _MEAN_AIR_OPTIMA[digest] = np.array(result.commands, dtype=float).T if result.ok else None
     return _MEAN_AIR_OPTIMA[digest]
 
@@ -433,7 +438,8 @@ class ReferenceRunSummary:
 def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
                    references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
                    on_task: Callable[[ReferenceTask], None] | None = None,
-                   shipped: str | Path | None = SHIPPED_FILE, solve_missing: bool = True) -> ReferenceRunSummary:
+                   shipped: str | Path | None = SHIPPED_FILE, solve_missing: bool = True,
+                   openmp: bool = False) -> ReferenceRunSummary:
     """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
@@ -442,10 +448,11 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
     With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
     either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
+    ``openmp``: each interface NLP evaluates its nodes in parallel (faster where one solve runs at a time).
     """
     from soarbench.harness.executors import execute
 
-    tasks = plan(entries, references, starts)
+    tasks = [dataclasses.replace(task, openmp=openmp) for task in plan(entries, references, starts)]
     stored = store.keys()
     by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
     todo, skipped, copied, solved, failures, from_file, refused, not_shipped = [], 0, 0, 0, 0, 0, [], []
@@ -616,7 +623,8 @@ class Improvement:
 
 def improve_interface_references(store, tolerance: float = 1e-3,
                                  on_task: Callable[[Improvement], None] | None = None,
-                                 flights: Collection[tuple[str, int]] | None = None) -> list[Improvement]:
+                                 flights: Collection[tuple[str, int]] | None = None,
+                                 openmp: bool = False) -> list[Improvement]:
     """Re-solve every stored interface reference that a stored controller flight beats, from that flight.
 
     A local NLP optimum is not a proof (SPEC 2): when a controller (the clairvoyant ``optimal-mpc``,
@@ -629,8 +637,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     no reference), and for a failure the stored optima of the other flights with the same airframe,
     horizon and limits, flown here, are rivals too; a converged result replaces the failure record, a
     failed one leaves it stored. ``flights``: only the references of these (scenario digest, seed)
-    pairs (the suites and seeds a command names; None: every stored one).
-    Returns what was tried.
+    pairs (the suites and seeds a command names; None: every stored one). ``openmp``: the re-solves
+    evaluate their nodes in parallel. Returns what was tried.
     """
     records = store.records()
     references = [r for r in records if r.controller == INTERFACE and r.status == Status.OK]
@@ -662,7 +670,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         best = max(rivals, key=lambda rival: rival.energy)
         commands, beaten_by = best.commands(), best.label
         flight = scenario.with_seed(seed)
-        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")])
+        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")], openmp=openmp)
         after = result.energy_gain_J_per_kg if result.ok else None
         outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference, best.energy, after)
         done.append(outcome)
@@ -743,14 +751,15 @@ class Verification:
 
 def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str],
                    starts: int = 2, shipped: str | Path = SHIPPED_FILE,
-                   on_task: Callable[[Verification], None] | None = None) -> list[Verification]:
+                   on_task: Callable[[Verification], None] | None = None,
+                   openmp: bool = False) -> list[Verification]:
     """Solve every shipped reference of ``entries`` again from scratch and compare it with the file.
 
     A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
     A shipped ceiling that was re-solved from a better flight (``--improve``) may stand above a fresh
     multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. The mirror
     image of a freshly solved scenario is that fresh optimum mirrored, and a neighbour's fresh optimum
-    is its warm start, as in :func:`run_references`. Nothing is stored.
+    is its warm start, as in :func:`run_references`. ``openmp`` as there. Nothing is stored.
     """
     from optimal.airframe import airframe_optimal
 
@@ -775,9 +784,9 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
             neighbour = nearest.get(id(task))
             warm = fresh_results.get(id(neighbour))
             if warm is not None and warm.ok:
-                result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands)
+                result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp)
             else:
-                result, _ = solve_interface(flight, starts)
+                result, _ = solve_interface(flight, starts, openmp=openmp)
         if result is None:
             result = airframe_optimal(flight, starts)
         fresh_results[id(task)] = result

@@ -69,3 +69,30 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
     table = soarbench("results", str(tmp_path / "r.sqlite"))
     assert "REFERENCE BEATEN" in table.stdout and "too-good" in table.stdout
     assert "optimal-interface †" in table.stdout and "† privileged" in table.stdout
+
+
+def test_nodes_run_in_parallel_by_default_only_where_one_solve_runs_at_a_time():
+    from optimal.commands import parallel_nodes_by_default
+
+    assert parallel_nodes_by_default(1, "local", cores=2)
+    assert not parallel_nodes_by_default(2, "local", cores=2)  # two solves already take both cores
+    assert not parallel_nodes_by_default(1, "local", cores=1)
+    assert not parallel_nodes_by_default(1, "ray", cores=16)  # a Ray worker's cores are not known here
+
+
+def test_the_openmp_choice_reaches_every_interface_solve(tmp_path, monkeypatch):
+    import optimal.references as references
+    from optimal.references import INTERFACE, run_references
+
+    asked = []
+
+    def solve_interface(flight, starts, warm_name="", warm_commands=(), openmp=False):
+        asked.append(openmp)
+        raise KeyboardInterrupt  # stop before any NLP is built; nothing is stored
+
+    monkeypatch.setattr(references, "solve_interface", solve_interface)
+    scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    for openmp in (True, False):
+        with ResultStore(tmp_path / f"{openmp}.sqlite") as store, pytest.raises(KeyboardInterrupt):
+            run_references([("s", scenario, [0])], store, [INTERFACE], shipped=None, openmp=openmp)
+    assert asked == [True, False]
