@@ -237,8 +237,8 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
     turbulence (no neighbour: :func:`neighbour_distance`) the first start is the flight's own optimum in
     its mean air (:func:`mean_air_optimum`), then ``starts - 1`` simple flights. ``openmp``: the nodes
-    in parallel (:func:`optimal.interface.interface_optimal`). Returns (the result, whether the warm start
-    was the only start)."""
+    in parallel (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the
+    result, whether the warm start was the only start)."""
     warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
                                                         f"warm-{warm_name}")
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
@@ -251,11 +251,19 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
             chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
-            return interface_optimal(flight, chosen, openmp=openmp), starts == 1
+            return interface_optimal(flight, chosen, openmp=_parallel_nodes(flight, openmp)), starts == 1
+    openmp = _parallel_nodes(flight, openmp)
     if warm is None:
         return interface_optimal(flight, starts, openmp=openmp), False
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
     return interface_optimal(flight, chosen, openmp=openmp), len(chosen) == 1 and chosen[0] is warm
+
+
+def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:
+    """``openmp`` for a flight without turbulence; through turbulence the nodes stay serial: parallel
+    nodes were measured on a thermal's NLP only, and each seed's NLP would need its own -fopenmp build
+    (~2 min each for paper-t6's)."""
+    return openmp and not is_clairvoyant(flight)
 
 
 _MEAN_AIR_OPTIMA: dict[str, np.ndarray | None] = {}
@@ -670,7 +678,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         best = max(rivals, key=lambda rival: rival.energy)
         commands, beaten_by = best.commands(), best.label
         flight = scenario.with_seed(seed)
-        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")], openmp=openmp)
+        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")],
+                                   openmp=_parallel_nodes(flight, openmp))
         after = result.energy_gain_J_per_kg if result.ok else None
         outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference, best.energy, after)
         done.append(outcome)

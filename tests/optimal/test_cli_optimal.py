@@ -96,3 +96,24 @@ def test_the_openmp_choice_reaches_every_interface_solve(tmp_path, monkeypatch):
         with ResultStore(tmp_path / f"{openmp}.sqlite") as store, pytest.raises(KeyboardInterrupt):
             run_references([("s", scenario, [0])], store, [INTERFACE], shipped=None, openmp=openmp)
     assert asked == [True, False]
+
+
+def test_through_turbulence_the_nodes_stay_serial(monkeypatch):
+    import optimal.references as references
+    from soarbench.atmosphere import DrydenTurbulence
+
+    asked = []
+
+    def interface_optimal(flight, starts, openmp=False, **_):
+        asked.append((flight.name, openmp))
+        raise KeyboardInterrupt  # stop before any NLP is built
+
+    monkeypatch.setattr(references, "interface_optimal", interface_optimal)
+    monkeypatch.setattr(references, "mean_air_optimum", lambda flight, openmp=False: None)
+    calm = Scenario("calm", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    gusty = Scenario("gusty", air=Air((BellThermal(), DrydenTurbulence(intensity="light"))),
+                     start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    for flight in (calm, gusty.with_seed(0)):
+        with pytest.raises(KeyboardInterrupt):
+            references.solve_interface(flight, 1, openmp=True)
+    assert asked == [("calm", True), ("gusty", False)]
