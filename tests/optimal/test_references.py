@@ -54,7 +54,9 @@ def paper_airframe():
 
     scenario = load_suite("paper-t2").scenarios[0]
     (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
-    return scenario, result_of(load_entries()[shipped_key(task)], scenario)
+    entry = load_entries().get(shipped_key(task))
+    assert entry is not None, "no shipped airframe reference of this model and reference version: run make paper"
+    return scenario, result_of(entry, scenario)
 
 
 @pytest.mark.xdist_group("short-references")
