@@ -2,7 +2,8 @@
 of the ceilings, the steady-circling limit, failure records, and their place in the results store.
 
 The NLPs are compiled once per air structure and horizon (cached on disk), so the first run of this
-module pays ~1-2 min of compilation.
+module pays their compilation: three of them, SHORT's 30 s interface and airframe NLPs and the 8 s one
+that the MPC and the infeasible flight share, ~80 s of CPU each. Every other flight here reuses one.
 """
 
 from __future__ import annotations
