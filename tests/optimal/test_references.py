@@ -2,8 +2,9 @@
 of the ceilings, the steady-circling limit, failure records, and their place in the results store.
 
 The NLPs are compiled once per air structure and horizon (cached on disk), so the first run of this
-module pays their compilation: three of them, SHORT's 30 s interface and airframe NLPs and the 8 s one
-that the MPC and the infeasible flight share, ~80 s of CPU each. Every other flight here reuses one.
+module pays their compilation: SHORT's 30 s interface NLP and the 8 s one that the MPC and the infeasible
+flight share (~80 s of CPU each), and SHORT's airframe NLPs on the 0.5 and 0.25 s grids (~70 s together).
+Every other flight here reuses one of them.
 """
 
 from __future__ import annotations
