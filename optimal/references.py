@@ -242,6 +242,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
                                                         f"warm-{warm_name}")
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    parallel = _parallel_nodes(flight, openmp)
     if is_clairvoyant(flight) and warm is None:
         # through turbulence: first the same flight's optimum in its mean air (continuation), then the
         # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
@@ -251,12 +252,11 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
             chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
-            return interface_optimal(flight, chosen, openmp=_parallel_nodes(flight, openmp)), starts == 1
-    openmp = _parallel_nodes(flight, openmp)
+            return interface_optimal(flight, chosen, openmp=parallel), starts == 1
     if warm is None:
-        return interface_optimal(flight, starts, openmp=openmp), False
+        return interface_optimal(flight, starts, openmp=parallel), False
     chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
-    return interface_optimal(flight, chosen, openmp=openmp), len(chosen) == 1 and chosen[0] is warm
+    return interface_optimal(flight, chosen, openmp=parallel), len(chosen) == 1 and chosen[0] is warm
 
 
 def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:

@@ -18,7 +18,7 @@ import pytest
 from optimal.airframe import airframe_optimal
 from optimal.circling import steady_circling
 from optimal.interface import interface_optimal, resimulate
-from optimal.references import AIRFRAME, CIRCLING, INTERFACE, ReplayCommands, plan, run_references
+from optimal.references import AIRFRAME, CIRCLING, INTERFACE, ReplayCommands, plan, run_references, shipped_key
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
@@ -51,7 +51,6 @@ def short_airframe():
 def paper_airframe():
     """The point-mass optimum of paper-t2's first start, as shipped (this solver's, model and reference
     versions in its key), flown again from its controls: solving it here took ~85 s of a cold cache."""
-    from optimal.references import shipped_key
     from optimal.shipped import load_entries, result_of
 
     scenario = load_suite("paper-t2").scenarios[0]
