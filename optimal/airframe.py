@@ -395,9 +395,7 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     RK4 with ``RESIMULATION_REFINEMENT`` times finer sub-steps than the NLP's. Returns (energy gain
     in J/kg, whether every node 1..N is within the episode's limits, the trajectory at the nodes).
     """
-    substeps = _substeps(scenario, interval) * RESIMULATION_REFINEMENT
-    fine = _folded_interval_function(_rates_function(scenario), scenario.air.n_parameters, interval, substeps)
-    states = _integrate(fine, _start(scenario), controls, scenario.air.parameter_vector(), interval)
+    states = flown_path(scenario, controls, interval)
     energy = _energy(states)
     inside = bool(np.all(np.isfinite(states)) and np.all(states[2, 1:] >= scenario.min_altitude)
                   and np.all((states[3, 1:] >= scenario.min_airspeed) & (states[3, 1:] <= scenario.max_airspeed)))
@@ -405,6 +403,14 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     trajectory = Trajectory.from_arrays(t=times, x=states[0], y=states[1], h=states[2], airspeed=states[3],
                                         energy=energy)
     return float(energy[-1] - energy[0]), inside, trajectory
+
+
+def flown_path(scenario: Scenario, controls: np.ndarray, interval: float) -> np.ndarray:
+    """The 3-DOF states (x, y, h, V, gamma, chi) at every node (6, N+1) of (alpha, bank) ``controls``
+    (2, N), each held ``interval`` s, flown open loop from the start with the re-simulation's sub-step."""
+    substeps = _substeps(scenario, interval) * RESIMULATION_REFINEMENT
+    fine = _folded_interval_function(_rates_function(scenario), scenario.air.n_parameters, interval, substeps)
+    return _integrate(fine, _start(scenario), controls, scenario.air.parameter_vector(), interval)
 
 
 _MEAN_AIR_OPTIMA: dict[tuple, ReferenceResult] = {}

@@ -30,7 +30,8 @@ def optimal(
     max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
-                                 " suites and seeds that a stored controller beats, from its flight"),
+                                 " suites and seeds that a stored flight beats (a controller's, the mirror image's"
+                                 " reference, the airframe reference tracked by the 6-DOF), from that flight"),
     shipped: str = typer.Option("builtin", "--shipped", help="shipped references to take after re-flying them:"
                                 " builtin (the package's), a file, or none (solve everything)"),
     verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
@@ -127,7 +128,7 @@ def optimal(
                           f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
                           highlight=False, markup=False)
         if not tried:
-            console.print("no stored controller beats an interface reference", highlight=False)
+            console.print("no stored flight beats an interface reference", highlight=False)
 
 
 def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None) -> bool:

@@ -18,6 +18,10 @@ the same plant as the reference (so every continuity constraint holds exactly at
   radius, lambda = +1 clockwise / right turn, -1 anticlockwise), with a proportional course loop on
   the bank plus the steady-turn feed-forward atan(V^2 / (g rho)).
 
+* ``tracking``: the 6-DOF flying a point-mass path (the airframe reference's) through the interface, by
+  pursuit (:func:`tracking_guess`): a start for an interface re-solve where the airframe reference gains
+  more than the interface one (``optimal.references.improve_interface_references``).
+
 Each guess is labelled (``"centring-R-thermal0-r8"``, ``"circling-L-30deg"``...) so that a result can
 say which starts were tried. Turn direction: "R" = right = clockwise seen from above, phi > 0.
 """
@@ -32,7 +36,7 @@ import numpy as np
 
 from soarbench.atmosphere import Air, DrydenTurbulence, thermals_of
 from soarbench.model.airframe import GRAVITY
-from soarbench.model.plant import PITCH_MAX, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
+from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
 from soarbench.scenarios import Scenario
 
 # Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but
@@ -206,6 +210,52 @@ def mean_air(scenario: Scenario) -> Scenario:
     # seed 0: without turbulence the seed draws nothing, and every seed's mean air is then one flight
     # (one digest), solved once for all of them
     return dataclasses.replace(scenario, name=f"{scenario.name} (mean air)", air=Air(calm), seed=0)
+
+
+# Pursuit gains of the tracking guess [C]: (rad of bank per rad of heading error, seconds ahead on the
+# path aimed at). Each pair is flown and the best flight kept; no single pair is best everywhere (the
+# general suite's Dryden seeds: bell-dryden-light seed 0 best with (0.5, 1 s), gedeon-dryden-light seed 1
+# with (1.0, 2 s)).
+TRACKING_GAINS = ((0.5, 1.0), (0.5, 2.0), (1.0, 1.0), (1.0, 2.0), (1.5, 1.0), (1.5, 2.0))
+
+
+def tracking_guess(plant: Plant, scenario: Scenario, path: np.ndarray, controls: np.ndarray,
+                   interval: float, gains: tuple[tuple[float, float], ...] = TRACKING_GAINS) -> Guess | None:
+    """The best flight of ``plant`` (6-DOF) along a 3-DOF point-mass path, through the (theta, phi) interface.
+
+    ``path``: the point mass's (x, y, h, V, gamma, chi) at its nodes (6, M+1); ``controls``: its
+    (alpha, bank) per ``interval`` s (2, M), spanning the horizon. Each 1 s hold commands the path's pitch
+    at the hold's middle, theta from alpha, gamma and bank mu by the kinematic identity for beta = 0
+    (Stevens & Lewis, eq. 2.4-6, as :mod:`soarbench.model.pointmass`), and its bank mu plus a gain times
+    the heading error towards where the path is a lead time ahead (pursuit guidance). The glider's lags
+    and the gusts' chaos make it drift off the path, and the pursuit brings it back. Every (gain, lead)
+    pair of ``gains`` is flown; the best flight within the episode's limits is returned, None if none
+    stays within them.
+    """
+    alpha, bank = controls
+    gamma = path[4, :-1]
+    pitch = np.arcsin(np.cos(alpha) * np.sin(gamma) + np.sin(alpha) * np.cos(gamma) * np.cos(bank))
+    x, y, yaw = plant.index("x"), plant.index("y"), plant.index("yaw")
+    last_node, last_control = path.shape[1] - 1, controls.shape[1] - 1
+
+    def pursuit(gain: float, lead: float):
+        def policy(state: np.ndarray, k: int) -> tuple[float, float]:
+            ahead = min(int(round((k + lead) / interval)), last_node)
+            now = min(int(round((k + 0.5) / interval)), last_control)
+            error = _wrap(math.atan2(path[1, ahead] - state[y], path[0, ahead] - state[x]) - state[yaw])
+            return (float(np.clip(pitch[now], PITCH_MIN, PITCH_MAX)),
+                    float(np.clip(bank[now] + gain * error, -ROLL_LIMIT, ROLL_LIMIT)))
+        return policy
+
+    best = None
+    for gain, lead in gains:
+        commands, states = fly(plant, scenario, pursuit(gain, lead))
+        direction = int(np.sign(np.mean(commands[1]))) or 1
+        guess = rolled_guess(plant, scenario, f"tracking-{'R' if direction > 0 else 'L'}-k{gain:g}-lead{lead:g}s",
+                             direction, commands, states)
+        if guess.feasible and (best is None or guess.energy_gain > best.energy_gain):
+            best = guess
+    return best
 
 
 def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:

@@ -46,7 +46,15 @@ from pathlib import Path
 import numpy as np
 
 import soarbench
-from optimal.guesses import candidate_guesses, fly, mean_air, pick_starts, rolled_guess, warm_or_multistart
+from optimal.guesses import (
+    candidate_guesses,
+    fly,
+    mean_air,
+    pick_starts,
+    rolled_guess,
+    tracking_guess,
+    warm_or_multistart,
+)
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
@@ -641,6 +649,10 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     the old one replaces the reference in every suite that holds the flight (same key and version:
     the reference is the best flight the optimiser found). The mirror image's reference, mirrored, is a
     rival flight too. Under turbulence each seed is its own flight (the reference knows its gusts).
+    Where this flight's stored airframe reference gains more than its interface reference, its path
+    flown by the 6-DOF (:func:`optimal.guesses.tracking_guess`) is a rival too: through turbulence the
+    interface reference is only the best flight IPOPT visited, and it can lie far below (the general
+    suite's gedeon-dryden-light seed 1: interface 1297.0, airframe 2726.8, tracked 2065.4 J/kg).
     A stored solver failure is re-solved the same way, from the best rival flight (every flight beats
     no reference), and for a failure the stored optima of the other flights with the same airframe,
     horizon and limits, flown here, are rivals too; a converged result replaces the failure record, a
@@ -651,6 +663,8 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     records = store.records()
     references = [r for r in records if r.controller == INTERFACE and r.status == Status.OK]
     failures = [r for r in records if r.controller == INTERFACE and r.status == Status.SOLVER_FAILURE]
+    airframe = {(r.scenario_digest, int(r.seed)): r for r in records
+                if r.controller == AIRFRAME and r.status == Status.OK}
     by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
     for r in references + failures:
         if flights is None or (r.scenario_digest, int(r.seed)) in flights:
@@ -672,6 +686,9 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                    for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
         if not solved:  # a failure: every other stored optimum that can fly here is a start, flown here
             rivals += _transferred(store, scenario.with_seed(seed), references)
+        path = airframe.get((digest, seed))
+        if path is not None and path.metrics["energy_gain_J_per_kg"] > reference + tolerance:
+            rivals += _tracked(store, scenario.with_seed(seed), path)
         rivals = [r for r in rivals if r.energy > reference + tolerance]
         if not rivals:
             continue
@@ -743,6 +760,21 @@ def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -
         if inside:
             rivals.append(_Rival(gain, lambda c=commands: c, f"the optimum of {record.scenario_name}, flown here"))
     return rivals
+
+
+def _tracked(store, flight: Scenario, record: EpisodeRecord) -> list[_Rival]:
+    """The stored airframe reference ``record`` of ``flight``, its path flown by the 6-DOF (none if no
+    pursuit of it stays within the limits)."""
+    from optimal.airframe import flown_path
+
+    trajectory = store.trajectory(record.key)
+    controls = np.array([trajectory["alpha"][1:], trajectory["bank"][1:]], dtype=float)
+    interval = float(trajectory["t"][1] - trajectory["t"][0])
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
+    if guess is None:
+        return []
+    return [_Rival(guess.energy_gain, lambda: guess.commands, f"{AIRFRAME} tracked by the 6-DOF ({guess.label})")]
 
 
 @dataclass(frozen=True)

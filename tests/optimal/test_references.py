@@ -252,6 +252,27 @@ def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there
     assert stored[SHORT.name].metrics["energy_gain_J_per_kg"] == other.metrics["energy_gain_J_per_kg"]
 
 
+@pytest.mark.xdist_group("short-references")  # with the airframe solve it tracks
+def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tracked(tmp_path, short_airframe):
+    """No controller flew SHORT, but its airframe reference gains more than its (weak) interface reference:
+    the 6-DOF flying the airframe's path is the start."""
+    from optimal.references import _airframe_records, improve_interface_references, reference_version
+
+    weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+                       controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
+    weak = dataclasses.replace(weak, controller_version=reference_version(INTERFACE))
+    (task,) = plan([("t", SHORT, [0])], [AIRFRAME])
+    path = _airframe_records(task, SHORT, short_airframe)
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([weak, *path])
+        tried = improve_interface_references(store)
+        (stored,) = [r for r in store.records() if r.controller == INTERFACE]
+    assert len(tried) == 1 and tried[0].beaten_by.startswith(f"{AIRFRAME} tracked by the 6-DOF (tracking-")
+    assert weak.metrics["energy_gain_J_per_kg"] < tried[0].flight < short_airframe.energy_gain_J_per_kg
+    assert stored.key == weak.key and stored.metrics["energy_gain_J_per_kg"] >= tried[0].flight
+    assert f"re-solved from the flight of {AIRFRAME} tracked by the 6-DOF" in stored.message
+
+
 STRONGER = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
 
 

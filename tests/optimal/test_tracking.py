@@ -1,0 +1,68 @@
+"""The tracking guess: the 6-DOF glider flying a point-mass path through the (theta, phi) interface.
+
+It is the start from which ``soarbench optimal --improve`` re-solves an interface reference that lies
+below its own airframe reference (through turbulence the interface reference is only the best flight
+IPOPT visited). These tests fly paper-t2's shipped airframe optimum, a 100 s climb in one thermal.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from optimal.airframe import flown_path
+from optimal.guesses import TRACKING_GAINS, tracking_guess
+from optimal.references import AIRFRAME, plan, shipped_key
+from optimal.shipped import load_entries
+from soarbench.atmosphere import Air, BellThermal
+from soarbench.model.airframe import GRAVITY
+from soarbench.model.plant import Fidelity, make_plant
+from soarbench.scenarios import Scenario, StartState, load_suite
+
+
+@pytest.fixture(scope="module")
+def paper_path():
+    """paper-t2's first start, its shipped airframe controls (alpha, bank per 0.5 s) and their path."""
+    scenario = load_suite("paper-t2").scenarios[0]
+    (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
+    entry = load_entries().get(shipped_key(task))
+    assert entry is not None, "no shipped airframe reference of this model and reference version: run make paper"
+    controls = np.asarray(entry["controls"], dtype=float).T
+    interval = float(entry["control_interval_s"])
+    return scenario, controls, interval, flown_path(scenario, controls, interval), entry["energy_gain_J_per_kg"]
+
+
+def test_the_path_is_the_shipped_flight(paper_path):
+    scenario, controls, interval, path, shipped = paper_path
+    assert path.shape == (6, controls.shape[1] + 1) and controls.shape[1] * interval == scenario.horizon
+    energy = GRAVITY * path[2] + path[3] ** 2 / 2  # g h + V^2 / 2 (J/kg)
+    assert energy[-1] - energy[0] == pytest.approx(shipped, abs=1e-6)
+
+
+def test_the_6dof_follows_the_airframe_optimum_and_climbs_with_it(paper_path):
+    scenario, controls, interval, path, shipped = paper_path
+    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+    guess = tracking_guess(plant, scenario, path, controls, interval)
+    assert guess is not None and guess.feasible
+    assert guess.label.startswith("tracking-") and guess.commands.shape == (2, scenario.steps)
+    # measured: 5464.7 of the path's 6431.7 J/kg; the autopilot's lags cost a tighter circle
+    assert 0.75 * shipped <= guess.energy_gain < shipped
+    per_second = int(round(1.0 / interval))
+    distance = np.hypot(guess.states[plant.index("x")] - path[0, ::per_second],
+                        guess.states[plant.index("y")] - path[1, ::per_second])
+    assert distance.mean() <= 25.0 and distance.max() <= 50.0  # measured: 18.6 and 39.1 m (the orbit's r: 9.6 m)
+    # the best of the pursuits: no gain pair flown alone gains more
+    alone = [tracking_guess(plant, scenario, path, controls, interval, (gains,)) for gains in TRACKING_GAINS]
+    assert len(alone) > 1 and guess.energy_gain == max(g.energy_gain for g in alone if g is not None)
+
+
+def test_no_guess_when_no_pursuit_stays_within_the_limits():
+    # 0.2 m above the floor, far from a negligible thermal: every 8 s flight ends below 20 m
+    low = Scenario("low", air=Air((BellThermal(w_max=0.01, radius=30.0, x=2000.0),)),
+                   start=StartState(x=0.0, y=0.0, h=20.2), horizon=8.0)
+    controls = np.tile([[math.radians(4.0)], [0.0]], (1, 16))  # a wings-level glide, 0.5 s controls
+    path = flown_path(low, controls, 0.5)
+    plant = make_plant(Fidelity.SIXDOF, low.air, low.airframe)
+    assert tracking_guess(plant, low, path, controls, 0.5) is None
