@@ -9,12 +9,13 @@ For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
   two starts with the shooting nodes evaluated in parallel (OpenMP threads in the compiled NLP);
 * airframe-optimal as ``soarbench optimal`` does (two starts on the 0.5 s grid, then the 0.25 s grid
   warm-started from the coarse solution's primal and dual values), against a single cold start on the
-  0.25 s grid;
+  0.25 s grid, and the same with the nodes evaluated in parallel (OpenMP);
 * the steady-circling limit;
 * what ``soarbench optimal`` does instead of solving where it can (issue 11): the mirror image of a
   solved scenario, whose optimum is the partner's mirrored and flown (:func:`optimal.references.mirror_result`),
   against solving the mirror image from scratch; and a shipped reference taken from the package's file after
   its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it;
+* with ``--airframe``: only the airframe reference, serial against OpenMP nodes, three rounds;
 * with ``--warm``: paper-t4 w_max = 7 solved from two cold starts, against the warm start from
   w_max = 8's shipped optimum (:mod:`optimal.references`, "Warm starts");
 * with ``--dryden``: paper-t6 seed 0's interface NLP, built with its winds called
@@ -65,7 +66,14 @@ def main() -> None:
                         help="also time the warm start from the nearest solved scenario (paper-t4 w_max 7 from 8)")
     parser.add_argument("--dryden", action="store_true",
                         help="only time paper-t6's interface NLP per iteration, winds called against written out")
+    parser.add_argument("--airframe", action="store_true",
+                        help="only time the airframe reference, serial against OpenMP nodes, three rounds")
     args = parser.parse_args()
+    if args.airframe:
+        for scenario in load_suite("paper-t2").scenarios[: args.scenarios]:
+            print(f"{scenario.name} (horizon {scenario.horizon:g} s)")
+            airframe_parallel(scenario, rounds=3)
+        return
     if args.dryden:
         dryden_iterations()
         return
@@ -92,6 +100,7 @@ def main() -> None:
         result_cold, wall_cold = timed(airframe_optimal, scenario, 1, grids=(0.25,))
         print(describe("airframe, 1 cold start at 0.25 s", result_cold, wall_cold))
         print(f"  ratio airframe wall time, default / cold single start: {wall / wall_cold:.2f}")
+        airframe_parallel(scenario)
 
         circle, wall = timed(steady_circling, scenario.air.components[0], altitude=scenario.start.h)
         print(f"  steady circling: climb {circle.climb_rate:.3f} m/s, wall {wall:.2f} s")
@@ -114,6 +123,20 @@ def main() -> None:
                   f" {wall_shipped:.3f} s; solved: {wall_solve:.1f} s; ratio {wall_shipped / wall_solve:.5f}")
     if args.warm:
         warm_start()
+
+
+def airframe_parallel(scenario, rounds: int = 1) -> None:
+    """The airframe reference as ``soarbench optimal`` solves it, serial against OpenMP nodes, alternating."""
+    for openmp in (False, True):  # compile both builds of both grids (cached)
+        airframe_optimal(scenario, 2, openmp=openmp)
+    for _ in range(rounds):
+        serial, wall_serial = timed(airframe_optimal, scenario, 2)
+        parallel, wall_parallel = timed(airframe_optimal, scenario, 2, openmp=True)
+        print(describe("airframe, 2 starts + refinement", serial, wall_serial))
+        print(describe("airframe, the same, OpenMP nodes", parallel, wall_parallel))
+        same = "the same energy to the bit" if serial.energy_gain_J_per_kg == parallel.energy_gain_J_per_kg else \
+            f"energies differ by {parallel.energy_gain_J_per_kg - serial.energy_gain_J_per_kg:+.3g} J/kg"
+        print(f"  ratio airframe wall time, OpenMP / serial: {wall_parallel / wall_serial:.2f} ({same})")
 
 
 def warm_start() -> None:

@@ -199,14 +199,15 @@ _NLPS: dict[tuple, _GridNLP] = {}
 
 def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_iter: int,
               ipopt_options: tuple = (), warm: bool = False, limited_memory: bool = False,
-              search: bool = False) -> _GridNLP:
-    """The NLP on one grid; ``search``: through turbulence, with the search's coarser sub-step."""
+              search: bool = False, openmp: bool = False) -> _GridNLP:
+    """The NLP on one grid; ``search``: through turbulence, with the search's coarser sub-step; ``openmp``:
+    its nodes evaluated in parallel (OpenMP threads)."""
     steps = int(round(scenario.horizon / interval))
     # through turbulence one NLP per realisation, its winds called (_realisation_rates); else one per air structure
     realisation = realisation_digest(scenario.air) if is_clairvoyant(scenario) else None
     substeps = _substeps(scenario, interval, search)
     key = (scenario.airframe, scenario.air.structure(), steps, interval, limits, max_iter, ipopt_options, warm,
-           realisation, limited_memory, substeps)
+           realisation, limited_memory, substeps, openmp)
     if key in _NLPS:
         return _NLPS[key]
     rates = _rates_function(scenario)
@@ -231,7 +232,8 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     nodes = z * ca.repmat(scale, 1, steps)
     previous = ca.horzcat(x0, nodes[:, : steps - 1])
     times = t0 + interval * ca.DM(np.arange(steps)).T
-    predicted = shooting.map(steps)(previous, u, ca.repmat(air, 1, steps), times)
+    nodes_map = shooting.map(steps, "openmp") if openmp else shooting.map(steps)
+    predicted = nodes_map(previous, u, ca.repmat(air, 1, steps), times)
     continuity = (nodes - predicted) / ca.repmat(scale, 1, steps)
     loads = load_factor(scenario.airframe, previous[3, :], u[0, :])
     energy = specific_energy(nodes[2, steps - 1], nodes[3, steps - 1], GRAVITY)
@@ -250,7 +252,7 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     name = f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}")
     name += "_lbfgs" if limited_memory else ""
     name += "_fine" if realisation is not None and not search else ""
-    solver = compiled_nlpsol(name, nlp, options)
+    solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
     grid = _GridNLP(steps, interval, solver, advance)
     _NLPS[key] = grid
     return grid
@@ -430,7 +432,7 @@ def _mean_air_optimum(calm: Scenario, interval: float, bank_limit: float, load_f
 
 def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
                      bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
-                     max_iter: int = 500, ipopt_options: dict | None = None) -> ReferenceResult:
+                     max_iter: int = 500, ipopt_options: dict | None = None, openmp: bool = False) -> ReferenceResult:
     """Best (alpha, bank) history of the 3-DOF point mass (module docstring).
 
     Args:
@@ -444,6 +446,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         load_factor_limit: n bound (default 3.0, see :mod:`optimal.limits`).
         max_iter: IPOPT iteration limit per solve.
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
+        openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP; in air without
+            turbulence only (through turbulence each seed's NLP would need its own -fopenmp build).
 
     Returns:
         A :class:`ReferenceResult` of kind ``"airframe"``; ``commands`` are (alpha, bank) per
@@ -477,7 +481,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     common = dict(kind="airframe", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("alpha", "bank"), clairvoyant=turbulent)
 
-    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent)
+    parallel = openmp and not turbulent
+    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent, openmp=parallel)
     best: _Solution | None = None
     last_status = ""
     initial = []
@@ -541,7 +546,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     values = [solution.gain]
     converged_grid = len(grids) == 1
     for interval in grids[1:]:
-        finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True)
+        finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True, openmp=parallel)
         guess = _refine(grid, finer, solution, air)
         refined = _solve(scenario, finer, limits, x0, *guess)
         outcomes.append(StartOutcome(f"refinement @ {interval:g} s", values[-1], refined.status, refined.gain,

@@ -38,9 +38,10 @@ def optimal(
                                 " (stores nothing)"),
     shipped_only: bool = typer.Option(False, "--shipped-only", help="take the shipped references and solve no"
                                       " NLP: what is not shipped is listed, not solved"),
-    openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an interface NLP's nodes in parallel"
-                                " (OpenMP threads; the same numbers), in air without turbulence. Default: on where"
-                                " one solve runs at a time (-j 1, local) on a machine with more than one core"),
+    openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an NLP's nodes in parallel (interface"
+                                " and airframe; OpenMP threads; the same numbers), in air without turbulence."
+                                " Default: on where one solve runs at a time (-j 1, local) on a machine with more"
+                                " than one core"),
 ) -> None:
     """Compute the optimal-control references of every scenario x seed; cached by scenario and model version.
 

@@ -129,8 +129,8 @@ class ReferenceTask:
     # flown here as a warm start (:func:`optimal.guesses.warm_or_multistart`), and that scenario's name
     warm_commands: tuple[tuple[float, float], ...] = ()
     warm_name: str = ""
-    # interface only: evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same
-    # numbers, ~0.57x the serial time of one solve alone on two cores: README, Speed)
+    # evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same numbers, ~0.57x
+    # the serial time of one interface solve alone on two cores, ~0.72x of an airframe solve: README, Speed)
     openmp: bool = False
 
     def keys(self) -> list[EpisodeKey]:
@@ -372,7 +372,7 @@ def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceRe
     """The records of an airframe solve (``result``; solved here when None)."""
     from optimal.airframe import airframe_optimal
 
-    result = airframe_optimal(flight, task.starts) if result is None else result
+    result = airframe_optimal(flight, task.starts, openmp=task.openmp) if result is None else result
     solver = _solver_metrics(result)
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
@@ -464,7 +464,8 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
     With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
     either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
-    ``openmp``: each interface NLP evaluates its nodes in parallel (faster where one solve runs at a time).
+    ``openmp``: each NLP (interface and airframe) evaluates its nodes in parallel (faster where one solve
+    runs at a time; through turbulence the nodes stay serial).
     """
     from soarbench.harness.executors import execute
 
@@ -829,7 +830,7 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
             else:
                 result, _ = solve_interface(flight, starts, openmp=openmp)
         if result is None:
-            result = airframe_optimal(flight, starts)
+            result = airframe_optimal(flight, starts, openmp=openmp)
         fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]

@@ -98,6 +98,44 @@ def test_the_openmp_choice_reaches_every_interface_solve(tmp_path, monkeypatch):
     assert asked == [True, False]
 
 
+def test_the_openmp_choice_reaches_every_airframe_solve(tmp_path, monkeypatch):
+    import optimal.airframe as airframe
+    from optimal.references import AIRFRAME, run_references
+
+    asked = []
+
+    def airframe_optimal(flight, starts, openmp=False, **_):
+        asked.append(openmp)
+        raise KeyboardInterrupt  # stop before any NLP is built; nothing is stored
+
+    monkeypatch.setattr(airframe, "airframe_optimal", airframe_optimal)
+    scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    for openmp in (True, False):
+        with ResultStore(tmp_path / f"{openmp}.sqlite") as store, pytest.raises(KeyboardInterrupt):
+            run_references([("s", scenario, [0])], store, [AIRFRAME], shipped=None, openmp=openmp)
+    assert asked == [True, False]
+
+
+def test_through_turbulence_the_airframe_nodes_stay_serial(monkeypatch):
+    import optimal.airframe as airframe
+    from soarbench.atmosphere import DrydenTurbulence
+
+    asked = []
+
+    def grid_nlp(scenario, interval, limits, max_iter, ipopt_options=(), openmp=False, **_):
+        asked.append((scenario.name, openmp))
+        raise KeyboardInterrupt  # stop before any NLP is built
+
+    monkeypatch.setattr(airframe, "_grid_nlp", grid_nlp)
+    calm = Scenario("calm", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    gusty = Scenario("gusty", air=Air((BellThermal(), DrydenTurbulence(intensity="light"))),
+                     start=StartState(x=-50.0, y=-50.0), horizon=10.0)
+    for flight in (calm, gusty.with_seed(0)):
+        with pytest.raises(KeyboardInterrupt):
+            airframe.airframe_optimal(flight, 1, openmp=True)
+    assert asked == [("calm", True), ("gusty", False)]
+
+
 def test_through_turbulence_the_nodes_stay_serial(monkeypatch):
     import optimal.references as references
     from soarbench.atmosphere import DrydenTurbulence
