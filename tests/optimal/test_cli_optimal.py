@@ -80,39 +80,24 @@ def test_nodes_run_in_parallel_by_default_only_where_one_solve_runs_at_a_time():
     assert not parallel_nodes_by_default(1, "ray", cores=16)  # a Ray worker's cores are not known here
 
 
-def test_the_openmp_choice_reaches_every_interface_solve(tmp_path, monkeypatch):
-    import optimal.references as references
-    from optimal.references import INTERFACE, run_references
-
-    asked = []
-
-    def solve_interface(flight, starts, warm_name="", warm_commands=(), openmp=False):
-        asked.append(openmp)
-        raise KeyboardInterrupt  # stop before any NLP is built; nothing is stored
-
-    monkeypatch.setattr(references, "solve_interface", solve_interface)
-    scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
-    for openmp in (True, False):
-        with ResultStore(tmp_path / f"{openmp}.sqlite") as store, pytest.raises(KeyboardInterrupt):
-            run_references([("s", scenario, [0])], store, [INTERFACE], shipped=None, openmp=openmp)
-    assert asked == [True, False]
-
-
-def test_the_openmp_choice_reaches_every_airframe_solve(tmp_path, monkeypatch):
+@pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
+def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference):
     import optimal.airframe as airframe
-    from optimal.references import AIRFRAME, run_references
+    import optimal.references as references
+    from optimal.references import run_references
 
     asked = []
 
-    def airframe_optimal(flight, starts, openmp=False, **_):
+    def solve(flight, starts, warm_name="", warm_commands=(), openmp=False, **_):  # either solver's call
         asked.append(openmp)
         raise KeyboardInterrupt  # stop before any NLP is built; nothing is stored
 
-    monkeypatch.setattr(airframe, "airframe_optimal", airframe_optimal)
+    monkeypatch.setattr(references, "solve_interface", solve)
+    monkeypatch.setattr(airframe, "airframe_optimal", solve)
     scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
     for openmp in (True, False):
         with ResultStore(tmp_path / f"{openmp}.sqlite") as store, pytest.raises(KeyboardInterrupt):
-            run_references([("s", scenario, [0])], store, [AIRFRAME], shipped=None, openmp=openmp)
+            run_references([("s", scenario, [0])], store, [reference], shipped=None, openmp=openmp)
     assert asked == [True, False]
 
 
