@@ -664,8 +664,9 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     records = store.records()
     references = [r for r in records if r.controller == INTERFACE and r.status == Status.OK]
     failures = [r for r in records if r.controller == INTERFACE and r.status == Status.SOLVER_FAILURE]
-    airframe = {(r.scenario_digest, int(r.seed)): r for r in records
-                if r.controller == AIRFRAME and r.status == Status.OK}
+    airframe = {(r.scenario_digest, int(r.seed)): r for r in records  # this solver's, on this model
+                if r.controller == AIRFRAME and r.status == Status.OK
+                and r.controller_version == reference_version(AIRFRAME)}
     by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
     for r in references + failures:
         if flights is None or (r.scenario_digest, int(r.seed)) in flights:
