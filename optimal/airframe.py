@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -182,6 +183,16 @@ def _folded_interval_function(rates: ca.Function, n_air: int, interval: float, s
     end = substep.fold(substeps)(ca.vertcat(S, T0), ca.repmat(C, 1, substeps), ca.repmat(P, 1, substeps))
     return ca.Function("pointmass_interval_folded", [S, C, P, T0], [end[:6]], ["state", "control", "air", "t0"],
                        ["next"])
+
+
+@dataclass(frozen=True)
+class FlightStart:
+    """A start for the airframe NLP from a flight: (x, y, h, V, gamma, chi) at the grid's nodes (6, N+1) and
+    the (alpha, bank) of each interval (2, N), in rad."""
+
+    label: str
+    states: np.ndarray
+    controls: np.ndarray
 
 
 @dataclass
@@ -432,7 +443,8 @@ def _mean_air_optimum(calm: Scenario, interval: float, bank_limit: float, load_f
 
 def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
                      bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
-                     max_iter: int = 500, ipopt_options: dict | None = None, openmp: bool = False) -> ReferenceResult:
+                     max_iter: int = 500, ipopt_options: dict | None = None, openmp: bool = False,
+                     flights: Sequence[FlightStart] = ()) -> ReferenceResult:
     """Best (alpha, bank) history of the 3-DOF point mass (module docstring).
 
     Args:
@@ -448,6 +460,9 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
         openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP; in air without
             turbulence only (through turbulence each seed's NLP would need its own -fopenmp build).
+        flights: starts given as flights (:class:`FlightStart`, on the first grid); when given, they are
+            the only starts (no simple flights, no mean-air optimum): ``--improve``'s re-solve from the
+            interface reference's flight (:func:`optimal.guesses.point_mass_path`).
 
     Returns:
         A :class:`ReferenceResult` of kind ``"airframe"``; ``commands`` are (alpha, bank) per
@@ -485,24 +500,34 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent, openmp=parallel)
     best: _Solution | None = None
     last_status = ""
-    initial = []
-    for label, guess_gain, per_second in _plant_guesses(scenario, limits, starts):
+    initial = []  # (label, its energy gain, controls, node states or None: integrated from the controls)
+    for label, guess_gain, per_second in ([] if flights else _plant_guesses(scenario, limits, starts)):
         ratio = int(round(1.0 / grids[0])) if grids[0] <= 1 else 1
         initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
-                                            else per_second[:, :: int(round(grids[0]))])[:, : first.steps]))
-    if turbulent:  # through turbulence, first the optimum of the same flight in its mean air
+                                            else per_second[:, :: int(round(grids[0]))])[:, : first.steps], None))
+    for flight in flights:
+        if flight.controls.shape != (2, first.steps) or flight.states.shape != (6, first.steps + 1):
+            raise ValueError(f"a flight start on the {grids[0]:g} s grid needs (2, {first.steps}) controls and"
+                             f" (6, {first.steps + 1}) states")
+        energy = _energy(flight.states)
+        controls = np.vstack([np.clip(flight.controls[0], limits.alpha_min, limits.alpha_max),
+                              np.clip(flight.controls[1], -limits.bank_limit, limits.bank_limit)])
+        initial.append((flight.label, float(energy[-1] - energy[0]), controls, flight.states))
+    if turbulent and not flights:  # through turbulence, first the optimum of the same flight in its mean air
         # two starts (both turn directions) whatever ``starts`` is: in still air (paper-t6's mean air) the
         # right-turning simple flight does not converge in 500 iterations, the left-turning one does in 271
         calm = _mean_air_optimum(mean_air(scenario), grids[0], bank_limit, load_factor_limit, max_iter, extra)
         if calm.ok:
             controls = np.array(calm.commands, dtype=float).T
             energy = _energy(_integrate(first.advance, x0, controls, air, first.interval))
-            initial = [("mean-air-optimum", float(energy[-1] - energy[0]), controls), *initial[: max(0, starts - 1)]]
+            initial = [("mean-air-optimum", float(energy[-1] - energy[0]), controls, None),
+                       *initial[: max(0, starts - 1)]]
     # through turbulence each start first takes limited-memory iterations (as the interface reference does)
     rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True,
                        search=True) if turbulent else None)
-    for label, guess_gain, controls in initial:
-        states = _integrate(first.advance, x0, controls, air, first.interval)
+    for label, guess_gain, controls, given in initial:
+        # a flight's own states are the nodes' start (multiple shooting needs no consistent guess)
+        states = _integrate(first.advance, x0, controls, air, first.interval) if given is None else given
         rough_iterations, rough_elapsed = 0, 0.0
         if rough is not None:
             rough_solution = _solve(scenario, rough, limits, x0, states, controls)

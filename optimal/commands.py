@@ -31,7 +31,8 @@ def optimal(
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
                                  " suites and seeds that a stored flight beats (a controller's, the mirror image's"
-                                 " reference, the airframe reference tracked by the 6-DOF), from that flight"),
+                                 " reference, the airframe reference tracked by the 6-DOF), from that flight, and"
+                                 " every airframe reference that its interface reference beats, from that flight"),
     shipped: str = typer.Option("builtin", "--shipped", help="shipped references to take after re-flying them:"
                                 " builtin (the package's), a file, or none (solve everything)"),
     verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
@@ -116,20 +117,23 @@ def optimal(
         console.print("a refused reference is not stored; --shipped none solves it instead", highlight=False)
         raise typer.Exit(code=1)
     if improve:
-        from optimal.references import improve_interface_references
+        from optimal.references import improve_airframe_references, improve_interface_references
 
         with open_store(results, create=False) as improving:
             flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
-            tried = improve_interface_references(improving, flights=flights, openmp=openmp)
-        for item in tried:
-            after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
-            before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
-                "stored solver failure; best flight:"
-            console.print(f"{item.scenario_name} seed {item.seed}: {before}"
-                          f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
-                          highlight=False, markup=False)
-        if not tried:
-            console.print("no stored flight beats an interface reference", highlight=False)
+            # the interface references first: a raised one can then raise its airframe reference
+            tried = {kind: improve(improving, flights=flights, openmp=openmp) for kind, improve in
+                     (("interface", improve_interface_references), ("airframe", improve_airframe_references))}
+        for kind, items in tried.items():
+            for item in items:
+                after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
+                before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
+                    "stored solver failure; best flight:"
+                console.print(f"{item.scenario_name} seed {item.seed}: {kind} {before}"
+                              f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
+                              highlight=False, markup=False)
+            if not items:
+                console.print(f"no stored flight beats an {kind} reference", highlight=False)
 
 
 def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None) -> bool:

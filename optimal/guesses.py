@@ -32,10 +32,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere import Air, DrydenTurbulence, thermals_of
 from soarbench.model.airframe import GRAVITY
+from soarbench.model.frames import body_to_ned
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
 from soarbench.scenarios import Scenario
 
@@ -256,6 +258,38 @@ def tracking_guess(plant: Plant, scenario: Scenario, path: np.ndarray, controls:
         if guess.feasible and (best is None or guess.energy_gain > best.energy_gain):
             best = guess
     return best
+
+
+def point_mass_path(plant: Plant, scenario: Scenario, commands: np.ndarray,
+                    interval: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 6-DOF flight of ``commands`` (2, N) seen as the 3-DOF point mass, on a grid of ``interval`` s.
+
+    The converse of :func:`tracking_guess`: a start for the airframe NLP from the interface reference's
+    flight. At each 1 s node the air-relative velocity, V (cos alpha cos beta, sin beta, sin alpha cos beta)
+    in body axes, turned to north-east-down by the attitude, gives the flight-path angle gamma and the
+    heading chi; between nodes every quantity is interpolated linearly (chi unwrapped). The controls are
+    the flight's alpha and bank (mu = phi, as the point mass takes it) at each interval's middle.
+
+    Returns (x, y, h, V, gamma, chi) at the grid's nodes (6, M+1) and (alpha, bank) per interval (2, M).
+    """
+    _, states = fly(plant, scenario, lambda state, k: commands[:, k])
+    n = states.shape[1]
+    air = scenario.air.parameter_vector()
+    readings = np.asarray(plant.batch_readings(n)(states, np.tile(air[:, None], (1, n))), dtype=float)
+    v, alpha, beta, roll, pitch, yaw = (readings[READING_NAMES.index(name)]
+                                        for name in ("airspeed", "alpha", "beta", "roll", "pitch", "yaw"))
+    body = np.array([np.cos(alpha) * np.cos(beta), np.sin(beta), np.sin(alpha) * np.cos(beta)])
+    ned = np.array([np.asarray(ca.DM(body_to_ned(roll[k], pitch[k], yaw[k])), dtype=float) @ body[:, k]
+                    for k in range(n)]).T
+    gamma = np.arcsin(np.clip(-ned[2], -1.0, 1.0))
+    chi = np.unwrap(np.arctan2(ned[1], ned[0]))
+    seconds = np.arange(n, dtype=float)
+    nodes = np.arange(int(round(scenario.horizon / interval)) + 1) * interval
+    middles = nodes[:-1] + interval / 2
+    rows = (states[plant.index("x")], states[plant.index("y")], states[plant.index("h")], v, gamma, chi)
+    path = np.array([np.interp(nodes, seconds, row) for row in rows])
+    controls = np.array([np.interp(middles, seconds, alpha), np.interp(middles, seconds, roll)])
+    return path, controls
 
 
 def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:

@@ -51,6 +51,7 @@ from optimal.guesses import (
     fly,
     mean_air,
     pick_starts,
+    point_mass_path,
     rolled_guess,
     tracking_guess,
     warm_or_multistart,
@@ -720,6 +721,61 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
             store.write(new, replace=True)
+        if on_task is not None:
+            on_task(outcome)
+    return done
+
+
+def improve_airframe_references(store, tolerance: float = 1e-3,
+                                on_task: Callable[[Improvement], None] | None = None,
+                                flights: Collection[tuple[str, int]] | None = None,
+                                openmp: bool = False) -> list[Improvement]:
+    """Re-solve every stored airframe reference that its own interface reference beats, from that flight.
+
+    The converse of the tracked rival of :func:`improve_interface_references`: the point mass can fly
+    what the 6-DOF flies and more, so an interface reference above the airframe one shows the airframe
+    NLP stopped at a poorer local optimum (the general suite's bell-dryden-light seed 0: airframe 2325.7,
+    interface 3537.8 J/kg). The 6-DOF's flight, seen as the point mass (:func:`optimal.guesses.point_mass_path`),
+    is the only start of a new solve; a result above the stored one (or any result, for a stored failure)
+    replaces it, and its record says where it came from. ``flights`` and ``openmp`` as there.
+    """
+    from optimal.airframe import DEFAULT_GRIDS, FlightStart, airframe_optimal
+
+    records = store.records()
+    interface = {(r.scenario_digest, int(r.seed)): r for r in records
+                 if r.controller == INTERFACE and r.status == Status.OK
+                 and r.controller_version == reference_version(INTERFACE)}
+    by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
+    for r in records:
+        if (r.controller == AIRFRAME and r.status in (Status.OK, Status.SOLVER_FAILURE)
+                and r.controller_version == reference_version(AIRFRAME)
+                and (flights is None or (r.scenario_digest, int(r.seed)) in flights)):
+            by_flight[(r.scenario_digest, int(r.seed))].append(r)
+    done: list[Improvement] = []
+    for (digest, seed), group in sorted(by_flight.items()):
+        rival = interface.get((digest, seed))
+        solved = group[0].status == Status.OK
+        before = group[0].metrics["energy_gain_J_per_kg"] if solved else -math.inf
+        if rival is None or rival.metrics["energy_gain_J_per_kg"] <= before + tolerance:
+            continue
+        scenario = Scenario.from_dict(group[0].scenario)
+        flight = scenario.with_seed(seed)
+        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+        path, controls = point_mass_path(plant, flight, _commands_of(store, rival), DEFAULT_GRIDS[0])
+        result = airframe_optimal(flight, 1, openmp=openmp,
+                                  flights=[FlightStart(f"the flight of {INTERFACE}", path, controls)])
+        after = result.energy_gain_J_per_kg if result.ok else None
+        flown = rival.metrics["energy_gain_J_per_kg"]
+        outcome = Improvement(group[0].scenario_name, seed, INTERFACE, before, flown, after)
+        done.append(outcome)
+        if after is not None and after > before:
+            why = (f"which beat the multi-start reference ({before:.3f} J/kg)" if math.isfinite(before)
+                   else "the multi-start having stopped at IPOPT's cap")
+            result = dataclasses.replace(result, notes=(*result.notes, f"re-solved from the flight of {INTERFACE}"
+                                                        f" ({flown:.3f} J/kg), {why}"))
+            targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
+            store.write(_airframe_records(ReferenceTask(scenario, AIRFRAME, seed, targets), flight, result),
+                        replace=True)
         if on_task is not None:
             on_task(outcome)
     return done

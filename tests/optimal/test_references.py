@@ -273,6 +273,36 @@ def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tr
     assert f"re-solved from the flight of {AIRFRAME} tracked by the 6-DOF" in stored.message
 
 
+@pytest.mark.xdist_group("short-references")  # with the interface and airframe solves of SHORT
+def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(tmp_path, short_interface,
+                                                                                short_airframe):
+    from optimal.references import _airframe_records, _interface_records, improve_airframe_references
+
+    (interface_task,) = plan([("t", SHORT, [0])], [INTERFACE])
+    (airframe_task,) = plan([("t", SHORT, [0])], [AIRFRAME])
+    interface = _interface_records(interface_task, SHORT, short_interface)
+    (solved,) = _airframe_records(airframe_task, SHORT, short_airframe)
+    failed = dataclasses.replace(solved, status=Status.SOLVER_FAILURE, end_reason=None, trajectory={},
+                                 metrics={}, message="solver_failure (IPOPT: Maximum_Iterations_Exceeded)")
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([*interface, failed])
+        tried = improve_airframe_references(store)
+        (stored,) = [r for r in store.records() if r.controller == AIRFRAME]
+    assert len(tried) == 1 and tried[0].beaten_by == INTERFACE and tried[0].before == -math.inf
+    assert tried[0].flight == short_interface.energy_gain_J_per_kg and tried[0].after is not None
+    assert stored.key == failed.key and stored.status == Status.OK
+    # from the 6-DOF's optimum the point mass climbs at least as high as its own multi-start did (879.7)
+    assert stored.metrics["energy_gain_J_per_kg"] >= short_airframe.energy_gain_J_per_kg - 0.5
+    assert f"re-solved from the flight of {INTERFACE}" in stored.message
+    assert "the multi-start having stopped at IPOPT's cap" in stored.message
+    # on SHORT the 6-DOF's pitch-rate lift keeps the interface reference above the point mass (884.6 against
+    # 879.7 J/kg): a second pass solves again from it, to the same optimum, and replaces nothing
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        (again,) = improve_airframe_references(store)
+        assert again.after == pytest.approx(stored.metrics["energy_gain_J_per_kg"], rel=1e-9)
+        assert [r.metrics for r in store.records() if r.controller == AIRFRAME] == [stored.metrics]
+
+
 STRONGER = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
 
 

@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from optimal.airframe import flown_path
-from optimal.guesses import TRACKING_GAINS, tracking_guess
-from optimal.references import AIRFRAME, plan, shipped_key
+from optimal.airframe import flown_path, resimulate_controls
+from optimal.guesses import TRACKING_GAINS, point_mass_path, tracking_guess
+from optimal.references import AIRFRAME, INTERFACE, plan, shipped_key
 from optimal.shipped import load_entries
 from soarbench.atmosphere import Air, BellThermal
 from soarbench.model.airframe import GRAVITY
@@ -58,6 +58,27 @@ def test_the_6dof_follows_the_airframe_optimum_and_climbs_with_it(paper_path):
     assert len(alone) > 1 and guess.energy_gain == max(g.energy_gain for g in alone if g is not None)
 
 
+def test_the_interface_optimum_seen_as_the_point_mass_keeps_its_energy_and_flies_near_it():
+    scenario = load_suite("paper-t2").scenarios[0]
+    (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
+    entry = load_entries().get(shipped_key(task))
+    assert entry is not None, "no shipped interface reference of this model and reference version: run make paper"
+    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+    path, controls = point_mass_path(plant, scenario, np.asarray(entry["commands"], dtype=float).T, 0.5)
+    assert path.shape == (6, 201) and controls.shape == (2, 200)
+    energy = GRAVITY * path[2] + path[3] ** 2 / 2  # the 6-DOF's own energy at its nodes
+    assert energy[-1] - energy[0] == pytest.approx(entry["energy_gain_J_per_kg"], abs=1e-6)
+    # gamma is air-relative: the climb is dh/dt = V sin(gamma) + the updraft, to the interpolation's error
+    climb = np.gradient(path[2], 0.5)
+    updraft = np.array([scenario.air.wind_at((x, y, h), t)[2]
+                        for x, y, h, t in zip(path[0], path[1], path[2], np.arange(201) * 0.5, strict=True)])
+    assert np.median(np.abs(climb - path[3] * np.sin(path[4]) - updraft)) < 0.1  # m/s (measured: 0.045)
+    # flown open loop by the point mass, those controls stay within the limits and gain within 2 %
+    # (measured: 6377.1 of 6429.7 J/kg)
+    gain, inside, _ = resimulate_controls(scenario, controls, 0.5)
+    assert inside and gain == pytest.approx(entry["energy_gain_J_per_kg"], rel=0.02)
+
+
 def test_no_guess_when_no_pursuit_stays_within_the_limits():
     # 0.2 m above the floor, far from a negligible thermal: every 8 s flight ends below 20 m
     low = Scenario("low", air=Air((BellThermal(w_max=0.01, radius=30.0, x=2000.0),)),
@@ -72,7 +93,6 @@ def test_no_shipped_turbulent_interface_reference_lies_below_its_own_airframe_pa
     """The shipped file has been through --improve: where a flight's airframe reference gains more than its
     interface reference, the 6-DOF flying the airframe's path (the rival --improve tries) gains no more."""
     from optimal.interface import fly_commands
-    from optimal.references import INTERFACE
     from optimal.shipped import result_of
 
     scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}
