@@ -736,8 +736,10 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
     what the 6-DOF flies and more, so an interface reference above the airframe one shows the airframe
     NLP stopped at a poorer local optimum (the general suite's bell-dryden-light seed 0: airframe 2325.7,
     interface 3537.8 J/kg). The 6-DOF's flight, seen as the point mass (:func:`optimal.guesses.point_mass_path`),
-    is the only start of a new solve; a result above the stored one (or any result, for a stored failure)
-    replaces it, and its record says where it came from. ``flights`` and ``openmp`` as there.
+    is the only start of a new solve; a result above the stored one by more than ``tolerance`` (J/kg; any
+    result, for a stored failure) replaces it, and its record says where it came from: in most deterministic
+    flights of the general suite the solve finds the stored optimum again. ``flights`` and ``openmp`` as
+    there.
     """
     from optimal.airframe import DEFAULT_GRIDS, FlightStart, airframe_optimal
 
@@ -768,7 +770,7 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
         flown = rival.metrics["energy_gain_J_per_kg"]
         outcome = Improvement(group[0].scenario_name, seed, INTERFACE, before, flown, after)
         done.append(outcome)
-        if after is not None and after > before:
+        if after is not None and after > before + tolerance:  # not the same optimum found again
             why = (f"which beat the multi-start reference ({before:.3f} J/kg)" if math.isfinite(before)
                    else "the multi-start having stopped at IPOPT's cap")
             result = dataclasses.replace(result, notes=(*result.notes, f"re-solved from the flight of {INTERFACE}"
