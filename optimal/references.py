@@ -732,11 +732,13 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
                                 openmp: bool = False) -> list[Improvement]:
     """Re-solve every stored airframe reference that its own interface reference beats, from that flight.
 
-    The converse of the tracked rival of :func:`improve_interface_references`: the point mass can fly
-    what the 6-DOF flies and more, so an interface reference above the airframe one shows the airframe
-    NLP stopped at a poorer local optimum (the general suite's bell-dryden-light seed 0: airframe 2325.7,
-    interface 3537.8 J/kg). The 6-DOF's flight, seen as the point mass (:func:`optimal.guesses.point_mass_path`),
-    is the only start of a new solve; a result above the stored one by more than ``tolerance`` (J/kg; any
+    The converse of the tracked rival of :func:`improve_interface_references`: the point mass flies nearly
+    all the 6-DOF flies (not quite: it lacks the pitch-rate lift of a tight turn, so on paper-t2 from
+    (-50, -50) it stays 0.4 % below even from the interface optimum's flight), so an interface reference
+    far above the airframe one shows the airframe NLP stopped at a poorer local optimum (the general
+    suite's bell-dryden-light seed 0: airframe 2325.7, interface 3537.8 J/kg, re-solved 3625.7). The
+    6-DOF's flight, seen as the point mass (:func:`optimal.guesses.point_mass_path`), is the only start of
+    a new solve; a result above the stored one by more than ``tolerance`` (J/kg; any
     result, for a stored failure) replaces it, and its record says where it came from: in most deterministic
     flights of the general suite the solve finds the stored optimum again. ``flights`` and ``openmp`` as
     there.
