@@ -168,6 +168,9 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
 
     A solve stored under several suites (or, without turbulence, several seeds) is one entry; the
     scenario name kept is the first in (suite, name) order, for people only (the digest is the key).
+    Where the records of one key differ (stores of an older solve and of its ``--improve`` re-solve), the
+    best one is kept, whatever order the records come in: a solved reference over a failure, then the one
+    that gains more by over EXPORT_TOLERANCE (within it, the first).
     """
     from optimal.interface import is_clairvoyant
     from optimal.references import reference_version
@@ -178,7 +181,7 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
         if scenario is None or record.controller_version != reference_version(record.controller):
             continue  # not of these suites, or solved by another version of the reference
         entry = entry_from_record(record, is_clairvoyant(scenario))
-        if entry is None or _key_of(entry) in by_key:
+        if entry is None or not _better(entry, by_key.get(_key_of(entry))):
             continue
         if entry["reference"] == "optimal-interface" and entry["status"] == Status.OK:
             # the shipped energy is what the commands fly to through Plant.step, as result_of checks it
@@ -191,6 +194,17 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
         by_key[_key_of(entry)] = entry
     return sorted(by_key.values(), key=lambda e: (e["reference"], e["scenario_digest"], -1 if e["seed"] is None
                                                   else e["seed"]))
+
+
+def _better(entry: Mapping[str, Any], kept: Mapping[str, Any] | None) -> bool:
+    """Whether ``entry`` replaces ``kept``, the entry of the same key so far (None: there is none)."""
+    if kept is None:
+        return True
+    energy, kept_energy = entry["energy_gain_J_per_kg"], kept["energy_gain_J_per_kg"]
+    if energy is None:
+        return False
+    # the same solve stored twice gains the same to EXPORT_TOLERANCE; it keeps its first record (and name)
+    return kept_energy is None or energy > kept_energy + EXPORT_TOLERANCE
 
 
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:

@@ -189,3 +189,22 @@ def test_shipped_only_solves_nothing_and_lists_what_is_missing(tmp_path):
     assert (summary.solved, summary.shipped) == (0, 0)
     assert summary.not_shipped == (f"optimal-interface of tiny/{SHORT.name}: not shipped, not solved",
                                    f"optimal-airframe of tiny/{SHORT.name}: not shipped, not solved")
+
+
+def test_of_two_records_of_one_reference_the_better_is_exported_whatever_their_order():
+    """Stores of an older solve and of its --improve re-solve: the re-solve's entry ships, however the
+    stores are named."""
+    from optimal.references import from_shipped, plan, shipped_key
+
+    scenario = load_suite("paper-t2").scenarios[0]
+    (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
+    (record,) = from_shipped(task, load_entries()[shipped_key(task)])
+    energy = record.metrics["energy_gain_J_per_kg"]
+    older = dataclasses.replace(record, metrics={**record.metrics, "energy_gain_J_per_kg": energy - 10.0})
+    failed = dataclasses.replace(record, status=Status.SOLVER_FAILURE, trajectory={}, metrics={})
+    scenarios = {scenario.digest(): scenario}
+    for records in ([older, record, failed], [failed, record, older]):
+        (entry,) = export_entries(records, scenarios)
+        assert entry["status"] == Status.OK and entry["energy_gain_J_per_kg"] == energy
+    (entry,) = export_entries([failed, older], scenarios)  # a solved one over a failure
+    assert entry["energy_gain_J_per_kg"] == energy - 10.0
