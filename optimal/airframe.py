@@ -458,8 +458,9 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         load_factor_limit: n bound (default 3.0, see :mod:`optimal.limits`).
         max_iter: IPOPT iteration limit per solve.
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
-        openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP; in air without
-            turbulence only (through turbulence each seed's NLP would need its own -fopenmp build).
+        openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP, on every grid.
+            ``soarbench optimal`` asks for it in air without turbulence only
+            (:func:`optimal.references._parallel_nodes`).
         flights: starts given as flights (:class:`FlightStart`, on the first grid); when given, they are
             the only starts (no simple flights, no mean-air optimum): ``--improve``'s re-solve from the
             interface reference's flight (:func:`optimal.guesses.point_mass_path`).
@@ -496,8 +497,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     common = dict(kind="airframe", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("alpha", "bank"), clairvoyant=turbulent)
 
-    parallel = openmp and not turbulent
-    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent, openmp=parallel)
+    first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent, openmp=openmp)
     best: _Solution | None = None
     last_status = ""
     initial = []  # (label, its energy gain, controls, node states or None: integrated from the controls)
@@ -524,7 +524,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
                        *initial[: max(0, starts - 1)]]
     # through turbulence each start first takes limited-memory iterations (as the interface reference does)
     rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True,
-                       search=True) if turbulent else None)
+                       search=True, openmp=openmp) if turbulent else None)
     for label, guess_gain, controls, given in initial:
         # a flight's own states are the nodes' start (multiple shooting needs no consistent guess)
         states = _integrate(first.advance, x0, controls, air, first.interval) if given is None else given
@@ -559,7 +559,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         return failure(last_status, grids[0], outcomes[-1].iterations)
     grid, solution = first, best
     if turbulent:  # the search's optimum, warm-started (primal and dual) with the final sub-step
-        final = _grid_nlp(scenario, grids[0], limits, max_iter, extra, warm=True)
+        final = _grid_nlp(scenario, grids[0], limits, max_iter, extra, warm=True, openmp=openmp)
         fine = _solve(scenario, final, limits, x0, best.states, best.controls, best.lam_x, best.lam_g)
         outcomes.append(StartOutcome(f"sub-steps <= {TURBULENT_MAX_SUBSTEP:g} s @ {grids[0]:g} s", best.gain,
                                      fine.status, fine.gain, None, fine.iterations, fine.elapsed))
@@ -571,7 +571,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     values = [solution.gain]
     converged_grid = len(grids) == 1
     for interval in grids[1:]:
-        finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True, openmp=parallel)
+        finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True, openmp=openmp)
         guess = _refine(grid, finer, solution, air)
         refined = _solve(scenario, finer, limits, x0, *guess)
         outcomes.append(StartOutcome(f"refinement @ {interval:g} s", values[-1], refined.status, refined.gain,

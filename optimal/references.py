@@ -269,9 +269,9 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
 
 
 def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:
-    """``openmp`` for a flight without turbulence; through turbulence the nodes stay serial: parallel
-    nodes were measured on a thermal's NLP only, and each seed's NLP would need its own -fopenmp build
-    (~2 min each for paper-t6's)."""
+    """``openmp`` for a flight without turbulence, for the interface and the airframe NLPs alike; through
+    turbulence the nodes stay serial: parallel nodes were measured on a thermal's NLP only, and each
+    seed's NLP would need its own -fopenmp build (~2 min each for paper-t6's interface NLP)."""
     return openmp and not is_clairvoyant(flight)
 
 
@@ -373,7 +373,8 @@ def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceRe
     """The records of an airframe solve (``result``; solved here when None)."""
     from optimal.airframe import airframe_optimal
 
-    result = airframe_optimal(flight, task.starts, openmp=task.openmp) if result is None else result
+    if result is None:
+        result = airframe_optimal(flight, task.starts, openmp=_parallel_nodes(flight, task.openmp))
     solver = _solver_metrics(result)
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
@@ -714,8 +715,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                                                   seed, "sixdof", REPLAY_BUDGET_S),
                                       controller=ReplayCommands(result.commands))
                 gusts = "; clairvoyant: knows this seed's realised gusts" if result.clairvoyant else ""
-                why = (f"which beat the multi-start reference ({reference:.3f} J/kg)" if math.isfinite(reference)
-                       else "the multi-start having stopped at IPOPT's cap")
+                why = _why_replaced(reference)
                 note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg{gusts}; re-solved from the"
                         f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}{_iterate_note(result)}")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
@@ -766,15 +766,14 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
         flight = scenario.with_seed(seed)
         plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
         path, controls = point_mass_path(plant, flight, _commands_of(store, rival), DEFAULT_GRIDS[0])
-        result = airframe_optimal(flight, 1, openmp=openmp,
+        result = airframe_optimal(flight, 1, openmp=_parallel_nodes(flight, openmp),
                                   flights=[FlightStart(f"the flight of {INTERFACE}", path, controls)])
         after = result.energy_gain_J_per_kg if result.ok else None
         flown = rival.metrics["energy_gain_J_per_kg"]
         outcome = Improvement(group[0].scenario_name, seed, INTERFACE, before, flown, after)
         done.append(outcome)
         if after is not None and after > before + tolerance:  # not the same optimum found again
-            why = (f"which beat the multi-start reference ({before:.3f} J/kg)" if math.isfinite(before)
-                   else "the multi-start having stopped at IPOPT's cap")
+            why = _why_replaced(before)
             result = dataclasses.replace(result, notes=(*result.notes, f"re-solved from the flight of {INTERFACE}"
                                                         f" ({flown:.3f} J/kg), {why}"))
             targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
@@ -783,6 +782,12 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
         if on_task is not None:
             on_task(outcome)
     return done
+
+
+def _why_replaced(before: float) -> str:
+    """Why a re-solve replaced a stored reference of ``before`` J/kg (-inf: a stored solver failure)."""
+    return (f"which beat the multi-start reference ({before:.3f} J/kg)" if math.isfinite(before)
+            else "the multi-start having stopped at IPOPT's cap")
 
 
 @dataclass(frozen=True)
@@ -891,7 +896,7 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
             else:
                 result, _ = solve_interface(flight, starts, openmp=openmp)
         if result is None:
-            result = airframe_optimal(flight, starts, openmp=openmp)
+            result = airframe_optimal(flight, starts, openmp=_parallel_nodes(flight, openmp))
         fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]

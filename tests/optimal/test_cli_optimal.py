@@ -101,42 +101,30 @@ def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference)
     assert asked == [True, False]
 
 
-def test_through_turbulence_the_airframe_nodes_stay_serial(monkeypatch):
+@pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
+def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
     import optimal.airframe as airframe
-    from soarbench.atmosphere import DrydenTurbulence
-
-    asked = []
-
-    def grid_nlp(scenario, interval, limits, max_iter, ipopt_options=(), openmp=False, **_):
-        asked.append((scenario.name, openmp))
-        raise KeyboardInterrupt  # stop before any NLP is built
-
-    monkeypatch.setattr(airframe, "_grid_nlp", grid_nlp)
-    calm = Scenario("calm", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
-    gusty = Scenario("gusty", air=Air((BellThermal(), DrydenTurbulence(intensity="light"))),
-                     start=StartState(x=-50.0, y=-50.0), horizon=10.0)
-    for flight in (calm, gusty.with_seed(0)):
-        with pytest.raises(KeyboardInterrupt):
-            airframe.airframe_optimal(flight, 1, openmp=True)
-    assert asked == [("calm", True), ("gusty", False)]
-
-
-def test_through_turbulence_the_nodes_stay_serial(monkeypatch):
     import optimal.references as references
+    from optimal.references import AIRFRAME, INTERFACE, ReferenceTask
     from soarbench.atmosphere import DrydenTurbulence
 
     asked = []
 
-    def interface_optimal(flight, starts, openmp=False, **_):
+    def solver(flight, starts, openmp=False, **_):  # interface_optimal's and airframe_optimal's call
         asked.append((flight.name, openmp))
         raise KeyboardInterrupt  # stop before any NLP is built
 
-    monkeypatch.setattr(references, "interface_optimal", interface_optimal)
+    monkeypatch.setattr(references, "interface_optimal", solver)
     monkeypatch.setattr(references, "mean_air_optimum", lambda flight, openmp=False: None)
+    monkeypatch.setattr(airframe, "airframe_optimal", solver)
     calm = Scenario("calm", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
     gusty = Scenario("gusty", air=Air((BellThermal(), DrydenTurbulence(intensity="light"))),
                      start=StartState(x=-50.0, y=-50.0), horizon=10.0)
     for flight in (calm, gusty.with_seed(0)):
         with pytest.raises(KeyboardInterrupt):
-            references.solve_interface(flight, 1, openmp=True)
+            if reference == INTERFACE:
+                references.solve_interface(flight, 1, openmp=True)
+            else:
+                task = ReferenceTask(flight, AIRFRAME, 0, (("s", 0, flight.name),), openmp=True)
+                references._airframe_records(task, flight)
     assert asked == [("calm", True), ("gusty", False)]
