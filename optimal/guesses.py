@@ -292,19 +292,19 @@ def point_mass_path(plant: Plant, scenario: Scenario, commands: np.ndarray,
     return path, controls
 
 
-def warm_or_multistart(pool: list[Guess], warm: Guess, count: int) -> list[Guess]:
-    """The starts of a solve that has a ``warm`` start (a solved neighbour's optimum flown here).
+def with_cold_starts(first: Guess, pool: list[Guess], count: int) -> list[Guess]:
+    """``count`` starts: ``first`` (a known optimum flown here), then the ``count - 1`` starts a cold
+    multi-start would take from ``pool`` (:func:`pick_starts`).
 
-    ``warm`` alone when it is feasible and gains at least as much as every flight of ``pool``: the
-    NLP then continues from a neighbouring optimum (continuation), in a fraction of the iterations
-    (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that two cold
-    starts reached in 272). Otherwise the ``count`` best of the pool with ``warm`` in it
-    (:func:`pick_starts`), as without a neighbour.
+    ``first`` is a solved neighbour's optimum (a warm start) or, through turbulence, the flight's own
+    optimum in its mean air. Both continue from a nearby optimum, often in a fraction of the
+    iterations (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that
+    two cold starts reached in 272). A warm start used to be the only start where it gained at least as
+    much as every simple flight, but a sweep solved that way followed its neighbour's poorer optimum
+    upwards (paper-t4 from w_max = 2: 0.2-0.9 % below the cold optima at w_max = 3-8, README), so a cold
+    start always flies beside it [C]. ``count`` = 1: ``first`` alone.
     """
-    best = max((g.energy_gain for g in pool if g.feasible), default=-math.inf)
-    if warm.feasible and warm.energy_gain >= best:
-        return [warm]
-    return pick_starts(sorted([*pool, warm], key=lambda g: (not g.feasible, -g.energy_gain)), count)
+    return [first, *pick_starts(pool, count - 1)]
 
 
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:

@@ -26,10 +26,10 @@ seed's realised gusts (clairvoyant).
 Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its partner's optimum
 mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
 flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
-that one is solved, its optimum is flown here; it is the only start when it gains at least as much
-as every simple flight of :func:`optimal.guesses.candidate_guesses`, else one more guess in the pool
-(:func:`optimal.guesses.warm_or_multistart`). A flight waits for the solve it starts from, so the
-result does not depend on how many jobs run or on a run being resumed.
+that one is solved, its optimum is flown here as the first start, and the simple flights a cold
+multi-start of one start fewer would take (:func:`optimal.guesses.candidate_guesses`) are the others
+(:func:`optimal.guesses.with_cold_starts`). A flight waits for the solve it starts from, so the result
+does not depend on how many jobs run or on a run being resumed.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from optimal.guesses import (
     point_mass_path,
     rolled_guess,
     tracking_guess,
-    warm_or_multistart,
+    with_cold_starts,
 )
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
@@ -127,7 +127,7 @@ class ReferenceTask:
     mirror_commands: tuple[tuple[float, float], ...] = ()
     mirror_energy: float = math.nan
     # interface only: the optimal commands of the nearest solved scenario of the run (:func:`neighbours`),
-    # flown here as a warm start (:func:`optimal.guesses.warm_or_multistart`), and that scenario's name
+    # flown here as a warm start (:func:`optimal.guesses.with_cold_starts`), and that scenario's name
     warm_commands: tuple[tuple[float, float], ...] = ()
     warm_name: str = ""
     # evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same numbers, ~0.57x
@@ -217,7 +217,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if warmed:
-            note += f"; warm start: {_warm_label(result, task)}, flown here"
+            note += f"; warm start: {_warm_label(result, task)}, flown here{_beside(result)}"
         if result.clairvoyant:
             note += "; clairvoyant: knows this seed's realised gusts"
         if episode.message:
@@ -233,26 +233,39 @@ def _iterate_note(result: ReferenceResult) -> str:
 
 
 def _warm_label(result: ReferenceResult, task: ReferenceTask) -> str:
-    """What the only start of a warm-started solve was (its start's label says)."""
+    """What the first start of a warm-started solve was (its start's label says)."""
     if result.starts and result.starts[0].label == "mean-air-optimum":
         return "the optimum of this flight in its mean air (turbulence taken out)"
     return f"the optimum of {task.warm_name}, the nearest solved scenario"
 
 
+def _beside(result: ReferenceResult) -> str:
+    """' beside N simple flights, the best from <start>' for a warm start with cold starts beside it, else ''."""
+    if len(result.starts) < 2:
+        return ""
+    others = len(result.starts) - 1
+    flown = [s for s in result.starts if s.energy_gain is not None]
+    best = max(flown, key=lambda s: s.energy_gain).label if flown else "none"
+    return f" beside {others} simple flight{'s' if others > 1 else ''}, the best from {best}"
+
+
 def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
                      warm_commands: Sequence[tuple[float, float]] = (),
                      openmp: bool = False) -> tuple[ReferenceResult, bool]:
-    """The interface reference of ``flight`` from ``starts`` guesses, or from ``warm_commands`` (the
-    optimum of ``warm_name``) alone where :func:`optimal.guesses.warm_or_multistart` says so. Through
-    turbulence (no neighbour: :func:`neighbour_distance`) the first start is the flight's own optimum in
-    its mean air (:func:`mean_air_optimum`), then ``starts - 1`` simple flights. ``openmp``: the nodes
-    in parallel (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the
-    result, whether the warm start was the only start)."""
-    warm = None if not warm_commands else _flown_guess(flight, np.array(warm_commands, dtype=float).T,
-                                                        f"warm-{warm_name}")
+    """The interface reference of ``flight`` from ``starts`` starts. With ``warm_commands`` (the
+    optimum of ``warm_name``) flown here, those are the first start and ``starts - 1`` simple flights
+    the others (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no neighbour:
+    :func:`neighbour_distance`) the first start is the flight's own optimum in its mean air
+    (:func:`mean_air_optimum`) instead. ``openmp``: the nodes in parallel
+    (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the result,
+    whether its first start was such a known optimum)."""
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
     parallel = _parallel_nodes(flight, openmp)
-    if is_clairvoyant(flight) and warm is None:
+    if warm_commands:
+        warm = _flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}")
+        chosen = with_cold_starts(warm, candidate_guesses(plant, flight), starts)
+        return interface_optimal(flight, chosen, openmp=parallel), True
+    if is_clairvoyant(flight):
         # through turbulence: first the same flight's optimum in its mean air (continuation), then the
         # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
         # worse than a simple flight (paper-t6 seed 0: -929 J/kg against optimised TD3's -713, both
@@ -260,12 +273,9 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
-            chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
-            return interface_optimal(flight, chosen, openmp=parallel), starts == 1
-    if warm is None:
-        return interface_optimal(flight, starts, openmp=parallel), False
-    chosen = warm_or_multistart(candidate_guesses(plant, flight), warm, starts)
-    return interface_optimal(flight, chosen, openmp=parallel), len(chosen) == 1 and chosen[0] is warm
+            chosen = with_cold_starts(first, candidate_guesses(plant, flight), starts)
+            return interface_optimal(flight, chosen, openmp=parallel), True
+    return interface_optimal(flight, starts, openmp=parallel), False
 
 
 def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:

@@ -365,16 +365,19 @@ def _guess(label: str, gain: float, feasible: bool = True, direction: int = 1):
     return Guess(label, direction, np.zeros((2, 3)), np.zeros((14, 4)), np.array([0.0, 0.0, 0.0, gain]), feasible)
 
 
-def test_a_warm_start_alone_only_where_it_beats_every_simple_flight():
-    from optimal.guesses import warm_or_multistart
+def test_a_warm_start_always_flies_beside_the_cold_starts_of_one_start_fewer():
+    from optimal.guesses import with_cold_starts
 
     pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("crash", 900.0, False)]
+    # even a warm start better than every simple flight has a cold start beside it: a sweep solved
+    # from warm starts alone followed a poorer optimum (paper-t4)
     warm = _guess("warm-neighbour", 600.0)
-    assert warm_or_multistart(pool, warm, 2) == [warm]  # the infeasible 900 J/kg flight does not count
-    weaker = _guess("warm-neighbour", 450.0)
-    assert [g.label for g in warm_or_multistart(pool, weaker, 2)] == ["circling-R", "circling-L"]
-    assert [g.label for g in warm_or_multistart(pool, weaker, 3)] == ["circling-R", "circling-L", "warm-neighbour"]
-    assert warm_or_multistart(pool, _guess("warm-neighbour", 600.0, feasible=False), 1)[0].label == "circling-R"
+    assert [g.label for g in with_cold_starts(warm, pool, 2)] == ["warm-neighbour", "circling-R"]
+    assert [g.label for g in with_cold_starts(warm, pool, 3)] == ["warm-neighbour", "circling-R", "circling-L"]
+    # a weaker or infeasible warm start is still tried first: IPOPT may climb from it
+    infeasible = _guess("warm-neighbour", 300.0, feasible=False)
+    assert [g.label for g in with_cold_starts(infeasible, pool, 2)] == ["warm-neighbour", "circling-R"]
+    assert with_cold_starts(warm, pool, 1) == [warm]
 
 
 def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
@@ -412,7 +415,7 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
     first, second = records[SHORT.name], records[STRONGER.name]
     assert "warm start" not in first.message
     assert f"warm start: the optimum of {SHORT.name}" in second.message
-    assert second.metrics["starts_tried"] == 1
+    assert "beside" not in second.message and second.metrics["starts_tried"] == 1  # a run of one start each
     # the same start position in a stronger thermal: the continued optimum gains more
     assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
 
