@@ -50,7 +50,6 @@ from optimal.guesses import (
     candidate_guesses,
     fly,
     mean_air,
-    pick_starts,
     point_mass_path,
     rolled_guess,
     tracking_guess,
