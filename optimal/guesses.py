@@ -293,18 +293,17 @@ def point_mass_path(plant: Plant, scenario: Scenario, commands: np.ndarray,
 
 
 def with_cold_starts(first: Guess, pool: list[Guess], count: int) -> list[Guess]:
-    """``count`` starts: ``first`` (a known optimum flown here), then the ``count - 1`` starts a cold
-    multi-start would take from ``pool`` (:func:`pick_starts`).
+    """``first`` (a solved neighbour's optimum flown here: a warm start), then the ``count`` starts a
+    cold multi-start takes from ``pool`` (:func:`pick_starts`): a warm start is one start more.
 
-    ``first`` is a solved neighbour's optimum (a warm start) or, through turbulence, the flight's own
-    optimum in its mean air. Both continue from a nearby optimum, often in a fraction of the
-    iterations (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that
-    two cold starts reached in 272). A warm start used to be the only start where it gained at least as
-    much as every simple flight, but a sweep solved that way followed its neighbour's poorer optimum
-    upwards (paper-t4 from w_max = 2: 0.2-0.9 % below the cold optima at w_max = 3-8, README), so a cold
-    start always flies beside it [C]. ``count`` = 1: ``first`` alone.
+    A warm start continues from a neighbouring optimum, often in a fraction of the iterations
+    (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that two cold
+    starts reached in 272). But it may continue the neighbour's poorer optimum: paper-t4 solved up from
+    w_max = 2 with the warm start alone ended 0.2-0.9 % below the cold optima at w_max = 3-8, and with
+    one cold start beside it still 0.2-0.8 % below at w_max = 3-4 (README). With the whole cold
+    multi-start beside it, a warm start can only raise a reference above the one solved without it.
     """
-    return [first, *pick_starts(pool, count - 1)]
+    return [first, *pick_starts(pool, count)]
 
 
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:

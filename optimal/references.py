@@ -26,10 +26,10 @@ seed's realised gusts (clairvoyant).
 Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its partner's optimum
 mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
 flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
-that one is solved, its optimum is flown here as the first start, and the simple flights a cold
-multi-start of one start fewer would take (:func:`optimal.guesses.candidate_guesses`) are the others
-(:func:`optimal.guesses.with_cold_starts`). A flight waits for the solve it starts from, so the result
-does not depend on how many jobs run or on a run being resumed.
+that one is solved, its optimum is flown here as one start more, before the cold multi-start's
+simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.with_cold_starts`),
+so it can only raise the reference above the one solved without it. A flight waits for the solve it
+starts from, so the result does not depend on how many jobs run or on a run being resumed.
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ from optimal.guesses import (
     candidate_guesses,
     fly,
     mean_air,
+    pick_starts,
     point_mass_path,
     rolled_guess,
     tracking_guess,
@@ -251,11 +252,11 @@ def _beside(result: ReferenceResult) -> str:
 def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
                      warm_commands: Sequence[tuple[float, float]] = (),
                      openmp: bool = False) -> tuple[ReferenceResult, bool]:
-    """The interface reference of ``flight`` from ``starts`` starts. With ``warm_commands`` (the
-    optimum of ``warm_name``) flown here, those are the first start and ``starts - 1`` simple flights
-    the others (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no neighbour:
-    :func:`neighbour_distance`) the first start is the flight's own optimum in its mean air
-    (:func:`mean_air_optimum`) instead. ``openmp``: the nodes in parallel
+    """The interface reference of ``flight`` from ``starts`` simple flights, and before them
+    ``warm_commands`` (the optimum of ``warm_name``) flown here, if given
+    (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no neighbour:
+    :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
+    air (:func:`mean_air_optimum`), designed as a start for that flight. ``openmp``: the nodes in parallel
     (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the result,
     whether its first start was such a known optimum)."""
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
@@ -272,7 +273,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
-            chosen = with_cold_starts(first, candidate_guesses(plant, flight), starts)
+            chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
             return interface_optimal(flight, chosen, openmp=parallel), True
     return interface_optimal(flight, starts, openmp=parallel), False
 

@@ -308,7 +308,8 @@ STRONGER = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellTherm
 
 @pytest.fixture(scope="module")
 def solved_family(tmp_path_factory):
-    """SHORT, its mirror image and the same start in a stronger thermal, solved in one run (one start each)."""
+    """SHORT, its mirror image and the same start in a stronger thermal, solved in one run (one cold
+    start each; a warm start is one more)."""
     with ResultStore(tmp_path_factory.mktemp("family") / "r.sqlite") as store:
         summary = run_references([("m", SHORT, [0]), ("m", SHORT.mirrored(), [0]), ("w", STRONGER, [0])],
                                  store, [INTERFACE], starts=1)
@@ -365,19 +366,20 @@ def _guess(label: str, gain: float, feasible: bool = True, direction: int = 1):
     return Guess(label, direction, np.zeros((2, 3)), np.zeros((14, 4)), np.array([0.0, 0.0, 0.0, gain]), feasible)
 
 
-def test_a_warm_start_always_flies_beside_the_cold_starts_of_one_start_fewer():
-    from optimal.guesses import with_cold_starts
+def test_a_warm_start_is_one_start_more_beside_the_whole_cold_multi_start():
+    from optimal.guesses import pick_starts, with_cold_starts
 
     pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("crash", 900.0, False)]
-    # even a warm start better than every simple flight has a cold start beside it: a sweep solved
-    # from warm starts alone followed a poorer optimum (paper-t4)
+    # even a warm start better than every simple flight has the cold multi-start beside it: a sweep
+    # solved from warm starts alone followed a poorer optimum (paper-t4), so a warm start only adds
     warm = _guess("warm-neighbour", 600.0)
-    assert [g.label for g in with_cold_starts(warm, pool, 2)] == ["warm-neighbour", "circling-R"]
-    assert [g.label for g in with_cold_starts(warm, pool, 3)] == ["warm-neighbour", "circling-R", "circling-L"]
-    # a weaker or infeasible warm start is still tried first: IPOPT may climb from it
+    for count in (1, 2, 3):
+        chosen = with_cold_starts(warm, pool, count)
+        assert chosen[0] is warm and chosen[1:] == pick_starts(pool, count)
+    assert [g.label for g in with_cold_starts(warm, pool, 2)] == ["warm-neighbour", "circling-R", "circling-L"]
+    # a weaker or infeasible warm start is tried too: IPOPT may climb from it
     infeasible = _guess("warm-neighbour", 300.0, feasible=False)
-    assert [g.label for g in with_cold_starts(infeasible, pool, 2)] == ["warm-neighbour", "circling-R"]
-    assert with_cold_starts(warm, pool, 1) == [warm]
+    assert [g.label for g in with_cold_starts(infeasible, pool, 1)] == ["warm-neighbour", "circling-R"]
 
 
 def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
@@ -415,7 +417,8 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
     first, second = records[SHORT.name], records[STRONGER.name]
     assert "warm start" not in first.message
     assert f"warm start: the optimum of {SHORT.name}" in second.message
-    assert "beside" not in second.message and second.metrics["starts_tried"] == 1  # a run of one start each
+    assert "beside 1 simple flight, the best from" in second.message
+    assert second.metrics["starts_tried"] == 2  # the warm start, and the one cold start of a run of one start
     # the same start position in a stronger thermal: the continued optimum gains more
     assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
 
