@@ -26,7 +26,8 @@ def optimal(
                                   help="optimal-interface, optimal-airframe, steady-circling (comma separated) or all"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
-    starts: int = typer.Option(2, "--starts", help="simple flights per solve (both turn directions from 2); a solved neighbour's optimum is one start more"),
+    starts: int = typer.Option(2, "--starts", help="simple flights per solve (both turn directions from 2);"
+                               " a solved neighbour's optimum is one start more"),
     max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
