@@ -140,8 +140,12 @@ def airframe_parallel(scenario, rounds: int = 1) -> None:
 
 
 def warm_start() -> None:
-    """paper-t4 w_max = 7: two cold starts against the warm start from w_max = 8's shipped optimum."""
-    from optimal.references import solve_interface
+    """paper-t4 w_max = 7: two cold starts against the warm start from w_max = 8's shipped optimum.
+
+    ``soarbench optimal`` flies both (a warm start is one start more: :func:`optimal.guesses.with_cold_starts`),
+    so its solve costs their sum and gains the better of the two; the warm start alone is timed here to
+    show what it would save where it is enough."""
+    from optimal.references import _flown_guess
 
     suite = {s.name: s for s in load_suite("paper-t4").scenarios}
     source, target = suite["t4-wmax-8"], suite["t4-wmax-7"]
@@ -154,9 +158,11 @@ def warm_start() -> None:
     print(f"{target.name}, warm start from {source.name}'s shipped optimum ({optimum.energy_gain_J_per_kg:.1f} J/kg)")
     cold, wall_cold = timed(interface_optimal, target, 2)
     print(describe("interface, 2 cold starts", cold, wall_cold))
-    (warm, alone), wall_warm = timed(solve_interface, target, 2, source.name, optimum.commands)
-    print(describe(f"interface, warm start{' alone' if alone else ' in the pool'}", warm, wall_warm))
-    print(f"  ratio interface wall time, warm / cold: {wall_warm / wall_cold:.2f}")
+    guess = _flown_guess(target, np.array(optimum.commands, dtype=float).T, f"warm-{source.name}")
+    warm, wall_warm = timed(interface_optimal, target, [guess])
+    print(describe("interface, the warm start alone", warm, wall_warm))
+    print(f"  ratio interface wall time, warm alone / cold: {wall_warm / wall_cold:.2f}; soarbench optimal flies"
+          f" both ({wall_warm + wall_cold:.1f} s) and keeps the better")
 
 
 def dryden_iterations(iterations: int = 5) -> None:
