@@ -293,8 +293,9 @@ def point_mass_path(plant: Plant, scenario: Scenario, commands: np.ndarray,
 
 
 def with_cold_starts(first: Guess, pool: list[Guess], count: int) -> list[Guess]:
-    """``first`` (a solved neighbour's optimum flown here: a warm start), then the ``count`` starts a
-    cold multi-start takes from ``pool`` (:func:`pick_starts`): a warm start is one start more.
+    """``first`` (a known optimum flown here), then the ``count`` starts a cold multi-start takes from
+    ``pool`` (:func:`pick_starts`). A solved neighbour's optimum (a warm start) is one start more; through
+    turbulence the flight's own mean-air optimum takes the place of one (``count`` = starts - 1).
 
     A warm start continues from a neighbouring optimum, often in a fraction of the iterations
     (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that two cold

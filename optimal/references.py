@@ -50,7 +50,6 @@ from optimal.guesses import (
     candidate_guesses,
     fly,
     mean_air,
-    pick_starts,
     point_mass_path,
     rolled_guess,
     tracking_guess,
@@ -273,7 +272,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
             first = _flown_guess(flight, calm, "mean-air-optimum")
-            chosen = [first, *pick_starts(candidate_guesses(plant, flight), starts - 1)]
+            chosen = with_cold_starts(first, candidate_guesses(plant, flight), starts - 1)  # in place of one
             return interface_optimal(flight, chosen, openmp=parallel), True
     return interface_optimal(flight, starts, openmp=parallel), False
 
