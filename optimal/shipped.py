@@ -29,10 +29,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -207,6 +208,42 @@ def _better(entry: Mapping[str, Any], kept: Mapping[str, Any] | None) -> bool:
     return kept_energy is None or energy > kept_energy + EXPORT_TOLERANCE
 
 
+def beaten_entries(entries: Iterable[Mapping[str, Any]], records: Iterable[EpisodeRecord]) -> list[str]:
+    """One line per interface entry that a stored controller flight gains more than (by EXPORT_TOLERANCE, J/kg).
+
+    A controller flies the same (theta_cmd, phi_cmd) interface through the same 6-DOF plant, so a flight
+    above the interface ceiling shows the NLP stopped at a poorer local optimum: ``soarbench optimal
+    --improve`` re-solves from that flight (README, "Shipped references"). A shipped failure is beaten by
+    any whole flight. Airframe entries are not checked here: the point mass lacks the 6-DOF's pitch-rate
+    lift, so a 6-DOF flight may lie a little above its ceiling without any solve being at fault. The
+    clairvoyant ``optimal-mpc`` is a controller here, as for ``--improve``.
+    """
+    from optimal.references import REFERENCES
+
+    best: dict[tuple[str, int], EpisodeRecord] = {}  # the best whole 6-DOF flight of each (digest, seed)
+    for r in records:
+        if r.fidelity != "sixdof" or r.status != Status.OK or r.controller in REFERENCES:
+            continue
+        key = (r.scenario_digest, int(r.seed))
+        if key not in best or r.metrics["energy_gain_J_per_kg"] > best[key].metrics["energy_gain_J_per_kg"]:
+            best[key] = r
+    lines = []
+    for entry in entries:
+        if entry["reference"] != "optimal-interface":
+            continue
+        flights = [r for (digest, seed), r in best.items() if digest == entry["scenario_digest"]
+                   and (entry["seed"] is None or seed == entry["seed"])]
+        if not flights:
+            continue
+        rival = max(flights, key=lambda r: r.metrics["energy_gain_J_per_kg"])
+        energy, shipped = rival.metrics["energy_gain_J_per_kg"], entry["energy_gain_J_per_kg"]
+        if shipped is None or energy > shipped + EXPORT_TOLERANCE:
+            ceiling = "a solver failure" if shipped is None else f"{shipped:.1f} J/kg"
+            lines.append(f"{_where(entry)}: {rival.controller} (seed {rival.seed}) flew {energy:.1f} J/kg, above"
+                         f" the ceiling ({ceiling}); run `soarbench optimal --improve` on the store that holds both")
+    return lines
+
+
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
     """Write a shipped file: sorted, deterministic (module docstring), one entry per line."""
     header = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
@@ -294,23 +331,41 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     from soarbench.harness.store import ResultStore
-    from soarbench.scenarios import load_suite
+    from soarbench.scenarios import SuiteError, load_suite
 
     parser = argparse.ArgumentParser(prog="python -m optimal.shipped", description=main.__doc__)
     parser.add_argument("stores", nargs="+", help="results stores (folders or .sqlite files)")
     parser.add_argument("--suites", required=True, help="suite names, comma separated")
     parser.add_argument("--out", default=str(SHIPPED_FILE), help="file to write (default: the package's)")
     args = parser.parse_args(argv)
-    scenarios = {sc.digest(): sc for name in args.suites.split(",") for sc in load_suite(name).scenarios}
-    records = []
+
+    def refuse(error: Exception) -> NoReturn:  # bad input: one line, exit 2, the shipped file untouched
+        print(f"python -m optimal.shipped: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+    try:
+        scenarios = {sc.digest(): sc for name in args.suites.split(",") for sc in load_suite(name).scenarios}
+    except SuiteError as error:
+        refuse(error)
+    records, flights = [], []
     for path in args.stores:
-        with ResultStore(path, readonly=True) as store:
+        try:
+            store = ResultStore(path, readonly=True)
+        except ValueError as error:
+            refuse(error)
+        with store:
             for name in SHIPPED_REFERENCES:
                 records += store.records(controller=name, with_trajectories=True)
+            flights += [r for r in store.records() if r.scenario_digest in scenarios]
     entries = export_entries(records, scenarios)
     write_entries(args.out, entries)
     failed = sum(e["status"] != Status.OK for e in entries)
-    print(f"{len(entries)} shipped references ({failed} solver failures) -> {args.out}")
+    beaten = beaten_entries(entries, flights)
+    for line in beaten:
+        print(f"warning: {line}", file=sys.stderr)
+    ceilings = "interface ceiling" if len(beaten) == 1 else "interface ceilings"
+    below = f"; {len(beaten)} {ceilings} below a stored controller flight (warned above)" if beaten else ""
+    print(f"{len(entries)} shipped references ({failed} solver failures){below} -> {args.out}")
 
 
 if __name__ == "__main__":

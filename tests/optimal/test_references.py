@@ -303,7 +303,10 @@ def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(
         assert [r.metrics for r in store.records() if r.controller == AIRFRAME] == [stored.metrics]
 
 
-STRONGER = dataclasses.replace(SHORT, name="short-round-4.4", air=Air((BellThermal(w_max=4.4, radius=50.0),)))
+# A near neighbour, as a sweep's next thermal strength is. Measured (2026-12-21, starts=1): at w_max = 4.2
+# SHORT's optimum, continued, wins in 5 iterations over the cold start; at 4.4 and 4.6 the cold start
+# (pilot-centring-R) wins, and at 4.4 the two starts cost ~37 s against ~10 s here.
+STRONGER = dataclasses.replace(SHORT, name="short-round-4.2", air=Air((BellThermal(w_max=4.2, radius=50.0),)))
 
 
 @pytest.fixture(scope="module")
@@ -417,8 +420,10 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
     first, second = records[SHORT.name], records[STRONGER.name]
     assert "warm start" not in first.message
     assert f"warm start: the optimum of {SHORT.name}" in second.message
-    assert "beside 1 simple flight, the best from" in second.message
+    assert "beside 1 simple flight, the best from warm-short-round" in second.message
     assert second.metrics["starts_tried"] == 2  # the warm start, and the one cold start of a run of one start
+    # the continued optimum is already close: IPOPT needs far fewer iterations from it than SHORT's cold start
+    assert second.metrics["ipopt_iterations"] < first.metrics["ipopt_iterations"] / 2
     # the same start position in a stronger thermal: the continued optimum gains more
     assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
 

@@ -208,3 +208,61 @@ def test_of_two_records_of_one_reference_the_better_is_exported_whatever_their_o
         assert entry["status"] == Status.OK and entry["energy_gain_J_per_kg"] == energy
     (entry,) = export_entries([failed, older], scenarios)  # a solved one over a failure
     assert entry["energy_gain_J_per_kg"] == energy - 10.0
+
+
+def test_an_interface_ceiling_below_a_stored_controller_flight_is_named_when_exported():
+    """The export warns where a controller flew above a shipped interface ceiling (the general suite's Dryden
+    references were once solved in stores without controller flights, and td3 beat one by 478 J/kg)."""
+    from optimal.references import from_shipped, plan, shipped_key
+    from optimal.shipped import beaten_entries
+
+    scenario = load_suite("paper-t2").scenarios[0]
+    (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
+    entry = load_entries()[shipped_key(task)]
+    (reference,) = from_shipped(task, entry)
+    ceiling = entry["energy_gain_J_per_kg"]
+
+    def flight(controller: str, gain: float, seed: int = 3, fidelity: str = "sixdof", status=Status.OK):
+        return dataclasses.replace(reference, controller=controller, seed=seed, fidelity=fidelity, status=status,
+                                   metrics={**reference.metrics, "energy_gain_J_per_kg": gain})
+
+    below = [flight("td3", ceiling - 1.0), flight(INTERFACE, ceiling + 9.0),
+             flight("td3", ceiling + 9.0, fidelity="pointmass"), flight("td3", ceiling + 9.0, status=Status.TERMINATED)]
+    assert beaten_entries([entry], below) == []  # below the ceiling, a reference, another fidelity, a flight cut short
+    (line,) = beaten_entries([entry], [*below, flight("pilot-centring", ceiling + 2.0, seed=7)])
+    assert line.startswith(f"{INTERFACE} of {entry['scenario_name']} ({scenario.digest()}): pilot-centring (seed 7)")
+    assert f"{ceiling + 2.0:.1f} J/kg, above the ceiling ({ceiling:.1f} J/kg)" in line and "--improve" in line
+    failed = {**entry, "status": Status.SOLVER_FAILURE, "energy_gain_J_per_kg": None}
+    (line,) = beaten_entries([failed], [flight("td3", -500.0)])  # any whole flight beats a failure
+    assert "above the ceiling (a solver failure)" in line
+    airframe = {**entry, "reference": AIRFRAME}  # not checked: the point mass lacks pitch-rate lift
+    assert beaten_entries([airframe], [flight("td3", ceiling + 9.0)]) == []
+
+
+def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(tmp_path, capsys):
+    from optimal.references import from_shipped, plan, shipped_key
+    from optimal.shipped import main
+
+    scenario = load_suite("paper-t2").scenarios[0]
+    (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
+    entry = load_entries()[shipped_key(task)]
+    (reference,) = from_shipped(task, entry)
+    rival = dataclasses.replace(reference, controller="td3", metrics={
+        **reference.metrics, "energy_gain_J_per_kg": entry["energy_gain_J_per_kg"] + 5.0})
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([reference, rival])
+    main(["--suites", "paper-t2", str(tmp_path / "r.sqlite"), "--out", str(tmp_path / "out.json")])
+    out, err = capsys.readouterr()
+    (warning,) = err.splitlines()
+    assert warning.startswith(f"warning: {INTERFACE} of {scenario.name}") and "td3 (seed 0)" in warning
+    assert "1 interface ceiling below a stored controller flight" in out
+    assert list(load_entries(tmp_path / "out.json").values()) == [entry]  # written all the same, as it was
+    # bad input: one line naming it, exit 2, and the file already written stays as it is
+    written = (tmp_path / "out.json").read_bytes()
+    for argv, why in ((["--suites", "nosuch", str(tmp_path / "r.sqlite")], "nosuch: no such suite file"),
+                      (["--suites", "paper-t2", str(tmp_path / "none")], "does not exist (nothing to read)")):
+        with pytest.raises(SystemExit) as exit_:
+            main([*argv, "--out", str(tmp_path / "out.json")])
+        (line,) = capsys.readouterr().err.splitlines()
+        assert exit_.value.code == 2 and why in line and line.startswith("python -m optimal.shipped: ")
+    assert (tmp_path / "out.json").read_bytes() == written
