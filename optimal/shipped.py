@@ -244,6 +244,40 @@ def beaten_entries(entries: Iterable[Mapping[str, Any]], records: Iterable[Episo
     return lines
 
 
+def below_tracked_airframe(entries: Iterable[Mapping[str, Any]], scenarios: Mapping[str, Scenario]) -> list[str]:
+    """One line per turbulent interface entry that the 6-DOF flying its own airframe entry's path beats.
+
+    Through turbulence the interface reference is only the best flight IPOPT visited, so where its
+    airframe reference gains more, the 6-DOF tracking that path (:func:`optimal.guesses.tracking_guess`)
+    is the rival ``--improve`` tries; after ``--improve`` it gains no more than the entry (to 1e-3 J/kg,
+    the turbulent re-flight's tolerance). Each check flies ~5 s of CPU, so it runs where the file is
+    written, not in ``make test`` (which checks one flight).
+    """
+    from optimal.airframe import flown_path
+    from optimal.guesses import tracking_guess
+    from soarbench.model.plant import Fidelity, make_plant
+
+    entries = [e for e in entries if e["seed"] is not None and e["status"] == Status.OK]
+    interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == "optimal-interface"}
+    lines = []
+    for entry in entries:
+        rival = interface.get((entry["scenario_digest"], entry["seed"]))
+        if entry["reference"] != "optimal-airframe" or rival is None or entry["scenario_digest"] not in scenarios:
+            continue
+        if entry["energy_gain_J_per_kg"] <= rival["energy_gain_J_per_kg"] + TURBULENT_RESIMULATION_TOLERANCE:
+            continue  # the airframe entry is no better: its path is no rival (as for --improve)
+        flight = scenarios[entry["scenario_digest"]].with_seed(entry["seed"])
+        controls = np.asarray(entry["controls"], dtype=float).T
+        interval = float(entry["control_interval_s"])
+        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+        guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
+        if guess is not None and guess.energy_gain > rival["energy_gain_J_per_kg"] + TURBULENT_RESIMULATION_TOLERANCE:
+            lines.append(f"{_where(rival)}: its airframe path flown by the 6-DOF ({guess.label}) gains"
+                         f" {guess.energy_gain:.1f} J/kg, above the entry's {rival['energy_gain_J_per_kg']:.1f};"
+                         f" run `soarbench optimal --improve` on the store that holds both")
+    return lines
+
+
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
     """Write a shipped file: sorted, deterministic (module docstring), one entry per line."""
     header = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
@@ -326,7 +360,9 @@ def main(argv: list[str] | None = None) -> None:
 
     The maintainers' step after ``make paper`` (README, "Shipped references"): every interface and
     airframe reference of the named suites' scenarios stored in the STOREs, one entry per solve
-    (a solve stored under several suites is kept once, as export_entries says).
+    (a solve stored under several suites is kept once, as export_entries says). It warns, and writes the
+    file all the same, where an interface entry lies below a rival flight --improve would try: a stored
+    controller's (:func:`beaten_entries`) or its own airframe path flown (:func:`below_tracked_airframe`).
     """
     import argparse
 
@@ -360,11 +396,11 @@ def main(argv: list[str] | None = None) -> None:
     entries = export_entries(records, scenarios)
     write_entries(args.out, entries)
     failed = sum(e["status"] != Status.OK for e in entries)
-    beaten = beaten_entries(entries, flights)
+    beaten = beaten_entries(entries, flights) + below_tracked_airframe(entries, scenarios)
     for line in beaten:
         print(f"warning: {line}", file=sys.stderr)
     ceilings = "interface ceiling" if len(beaten) == 1 else "interface ceilings"
-    below = f"; {len(beaten)} {ceilings} below a stored controller flight (warned above)" if beaten else ""
+    below = f"; {len(beaten)} {ceilings} below a rival flight (warned above)" if beaten else ""
     print(f"{len(entries)} shipped references ({failed} solver failures){below} -> {args.out}")
 
 

@@ -255,7 +255,7 @@ def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(
     out, err = capsys.readouterr()
     (warning,) = err.splitlines()
     assert warning.startswith(f"warning: {INTERFACE} of {scenario.name}") and "td3 (seed 0)" in warning
-    assert "1 interface ceiling below a stored controller flight" in out
+    assert "1 interface ceiling below a rival flight (warned above)" in out
     assert list(load_entries(tmp_path / "out.json").values()) == [entry]  # written all the same, as it was
     # bad input: one line naming it, exit 2, and the file already written stays as it is
     written = (tmp_path / "out.json").read_bytes()

@@ -89,31 +89,32 @@ def test_no_guess_when_no_pursuit_stays_within_the_limits():
     assert tracking_guess(plant, low, path, controls, 0.5) is None
 
 
-def test_no_shipped_turbulent_interface_reference_lies_below_its_own_airframe_path_flown():
-    """The shipped file has been through --improve: where a flight's airframe reference gains more than its
-    interface reference, the 6-DOF flying the airframe's path (the rival --improve tries) gains no more."""
+def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_when_exported():
+    """The shipped file has been through --improve: where a turbulent flight's airframe reference gains more
+    than its interface reference, the 6-DOF flying the airframe's path (the rival --improve tries) gains no
+    more. `python -m optimal.shipped` checks every such pair as it writes the file (~5 s each); here, the
+    first pair, as shipped, and the same pair with its interface entry lowered below that flight."""
     from optimal.interface import fly_commands
-    from optimal.shipped import result_of
+    from optimal.shipped import below_tracked_airframe
 
     scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}
     entries = [e for e in load_entries().values() if e["seed"] is not None and e["status"] == "ok"]
     interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == INTERFACE}
-    checked = 0
-    for entry in entries:
-        rival = interface.get((entry["scenario_digest"], entry["seed"]))
-        if entry["reference"] != AIRFRAME or rival is None:
-            continue
-        if entry["energy_gain_J_per_kg"] <= rival["energy_gain_J_per_kg"] + 1e-3:
-            continue
-        flight = scenarios[entry["scenario_digest"]].with_seed(entry["seed"])
-        controls = np.asarray(entry["controls"], dtype=float).T
-        interval = float(entry["control_interval_s"])
-        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-        guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
-        if guess is not None:
-            flown, inside, _ = fly_commands(plant, flight, guess.commands)  # as the harness would fly it
-            assert inside and flown == pytest.approx(guess.energy_gain, abs=1e-9)
-            assert flown <= result_of(rival, flight).energy_gain_J_per_kg + 1e-3, (entry["scenario_name"],
-                                                                                  entry["seed"])
-        checked += 1
-    assert checked >= 5  # paper-t6 seeds 0 and 3, the general suite's light-gust seeds (2026-12-21)
+    pairs = [(e, interface[(e["scenario_digest"], e["seed"])]) for e in entries if e["reference"] == AIRFRAME
+             and (e["scenario_digest"], e["seed"]) in interface
+             and e["energy_gain_J_per_kg"] > interface[(e["scenario_digest"], e["seed"])]["energy_gain_J_per_kg"]]
+    assert len(pairs) >= 5  # paper-t6 seeds 0 and 3, the general suite's light-gust seeds (2026-12-21)
+    airframe, rival = pairs[0]
+    assert below_tracked_airframe([airframe, rival], scenarios) == []
+    # the flight the check compares, flown as the harness would fly its commands
+    flight = scenarios[airframe["scenario_digest"]].with_seed(airframe["seed"])
+    controls, interval = np.asarray(airframe["controls"], dtype=float).T, float(airframe["control_interval_s"])
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
+    flown, inside, _ = fly_commands(plant, flight, guess.commands)
+    assert inside and flown == pytest.approx(guess.energy_gain, abs=1e-9)
+    assert flown <= rival["energy_gain_J_per_kg"] + 1e-3
+    lowered = {**rival, "energy_gain_J_per_kg": flown - 1.0}
+    (line,) = below_tracked_airframe([airframe, lowered], scenarios)
+    assert line.startswith(f"{INTERFACE} of {rival['scenario_name']} seed {rival['seed']}")
+    assert f"gains {flown:.1f} J/kg, above the entry's {flown - 1.0:.1f}" in line
