@@ -131,6 +131,7 @@ def test_steady_circling_trade_off():
         assert result.sink_rate > 0.337  # min sink of the straight glide: a turn always sinks faster
 
 
+@pytest.mark.xdist_group("window-nlp")  # with the MPC's test: one compiled NLP of 8 nodes
 def test_infeasible_scenario_stores_a_failure_not_a_number(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         summary = run_references([("bad", INFEASIBLE, [0])], store, [INTERFACE], starts=1)
@@ -169,20 +170,27 @@ def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
     assert records[0].metrics == records[1].metrics
 
 
-@pytest.mark.xdist_group("short-references")  # with the solve of short_interface it compares against
-def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling(short_interface):
-    from optimal.mpc import ClairvoyantMPC
+# SHORT's first 8 s: the MPC's window. Its NLP and the reference's over this horizon are one compiled library
+# (as INFEASIBLE's), so the MPC test compiles nothing the rest of the file does not.
+SHORT_WINDOW = dataclasses.replace(SHORT, name="short-round-8s", horizon=8.0)
+
+
+@pytest.mark.xdist_group("window-nlp")  # with INFEASIBLE's solve, of the same compiled NLP
+def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling():
+    from optimal.mpc import DEFAULT_HORIZON, ClairvoyantMPC
     from soarbench.controllers import everyday_controllers, is_privileged
 
     assert "optimal-mpc" not in everyday_controllers() and "td3" in everyday_controllers()
     controller = ClairvoyantMPC()
-    assert is_privileged(controller)
-    record = run_episode(EpisodeTask("t", SHORT, "optimal-mpc", 0, "sixdof"), controller=controller)
+    assert is_privileged(controller) and controller.horizon == DEFAULT_HORIZON == SHORT_WINDOW.steps
+    ceiling = interface_optimal(SHORT_WINDOW, starts=2)
+    assert ceiling.ok, ceiling.starts
+    record = run_episode(EpisodeTask("t", SHORT_WINDOW, "optimal-mpc", 0, "sixdof"), controller=controller)
     assert record.status == Status.OK, record.message
     assert record.privileged
-    # a strong local controller: it gains energy, and never more than the interface reference
+    # a strong local controller: it gains energy, and no more than the interface reference
     assert record.metrics["energy_gain_J_per_kg"] > 0
-    assert record.metrics["energy_gain_J_per_kg"] <= short_interface.energy_gain_J_per_kg + 1e-6
+    assert record.metrics["energy_gain_J_per_kg"] <= ceiling.energy_gain_J_per_kg + 1e-6
 
 
 def test_a_beaten_reference_is_re_solved_from_the_better_flight_and_replaced(tmp_path):
