@@ -665,9 +665,12 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     flown by the 6-DOF (:func:`optimal.guesses.tracking_guess`) is a rival too: through turbulence the
     interface reference is only the best flight IPOPT visited, and it can lie far below (the general
     suite's gedeon-dryden-light seed 1: interface 1297.0, airframe 2726.8, tracked 2065.4 J/kg).
+    The stored optima of the other flights of the same air structure (:func:`neighbour_distance`), flown
+    here, are rivals too: a sweep's neighbour can hold a better optimum (paper-t4: w_max = 4's optimum
+    flies 1989.7 J/kg at w_max = 3, whose multi-start reference was 1973.6).
     A stored solver failure is re-solved the same way, from the best rival flight (every flight beats
-    no reference), and for a failure the stored optima of the other flights with the same airframe,
-    horizon and limits, flown here, are rivals too; a converged result replaces the failure record, a
+    no reference), and for a failure the stored optima of every other flight with the same airframe,
+    horizon and limits (any air), flown here, are rivals; a converged result replaces the failure record, a
     failed one leaves it stored. ``flights``: only the references of these (scenario digest, seed)
     pairs (the suites and seeds a command names; None: every stored one). ``openmp``: the re-solves
     evaluate their nodes in parallel. Returns what was tried.
@@ -699,6 +702,9 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                    for r in references if r.scenario_digest == mirror and int(r.seed) == seed]
         if not solved:  # a failure: every other stored optimum that can fly here is a start, flown here
             rivals += _transferred(store, scenario.with_seed(seed), references)
+        else:  # a local optimum: the stored optima of flights of the same air structure, flown here
+            rivals += _transferred(store, scenario.with_seed(seed), [
+                r for r in references if neighbour_distance(scenario, Scenario.from_dict(r.scenario)) is not None])
         path = airframe.get((digest, seed))
         if path is not None and path.metrics["energy_gain_J_per_kg"] > reference + tolerance:
             rivals += _tracked(store, scenario.with_seed(seed), path)

@@ -256,8 +256,34 @@ def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there
     assert stored["short-shifted"].status == Status.OK and stored["short-shifted"].key == failed.key
     assert stored["short-shifted"].metrics["energy_gain_J_per_kg"] >= tried[0].flight - 1e-6
     assert "the multi-start having stopped at IPOPT's cap" in stored["short-shifted"].message
-    # a solved reference is left as it is (only failures take other flights' optima)
+    # SHORT's reference is left as it is: the shifted flight was a failure when the pass began, so it held
+    # no optimum to fly there (a solved reference takes other flights' optima too: the next test)
     assert stored[SHORT.name].metrics["energy_gain_J_per_kg"] == other.metrics["energy_gain_J_per_kg"]
+
+
+def test_a_solved_reference_is_re_solved_from_a_neighbour_s_better_optimum_flown_there(tmp_path):
+    """A multi-start optimum is a local one: where a flight of the same air structure holds an optimum that
+    flies higher here (paper-t4: w_max = 4's at w_max = 3, 1989.7 against 1973.6 J/kg), it is the start."""
+    from optimal.references import improve_interface_references, reference_version
+
+    def stored(scenario: Scenario, commands) -> object:
+        flown = run_episode(EpisodeTask("t", scenario, INTERFACE, 0, "sixdof", 60.0),
+                            controller=ReplayCommands(commands))
+        return dataclasses.replace(flown, controller_version=reference_version(INTERFACE))
+
+    # the weak "optimum" of SHORT (the wings-level glide), and the neighbour's (pilot-centring's flight there)
+    centring = run_episode(EpisodeTask("t", STRONGER, "pilot-centring", 0, "sixdof"))
+    weak = stored(SHORT, [(0.0, 0.0)] * SHORT.steps)
+    neighbour = stored(STRONGER, list(zip(centring.trajectory["pitch_cmd"][1:], centring.trajectory["roll_cmd"][1:],
+                                          strict=True)))
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.write([weak, neighbour])
+        tried = improve_interface_references(store, flights={(SHORT.digest(), 0)})
+        (raised,) = [r for r in store.records() if r.scenario_name == SHORT.name]
+    (outcome,) = tried
+    assert outcome.beaten_by == f"the optimum of {STRONGER.name}, flown here"
+    assert weak.metrics["energy_gain_J_per_kg"] < outcome.flight <= raised.metrics["energy_gain_J_per_kg"] + 1e-6
+    assert raised.key == weak.key and f"re-solved from the flight of the optimum of {STRONGER.name}" in raised.message
 
 
 @pytest.mark.xdist_group("short-references")  # with the airframe solve it tracks
