@@ -32,7 +32,8 @@ def optimal(
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
                                  " suites and seeds that a stored flight beats (a controller's, the mirror image's"
-                                 " reference, the airframe reference tracked by the 6-DOF), from that flight, and"
+                                 " reference, a same-structure flight's optimum flown here, the airframe reference"
+                                 " tracked by the 6-DOF), from that flight, and"
                                  " every airframe reference that its interface reference beats, from that flight"),
     shipped: str = typer.Option("builtin", "--shipped", help="shipped references to take after re-flying them:"
                                 " builtin (the package's), a file, or none (solve everything)"),
