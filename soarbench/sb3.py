@@ -38,14 +38,19 @@ STOP_BAND = 100.0  # J/kg [P]
 MANIFEST_FORMAT = "soarbench-sb3/1"
 
 
-def algorithm_class(algo: str) -> Any:
-    """The SB3 class for ``algo`` (one of :data:`ALGORITHMS`, case-insensitive)."""
+def algorithm_name(algo: str) -> str:
+    """``algo`` as one of :data:`ALGORITHMS` (case-insensitive); ValueError naming ``--algo`` otherwise."""
     name = str(algo).upper()
     if name not in ALGORITHMS:
         raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {algo!r}")
+    return name
+
+
+def algorithm_class(algo: str) -> Any:
+    """The SB3 class for ``algo`` (one of :data:`ALGORITHMS`, case-insensitive)."""
     import stable_baselines3
 
-    return getattr(stable_baselines3, name)
+    return getattr(stable_baselines3, algorithm_name(algo))
 
 
 def _constant(value: float) -> Callable[[float], float]:
@@ -231,20 +236,23 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
         stop_rule: also stop a seed at the paper's plateau (:func:`plateau_reached`) before ``timesteps``.
         progress: called with (seeds done, seeds) after each seed.
     """
+    from soarbench.model.plant import check_fidelity
+    from soarbench.scenarios import load_suite
+
+    # every option is checked before torch and SB3 are imported (~3 s): a bad one fails at once
+    algorithm_name(algo)
+    for option, value, low in (("--seeds", seeds, 1), ("--timesteps", timesteps, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"{option} must be an integer >= {low}, got {value!r}")
+    check_fidelity(fidelity)
+    suite_obj = load_suite(suite)  # SuiteError (a ValueError) names a bad suite
+
     import stable_baselines3
     import torch
 
     from soarbench.env import ThermalSoaringEnv
-    from soarbench.scenarios import load_suite
 
     cls = algorithm_class(algo)
-    for option, value, low in (("--seeds", seeds, 1), ("--timesteps", timesteps, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{option} must be an integer >= {low}, got {value!r}")
-    from soarbench.model.plant import check_fidelity
-
-    check_fidelity(fidelity)
-    suite_obj = load_suite(suite)  # SuiteError (a ValueError) names a bad suite
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs: list[SeedRun] = []

@@ -55,12 +55,12 @@ def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", m
     Trains seeds 0 .. seeds-1 (:func:`baselines.td3.train.train_td3`) and returns the per-seed table
     and where the files went.
     """
-    from baselines.td3.train import train_td3
-
     _check_int(seeds, "--seeds", 1)
     _check_int(jobs, "-j/--jobs", 1)
     _check_int(max_steps, "--max-steps", 1)
     fidelity = _check_fidelity(fidelity)
+    from baselines.td3.train import train_td3  # torch: after the checks, so a bad option fails at once
+
     out_dir = Path(out) if out else default_out_dir("td3")
     summary = train_td3(seeds=tuple(range(seeds)), fidelity=fidelity, max_steps=max_steps, out_dir=out_dir,
                         jobs=jobs, progress=progress)
@@ -78,13 +78,13 @@ def train_correction_command(policy: str | None = None, out: str | None = None, 
     Sweeps k with the frozen actor (default the shipped ``chosen``) and fits the strong and weak
     correction networks (:func:`baselines.td3.optimised.train_correction`).
     """
-    from baselines.td3.optimised import train_correction
-
     _check_int(jobs, "-j/--jobs", 1)
     _check_int(seed, "--seed", 0)
     fidelity = _check_fidelity(fidelity)
     if policy is not None and not Path(policy).with_suffix(".json").is_file():
         raise ValueError(f"--policy {policy!r}: no policy manifest (.json) there")
+    from baselines.td3.optimised import train_correction  # torch: after the checks, as above
+
     summary = train_correction(policy=policy, out_dir=Path(out) if out else default_out_dir("correction"),
                                fidelity=fidelity,
                                seed=seed, jobs=jobs, progress=progress)
