@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from optimal._compile import compiled_nlpsol
-from optimal.guesses import candidate_guesses, mean_air, pick_starts
+from optimal.guesses import Guess, candidate_guesses, mean_air, pick_starts, tracking_guess
 from optimal.interface import ENERGY_SCALE, TURBULENT_LIMITED_MEMORY_ITERATIONS, is_clairvoyant, realisation_digest
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
@@ -424,6 +424,14 @@ def flown_path(scenario: Scenario, controls: np.ndarray, interval: float) -> np.
     substeps = _substeps(scenario, interval) * RESIMULATION_REFINEMENT
     fine = _folded_interval_function(_rates_function(scenario), scenario.air.n_parameters, interval, substeps)
     return _integrate(fine, _start(scenario), controls, scenario.air.parameter_vector(), interval)
+
+
+def tracked_by_sixdof(scenario: Scenario, controls: np.ndarray, interval: float) -> Guess | None:
+    """The 6-DOF flying the path of airframe ``controls`` (2, N) of ``interval`` s through the interface
+    (:func:`optimal.guesses.tracking_guess`; None if no pursuit stays within the limits): the rival
+    ``--improve`` and the shipped file's export take from an airframe reference."""
+    plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
+    return tracking_guess(plant, scenario, flown_path(scenario, controls, interval), controls, interval)
 
 
 _MEAN_AIR_OPTIMA: dict[tuple, ReferenceResult] = {}

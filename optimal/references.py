@@ -52,7 +52,6 @@ from optimal.guesses import (
     mean_air,
     point_mass_path,
     rolled_guess,
-    tracking_guess,
     with_cold_starts,
 )
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
@@ -681,6 +680,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     airframe = {(r.scenario_digest, int(r.seed)): r for r in records  # this solver's, on this model
                 if r.controller == AIRFRAME and r.status == Status.OK
                 and r.controller_version == reference_version(AIRFRAME)}
+    solved_flights = [(r, Scenario.from_dict(r.scenario)) for r in references]  # each parsed once, not once per flight
     by_flight: dict[tuple[str, int], list[EpisodeRecord]] = defaultdict(list)
     for r in references + failures:
         if flights is None or (r.scenario_digest, int(r.seed)) in flights:
@@ -704,7 +704,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
             rivals += _transferred(store, scenario.with_seed(seed), references)
         else:  # a local optimum: the stored optima of flights of the same air structure, flown here
             rivals += _transferred(store, scenario.with_seed(seed), [
-                r for r in references if neighbour_distance(scenario, Scenario.from_dict(r.scenario)) is not None])
+                r for r, other in solved_flights if neighbour_distance(scenario, other) is not None])
         path = airframe.get((digest, seed))
         if path is not None and path.metrics["energy_gain_J_per_kg"] > reference + tolerance:
             rivals += _tracked(store, scenario.with_seed(seed), path)
@@ -847,13 +847,11 @@ def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -
 def _tracked(store, flight: Scenario, record: EpisodeRecord) -> list[_Rival]:
     """The stored airframe reference ``record`` of ``flight``, its path flown by the 6-DOF (none if no
     pursuit of it stays within the limits)."""
-    from optimal.airframe import flown_path
+    from optimal.airframe import tracked_by_sixdof
 
     trajectory = store.trajectory(record.key)
     controls = np.array([trajectory["alpha"][1:], trajectory["bank"][1:]], dtype=float)
-    interval = float(trajectory["t"][1] - trajectory["t"][0])
-    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
+    guess = tracked_by_sixdof(flight, controls, float(trajectory["t"][1] - trajectory["t"][0]))
     if guess is None:
         return []
     return [_Rival(guess.energy_gain, lambda: guess.commands, f"{AIRFRAME} tracked by the 6-DOF ({guess.label})")]

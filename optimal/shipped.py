@@ -253,9 +253,7 @@ def below_tracked_airframe(entries: Iterable[Mapping[str, Any]], scenarios: Mapp
     the turbulent re-flight's tolerance). Each check flies ~5 s of CPU, so it runs where the file is
     written, not in ``make test`` (which checks one flight).
     """
-    from optimal.airframe import flown_path
-    from optimal.guesses import tracking_guess
-    from soarbench.model.plant import Fidelity, make_plant
+    from optimal.airframe import tracked_by_sixdof
 
     entries = [e for e in entries if e["seed"] is not None and e["status"] == Status.OK]
     interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == "optimal-interface"}
@@ -267,10 +265,8 @@ def below_tracked_airframe(entries: Iterable[Mapping[str, Any]], scenarios: Mapp
         if entry["energy_gain_J_per_kg"] <= rival["energy_gain_J_per_kg"] + TURBULENT_RESIMULATION_TOLERANCE:
             continue  # the airframe entry is no better: its path is no rival (as for --improve)
         flight = scenarios[entry["scenario_digest"]].with_seed(entry["seed"])
-        controls = np.asarray(entry["controls"], dtype=float).T
-        interval = float(entry["control_interval_s"])
-        plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-        guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
+        guess = tracked_by_sixdof(flight, np.asarray(entry["controls"], dtype=float).T,
+                                  float(entry["control_interval_s"]))
         if guess is not None and guess.energy_gain > rival["energy_gain_J_per_kg"] + TURBULENT_RESIMULATION_TOLERANCE:
             lines.append(f"{_where(rival)}: its airframe path flown by the 6-DOF ({guess.label}) gains"
                          f" {guess.energy_gain:.1f} J/kg, above the entry's {rival['energy_gain_J_per_kg']:.1f};"

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from optimal.airframe import flown_path, resimulate_controls
+from optimal.airframe import flown_path, resimulate_controls, tracked_by_sixdof
 from optimal.guesses import TRACKING_GAINS, point_mass_path, tracking_guess
 from optimal.references import AIRFRAME, INTERFACE, plan, shipped_key
 from optimal.shipped import load_entries
@@ -108,10 +108,9 @@ def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_
     assert below_tracked_airframe([airframe, rival], scenarios) == []
     # the flight the check compares, flown as the harness would fly its commands
     flight = scenarios[airframe["scenario_digest"]].with_seed(airframe["seed"])
-    controls, interval = np.asarray(airframe["controls"], dtype=float).T, float(airframe["control_interval_s"])
-    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    guess = tracking_guess(plant, flight, flown_path(flight, controls, interval), controls, interval)
-    flown, inside, _ = fly_commands(plant, flight, guess.commands)
+    guess = tracked_by_sixdof(flight, np.asarray(airframe["controls"], dtype=float).T,
+                              float(airframe["control_interval_s"]))
+    flown, inside, _ = fly_commands(make_plant(Fidelity.SIXDOF, flight.air, flight.airframe), flight, guess.commands)
     assert inside and flown == pytest.approx(guess.energy_gain, abs=1e-9)
     assert flown <= rival["energy_gain_J_per_kg"] + 1e-3
     lowered = {**rival, "energy_gain_J_per_kg": flown - 1.0}
