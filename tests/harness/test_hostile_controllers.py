@@ -1,11 +1,11 @@
 """Issue 12: no controller can kill, hang or poison a run.
 
 Every hostile controller of ``faulty_controllers`` flies beside a well-behaved one through the real CLI,
-with one and with two workers. Each time: the run finishes with exit 0, only the hostile controllers'
-episodes fail (each with its own status and a message that says what happened), the good one's are
-all ``ok``, and no process of the run is left behind (workers, threads, the children a controller
-started). No assertion is about how long anything took: the hangs sleep for days against a budget of
-0.05 s.
+with one and with two workers, one episode each (the retry test flies two seeds). Each time: the run
+finishes with exit 0, only the hostile controllers' episodes fail (each with its own status and a message
+that says what happened), the good one's are all ``ok``, and no process of the run is left behind
+(workers, threads, the children a controller started). No assertion is about how long anything took:
+the hangs sleep for days against a budget of 0.05 s.
 """
 
 import os
@@ -43,7 +43,7 @@ name = "hostile"
 [[scenario]]
 name = "short"
 horizon = 6
-seeds = [0, 1]
+seeds = {seeds}
 
 [[scenario.air]]
 kind = "bell_thermal"
@@ -70,7 +70,8 @@ def _processes_with(marker: str) -> list[int]:
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
     suite = tmp_path / "hostile.toml"
-    suite.write_text(SUITE)
+    # one seed: each hang costs its watchdog's grace of wall time (1.5 s in act, 3.5 s in reset)
+    suite.write_text(SUITE.format(seeds=[0]))
     results = tmp_path / "results.sqlite"
     marker = f"SOARBENCH_TEST_MARK={uuid.uuid4().hex}"
     pids = tmp_path / "pids.txt"
@@ -85,7 +86,7 @@ def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
     assert "Traceback" not in run.stderr, run.stderr[-3000:]
     with ResultStore(results) as store:
         records = store.records()
-    assert len(records) == 2 * len(EXPECTED)  # every episode has its row
+    assert len(records) == len(EXPECTED)  # every episode has its row
     for record in records:
         name = record.controller.rsplit(":", 1)[1]
         status, words = EXPECTED[name]
@@ -104,7 +105,7 @@ def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_retry_failed_flies_failed_rows_again_and_a_rerun_without_it_does_not(tmp_path):
     suite = tmp_path / "hostile.toml"
-    suite.write_text(SUITE)
+    suite.write_text(SUITE.format(seeds=[0, 1]))
     results = tmp_path / "results.sqlite"
     base = [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite), "--controller",
             f"{HELPERS}:HardExit,{HELPERS}:Circling", "--results", str(results), "--fidelity", "pointmass"]

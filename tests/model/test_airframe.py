@@ -98,7 +98,8 @@ def test_pitching_moment_is_linear_while_attached_and_breaks_nose_down_past_the_
 def test_full_up_elevator_trims_just_past_the_stall_not_in_a_deep_one():
     # v1's linear Cm trimmed full up elevator at 19 deg, on a collapsed lift curve
     alphas = np.radians(np.linspace(0.0, 30.0, 3001))
-    elevators = np.array([float(trim_elevator(A, a)) for a in alphas])
+    alpha = ca.SX.sym("alpha")  # one Function over the whole sweep: 3001 scalar calls took ~16 s
+    elevators = np.asarray(ca.Function("trim", [alpha], [trim_elevator(A, alpha)]).map(alphas.size)(alphas)).ravel()
     trim_alpha = alphas[np.argmin(np.abs(elevators + A.elevator_max))]
     wing_alpha = trim_alpha + A.wing_incidence
     assert A.alpha_cl_max < wing_alpha < A.alpha_cl_min
