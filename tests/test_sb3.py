@@ -142,6 +142,7 @@ def test_train_bad_options_are_one_line_exit_2(tmp_path):
                         (("--suite", "nope"), "nope")):
         run = soarbench("train", "sb3", *args, "--out", "o", cwd=tmp_path, check=False)
         assert run.returncode == 2 and field in run.stderr and len(run.stderr.strip().splitlines()) == 1
+        assert run.stdout.strip() == ""  # the line on stderr is all there is
 
 
 def test_readme_sb3_section_runs_through_the_installed_command(tmp_path):

@@ -148,10 +148,12 @@ def train_correction_cli(
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                TimeRemainingColumn())
     with Progress(*columns, console=console) as progress:
-        bar = progress.add_task("k sweep", total=None)
+        bars: list[int] = []  # the bar appears with the sweep's first start: a bad option shows no bar
 
         def update(done: int, total: int) -> None:
-            progress.update(bar, completed=done, total=total)
+            if not bars:
+                bars.append(progress.add_task("k sweep", total=total))
+            progress.update(bars[0], completed=done, total=total)
 
         text = training_output(out, lambda: train_correction_command(
             policy=policy, out=out, fidelity=fidelity, jobs=jobs, seed=seed, progress=update))

@@ -83,6 +83,7 @@ def test_bad_training_options_get_one_line_and_exit_2(args, field):
     assert result.returncode == 2
     assert field in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert "Traceback" not in result.stderr
+    assert result.stdout.strip() == ""  # not even an empty progress bar before the error
 
 
 def test_training_with_updates_is_deterministic(tmp_path):
