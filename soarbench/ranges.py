@@ -62,6 +62,14 @@ def check_number(label: str, value: object, unit: str = "", *, low: float | None
     return float(value)  # type: ignore[arg-type]
 
 
+def check_integer(label: str, value: object, low: int) -> int:
+    """``value`` as an int, or ``ValueError``: one line naming ``label`` (a CLI option's or a field's) and
+    the lowest value allowed (bool excluded: ``--seeds True`` is a bug, not 1)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
+    return value
+
+
 def check_range(label: str, value: object, bounds: Range, show: Callable[[object], str] = repr) -> float:
     return check_number(label, value, bounds.unit, low=bounds.low, high=bounds.high, low_open=bounds.low_open,
                         show=show)

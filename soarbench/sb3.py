@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from soarbench.controllers import PolicyController, file_version
+from soarbench.ranges import check_integer
 
 ALGORITHMS = ("SAC", "PPO", "TD3")
 STOP_WINDOW = 40  # episodes [P: "the average reward fluctuation of 40 episodes is within 100"]
@@ -241,9 +242,8 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
 
     # every option is checked before torch and SB3 are imported (~3 s): a bad one fails at once
     algorithm_name(algo)
-    for option, value, low in (("--seeds", seeds, 1), ("--timesteps", timesteps, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{option} must be an integer >= {low}, got {value!r}")
+    check_integer("--seeds", seeds, 1)
+    check_integer("--timesteps", timesteps, 1)
     check_fidelity(fidelity)
     suite_obj = load_suite(suite)  # SuiteError (a ValueError) names a bad suite
 

@@ -137,3 +137,12 @@ def test_physically_meaningless_suites_are_refused_naming_the_field_and_its_rang
     assert "\n" not in message and message.startswith("s.toml: scenario 'a' ")
     for word in words:
         assert word in message, message
+
+
+@pytest.mark.parametrize("value", [0, -3, True, 2.0, "4", None])
+def test_a_count_option_refuses_what_is_not_an_integer_at_least_its_lowest(value):
+    from soarbench.ranges import check_integer
+
+    with pytest.raises(ValueError, match=r"^--seeds must be an integer >= 1, got "):
+        check_integer("--seeds", value, 1)
+    assert check_integer("--seeds", 1, 1) == 1 and check_integer("--seed", 0, 0) == 0

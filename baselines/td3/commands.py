@@ -19,6 +19,7 @@ from typing import Any
 import typer
 
 from soarbench.cli_support import command_group, console, training_output
+from soarbench.ranges import check_integer
 
 
 def default_out_dir(kind: str, now: datetime | None = None) -> Path:
@@ -36,12 +37,6 @@ def default_out_dir(kind: str, now: datetime | None = None) -> Path:
     return candidate
 
 
-def _check_int(value: Any, option: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{option} must be an integer >= {low}, got {value!r}")
-    return value
-
-
 def _check_fidelity(fidelity: Any) -> str:
     from soarbench.model.plant import check_fidelity  # here: the CLI starts without CasADi
 
@@ -55,9 +50,9 @@ def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", m
     Trains seeds 0 .. seeds-1 (:func:`baselines.td3.train.train_td3`) and returns the per-seed table
     and where the files went.
     """
-    _check_int(seeds, "--seeds", 1)
-    _check_int(jobs, "-j/--jobs", 1)
-    _check_int(max_steps, "--max-steps", 1)
+    check_integer("--seeds", seeds, 1)
+    check_integer("-j/--jobs", jobs, 1)
+    check_integer("--max-steps", max_steps, 1)
     fidelity = _check_fidelity(fidelity)
     from baselines.td3.train import train_td3  # torch: after the checks, so a bad option fails at once
 
@@ -78,8 +73,8 @@ def train_correction_command(policy: str | None = None, out: str | None = None, 
     Sweeps k with the frozen actor (default the shipped ``chosen``) and fits the strong and weak
     correction networks (:func:`baselines.td3.optimised.train_correction`).
     """
-    _check_int(jobs, "-j/--jobs", 1)
-    _check_int(seed, "--seed", 0)
+    check_integer("-j/--jobs", jobs, 1)
+    check_integer("--seed", seed, 0)
     fidelity = _check_fidelity(fidelity)
     if policy is not None and not Path(policy).with_suffix(".json").is_file():
         raise ValueError(f"--policy {policy!r}: no policy manifest (.json) there")
