@@ -64,6 +64,20 @@ def test_rerun_skips_stored_episodes(serial_rows, tmp_path):
         assert _comparable(store) == serial_rows
 
 
+def _until_stored(child: subprocess.Popen, results: Path, count: int) -> bool:
+    """Poll until ``count`` episodes are in ``results`` (True) or the run ended (False). No deadline but a hang
+    guard of 10 min: a slow or busy machine only waits longer (the old 120 s deadline could kill a slow
+    run before it had stored anything)."""
+    database, hung = results / "results.sqlite", time.monotonic() + 600
+    while child.poll() is None and time.monotonic() < hung:
+        time.sleep(0.2)
+        if database.exists():
+            with ResultStore(results) as store:
+                if len(store.keys()) >= count:
+                    return True
+    return False
+
+
 def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
     results = tmp_path / "results"
     suite = Path(__file__).with_name("slow_suite.toml")
@@ -72,15 +86,8 @@ def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
                "--fidelity", "sixdof"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    database = results / "results.sqlite"
-    deadline = time.time() + 120
     # wait until some, but not all, episodes are stored, then kill without warning
-    while time.time() < deadline:
-        time.sleep(0.2)
-        if database.exists():
-            with ResultStore(results) as store:
-                if len(store.keys()) >= 3:
-                    break
+    assert _until_stored(child, results, 3), "the run ended (or hung for 10 min) before it could be killed"
     child.send_signal(signal.SIGKILL)
     child.wait()
     with ResultStore(results) as store:
@@ -102,14 +109,8 @@ def test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored(tmp_path):
     command = [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite),
                "--controller", "fixed-attitude,wings-level", "--results", str(results), "-j", "2"]
     child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    database = results / "results.sqlite"
-    deadline = time.time() + 120
-    while time.time() < deadline:  # until the workers are flying and something is stored
-        time.sleep(0.2)
-        if database.exists():
-            with ResultStore(results) as store:
-                if len(store.keys()) >= 1:
-                    break
+    # until the workers are flying and something is stored
+    assert _until_stored(child, results, 1), "the run ended (or hung for 10 min) before it could be stopped"
     workers = subprocess.run(["pgrep", "-P", str(child.pid)], capture_output=True, text=True).stdout.split()
     assert workers, "the run should have worker processes"
     child.send_signal(signal.SIGTERM)
