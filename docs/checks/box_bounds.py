@@ -15,8 +15,9 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+import typer
 
-from soarbench.harness.store import ResultStore
+from soarbench.cli_support import open_store
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 
 AT_BOUND = 1e-4  # rad
@@ -32,7 +33,10 @@ def bound_fractions(pitch: np.ndarray, roll: np.ndarray) -> dict[str, float]:
 
 
 def main(path: str) -> None:
-    store = ResultStore(path)
+    try:  # an existing store only: a mistyped path (or --help) is one error line, exit 2, not a new empty store
+        store = open_store(path, create=False)
+    except typer.Exit as refused:
+        sys.exit(refused.exit_code)
     print("| suite | scenario | seed | ΔE (J/kg) | pitch at top | pitch at bottom | bank at ±45° | any bound |")
     print("|---|---|---|---|---|---|---|---|")
     for record in store.records(controller="optimal-interface", with_trajectories=True):
