@@ -19,7 +19,9 @@ register(
     id=ENV_ID,
     entry_point="soarbench.env:ThermalSoaringEnv",
     vector_entry_point="soarbench.env:ThermalSoaringVectorEnv",
-    max_episode_steps=100,  # the paper's horizon, 100 s of 1 s steps [P]
+    # no TimeLimit: the horizon is the scenario's (100 s in the paper [P], 200 s in some general-suite
+    # scenarios), and both envs truncate there with end_reason "horizon"; max_episode_steps=N still cuts shorter
+    max_episode_steps=None,
     disable_env_checker=False,
 )
 

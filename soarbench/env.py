@@ -256,9 +256,13 @@ class ThermalSoaringEnv(gym.Env):
     Termination [P]: h < 20 m, airspeed < 5 m/s or > 30 m/s; also a non-finite state (never silent)
     and, for the point mass only, a flight path steeper than 80 deg, where it stops being a model of
     the glider (``pointmass.MAX_FLIGHT_PATH``) [C].
-    Truncation: the scenario's horizon, 100 s [P]. ``info["end_reason"]`` names which. The
-    registration sets ``max_episode_steps=100`` (the paper's horizon); a scenario with a longer
-    horizon needs ``gym.make(..., max_episode_steps=scenario.steps)``.
+    Truncation: the scenario's horizon (``scenario.steps`` 1 s steps: 100 s in the paper [P], 200 s in
+    the general suite's two-thermal scenarios), with ``info["end_reason"]`` "horizon"; ``end_reason``
+    names the limit of a termination. The registration has no ``max_episode_steps`` (no TimeLimit
+    wrapper: ``gym.make(ENV_ID).spec.max_episode_steps`` is None), so the scenario's horizon decides the
+    episode length in ``gym.make`` and ``gym.make_vec`` alike. ``gym.make(..., max_episode_steps=N)``
+    still adds gymnasium's TimeLimit, which cuts an episode at N steps if that comes first (its
+    ``end_reason`` stays None: the wrapper truncates, not the env).
 
     ## Arguments
     ``scenario`` (``Scenario``, default the paper's training scenario) or ``suite`` (a built-in suite
@@ -283,8 +287,10 @@ class ThermalSoaringEnv(gym.Env):
     * v0: initial version. Revised without a new id (dynamics, observations and rewards unchanged,
       bit for bit, for an explicit seed): an unseeded ``reset()`` used to fly the scenario's own seed
       again (one turbulence realisation forever) and now draws a new seed from ``np_random``; finite
-      observation bounds; ``suite``, ``options={"scenario": ...}``, ``render_mode``, and
-      ``max_episode_steps=100`` in the registration.
+      observation bounds; ``suite``, ``options={"scenario": ...}``, ``render_mode``; the registration's
+      ``max_episode_steps=100`` (a TimeLimit that ended every episode of a 200 s scenario at 100 s with
+      ``end_reason`` None) removed: the scenario's horizon ends the episode; the vector env's infos carry
+      the single env's keys.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
@@ -416,8 +422,12 @@ class ThermalSoaringVectorEnv(VectorEnv):
     autoreset draw the glider's new episode seed from ``np_random``. With ``suite=...`` each glider's
     scenario is drawn from ``np_random`` at every (auto)reset; ``reset(options={"scenario": s})``
     flies ``s`` on every glider until its next autoreset. All scenarios must share one air structure
-    and airframe (one compiled Function serves all gliders). ``max_episode_steps`` (set by
-    ``gym.make_vec`` from the registration) truncates like gymnasium's ``TimeLimit``.
+    and airframe (one compiled Function serves all gliders). Each glider truncates at its scenario's
+    horizon; ``max_episode_steps`` (``gym.make_vec(..., max_episode_steps=N)``; the registration sets
+    none) truncates sooner, like gymnasium's ``TimeLimit``, with ``end_reason`` "horizon".
+
+    Infos (reset and step): the single env's keys, each an array over gliders with a boolean ``_key``
+    mask, gymnasium's vector convention (:meth:`_infos`).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -489,7 +499,8 @@ class ThermalSoaringVectorEnv(VectorEnv):
         readings = self._read()
         self._energy = readings[_READING["energy"]].copy()
         self._needs_reset[:] = False
-        return self._observe(readings).T.copy(), {}
+        no_command = np.full((2, self.num_envs), np.nan)  # as the single env's reset: nothing flown yet
+        return self._observe(readings).T.copy(), self._infos(readings, no_command, [None] * self.num_envs)
 
     def step(self, actions: Any):
         actions = checked_action(actions, (self.num_envs, 2))
@@ -515,12 +526,36 @@ class ThermalSoaringVectorEnv(VectorEnv):
         observations[:, bad] = 0.0
         rewards = np.where(bad, 0.0, rewards)
         self._needs_reset = terminated | truncated
-        end_reason = np.array([
-            "horizon" if truncated[i] else (reasons[i] if terminated[i] else None)
-            for i in range(self.num_envs)
-        ], dtype=object)
-        infos = {"end_reason": end_reason, "energy": energy.copy()}
+        end_reason = ["horizon" if truncated[i] else (reasons[i] if terminated[i] else None)
+                      for i in range(self.num_envs)]
+        # an autoreset glider reports its reset, as SyncVectorEnv's NEXT_STEP autoreset does
+        flown = np.where(resetting[None, :], np.nan, commands)
+        infos = self._infos(readings, flown, end_reason)
         return observations.T.copy(), rewards.astype(np.float64), terminated, truncated, infos
+
+    def _infos(self, readings: np.ndarray, commands: np.ndarray, end_reason: list[str | None]) -> dict[str, Any]:
+        """The single env's info keys for every glider, in gymnasium's vector convention
+        (``VectorEnv._add_info``, what ``SyncVectorEnv`` builds): each key an array over gliders beside a
+        boolean ``_key`` mask (all True: every glider has every key); ``state`` a dict name -> array,
+        masked alike; ``command`` (num_envs, 2) rad, NaN where a glider was (auto)reset."""
+
+        def masked(values: dict[str, Any]) -> dict[str, Any]:
+            infos: dict[str, Any] = {}
+            for key, value in values.items():
+                infos[key], infos[f"_{key}"] = value, np.ones(self.num_envs, dtype=bool)
+            return infos
+
+        state = masked({name: self._states[j].copy() for j, name in enumerate(self._plant.state_names)})
+        return masked({
+            "state": state,
+            "time": state["t"].copy(),
+            "energy": readings[_READING["energy"]].copy(),
+            "airspeed": readings[_READING["airspeed"]].copy(),
+            "updraft_left": readings[_READING["updraft_left"]].copy(),
+            "updraft_right": readings[_READING["updraft_right"]].copy(),
+            "command": commands.T.copy(),
+            "end_reason": np.array(end_reason, dtype=object),
+        })
 
     def _end_reasons(self, readings: np.ndarray) -> list[str | None]:
         """end_reasons per glider, with each glider's scenario limits (one call when they agree)."""

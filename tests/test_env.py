@@ -299,9 +299,9 @@ def test_observations_stay_inside_finite_bounds(suite):
         obs, *_ = envs.step(rng.uniform(-1, 1, (8, 2)))
 
 
-def test_registered_id_passes_both_checkers_with_finite_bounds_and_time_limit():
+def test_registered_id_passes_both_checkers_with_finite_bounds_and_no_time_limit():
     env = gym.make(soarbench.ENV_ID, fidelity="pointmass", render_mode="rgb_array")
-    assert env.spec.max_episode_steps == 100
+    assert env.spec.max_episode_steps is None  # the scenario's horizon ends an episode
     assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning either: bounded spaces, seeding, render
@@ -327,3 +327,98 @@ def test_rgb_array_render_shows_the_flight_and_human_needs_a_display(monkeypatch
         ThermalSoaringEnv(render_mode="human")
     with pytest.raises(ValueError, match="render_mode must be"):
         ThermalSoaringEnv(render_mode="ansi")
+
+
+def _two_hundred_seconds() -> Scenario:
+    scenario = load_suite("general")["two-thermals-weak-then-strong"].scenario
+    assert scenario.steps == 200
+    return scenario
+
+
+def _episode_length(env, action) -> tuple[int, bool, bool, object]:
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if terminated or truncated:
+            return steps, terminated, truncated, info["end_reason"]
+
+
+def test_registered_env_and_vector_env_fly_the_scenarios_horizon_not_100_steps():
+    """Issue 28.1: the registration's TimeLimit ended a 200 s scenario at step 100 with end_reason None."""
+    scenario = _two_hundred_seconds()
+    level = command_to_action(np.zeros(2))  # pitch 0, wings level: reaches the second thermal, lasts 200 s
+    env = gym.make(soarbench.ENV_ID, scenario=scenario, fidelity="pointmass")
+    assert _episode_length(env, level) == (200, False, True, "horizon")
+    check_env(env.unwrapped, skip_render_check=True)
+    # an explicit max_episode_steps still cuts shorter (gymnasium's TimeLimit)
+    short = gym.make(soarbench.ENV_ID, scenario=scenario, fidelity="pointmass", max_episode_steps=50)
+    assert _episode_length(short, level)[:3] == (50, False, True)
+
+    for cut, length in ((None, 200), (50, 50)):
+        extra = {} if cut is None else {"max_episode_steps": cut}
+        envs = gym.make_vec(soarbench.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                            scenario=scenario, fidelity="pointmass", **extra)
+        envs.reset(seed=0)
+        for step in range(1, length + 1):
+            _, _, terminated, truncated, infos = envs.step(np.stack([level, level]))
+            assert not terminated.any() and truncated.all() == (step == length)
+        assert list(infos["end_reason"]) == ["horizon", "horizon"]
+
+
+def _vector_info_at(infos: dict, i: int) -> dict:
+    """Glider i's info out of a vector info (every mask True), as the single env gives it."""
+    single = {}
+    for key, value in infos.items():
+        if key.startswith("_"):
+            assert value.dtype == bool and value.all(), key
+            continue
+        assert f"_{key}" in infos, key
+        single[key] = _vector_info_at(value, i) if isinstance(value, dict) else value[i]
+    return single
+
+
+def _assert_same_info(vector: dict, single: dict) -> None:
+    assert set(vector) == set(single)
+    for key, expected in single.items():
+        if isinstance(expected, dict):
+            _assert_same_info(vector[key], expected)
+        elif key == "end_reason":
+            assert vector[key] == expected
+        else:
+            np.testing.assert_allclose(np.asarray(vector[key], dtype=float), np.asarray(expected, dtype=float),
+                                       rtol=0, atol=1e-10, err_msg=key)
+
+
+def _key_tree(infos: dict) -> dict:
+    return {key: _key_tree(value) if isinstance(value, dict) else None for key, value in infos.items()}
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_vector_env_infos_carry_the_single_envs_keys_and_values(fidelity):
+    """Issue 28.15: the vector env's reset info was {} and its step info only end_reason and energy."""
+    training = training_scenario()  # no seeded air: an autoreset's new seed flies the same episode
+    scenario = Scenario("short", air=training.air, start=training.start, horizon=4.0)
+    actions = np.random.default_rng(3).uniform(-1, 1, (6, 2))  # 4 steps to the horizon, the autoreset, 1 more
+    seeds = [7, 8]
+    expected = []
+    for seed in seeds:
+        env = ThermalSoaringEnv(scenario=scenario, fidelity=fidelity)
+        log = [env.reset(seed=seed)[1]]
+        for k, action in enumerate(actions):
+            log.append(env.reset()[1] if k == 4 else env.step(action)[-1])
+        expected.append(log)
+
+    def infos_of(mode):
+        envs = gym.make_vec(soarbench.ENV_ID, num_envs=2, vectorization_mode=mode, scenario=scenario,
+                            fidelity=fidelity)
+        return [envs.reset(seed=seeds)[1]] + [envs.step(np.stack([a, a]))[-1] for a in actions]
+
+    got = infos_of("vector_entry_point")
+    assert got[4]["end_reason"].tolist() == ["horizon", "horizon"] and got[5]["end_reason"].tolist() == [None, None]
+    for step, infos in enumerate(got):
+        for i in range(2):
+            _assert_same_info(_vector_info_at(infos, i), expected[i][step])
+    # the keys and masks SyncVectorEnv builds from the single envs' infos (gymnasium's convention)
+    assert [_key_tree(infos) for infos in got] == [_key_tree(infos) for infos in infos_of("sync")]
