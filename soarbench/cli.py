@@ -9,6 +9,7 @@ the core imports no plug-in.
 from __future__ import annotations
 
 import importlib.metadata
+import importlib.util
 import math
 import sys
 from collections import Counter
@@ -133,7 +134,7 @@ def run(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
     from soarbench.controllers import ControllerLoadError
-    from soarbench.harness.executors import controller_versions, episode_pool, pending_tasks, run_tasks
+    from soarbench.harness.executors import describe_controllers, episode_pool, pending_tasks, run_tasks
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
     from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask, check_time_budget
     from soarbench.model.plant import check_fidelity
@@ -151,6 +152,9 @@ def run(
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
     if not (executor in ("local", "ray") or executor.startswith("ray://")):
         fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
+    if executor != "local" and importlib.util.find_spec("ray") is None:
+        fail(f"--executor {executor} needs the 'ray' package, which is not installed: pip install 'soarbench[ray]'"
+             " (or use --executor local)")
     suites = _load_suites(suite)
     controllers = [c.strip() for c in controller.split(",") if c.strip()]
     try:
@@ -163,13 +167,31 @@ def run(
         # every controller is built once (in an isolated worker) before the store is opened: one that
         # cannot be built (unknown, unimportable, its constructor raises, hangs past the episodes' build
         # limit or kills its process) is one line, exit 2, and no store is created
-        versions = controller_versions(controllers, build_limit_s=BUILD_WALL_LIMIT_S)
+        infos = describe_controllers(controllers, build_limit_s=BUILD_WALL_LIMIT_S)
     except ControllerLoadError as error:
         fail(str(error))
-    tasks = [
-        EpisodeTask(s.name, scenario, name, seed, fidelity, time_budget)
-        for s in suites for scenario, seeds in s.entries for seed in seeds for name in controllers
-    ]
+    versions = {spec: info.version for spec, info in infos.items()}
+    for spec in controllers:
+        if infos[spec].note:
+            print(f"note: {infos[spec].note}", file=sys.stderr)
+    # two specs of one controller (same declared name and version) fly once
+    by_id: dict[str, str] = {}
+    for spec in controllers:
+        by_id.setdefault(infos[spec].id, spec)
+    controllers = list(by_id.values())
+    tasks, once = [], []
+    for s in suites:
+        for scenario, seeds in s.entries:
+            if len(seeds) > 1 and not scenario.seeded:
+                # no seeded air: every seed flies the same flight, so copies would only fake a spread
+                once.append(f"{s.name}/{scenario.name}")
+                seeds = seeds[:1]
+            tasks += [EpisodeTask(s.name, scenario, name, seed, fidelity, time_budget, infos[name].id)
+                      for seed in seeds for name in controllers]
+    if once:
+        print(f"note: {len(once)} scenario{'s' if len(once) != 1 else ''} without seeded air (turbulence) fly once"
+              f" per controller whatever their seeds say, seed {'their first' if len(once) != 1 else 'its first'}"
+              f" (the other seeds would be the same flight): {', '.join(once)}", file=sys.stderr)
     store = _open_store(results, create=True)
     with store:
         todo = pending_tasks(tasks, store, versions, retry)
@@ -182,6 +204,8 @@ def run(
             summary = run_tasks(tasks, store, jobs=jobs, executor=executor, versions=versions,
                                 on_record=lambda record: progress.advance(bar), retry=retry, pool=pool)
     reused = Counter(t.controller for t in tasks) - Counter(t.controller for t in todo)
+    for spec, message in _first_messages(store, todo, versions):
+        console.print(f"  {infos[spec].id}, first message: {message}", highlight=False, markup=False)
     failures = ", ".join(f"{count} {status}" for status, count in sorted(summary.by_status.items()))
     console.print(f"{summary.flown} episodes flown, {summary.skipped} reused from the store (same scenario"
                   f" digest, controller version, seed, fidelity), {summary.errors} failed"
@@ -189,11 +213,30 @@ def run(
                   f"{f', {summary.retried} stored failures flown again' if summary.retried else ''}"
                   f" -> {store.path}", highlight=False, markup=False)
     for name in sorted(reused):
-        console.print(f"  reused: {reused[name]} of {name} version {versions[name]} ({fidelity})",
+        console.print(f"  reused: {reused[name]} of {infos[name].id} version {versions[name]} ({fidelity})",
                       highlight=False, markup=False)
     console.print(f"stored under suite{'s' if len(suites) > 1 else ''}: "
                   + ", ".join(f"{s.name} ({len(s.entries)} scenario{'s' if len(s.entries) != 1 else ''})"
                               for s in suites), highlight=False, markup=False)
+
+
+def _first_messages(store, flown: list, versions: dict[str, str]) -> list[tuple[str, str]]:
+    """(spec, "status: message") of each controller's first episode just flown that failed or carries a
+    message (a warning of an episode that flew, such as commands clipped far outside the box)."""
+    from soarbench.harness.executors import task_key
+    from soarbench.harness.records import FAILED_STATUSES
+    from soarbench.harness.store import ResultStore
+
+    if not flown:
+        return []
+    wanted = {task_key(t, versions[t.controller]): t.controller for t in flown}
+    first: dict[str, str] = {}
+    with ResultStore(store.path, readonly=True) as reader:
+        for record in reader.records():
+            spec = wanted.get(record.key)
+            if spec is not None and spec not in first and (record.status in FAILED_STATUSES or record.message):
+                first[spec] = f"{record.status}: {record.message or 'no message'}"
+    return sorted(first.items())
 
 
 @app.command("list")
@@ -446,8 +489,9 @@ def export_igc_command(
     parts = episode.split("/")
     if len(parts) < 4 or not all(parts):
         fail(f"--episode must be SUITE/SCENARIO/CONTROLLER/SEED, got {episode!r}")
-    # the scenario is the middle: a module:attr controller has no "/", a scenario name none either
-    suite, scenario, controller, seed_text = parts[0], "/".join(parts[1:-2]), parts[-2], parts[-1]
+    # suite and scenario names hold no "/" (soarbench.scenarios' name rule); a controller may
+    # (sb3:ALGO:dir/model.zip, a declared name): it is everything between the scenario and the seed
+    suite, scenario, controller, seed_text = parts[0], parts[1], "/".join(parts[2:-1]), parts[-1]
     try:
         seed = int(seed_text)
     except ValueError:
@@ -477,7 +521,8 @@ def export_igc_command(
 
 
 def train_sb3(
-    algo: str = typer.Option("SAC", "--algo", help="SAC, PPO or TD3 (stable-baselines3, default hyperparameters)"),
+    algo: str = typer.Option("SAC", "--algo", help="SAC, PPO or TD3 (stable-baselines3; SB3's default hyperparameters"
+                             " unless --hyperparams)"),
     suite: str = typer.Option("paper-t2", "--suite",
                               help="built-in suite or suite file: each episode draws one of its scenarios"),
     seeds: int = typer.Option(5, "--seeds", help="agents to train (seeds 0 .. N-1)"),

@@ -202,7 +202,12 @@ def controller_version(controller: Any) -> str:
 
     Its ``version`` when it declares one; else, for a learned controller that declares its
     ``weights_files``, the hash of their bytes (:func:`file_version`; several files: a hash of their
-    hashes), so retrained weights are a new version and never reuse the old one's results; else "0".
+    hashes), so retrained weights are a new version and never reuse the old one's results; else the
+    hash of the source file of its class (:func:`source_version`), so that editing the code never
+    reuses the old code's results. ``soarbench run`` says so when it falls back to the source hash.
+
+    Raises:
+        ControllerLoadError: no version declared, and the source of its class cannot be read.
     """
     version = getattr(controller, "version", None)
     if version is not None:
@@ -212,9 +217,63 @@ def controller_version(controller: Any) -> str:
         paths = [files] if isinstance(files, str | os.PathLike) else list(files)
         hashes = [file_version(path) for path in paths]
         return hashes[0] if len(hashes) == 1 else hashlib.sha256("|".join(hashes).encode()).hexdigest()[:16]
-    return "0"
+    return source_version(controller)
 
 
+def source_version(controller: Any) -> str:
+    """``"source-"`` + sha256 (first 16 hex) of the source file defining the controller's class.
+
+    Raises:
+        ControllerLoadError: the class has no readable source file (defined in a REPL or in C).
+    """
+    import inspect
+
+    cls = type(controller)
+    try:
+        path = inspect.getsourcefile(cls)
+    except TypeError:
+        path = None
+    if not path or not os.path.isfile(path):
+        raise ControllerLoadError(f"controller {getattr(controller, 'name', cls.__qualname__)!r} declares no"
+                                  " version and the source of its class cannot be read: set version = '1'"
+                                  " on the class (bump it whenever its behaviour changes)")
+    return f"source-{file_version(path)}"
+
+
+def version_note(spec: str, controller: Any) -> str | None:
+    """One line when ``controller``'s version is the hash of its source, not a declared version."""
+    if getattr(controller, "version", None) is not None or getattr(controller, "weights_files", None):
+        return None
+    import inspect
+
+    path = inspect.getsourcefile(type(controller)) or "?"
+    return (f"controller {spec!r} declares no version: its records are versioned by the hash of"
+            f" {os.path.relpath(path)} (set version = '...' on the class to name one; bump it when behaviour changes)")
+
+
+def controller_id(spec: str, controller: Any) -> str:
+    """The name the controller's records are stored and reported under.
+
+    A registered controller: its registry name. Any other (``module:attr``, ``sb3:ALGO:PATH``): the
+    ``name`` it declares, so one controller is one row however it was named on the command line.
+
+    Raises:
+        ControllerLoadError: the declared name is not a non-empty one-line string of at most 200
+            characters, or it is another registered controller's name.
+    """
+    spec = spec.strip()
+    registered = available_controllers()
+    if spec in registered:
+        return spec
+    name = getattr(controller, "name", None)
+    if not (isinstance(name, str) and name.strip() and len(name) <= 200 and "\n" not in name
+            and name == name.strip()):
+        raise ControllerLoadError(f"controller {spec!r}: name must be a non-empty one-line string of at most"
+                                  f" 200 characters without surrounding spaces, got {name!r:.80}")
+    if name in registered:
+        raise ControllerLoadError(f"controller {spec!r} declares name {name!r}, which is the registered"
+                                  f" controller {registered[name]!r}: choose another name")
+    return name
 
 
 def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
@@ -345,4 +404,6 @@ def _sb3_factory(spec: str) -> Callable[[], Controller]:
         raise ControllerNotFound(f"controller {spec!r}: write sb3:ALGO:PATH, e.g. sb3:SAC:runs/model_0.zip")
     if not os.path.isfile(path):
         raise ControllerNotFound(f"controller {spec!r}: no such model file {path!r}")
-    return functools.partial(from_sb3, path, algo=algo, name=spec)
+    # no name here: the model's default name (soarbench.sb3.from_sb3), so this file flown as sb3:ALGO:PATH
+    # and through a factory calling from_sb3(PATH) is one controller, one row
+    return functools.partial(from_sb3, path, algo=algo)

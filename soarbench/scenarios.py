@@ -188,6 +188,11 @@ class Scenario:
         """Number of 1 s agent steps in a full episode."""
         return int(self.horizon)
 
+    @property
+    def seeded(self) -> bool:
+        """Whether the seed changes the flight: some air component (turbulence) is drawn from it."""
+        return any(_has_field(c, "seed") for c in self.air.components)
+
     def with_seed(self, seed: int) -> Scenario:
         """The same scenario with every seeded component (turbulence) drawn from ``seed``."""
         components = tuple(

@@ -31,10 +31,17 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import soarbench
-from soarbench.controllers import ControllerLoadError, controller_version, is_privileged, make_controller
+from soarbench.controllers import (
+    ControllerLoadError,
+    controller_id,
+    controller_version,
+    is_privileged,
+    make_controller,
+    version_note,
+)
 from soarbench.harness import workers
 from soarbench.harness.metrics import TIME_BUDGET
 from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES, EpisodeKey, EpisodeRecord, Status
@@ -53,21 +60,31 @@ class RunSummary:
 
 
 def task_key(task: EpisodeTask, version: str) -> EpisodeKey:
-    return EpisodeKey(task.scenario.digest(), task.controller, version, task.seed, task.fidelity, task.suite)
+    return EpisodeKey(task.scenario.digest(), task.id, version, task.seed, task.fidelity, task.suite)
 
 
-_PRIVILEGED: dict[str, bool] = {}  # controller name -> privileged, learnt when its version is
+class ControllerInfo(NamedTuple):
+    """What one built instance tells of a controller spec: the key and marks of its records."""
+
+    version: str
+    id: str  # the name its records are stored under (soarbench.controllers.controller_id)
+    privileged: bool
+    note: str | None  # one line to tell the user (a version taken from the source hash), or None
 
 
-def controller_versions(names: Iterable[str], build_limit_s: float | None = None) -> dict[str, str]:
-    """Each controller's version, from one instance built (also checks it can be built).
+_INFO: dict[str, ControllerInfo] = {}  # controller spec -> what building it told, learnt by describe_controllers
+
+
+def describe_controllers(specs: Iterable[str], build_limit_s: float | None = None) -> dict[str, ControllerInfo]:
+    """Each controller's version, record id, privilege and note, from one instance built (also checks
+    that it can be built, and that no two specs claim one id with different versions).
 
     ``build_limit_s`` None: built in this process. A number: each is built in an isolated worker
     (:mod:`soarbench.harness.workers`) that is killed when building takes longer than that, so a
     constructor that hangs or kills its process is a :class:`ControllerLoadError` like one that raises,
     not a run that never starts (``soarbench run`` passes the episodes' own build limit).
     """
-    ordered = sorted(set(names))
+    ordered = sorted(set(specs))
     if build_limit_s is None:
         described = [_describe_controller(name) for name in ordered]
     else:
@@ -79,31 +96,55 @@ def controller_versions(names: Iterable[str], build_limit_s: float | None = None
                 return failure.result
             why = (f"building it did not finish within {limit:g} s" if failure.kind == "timeout"
                    else failure.detail)
-            return name, None, None, f"controller {name!r} could not be built: {why}"
+            return name, None, f"controller {name!r} could not be built: {why}"
 
         workers.run_isolated([(name, build_limit_s) for name in ordered], _describe_in_worker, described.append,
                              jobs=1, on_failure=failed)
-    versions = {}
-    for name, version, privileged, error in described:
+    infos: dict[str, ControllerInfo] = {}
+    for name, info, error in described:
         if error is not None:
             raise ControllerLoadError(error)
-        versions[name], _PRIVILEGED[name] = version, privileged
-    return versions
+        infos[name] = _INFO[name] = info
+    claimed: dict[str, str] = {}
+    for name, info in infos.items():
+        other = claimed.setdefault(info.id, name)
+        if other != name and infos[other].version != info.version:
+            raise ControllerLoadError(f"controllers {other!r} and {name!r} both declare the name {info.id!r} with"
+                                      f" different versions ({infos[other].version}, {info.version}): one name is"
+                                      " one controller in the store and the report; rename one")
+    return infos
 
 
-def _describe_controller(name: str) -> tuple[str, str | None, bool | None, str | None]:
-    """(name, version, privileged, None), or (name, None, None, the one-line error) when it cannot be built."""
+def controller_versions(names: Iterable[str], build_limit_s: float | None = None) -> dict[str, str]:
+    """Each controller spec's version (:func:`describe_controllers`)."""
+    return {name: info.version for name, info in describe_controllers(names, build_limit_s).items()}
+
+
+def _info(spec: str) -> ControllerInfo:
+    """The described controller ``spec`` (described here now if it was not yet)."""
+    return _INFO[spec] if spec in _INFO else describe_controllers([spec])[spec]
+
+
+def _describe_controller(name: str) -> tuple[str, ControllerInfo | None, str | None]:
+    """(name, its ControllerInfo, None), or (name, None, the one-line error) when it cannot be built."""
     try:
         controller = make_controller(name)
+        info = ControllerInfo(controller_version(controller), controller_id(name, controller),
+                              is_privileged(controller), version_note(name, controller))
     except ControllerLoadError as error:
-        return name, None, None, str(error)
-    return name, controller_version(controller), is_privileged(controller), None
+        return name, None, str(error)
+    return name, info, None
 
 
-def _describe_in_worker(item: tuple[str, float]) -> tuple[str, str | None, bool | None, str | None]:
+def _describe_in_worker(item: tuple[str, float]) -> tuple[str, ControllerInfo | None, str | None]:
     name, limit = item
     with workers.watched("build", limit):
         return _describe_controller(name)
+
+
+def identified(tasks: Iterable[EpisodeTask]) -> list[EpisodeTask]:
+    """The tasks with each one's record id (``controller_id``) filled in from its described controller."""
+    return [t if t.controller_id else dataclasses.replace(t, controller_id=_info(t.controller).id) for t in tasks]
 
 
 def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,
@@ -119,8 +160,8 @@ def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,
         versions = controller_versions(t.controller for t in tasks)
     stored = store.statuses()
     again = set(retry)
-    return [t for t in tasks
-            if (status := stored.get(task_key(t, versions[t.controller]))) is None or status in again]
+    return [t for t, named in zip(tasks, identified(tasks), strict=True)
+            if (status := stored.get(task_key(named, versions[t.controller]))) is None or status in again]
 
 
 def _fly(task: EpisodeTask) -> EpisodeRecord:
@@ -141,7 +182,7 @@ def failure_record(task: EpisodeTask, version: str, privileged: bool, failure: w
         status, message = Status.INFRASTRUCTURE_ERROR, f"{failure.detail} (in soarbench, not the controller)"
     return EpisodeRecord(
         suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
-        scenario=task.scenario.to_dict(), controller=task.controller, controller_version=version,
+        scenario=task.scenario.to_dict(), controller=task.id, controller_version=version,
         privileged=privileged, seed=task.seed, fidelity=task.fidelity, status=status, end_reason=None,
         message=message, metrics={TIME_BUDGET: float(task.time_budget_s)}, trajectory={},
         soarbench_version=soarbench.__version__, git_commit=git_commit(),
@@ -164,6 +205,7 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
     """
     if versions is None:
         versions = controller_versions(t.controller for t in tasks)
+    tasks = identified(tasks)
     retry = tuple(retry)
     stored = store.statuses()
     todo = pending_tasks(tasks, store, versions, retry)
@@ -186,10 +228,7 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
             record = failure.result
             return dataclasses.replace(record, status=Status.CONTROLLER_ERROR, message=failure.detail
                                        + (f"; {record.message}" if record.message else ""))
-        privileged = _PRIVILEGED.get(task.controller)
-        if privileged is None:
-            privileged = _PRIVILEGED[task.controller] = is_privileged(make_controller(task.controller))
-        return failure_record(task, versions[task.controller], privileged, failure)
+        return failure_record(task, versions[task.controller], _info(task.controller).privileged, failure)
 
     if executor == "local":
         workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool)

@@ -35,7 +35,7 @@ import numpy as np
 
 import soarbench
 from soarbench.controllers import Controller, Observation, controller_version, is_privileged, trained_fidelities
-from soarbench.flight import Flight, FlightObservation
+from soarbench.flight import Flight, FlightObservation, clip_command
 from soarbench.harness import workers
 from soarbench.harness.metrics import (
     OFF_TRAINING_FIDELITY,
@@ -55,6 +55,9 @@ RESET_BUDGET_FACTOR = 5.0  # reset may take this many decision budgets
 WALL_FACTOR, WALL_GRACE_S = 10.0, 1.0  # wall limit = 10 x the CPU budget + 1 s (a machine 10x oversubscribed)
 BUILD_WALL_LIMIT_S = 300.0  # building the controller in a worker (loading weights, compiling a plan)
 TIMING_METRICS = ("decision_time_ms", "decision_time_max_ms")  # wall-clock: not reproducible
+# a command this far outside the plant's box (rad) is noted in the record's message: a controller returning
+# degrees (5.0, 30.0) is clipped to the box's corner and would otherwise fly silently wrong [C]
+CLIP_WARNING_RAD = 1.0
 
 
 class ControllerFault(Exception):
@@ -87,10 +90,16 @@ class EpisodeTask:
 
     suite: str
     scenario: Scenario
-    controller: str  # registry name or module:attribute
+    controller: str  # how to build it: registry name, module:attribute or sb3:ALGO:PATH
     seed: int
     fidelity: str = "sixdof"
     time_budget_s: float = DEFAULT_TIME_BUDGET_S
+    controller_id: str = ""  # the name its record is stored under; "" = what the built controller declares
+
+    @property
+    def id(self) -> str:
+        """The record's controller name (:func:`soarbench.controllers.controller_id`), once known."""
+        return self.controller_id or self.controller
 
 
 @lru_cache(maxsize=1)
@@ -182,14 +191,17 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     """Fly ``task`` and return its record (never raises for a controller's fault, nor for the simulator's)."""
     from soarbench.controllers import make_controller
 
+    record_id = task.id  # a controller handed in by the caller is stored under the task's name
     if controller is None:
         with workers.watched("build", BUILD_WALL_LIMIT_S):
             controller = (make or make_controller)(task.controller)
+        record_id = task.controller_id or _record_id(task.controller, controller)
     privileged = is_privileged(controller)
     names: tuple[str, ...] = ()
     columns: dict[str, list[float]] = {}
     decision_times: list[float] = []
     status, end_reason, message = Status.OK, None, None
+    clipped_note: str | None = None  # the first command clipped far outside the box, told once
     flight = None
 
     def record(reading: FlightObservation) -> None:
@@ -222,6 +234,9 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
             output, elapsed = _call("act", decision_budget, observation.time, controller.act, observation)
             decision_times.append(elapsed)
             command = _checked_command(output)
+            if clipped_note is None and np.max(np.abs(command - clip_command(command))) > CLIP_WARNING_RAD:
+                clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by more than"
+                                f" {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of radians?)")
             previous_energy = reading.energy
             reading = flight.step(command)  # clipped to the plant's box; the record holds what was flown
             record(reading)
@@ -237,6 +252,7 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         status, message = Status.CONTROLLER_ERROR, str(fault)
     except Exception as error:  # soarbench's own code (simulator, compiled library): not the controller's fault
         status, message = Status.INFRASTRUCTURE_ERROR, _one_line(error)
+    message = "; ".join(filter(None, [message, clipped_note])) or None
     versions: dict[str, int] = {}
     if flight is not None and names:
         # every registered metric (a plug-in's included); one that raises is NaN and said in the message
@@ -251,12 +267,23 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     metrics[TIME_BUDGET] = float(task.time_budget_s)
     return EpisodeRecord(
         suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
-        scenario=task.scenario.to_dict(), controller=task.controller,
+        scenario=task.scenario.to_dict(), controller=record_id,
         controller_version=controller_version(controller), privileged=privileged, seed=task.seed,
         fidelity=task.fidelity, status=status, end_reason=end_reason, message=message,
         metrics=metrics, trajectory=columns, soarbench_version=soarbench.__version__,
         git_commit=git_commit(), metrics_version=versions,
     )
+
+
+def _record_id(spec: str, controller: Controller) -> str:
+    """The declared id of ``controller`` built from ``spec`` (:func:`soarbench.controllers.controller_id`);
+    the spec where the declaration is refused (``soarbench run`` refuses it before anything flies)."""
+    from soarbench.controllers import ControllerLoadError, controller_id
+
+    try:
+        return controller_id(spec, controller)
+    except ControllerLoadError:
+        return spec
 
 
 def _public(scenario: Scenario) -> Scenario:

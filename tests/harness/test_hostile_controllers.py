@@ -1,7 +1,7 @@
 """Issue 12: no controller can kill, hang or poison a run.
 
 Every hostile controller of ``faulty_controllers`` flies beside a well-behaved one through the real CLI,
-with one and with two workers, one episode each (the retry test flies two seeds). Each time: the run
+with one and with two workers, one episode each (the retry test flies two starts). Each time: the run
 finishes with exit 0, only the hostile controllers' episodes fail (each with its own status and a message
 that says what happened), the good one's are all ``ok``, and no process of the run is left behind
 (workers, threads, the children a controller started). No assertion is about how long anything took:
@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from soarbench.harness.store import ResultStore
+from tests.harness import faulty_controllers
 
 REPO = Path(__file__).resolve().parents[2]
 HELPERS = "tests.harness.faulty_controllers"
@@ -40,13 +41,21 @@ SUITE = """
 [suite]
 name = "hostile"
 
+[suite.defaults]
+horizon = 6
+
+[[suite.defaults.air]]
+kind = "bell_thermal"
+
 [[scenario]]
 name = "short"
-horizon = 6
-seeds = {seeds}
-
-[[scenario.air]]
-kind = "bell_thermal"
+"""
+# a second start: a scenario without turbulence flies once whatever its seeds say, so two episodes of one
+# controller need two scenarios
+SECOND = """
+[[scenario]]
+name = "short-far"
+x = -80.0
 """
 
 
@@ -70,8 +79,8 @@ def _processes_with(marker: str) -> list[int]:
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
     suite = tmp_path / "hostile.toml"
-    # one seed: each hang costs its watchdog's grace of wall time (1.5 s in act, 3.5 s in reset)
-    suite.write_text(SUITE.format(seeds=[0]))
+    # one episode each: each hang costs its watchdog's grace of wall time (1.5 s in act, 3.5 s in reset)
+    suite.write_text(SUITE)
     results = tmp_path / "results.sqlite"
     marker = f"SOARBENCH_TEST_MARK={uuid.uuid4().hex}"
     pids = tmp_path / "pids.txt"
@@ -87,8 +96,9 @@ def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
     with ResultStore(results) as store:
         records = store.records()
     assert len(records) == len(EXPECTED)  # every episode has its row
+    declared = {getattr(faulty_controllers, name).name: name for name in EXPECTED}  # records carry declared names
     for record in records:
-        name = record.controller.rsplit(":", 1)[1]
+        name = declared[record.controller]
         status, words = EXPECTED[name]
         assert record.status == status, (name, record.status, record.message)
         assert words in (record.message or ""), (name, record.message)
@@ -105,7 +115,7 @@ def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_retry_failed_flies_failed_rows_again_and_a_rerun_without_it_does_not(tmp_path):
     suite = tmp_path / "hostile.toml"
-    suite.write_text(SUITE.format(seeds=[0, 1]))
+    suite.write_text(SUITE + SECOND)
     results = tmp_path / "results.sqlite"
     base = [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite), "--controller",
             f"{HELPERS}:HardExit,{HELPERS}:Circling", "--results", str(results), "--fidelity", "pointmass"]
@@ -123,13 +133,13 @@ def test_an_infrastructure_error_is_never_the_controllers_and_a_rerun_flies_it_a
     """Issue 12, defect 4: a worker dying in soarbench's own code (a truncated library: SIGBUS) was filed
     under the controller, and the row was kept as a result forever."""
     from soarbench.atmosphere import Air, BellThermal
-    from soarbench.harness.executors import failure_record, run_tasks
+    from soarbench.harness.executors import failure_record, identified, run_tasks
     from soarbench.harness.runner import EpisodeTask
     from soarbench.harness.workers import WorkerFailure
     from soarbench.scenarios import Scenario
 
-    task = EpisodeTask("t", Scenario("short", air=Air((BellThermal(),)), horizon=3.0), f"{HELPERS}:Circling", 0,
-                       "pointmass")
+    [task] = identified([EpisodeTask("t", Scenario("short", air=Air((BellThermal(),)), horizon=3.0),
+                                     f"{HELPERS}:Circling", 0, "pointmass")])
     died = failure_record(task, "1", False, WorkerFailure("crashed", "sim", 0.0, "the worker died of signal SIGBUS"))
     assert died.status == "infrastructure_error" and "not the controller" in died.message
     in_act = failure_record(task, "1", False, WorkerFailure("crashed", "act", 2.0, "the worker died of signal SIGBUS"))
