@@ -129,9 +129,21 @@ class Plant:
         return dict(zip(READING_NAMES, values.tolist(), strict=True))
 
 
+def available_cores() -> int:
+    """The cores this process may run on: its CPU affinity mask (taskset, cpusets), not the machine's count.
+
+    ``os.cpu_count()`` counts every core of the machine, so threading by it oversubscribes a process
+    confined to fewer (a CI job pinned to one core would run two threads on it).
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity call on this platform (macOS, Windows)
+        return max(1, os.cpu_count() or 1)
+
+
 @functools.lru_cache(maxsize=64)
 def _batched(function: ca.Function, n: int) -> ca.Function:
-    threads = max(1, min(n, os.cpu_count() or 1))
+    threads = max(1, min(n, available_cores()))
     return function.map(n, "thread", threads) if threads > 1 else function.map(n)
 
 

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import shutil
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import casadi as ca
@@ -81,3 +84,15 @@ def test_a_changed_source_is_a_new_library_and_a_failed_compile_keeps_the_virtua
     x = ca.SX.sym("x")
     function = ca.Function("double_it", [x], [2 * x])
     assert compile_function(function) is function
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or shutil.which("taskset") is None,
+                    reason="needs Linux's CPU affinity and taskset")
+def test_the_batched_plant_threads_by_the_affinity_mask_not_the_machines_cores():
+    probe = ("from soarbench.model.plant import available_cores, make_plant; import os;"
+             " p = make_plant('pointmass'); f = p.batch_step(64);"
+             " print(available_cores(), os.cpu_count(), f.name())")
+    pinned = subprocess.run(["taskset", "-c", "0", sys.executable, "-c", probe], capture_output=True, text=True,
+                            check=True, timeout=600).stdout.split()
+    assert pinned[0] == "1"  # one core allowed, whatever os.cpu_count() says
+    assert "threadmap" not in pinned[2], pinned  # a plain map over the gliders, not a threaded one
