@@ -1,0 +1,161 @@
+"""The global searches (optimal.search) and the attack on shipped references (optimal.attack), on short flights.
+
+A 20 s bell-thermal flight keeps every search to a few hundred 20-step flights (about a second of CPU).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optimal.interface import fly_commands
+from optimal.references import INTERFACE, ReplayCommands, reference_version
+from optimal.search import search
+from optimal.shipped import write_entries
+from soarbench.flight import Flight
+from soarbench.model.airframe import MODEL_VERSION
+from soarbench.model.plant import make_plant
+from soarbench.scenarios import load_suite
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SUITE = """
+[suite]
+name = "attack-test"
+description = "a short flight beside a round thermal, for the search tests"
+
+[[scenario]]
+name = "bell-short"
+x = -30.0
+y = -30.0
+horizon = 20.0
+
+[[scenario.air]]
+kind = "bell_thermal"
+w_max = 5.0
+radius = 50.0
+"""
+
+
+@pytest.fixture(scope="module")
+def suite_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("attack") / "suite.toml"
+    path.write_text(SUITE)
+    return path
+
+
+@pytest.fixture(scope="module")
+def scenario(suite_file):
+    return load_suite(suite_file).entries[0].scenario
+
+
+def replayed_energy(scenario, commands: np.ndarray) -> float:
+    """The energy gain of ``commands`` replayed as the harness replays a reference (ReplayCommands on a Flight)."""
+    flight, controller = Flight(scenario), ReplayCommands([tuple(c) for c in commands.T])
+    controller.reset(scenario, 0)
+    observation = first = flight.reset()
+    while not observation.done:
+        observation = flight.step(controller.act(observation))
+    assert observation.end_reason == "horizon"
+    return observation.energy - first.energy
+
+
+@pytest.mark.parametrize("family", ["segments", "orbit"])
+def test_searched_best_flies_again_to_its_energy(scenario, family):
+    result = search(scenario, family, 240, seed=0, segments=4, population=20)
+    assert result.commands.shape == (2, scenario.steps)
+    assert result.survived
+    assert 0 < result.flights <= 241  # the budget, and the confirming flight of the polished commands
+    gain, inside, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario, result.commands)
+    assert inside
+    assert abs(gain - result.energy_gain_J_per_kg) <= 1e-9
+    assert abs(replayed_energy(scenario, result.commands) - result.energy_gain_J_per_kg) <= 1e-9
+    # the search found more than the trivial flight: the wings-level glide
+    still, _, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario,
+                               np.zeros((2, scenario.steps)))
+    assert result.energy_gain_J_per_kg > still
+
+
+def test_same_seed_same_search(scenario):
+    first, again, other = (search(scenario, "segments", 200, seed=s, segments=4, population=20) for s in (3, 3, 4))
+    assert first.energy_gain_J_per_kg == again.energy_gain_J_per_kg
+    assert np.array_equal(first.commands, again.commands)
+    assert first.flights == again.flights and first.stages == again.stages
+    assert not np.array_equal(first.commands, other.commands)  # the seed is used
+
+
+def planted_file(path: Path, scenario) -> float:
+    """A shipped-format file whose interface reference of ``scenario`` is the wings-level glide (a weak one)."""
+    commands = np.zeros((2, scenario.steps))
+    gain, inside, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario, commands)
+    assert inside
+    entry = {"reference": INTERFACE, "scenario_digest": scenario.digest(), "scenario_name": scenario.name,
+             "seed": None, "fidelity": "sixdof", "reference_version": reference_version(INTERFACE),
+             "model_version": MODEL_VERSION, "optimal_version": "test", "status": "ok", "how": "planted: wings level",
+             "ipopt_iterations": 0, "starts_tried": 0, "starts_converged": 0, "energy_gain_J_per_kg": gain,
+             "nlp_energy_gain_J_per_kg": None, "commands": commands.T.tolist()}
+    write_entries(path, [entry])
+    return gain
+
+
+def attack_command(*options: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "optimal.attack", *options], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_attack_beats_a_planted_weak_reference(tmp_path, suite_file, scenario):
+    shipped = planted_file(tmp_path / "references.json", scenario)
+    out = tmp_path / "attack.json"
+    done = attack_command("--suite", str(suite_file), "--shipped", str(tmp_path / "references.json"),
+                          "--budget", "200", "--segments", "4", "--population", "20", "--seed", "0",
+                          "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    table = done.stdout.splitlines()
+    assert len(table) == 3  # header, one line for the one reference, the summary
+    assert "bell-short" in table[1] and "BEATEN" in table[1]
+    assert table[2].startswith("1 of 1 references beaten")
+    data = json.loads(out.read_text())
+    assert {o["family"] for o in data["outcomes"]} == {"segments", "orbit"}
+    for outcome in data["outcomes"]:
+        assert outcome["shipped"] == shipped and outcome["beats"] and outcome["found"] > shipped
+        commands = np.array(outcome["search"]["commands"]).T
+        gain, inside, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario, commands)
+        assert inside and abs(gain - outcome["found"]) <= 1e-9
+
+
+def test_attack_refuses_a_tampered_reference(tmp_path, suite_file, scenario):
+    planted_file(tmp_path / "references.json", scenario)
+    data = json.loads((tmp_path / "references.json").read_text())
+    data["entries"][0]["energy_gain_J_per_kg"] += 1.0  # no longer what its commands fly to
+    (tmp_path / "references.json").write_text(json.dumps(data))
+    done = attack_command("--suite", str(suite_file), "--shipped", str(tmp_path / "references.json"),
+                          "--budget", "200")
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1 and "refused" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize(("options", "names"), [
+    (["--suite", "paper-t4", "--budget", "0"], "--budget"),
+    (["--suite", "paper-t4", "--budget", "many"], "--budget"),
+    (["--suite", "paper-t4", "--max-seeds", "0"], "--max-seeds"),
+    (["--suite", "paper-t4", "--seed", "-1"], "--seed"),
+    (["--suite", "paper-t4", "--families", "spiral"], "--families"),
+    (["--suite", "paper-t4", "--seeds", "0,x"], "--seeds"),
+    (["--suite", "no-such-suite"], "no-such-suite"),
+    (["--suite", "paper-t4", "--scenario", "t4-wmax-99"], "t4-wmax-99"),
+    (["--suite", "paper-t4", "--scenario", "t4-wmax-3", "--budget", "10"], "budget"),
+    (["--budget", "10"], "--suite"),
+])
+def test_bad_option_is_one_line_and_exit_2(options, names):
+    done = attack_command(*options)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert names in lines[0] and "Traceback" not in done.stderr
+    assert done.stdout == ""
