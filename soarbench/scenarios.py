@@ -59,11 +59,12 @@ error (with a "did you mean" hint), so a typo cannot pass silently::
     [[scenario.air]]
     kind = "bell_thermal"
     x = 200.0
-    drifting = true                    # thermals only: drift with the scenario's one mean_wind
+    drifting = true                    # move with the scenario's one mean_wind (any component with
 
-    [[scenario.air]]
+    [[scenario.air]]                   # drift_north/drift_east: thermals, and Dryden's frozen field)
     kind = "dryden"                    # seeded components (turbulence) take their seed from the
     intensity = "light"                # scenario's seeds, never from a `seed` key
+    drifting = true                    # Taylor's frozen turbulence moves with the air [C]
 
     [scenario.airframe]                # optional: fields overriding the default EasyGlider 4;
     name = "heavier-easyglider"        # `name` is required once anything else changes

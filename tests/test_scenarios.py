@@ -7,6 +7,7 @@ import datetime
 import json
 import math
 import re
+import textwrap
 import tomllib
 from pathlib import Path
 
@@ -595,3 +596,39 @@ def test_parts_cover_every_scenario_once_under_a_findable_name(tmp_path):
     assert calm.parts() == (calm,)
     table = load_suite("paper-t2")
     assert table.parts() == (table,) and len(table) == 4
+
+
+def test_a_drifting_dryden_field_moves_with_the_mean_wind_and_a_ground_fixed_one_stays(tmp_path):
+    """Taylor's frozen turbulence: with ``drifting = true`` the gust met at (x, t) is the one that was at
+    x - W t at time 0 (W the mean wind); without it the field stays over the ground."""
+    import numpy as np
+
+    from soarbench.atmosphere import DrydenTurbulence
+
+    def dryden(drifting: str) -> DrydenTurbulence:
+        path = tmp_path / f"d{len(drifting)}.toml"
+        path.write_text(textwrap.dedent(f"""
+            [suite]
+            name = "drift"
+            [[scenario]]
+            name = "a"
+            n_seeds = 2
+            [[scenario.air]]
+            kind = "mean_wind"
+            north = 3.0
+            east = -1.0
+            [[scenario.air]]
+            kind = "dryden"
+            {drifting}
+        """))
+        [turbulence] = [c for c in load_suite(path).entries[0].scenario.with_seed(1).air.components
+                        if isinstance(c, DrydenTurbulence)]
+        return turbulence
+
+    start = np.array([[-50.0, -50.0, 100.0], [10.0, 20.0, 80.0]])
+    t = 7.0
+    moved = start + np.array([3.0, -1.0, 0.0]) * t
+    drifting, fixed = dryden("drifting = true"), dryden("")
+    assert np.allclose(drifting.sample(moved, t), drifting.sample(start, 0.0), rtol=0, atol=1e-12)
+    assert np.array_equal(fixed.sample(start, t), fixed.sample(start, 0.0))
+    assert not np.allclose(fixed.sample(moved, t), fixed.sample(start, 0.0), atol=1e-3)

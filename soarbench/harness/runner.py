@@ -235,8 +235,8 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
             decision_times.append(elapsed)
             command = _checked_command(output)
             if clipped_note is None and np.max(np.abs(command - clip_command(command))) > CLIP_WARNING_RAD:
-                clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by more than"
-                                f" {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of radians?)")
+                clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by"
+                                f" more than {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of radians?)")
             previous_energy = reading.energy
             reading = flight.step(command)  # clipped to the plant's box; the record holds what was flown
             record(reading)
