@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from optimal._compile import compiled_nlpsol
+from optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
 from optimal.guesses import Guess, candidate_guesses, mean_air, pick_starts, tracking_guess
 from optimal.interface import ENERGY_SCALE, TURBULENT_LIMITED_MEMORY_ITERATIONS, is_clairvoyant, realisation_digest
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
@@ -203,6 +203,7 @@ class _GridNLP:
     interval: float
     solver: ca.Function
     advance: ca.Function  # interval integrator (nominal sub-steps)
+    iterations: IterationWatch  # the solver's iteration callback: progress lines (optimal._compile.reporting)
 
 
 _NLPS: dict[tuple, _GridNLP] = {}
@@ -221,6 +222,20 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
            realisation, limited_memory, substeps, openmp)
     if key in _NLPS:
         return _NLPS[key]
+    what = f"the airframe NLP ({steps} nodes of {interval:g} s{', this seed' if realisation else ''})"
+    report(f"building {what}: {NLP_BUILD_NOTE}")
+    started = time.perf_counter()
+    with openmp_maps(openmp):  # CasADi's fallback warnings say nothing true of the compiled C
+        grid = _build_grid_nlp(scenario, interval, steps, max_iter, ipopt_options, warm, limited_memory, realisation,
+                               substeps, openmp, search)
+    report(f"{what} ready after {time.perf_counter() - started:.0f} s")
+    _NLPS[key] = grid
+    return grid
+
+
+def _build_grid_nlp(scenario: Scenario, interval: float, steps: int, max_iter: int, ipopt_options: tuple,
+                    warm: bool, limited_memory: bool, realisation: str | None, substeps: int, openmp: bool,
+                    search: bool) -> _GridNLP:
     rates = _rates_function(scenario)
     n_air = scenario.air.n_parameters
     if realisation is None:
@@ -263,10 +278,10 @@ def _grid_nlp(scenario: Scenario, interval: float, limits: EnvelopeLimits, max_i
     name = f"airframe_{steps}" + ("" if realisation is None else f"_{realisation}")
     name += "_lbfgs" if limited_memory else ""
     name += "_fine" if realisation is not None and not search else ""
+    iterations = IterationWatch(f"{name}_iterations", 8 * steps, 7 * steps, 7 + n_air, ENERGY_SCALE)
+    options["iteration_callback"] = iterations  # the generated C is the same with or without it
     solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
-    grid = _GridNLP(steps, interval, solver, advance)
-    _NLPS[key] = grid
-    return grid
+    return _GridNLP(steps, interval, solver, advance, iterations)
 
 
 def _bounds(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits) -> dict[str, np.ndarray]:
@@ -345,7 +360,7 @@ class _Solution:
 
 def _solve(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits, x0: np.ndarray,
            states: np.ndarray, controls: np.ndarray, lam_x: np.ndarray | None = None,
-           lam_g: np.ndarray | None = None) -> _Solution:
+           lam_g: np.ndarray | None = None, what: str = "") -> _Solution:
     """One IPOPT solve from the given primal (and, for warm starts, dual) guess."""
     air = scenario.air.parameter_vector()
     w0 = np.concatenate([(states[:, 1:] / _STATE_SCALE[:, None]).ravel(order="F"),
@@ -353,7 +368,8 @@ def _solve(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits, x0: np.nd
                                     np.clip(controls[1], -limits.bank_limit, limits.bank_limit)]).ravel(order="F")])
     duals = {} if lam_x is None else {"lam_x0": lam_x, "lam_g0": lam_g}
     started = time.perf_counter()
-    sol = grid.solver(x0=w0, p=np.concatenate([x0, [0.0], air]), **_bounds(scenario, grid, limits), **duals)
+    sol = grid.iterations.solve(grid.solver, what, x0=w0, p=np.concatenate([x0, [0.0], air]),
+                                **_bounds(scenario, grid, limits), **duals)
     elapsed = time.perf_counter() - started
     stats = grid.solver.stats()
     check_not_interrupted(str(stats.get("return_status", "unknown")), f"airframe reference of {scenario.name}")
@@ -533,15 +549,17 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     # through turbulence each start first takes limited-memory iterations (as the interface reference does)
     rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True,
                        search=True, openmp=openmp) if turbulent else None)
-    for label, guess_gain, controls, given in initial:
+    for number, (label, guess_gain, controls, given) in enumerate(initial, 1):
         # a flight's own states are the nodes' start (multiple shooting needs no consistent guess)
         states = _integrate(first.advance, x0, controls, air, first.interval) if given is None else given
+        what = f"start {number}/{len(initial)} ({label} @ {grids[0]:g} s), "
+        report(f"{what}from a flight of {guess_gain:+.1f} J/kg")
         rough_iterations, rough_elapsed = 0, 0.0
         if rough is not None:
-            rough_solution = _solve(scenario, rough, limits, x0, states, controls)
+            rough_solution = _solve(scenario, rough, limits, x0, states, controls, what=f"{what}limited-memory ")
             states, controls = rough_solution.states, rough_solution.controls
             rough_iterations, rough_elapsed = rough_solution.iterations, rough_solution.elapsed
-        solution = _solve(scenario, first, limits, x0, states, controls)
+        solution = _solve(scenario, first, limits, x0, states, controls, what=what)
         solution = dataclasses.replace(solution, iterations=solution.iterations + rough_iterations,
                                        elapsed=solution.elapsed + rough_elapsed)
         last_status = solution.status
@@ -568,7 +586,8 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     grid, solution = first, best
     if turbulent:  # the search's optimum, warm-started (primal and dual) with the final sub-step
         final = _grid_nlp(scenario, grids[0], limits, max_iter, extra, warm=True, openmp=openmp)
-        fine = _solve(scenario, final, limits, x0, best.states, best.controls, best.lam_x, best.lam_g)
+        fine = _solve(scenario, final, limits, x0, best.states, best.controls, best.lam_x, best.lam_g,
+                      what=f"sub-steps <= {TURBULENT_MAX_SUBSTEP:g} s, warm-started, ")
         outcomes.append(StartOutcome(f"sub-steps <= {TURBULENT_MAX_SUBSTEP:g} s @ {grids[0]:g} s", best.gain,
                                      fine.status, fine.gain, None, fine.iterations, fine.elapsed))
         # its iterations are the search's and the warm solve's together (the warm solve alone takes 3-5)
@@ -581,7 +600,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     for interval in grids[1:]:
         finer = _grid_nlp(scenario, interval, limits, max_iter, extra, warm=True, openmp=openmp)
         guess = _refine(grid, finer, solution, air)
-        refined = _solve(scenario, finer, limits, x0, *guess)
+        refined = _solve(scenario, finer, limits, x0, *guess, what=f"refinement @ {interval:g} s, ")
         outcomes.append(StartOutcome(f"refinement @ {interval:g} s", values[-1], refined.status, refined.gain,
                                      None, refined.iterations, refined.elapsed))
         if refined.gain is None:

@@ -28,7 +28,7 @@ NLP's. The result is a local optimum: another controller that beats it shows the
 
 Through turbulence the flight is chaotic (``COMMAND_MARGIN``), so a KKT point certifies nothing that
 its flight does not: there the reference is the best *flight* among IPOPT's iterates [C]. Every
-iterate's commands are flown through ``Plant.step`` as they are found (:class:`_FlownIterates`;
+iterate's commands are flown through ``Plant.step`` as they are found (:class:`_BestFlight`;
 paper-t6: 0.13 s of CPU per flight, 100 steps at 1.25 ms, against ~1.5 s per limited-memory
 iteration), and the best one that stays within the limits is reported, whether or not IPOPT
 converged: a command sequence that really flies that energy, so a lower bound of the interface
@@ -44,7 +44,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from optimal._compile import compiled_nlpsol
+from optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
 from optimal.guesses import Guess, candidate_guesses, pick_starts, start_state
 from optimal.result import (
     CONVERGED,
@@ -101,37 +101,6 @@ def is_clairvoyant(scenario: Scenario) -> bool:
     return any(isinstance(c, DrydenTurbulence) for c in scenario.air.components)
 
 
-class _FlownIterates(ca.Callback):
-    """IPOPT's iteration callback: hands every iterate's decision vector (and objective) to ``watch``."""
-
-    def __init__(self, name: str, n_w: int, n_g: int, n_p: int) -> None:
-        ca.Callback.__init__(self)
-        self.sizes = {"x": n_w, "lam_x": n_w, "g": n_g, "lam_g": n_g, "lam_p": n_p, "f": 1}
-        self.watch = None  # set around one solve (_BestFlight), None otherwise
-        self.construct(name, {})
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "ret"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        size = self.sizes.get(ca.nlpsol_out(i), 0)
-        return ca.Sparsity.dense(size) if size else ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        if self.watch is not None:
-            self.watch(np.asarray(arg[0]).ravel(), float(arg[1]))
-        return [0]
-
-
 class _BestFlight:
     """The best flight among the iterates of one start: each iterate's commands, clipped, flown from x_0."""
 
@@ -148,13 +117,13 @@ class _BestFlight:
             self.best = (gain, commands, trajectory, -objective * ENERGY_SCALE, self.phase, self.iteration)
         self.iteration += 1
 
-    def solve(self, nlp: _IntervalNLP, phase: str, **arguments) -> dict:
+    def solve(self, nlp: _IntervalNLP, phase: str, what: str = "", **arguments) -> dict:
         """``nlp.solver(**arguments)`` with every iterate flown (counted from 0 in each ``phase``)."""
-        self.phase, self.iteration, nlp.flown.watch = phase, 0, self
+        self.phase, self.iteration, nlp.iterations.watch = phase, 0, self
         try:
-            return nlp.solver(**arguments)
+            return nlp.iterations.solve(nlp.solver, what, **arguments)
         finally:
-            nlp.flown.watch = None
+            nlp.iterations.watch = None
 
 
 class _IntervalNLP:
@@ -166,6 +135,11 @@ class _IntervalNLP:
 
     def __init__(self, plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
                  ipopt_options: tuple = (), realisation: Air | None = None) -> None:
+        with openmp_maps(openmp):  # CasADi's 8 fallback warnings say nothing true of the compiled C
+            self._build(plant, steps, hessian, openmp, max_iter, ipopt_options, realisation)
+
+    def _build(self, plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
+               ipopt_options: tuple, realisation: Air | None) -> None:
         self.plant, self.steps = plant, steps
         names = plant.state_names
         self.time_index = plant.index("t")
@@ -215,12 +189,13 @@ class _IntervalNLP:
         }
         options.update({f"ipopt.{k}": v for k, v in ipopt_options})
         name = f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}"
-        self.flown = None
         if realisation is not None:
             name += "_" + realisation_digest(realisation)
-            # through turbulence every iterate is flown (module docstring); the generated C is unchanged
-            self.flown = _FlownIterates(f"{name}_flown", self.n_w, nf * n + n, plant.n_state + plant.n_air)
-            options["iteration_callback"] = self.flown
+        # every iterate is seen: progress lines, and through turbulence each is flown (module docstring);
+        # the generated C is the same with or without it
+        self.iterations = IterationWatch(f"{name}_iterations", self.n_w, nf * n + n, plant.n_state + plant.n_air,
+                                         ENERGY_SCALE)
+        options["iteration_callback"] = self.iterations
         self.solver = compiled_nlpsol(name, nlp, options, openmp=openmp)
         self.readings = plant.readings
         self.n_free = nf
@@ -284,7 +259,11 @@ def _nlp(plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
     key = (plant.fidelity, plant.airframe, plant.settings, plant.air_structure, steps, hessian, openmp, max_iter,
            ipopt_options, None if realisation is None else realisation_digest(realisation))
     if key not in _NLPS:
+        what = f"the interface NLP ({steps} nodes, {hessian} Hessian{', this seed' if realisation else ''})"
+        report(f"building {what}: {NLP_BUILD_NOTE}")
+        started = time.perf_counter()
         _NLPS[key] = _IntervalNLP(plant, steps, hessian, openmp, max_iter, ipopt_options, realisation)
+        report(f"{what} ready after {time.perf_counter() - started:.0f} s")
     return _NLPS[key]
 
 
@@ -371,19 +350,23 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     outcomes: list[StartOutcome] = []
     best: tuple | None = None
     last_status = ""
-    for guess in guesses:
+    for number, guess in enumerate(guesses, 1):
         if guess.commands.shape != (2, steps):
             raise ValueError(f"guess {guess.label!r} has {guess.commands.shape[1]} commands, the horizon needs {steps}")
+        what = f"start {number}/{len(guesses)} ({guess.label}), "
+        report(f"{what}from a flight of {guess.energy_gain:+.1f} J/kg")
         t0 = time.perf_counter()
         start, rough_iterations = nlp.pack(guess.states, guess.commands), 0
         flights = None if realisation is None else _BestFlight(nlp, plant, scenario, x0)
         if rough is not None:  # through turbulence: limited-memory iterations first, from wherever they stop
-            start = np.asarray(flights.solve(rough, "limited-memory", x0=start, p=parameters, **bounds)["x"]).ravel()
+            start = np.asarray(flights.solve(rough, "limited-memory", f"{what}limited-memory ", x0=start,
+                                             p=parameters, **bounds)["x"]).ravel()
             rough_status = str(rough.solver.stats().get("return_status", "unknown"))
             check_not_interrupted(rough_status, f"interface reference of {scenario.name}, start {guess.label}")
             rough_iterations = int(rough.solver.stats().get("iter_count", 0))
         arguments = dict(x0=start, p=parameters, **bounds)
-        solution = nlp.solver(**arguments) if flights is None else flights.solve(nlp, hessian, **arguments)
+        solution = (nlp.iterations.solve(nlp.solver, what, **arguments) if flights is None
+                    else flights.solve(nlp, hessian, what, **arguments))
         elapsed = time.perf_counter() - t0
         stats = nlp.solver.stats()
         status = str(stats.get("return_status", "unknown"))
