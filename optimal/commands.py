@@ -40,7 +40,10 @@ def optimal(
     verify: bool = typer.Option(False, "--verify", help="solve the suite's shipped references again and compare"
                                 " (stores nothing)"),
     shipped_only: bool = typer.Option(False, "--shipped-only", help="take the shipped references and solve no"
-                                      " NLP: what is not shipped is listed, not solved"),
+                                      " interface or airframe NLP: what is not shipped is listed, not solved (the"
+                                      " steady-circling limits, milliseconds each, are computed as always)"),
+    scenario: str = typer.Option(None, "--scenario", help="only these scenarios of the suites (names, comma"
+                                 " separated)"),
     openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an NLP's nodes in parallel (interface"
                                 " and airframe; OpenMP threads; the same numbers), in air without turbulence."
                                 " Default: on where one solve runs at a time (-j 1, local) on a machine with more"
@@ -55,6 +58,7 @@ def optimal(
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
+    from optimal._compile import PROGRESS_EVERY
     from optimal.references import REFERENCES, plan, run_references
     from optimal.shipped import SHIPPED_FILE
 
@@ -71,7 +75,9 @@ def optimal(
     suites = load_suites(suite)
     if max_seeds is not None and max_seeds < 1:
         fail(f"--max-seeds must be >= 1, got {max_seeds}")
-    entries = [(s.name, scenario, seeds[:max_seeds]) for s in suites for scenario, seeds in s.entries]
+    entries = [(s.name, flight, seeds[:max_seeds]) for s in suites for flight, seeds in s.entries]
+    if scenario is not None:
+        entries = _only_scenarios(entries, scenario, suite)
     shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
     if shipped_only and shipped_file is None:
         fail("--shipped-only needs shipped references (--shipped builtin or a file), got --shipped none")
@@ -104,10 +110,14 @@ def optimal(
 
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
                                  on_task=finished, shipped=shipped_file, solve_missing=not shipped_only,
-                                 openmp=openmp)
-    console.print(f"{summary.shipped} shipped (re-flown and checked), {summary.solved} solved"
-                  f" ({summary.failures} failure records), {summary.copied} records copied from other suites,"
-                  f" {summary.skipped} already stored -> {store.path}", highlight=False)
+                                 openmp=openmp, progress=PROGRESS_EVERY)
+    # steady circling is a centred circle's trim (milliseconds), not one of the NLPs --shipped-only leaves out
+    solved = "no interface or airframe NLP solved (--shipped-only)" if shipped_only else \
+        f"{summary.solved} interface or airframe NLP{'' if summary.solved == 1 else 's'} solved"
+    console.print(f"{summary.shipped} shipped (re-flown and checked), {solved}, {summary.failures} failure records,"
+                  f" {summary.computed} steady-circling limit{'' if summary.computed == 1 else 's'} computed"
+                  f" (a centred circle's trim, milliseconds each), {summary.copied} records copied from other suites,"
+                  f" {summary.skipped} already stored -> {store.path}", highlight=False, soft_wrap=True)
     if summary.not_shipped:
         console.print(f"{len(summary.not_shipped)} references not shipped and not solved (--shipped-only; without it"
                       " soarbench optimal solves them):", highlight=False)
@@ -136,6 +146,18 @@ def optimal(
                               highlight=False, markup=False)
             if not items:
                 console.print(f"no stored flight beats an {kind} reference", highlight=False)
+
+
+def _only_scenarios(entries: list, names: str, suite: str) -> list:
+    """The ``entries`` (suite, scenario, seeds) whose scenario ``--scenario`` names; an unknown name: :func:`fail`,
+    naming the suite's scenarios."""
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    known = list(dict.fromkeys(flight.name for _, flight, _ in entries))
+    unknown = [n for n in wanted if n not in known]
+    if not wanted or unknown:
+        got = ", ".join(repr(n) for n in unknown) if unknown else repr(names)
+        fail(f"--scenario must name scenarios of --suite {suite} ({', '.join(known)}), got {got}")
+    return [entry for entry in entries if entry[1].name in wanted]
 
 
 def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None) -> bool:

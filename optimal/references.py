@@ -131,6 +131,8 @@ class ReferenceTask:
     # evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same numbers, ~0.57x
     # the serial time of one interface solve alone on two cores, ~0.72x of an airframe solve: README, Speed)
     openmp: bool = False
+    # write an estimate before the solve and a progress line every this many IPOPT iterations (0: silent)
+    progress: int = 0
 
     def keys(self) -> list[EpisodeKey]:
         version = reference_version(self.reference)
@@ -435,9 +437,77 @@ _SOLVERS: dict[str, Callable[[ReferenceTask, Scenario], list[EpisodeRecord]]] = 
 
 
 def solve(task: ReferenceTask) -> list[EpisodeRecord]:
-    """Solve one task and return one record per target (a picklable top-level function for executors)."""
+    """Solve one task and return one record per target (a picklable top-level function for executors).
+
+    With ``task.progress`` it first writes its estimate (:func:`estimate`), then IPOPT's progress every
+    ``task.progress`` iterations (:func:`optimal._compile.reporting`), each line naming the task: in a worker
+    of ``-j N`` too, whose output is the command's."""
     flight = task.scenario.with_seed(task.air_seed)
-    return _SOLVERS[task.reference](task, flight)
+    if not task.progress or task.reference == CIRCLING:
+        return _SOLVERS[task.reference](task, flight)
+    from optimal._compile import report, reporting
+
+    seed = f" seed {task.air_seed}" if is_clairvoyant(flight) else ""
+    with reporting(f"{task.reference} {task.targets[0][2]}{seed}", task.progress):
+        report(estimate(task))
+        return _SOLVERS[task.reference](task, flight)
+
+
+# Seconds per IPOPT iteration and per node (one 1 s command) of the compiled interface NLP, exact Hessian
+# [measured on this 2-core machine]: serial 9.4 ms (8 nodes, 17 iterations in 1.28 s, nothing else running
+# on its core) and 9.8 ms (paper-t2, 100 nodes: 138.6 s for 141 iterations, README "Speed"); in parallel
+# (--openmp, both cores) 5.9 ms (82.5 s for the same 141). The high end is a busy machine: 22 ms per node
+# and iteration measured with three or four other jobs on the two cores (8 nodes, 17 iterations in 3 s).
+_INTERFACE_NODE_ITERATION_S = {False: (0.0094, 0.025), True: (0.0059, 0.025)}
+# IPOPT iterations of one cold start, air without turbulence: 17 for the 8 s flight above; the shipped
+# 100 s references took 31-299 (optimal/data/references.json, ipopt_iterations); the cap is 300
+# (interface_optimal's max_iter)
+_INTERFACE_ITERATIONS = (15, 300)
+# Through turbulence, per start (100 nodes, README "Speed", paper-t6 and the general suite's Dryden seeds):
+# up to 400 limited-memory iterations of ~1.2 s then up to 300 exact ones of ~4.5 s beside another solve;
+# the shipped seeds took 407-700 iterations, 1919-2896 s. Per node: 12-15 ms and 40-60 ms.
+_TURBULENT_PHASES = ((300, 400, 0.012, 0.015), (10, 300, 0.040, 0.060))
+# The airframe reference (2 starts on the 0.5 s grid, then the 0.25 s refinement), per 100 s of horizon:
+# 3.8-6.2 s alone, 8-19 s beside other jobs; through turbulence 227-570 s per seed (README "Speed")
+_AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
+
+
+def estimate(task: ReferenceTask) -> str:
+    """One line: how long ``task``'s solve should take on a 2-core machine like the one measured (the
+    constants above), from its horizon, its air (turbulence or not), its starts and ``task.openmp``;
+    building its NLP the first time comes on top (optimal._compile.NLP_BUILD_NOTE)."""
+    flight = task.scenario.with_seed(task.air_seed)
+    turbulent, nodes = is_clairvoyant(flight), flight.steps
+    if task.reference == AIRFRAME:
+        low, high = (value * flight.horizon / 100.0 for value in _AIRFRAME_PER_100_S[turbulent])
+        how = (f"{flight.horizon:g} s of horizon{', through turbulence' if turbulent else ''}:"
+               f" {_AIRFRAME_PER_100_S[turbulent][0]:g}-{_AIRFRAME_PER_100_S[turbulent][1]:g} s per 100 s")
+        return f"estimate {_span(low, high)} ({how}), plus building its NLPs the first time"
+    if task.mirror_commands:
+        return "the mirror image's optimum, mirrored and flown (milliseconds; solved only if it does not fly)"
+    starts = task.starts + (1 if task.warm_commands else 0)
+    if turbulent:
+        low = starts * sum(lo * nodes * t_lo for lo, _, t_lo, _ in _TURBULENT_PHASES)
+        high = starts * sum(hi * nodes * t_hi for _, hi, _, t_hi in _TURBULENT_PHASES)
+        how = (f"{starts} start{'s' if starts > 1 else ''} x (up to 400 limited-memory iterations x {nodes} nodes x"
+               f" 12-15 ms + up to 300 exact x {nodes} x 40-60 ms), after this flight's optimum in its mean air"
+               f" (solved once per scenario) and building this seed's NLPs")
+        return f"estimate {_span(low, high)} ({how})"
+    per_node = _INTERFACE_NODE_ITERATION_S[task.openmp]
+    low = starts * _INTERFACE_ITERATIONS[0] * nodes * per_node[0]
+    high = starts * _INTERFACE_ITERATIONS[1] * nodes * per_node[1]
+    how = (f"{starts} start{'s' if starts > 1 else ''} x {_INTERFACE_ITERATIONS[0]}-{_INTERFACE_ITERATIONS[1]}"
+           f" IPOPT iterations x {nodes} nodes x {per_node[0] * 1000:.1f}-{per_node[1] * 1000:.0f} ms"
+           f" ({'--openmp' if task.openmp else 'serial'})")
+    return f"estimate {_span(low, high)} ({how}), plus building its NLP the first time"
+
+
+def _span(low: float, high: float) -> str:
+    """'20 s-3 min' style range of two durations in seconds."""
+    def one(seconds: float) -> str:
+        return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min" if seconds < 5400 else \
+            f"{seconds / 3600:.1f} h"
+    return f"{one(low)}-{one(high)}"
 
 
 def reference_energies(records: Sequence[EpisodeRecord], reference: str = INTERFACE) -> dict[tuple[str, int], float]:
@@ -454,18 +524,19 @@ class ReferenceRunSummary:
     planned: int  # solves planned
     skipped: int  # every target already stored
     copied: int  # records copied from the same flight stored under another suite
-    solved: int
+    solved: int  # interface and airframe references solved (an NLP each); steady circling: ``computed``
     failures: int  # records stored with status solver_failure
     shipped: int = 0  # solves taken from the shipped file after re-flying their commands
     refused: tuple[str, ...] = ()  # one line per shipped entry that did not re-fly to its energy
     not_shipped: tuple[str, ...] = ()  # with solve_missing=False: the NLP solves left undone, one line each
+    computed: int = 0  # steady-circling limits computed (not counted in ``solved``, the NLP references)
 
 
 def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
                    references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
                    on_task: Callable[[ReferenceTask], None] | None = None,
                    shipped: str | Path | None = SHIPPED_FILE, solve_missing: bool = True,
-                   openmp: bool = False) -> ReferenceRunSummary:
+                   openmp: bool = False, progress: int = 0) -> ReferenceRunSummary:
     """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
@@ -475,11 +546,12 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
     either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
     ``openmp``: each NLP (interface and airframe) evaluates its nodes in parallel (faster where one solve
-    runs at a time; through turbulence the nodes stay serial).
+    runs at a time; through turbulence the nodes stay serial). ``progress``: each solve writes its estimate
+    and a line every ``progress`` IPOPT iterations (:func:`solve`; 0: silent).
     """
     from soarbench.harness.executors import execute
 
-    tasks = [dataclasses.replace(task, openmp=openmp) for task in plan(entries, references, starts)]
+    tasks = [dataclasses.replace(task, openmp=openmp, progress=progress) for task in plan(entries, references, starts)]
     stored = store.keys()
     by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
     todo, skipped, copied, solved, failures, from_file, refused, not_shipped = [], 0, 0, 0, 0, 0, [], []
@@ -530,10 +602,15 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
 
     task_of = {task.keys()[0]: task for task in todo}  # a solve's records come back in its targets' order
 
+    computed = 0
+
     def keep(records: list[EpisodeRecord]) -> None:
-        nonlocal solved, failures
+        nonlocal solved, failures, computed
         store.write([r for r in records if r.key not in stored])
-        solved += 1
+        if records[0].controller == CIRCLING:
+            computed += 1
+        else:
+            solved += 1
         failures += sum(r.status == Status.SOLVER_FAILURE for r in records)
         if on_task is not None:
             on_task(task_of[records[0].key])
@@ -547,7 +624,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
         task_of.update({task.keys()[0]: task for task in wave})
         execute(wave, solve, keep, jobs=jobs, executor=executor)
     return ReferenceRunSummary(len(tasks), skipped, copied, solved, failures, from_file, tuple(refused),
-                               tuple(not_shipped))
+                               tuple(not_shipped), computed)
 
 
 def _flight(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:

@@ -164,7 +164,8 @@ def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
         renamed = dataclasses.replace(SHORT, name="same-flight-other-name")
         again = run_references([("a", SHORT, [0]), ("b", renamed, [0])], store, [CIRCLING])
         records = store.records()
-    assert (first.solved, again.solved, again.skipped, again.copied) == (1, 0, 0, 1)
+    # steady circling is computed, not counted as a solved (interface or airframe) NLP
+    assert (first.computed, first.solved, again.computed, again.skipped, again.copied) == (1, 0, 0, 0, 1)
     assert sorted((r.suite, r.scenario_name) for r in records) == [("a", SHORT.name), ("b", renamed.name)]
     assert all(r.privileged and r.controller == CIRCLING for r in records)
     assert records[0].metrics == records[1].metrics

@@ -156,7 +156,7 @@ def test_the_cli_refuses_a_tampered_file_in_one_line_and_takes_an_intact_one(sol
     assert len(lines) == 1 and "short-round" in lines[0] and "Traceback" not in refused.stderr
     taken = soarbench(*args, str(tmp_path / "b"), "--shipped", str(path))
     assert taken.returncode == 0, taken.stderr
-    assert "1 shipped (re-flown and checked), 0 solved" in taken.stdout
+    assert "1 shipped (re-flown and checked), 0 interface or airframe NLPs solved" in taken.stdout
     # not a terminal: a line per finished task stands in for the live bar
     assert "1/1 optimal-interface short-round seed 0 done at" in taken.stdout
 
