@@ -531,14 +531,33 @@ def train_sb3(
     fidelity: str = typer.Option("sixdof", help="sixdof or pointmass"),
     stop_rule: bool = typer.Option(False, "--stop-rule/--no-stop-rule",
                                    help="also stop at the paper's plateau: 40-episode mean return within 100 J/kg"),
+    jobs: int = typer.Option(1, "-j", "--jobs", help="seeds trained side by side, each in its own process"),
+    hyperparams: str = typer.Option(None, "--hyperparams", help="YAML file, rl-zoo style: ALGO: {batch_size: 256,"
+                                    " policy_kwargs: \"dict(net_arch=[64, 64])\"}; recorded in manifest.json"),
+    eval_suite: str = typer.Option("general", "--eval-suite", help="suite the printed evaluation command flies;"
+                                   " checked disjoint from the training suite by scenario digest"),
 ) -> None:
-    """Train SB3 agents over a suite; write model_<seed>.zip and manifest.json (fly: --controller sb3:ALGO:PATH)."""
+    """Train SB3 agents over a suite; write model_<seed>.zip, seed_<seed>_episodes.csv and manifest.json."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
     from soarbench.sb3 import train_sb3_command
 
-    with console.status(f"training {algo} on {suite}"):
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeRemainingColumn(), "{task.fields[note]}")
+    with Progress(*columns, console=console) as progress:
+        bars: dict[int, int] = {}
+
+        def update(event) -> None:
+            if event.seed not in bars:
+                bars[event.seed] = progress.add_task(f"seed {event.seed} steps", total=event.total, note="")
+            last = "-" if event.last_return is None else f"{event.last_return:.0f}"
+            # a finished seed fills its bar at the steps it took (the stop rule may end it early, PPO late)
+            progress.update(bars[event.seed], completed=event.steps, total=event.steps if event.done else event.total,
+                            note=f"episodes {event.episodes}, last return {last} J/kg")
+
         text = training_output(out, lambda: train_sb3_command(
             algo=algo, suite=suite, seeds=seeds, timesteps=timesteps, out=out, fidelity=fidelity,
-            stop_rule=stop_rule))
+            stop_rule=stop_rule, progress=update, jobs=jobs, hyperparams=hyperparams, eval_suite=eval_suite))
     console.print(text, highlight=False, markup=False)
 
 

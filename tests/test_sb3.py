@@ -2,6 +2,7 @@
 ``soarbench train sb3`` and the README's SB3 section through the installed command (tiny budgets)."""
 
 import base64
+import csv
 import json
 import shlex
 import subprocess
@@ -24,6 +25,8 @@ from soarbench.controllers import (
 from soarbench.env import action_to_command
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.harness.store import ResultStore
+from soarbench.report.build import read_learning_curves
 from soarbench.sb3 import load_model, plateau_reached
 from soarbench.scenarios import load_suite
 from tests.test_readme import code_blocks, section, soarbench
@@ -38,12 +41,17 @@ def _observation(tau: float, updraft: float) -> Observation:
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    """`soarbench train sb3` through the installed command, SAC, 1 seed, 200 steps, point mass."""
+def training_run(tmp_path_factory) -> tuple[Path, str]:
+    """`soarbench train sb3` through the installed command, SAC, 1 seed, 200 steps, point mass: (folder, stdout)."""
     out = tmp_path_factory.mktemp("sb3")
     run = soarbench("train", "sb3", "--algo", "SAC", "--suite", "paper-t2", *BUDGET, "--out", "runs", cwd=out)
     assert "model_0.zip" in run.stdout
-    return out / "runs"
+    return out / "runs", run.stdout
+
+
+@pytest.fixture(scope="module")
+def trained(training_run) -> Path:
+    return training_run[0]
 
 
 def test_from_policy_feeds_the_env_observation_and_maps_actions_like_the_env():
@@ -89,7 +97,7 @@ def test_from_sb3_acts_as_the_model_and_versions_by_file_hash(trained):
     for tau, w in [(-30.0, 4.0), (12.0, 0.5), (0.0, 8.0)]:
         action, _ = model.predict(np.array([tau, w], dtype=np.float32), deterministic=True)
         np.testing.assert_array_equal(controller.act(_observation(tau, w)), action_to_command(action))
-    with pytest.raises(ValueError, match="cannot load as PPO"):
+    with pytest.raises(ValueError, match="holds a SAC model, asked to load it as PPO"):
         load_model(path, "PPO")
 
 
@@ -138,8 +146,14 @@ def test_stop_rule_is_the_papers_plateau():
 
 
 def test_train_bad_options_are_one_line_exit_2(tmp_path):
+    (tmp_path / "unknown.yaml").write_text("SAC:\n  batch_size: 64\n  n_timesteps: 1000\n")
+    (tmp_path / "seed.yaml").write_text("SAC:\n  seed: 3\n")
+    (tmp_path / "code.yaml").write_text("SAC:\n  policy_kwargs: \"dict(net_arch=__import__('os').getcwd())\"\n")
     for args, field in ((("--algo", "DQN"), "--algo"), (("--timesteps", "0"), "--timesteps"),
-                        (("--suite", "nope"), "nope")):
+                        (("--suite", "nope"), "nope"), (("-j", "0"), "-j/--jobs"), (("--eval-suite", "nope"), "nope"),
+                        (("--hyperparams", "unknown.yaml"), "unknown SAC hyperparameter(s) 'n_timesteps'"),
+                        (("--hyperparams", "seed.yaml"), "'seed'"), (("--hyperparams", "missing.yaml"), "no such file"),
+                        (("--hyperparams", "code.yaml"), "net_arch must be a literal")):
         run = soarbench("train", "sb3", *args, "--out", "o", cwd=tmp_path, check=False)
         assert run.returncode == 2 and field in run.stderr and len(run.stderr.strip().splitlines()) == 1
         assert run.stdout.strip() == ""  # the line on stderr is all there is
@@ -169,3 +183,114 @@ def test_readme_sb3_section_runs_through_the_installed_command(tmp_path):
     assert result.stdout.split() == ["sb3-sac-model_0", file_version(tmp_path / "runs" / "sac" / "model_0.zip")]
     table = soarbench("results", "results", cwd=tmp_path).stdout
     assert "sb3:SAC:runs/sac/model_0.zip" in table
+
+
+def _member(path: Path, name: str) -> bytes:
+    with zipfile.ZipFile(path) as archive:
+        return archive.read(name)
+
+
+def test_training_logs_every_episode_in_the_reports_learning_curve_format(trained):
+    """Issue 28.14: a per-episode CSV per seed, the TD3 trainer's format, which the report reads."""
+    curves, problems, _ = read_learning_curves(trained)
+    assert problems == [] and [curve.seed for curve in curves] == [0]
+    with (trained / "seed_0_episodes.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    (seed,) = json.loads((trained / "manifest.json").read_text())["seeds"]
+    assert seed["episodes_csv"] == "seed_0_episodes.csv" and len(rows) == seed["episodes"] == len(curves[0].steps)
+    np.testing.assert_array_equal(curves[0].returns, [float(row["return_J_per_kg"]) for row in rows])
+    # the episodes tile the steps: each starts after the last one's end
+    assert [int(row["first_step"]) for row in rows] == [1] + [int(row["last_step"]) + 1 for row in rows[:-1]]
+    assert all(int(r["length_steps"]) == int(r["last_step"]) - int(r["first_step"]) + 1 for r in rows)
+    assert all(-2000 < float(row["return_J_per_kg"]) < 2000 for row in rows)  # J/kg, not a sum over seeds
+
+
+def test_training_names_its_suite_and_the_out_of_sample_command(training_run):
+    """Issue 28.5: the training suite, its digests in the manifest, a disjoint evaluation suite and its command."""
+    folder, stdout = training_run
+    manifest = json.loads((folder / "manifest.json").read_text())
+    digests = [scenario.digest() for scenario in load_suite("paper-t2").scenarios]
+    assert manifest["training_scenario_digests"] == digests
+    assert manifest["scenarios"] == list(load_suite("paper-t2").names)
+    assert not set(digests) & {scenario.digest() for scenario in load_suite("general").scenarios}
+    lines = stdout.splitlines()
+    assert any(line.startswith("trained on suite paper-t2: 4 scenario(s)") for line in lines)
+    assert any(line.startswith("evaluate out of sample on suite general") for line in lines)
+    command = "soarbench run --suite general --controller sb3:SAC:runs/model_0.zip --fidelity pointmass"
+    assert lines[-1].strip() == command
+
+
+def test_sb3_model_flown_off_its_training_fidelity_is_marked(trained, tmp_path):
+    """Issue 28.4: the manifest beside the model says pointmass; flown on the 6-DOF, every record is marked."""
+    spec = f"sb3:SAC:{trained / 'model_0.zip'}"
+    for fidelity in ("pointmass", "sixdof"):
+        soarbench("run", "--suite", "paper-t2", "--controller", spec, "--fidelity", fidelity, "--results", "res",
+                  cwd=tmp_path)
+    records = ResultStore(str(tmp_path / "res")).records()
+    assert len(records) == 8
+    assert {(r.fidelity, r.metrics["off_training_fidelity"]) for r in records} == {("pointmass", 0.0), ("sixdof", 1.0)}
+    assert from_sb3(trained / "model_0.zip").trained_fidelities == ("pointmass",)
+    alone = tmp_path / "alone" / "model_0.zip"  # no manifest beside it: it claims nothing
+    alone.parent.mkdir()
+    alone.write_bytes((trained / "model_0.zip").read_bytes())
+    assert not hasattr(from_sb3(alone), "trained_fidelities")
+
+
+def test_a_model_loaded_as_another_algorithm_is_one_line(tmp_path):
+    """Issue 28.13a: a PPO file loaded as SAC raised AttributeError: 'NoneType' object has no attribute ..."""
+    import stable_baselines3
+
+    from soarbench.env import ThermalSoaringEnv
+
+    env = ThermalSoaringEnv(fidelity="pointmass")
+    stable_baselines3.PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0, device="cpu").save(tmp_path / "ppo.zip")
+    stable_baselines3.TD3("MlpPolicy", env, seed=0, device="cpu").save(tmp_path / "td3.zip")
+    with pytest.raises(ValueError, match="ppo.zip holds a PPO model, asked to load it as SAC"):
+        from_sb3(tmp_path / "ppo.zip", algo="SAC")
+    with pytest.raises(ValueError, match="td3.zip holds a TD3 model, asked to load it as PPO"):
+        from_sb3(tmp_path / "td3.zip", algo="PPO")
+    assert from_sb3(tmp_path / "ppo.zip", algo="PPO").name == "sb3-ppo-ppo"
+    run = soarbench("run", "--suite", "paper-t2", "--controller", "sb3:SAC:ppo.zip", "--fidelity", "pointmass",
+                    cwd=tmp_path, check=False)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert "holds a PPO model, asked to load it as SAC" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_seeds_train_alike_whatever_the_jobs(trained, tmp_path):
+    """Issue 28.14: -j 2 trains seeds 0 and 1 in worker processes; seed 0 is the fixture's in-process seed 0.
+
+    Compared: the weights and optimiser states in the .zip and the episode log. The .zip's ``data``
+    entry holds SB3's wall-clock start time, so its bytes differ between any two runs, even at one -j.
+    """
+    soarbench("train", "sb3", "--algo", "SAC", "--suite", "paper-t2", "--seeds", "2", "--timesteps", "200",
+              "--fidelity", "pointmass", "-j", "2", "--out", "par", cwd=tmp_path)
+    par = tmp_path / "par"
+    for member in ("policy.pth", "actor.optimizer.pth", "critic.optimizer.pth", "ent_coef_optimizer.pth"):
+        assert _member(par / "model_0.zip", member) == _member(trained / "model_0.zip", member), member
+    assert (par / "seed_0_episodes.csv").read_bytes() == (trained / "seed_0_episodes.csv").read_bytes()
+    assert _member(par / "model_1.zip", "policy.pth") != _member(par / "model_0.zip", "policy.pth")
+    assert [s["seed"] for s in json.loads((par / "manifest.json").read_text())["seeds"]] == [0, 1]
+
+
+def test_hyperparameter_file_is_used_and_recorded(tmp_path):
+    """Issue 28.14: --hyperparams (rl-zoo style YAML) reaches SB3's constructor and manifest.json; and 28.5:
+    an evaluation suite holding training scenarios is said to."""
+    import torch
+
+    (tmp_path / "hp.yaml").write_text("SAC:\n  learning_rate: 3e-4\n  batch_size: 32\n  learning_starts: 50\n"
+                                      "  policy_kwargs: \"dict(net_arch=[16, 16], activation_fn=nn.Tanh)\"\n"
+                                      "PPO:\n  n_steps: 64\n")
+    run = soarbench("train", "sb3", "--algo", "SAC", "--suite", "paper-t2", "--seeds", "1", "--timesteps", "100",
+                    "--fidelity", "pointmass", "--hyperparams", "hp.yaml", "--eval-suite", "paper", "--out", "hp",
+                    cwd=tmp_path)
+    manifest = json.loads((tmp_path / "hp" / "manifest.json").read_text())
+    assert manifest["hyperparameters_file"] == "hp.yaml"
+    assert manifest["hyperparameters"] == {"learning_rate": 3e-4, "batch_size": 32, "learning_starts": 50,
+                                           "policy_kwargs": {"net_arch": [16, 16], "activation_fn": "Tanh"}}
+    model = load_model(tmp_path / "hp" / "model_0.zip", "SAC")
+    assert model.batch_size == 32 and model.learning_starts == 50 and model.learning_rate == 3e-4
+    layers = list(model.actor.latent_pi)
+    assert [m.out_features for m in layers if isinstance(m, torch.nn.Linear)] == [16, 16]
+    assert any(isinstance(m, torch.nn.Tanh) for m in layers)
+    warning = next(line for line in run.stdout.splitlines() if line.startswith("warning:"))
+    assert "paper is not disjoint" in warning and all(name in warning for name in load_suite("paper-t2").names)
