@@ -215,10 +215,43 @@ def privileged_ids(records: Iterable[EpisodeRecord]) -> set[ControllerId]:
 # ----------------------------------------------------------------------------- normalised score
 
 PairKey = tuple[str, int, str]  # (scenario digest, seed, fidelity)
+ANY_SEED = -1  # the seed of a pair key on a deterministic scenario: every seed flies the same air
+
+
+def is_seeded(scenario: dict) -> bool:
+    """Whether the seed changes the air of a ``Scenario.to_dict()``: some air component has a ``seed``
+    field (``Scenario.with_seed`` draws those, e.g. Dryden turbulence); without one every seed is the same air."""
+    return any(isinstance(c, dict) and "seed" in c for c in scenario.get("air", []) or [])
 
 
 def pair_key(record: EpisodeRecord) -> PairKey:
-    return (record.scenario_digest, int(record.seed), record.fidelity)
+    """What a record is paired on with E_ref and E_opt; on a deterministic scenario any seed's references."""
+    seed = int(record.seed) if is_seeded(record.scenario) else ANY_SEED
+    return (record.scenario_digest, seed, record.fidelity)
+
+
+def _flight_identity(record: EpisodeRecord) -> tuple:
+    """What makes two records of one controller, scenario and fidelity the same flight (decision times aside)."""
+    outcome = tuple(np.float64(metric(record, name)).tobytes() for name in (ENERGY, "duration_s", "altitude_gain_m"))
+    return (record.suite, controller_id(record), record.scenario_digest, record.fidelity, record.status,
+            record.end_reason, outcome)
+
+
+def distinct_flights(records: Sequence[EpisodeRecord]) -> tuple[list[EpisodeRecord], int]:
+    """``records`` without copies, and how many were dropped: on a deterministic scenario (not
+    :func:`is_seeded`) records of other seeds with the same outcome are the same flight flown again, so
+    only the first (in ``records``' order) counts [C]. A controller whose flight depends on its seed
+    (its own random draws) keeps each distinct flight."""
+    seen: set[tuple] = set()
+    kept = []
+    for record in records:
+        if not is_seeded(record.scenario):
+            identity = _flight_identity(record)
+            if identity in seen:
+                continue
+            seen.add(identity)
+        kept.append(record)
+    return kept, len(records) - len(kept)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ timestamp is written (the package versions are those of the rendering environmen
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import math
@@ -43,6 +44,11 @@ from soarbench.report.document import (
 DEFAULT_TITLE = "soarbench comparison report"
 PRIVILEGED_MARK = "†"
 OFF_FIDELITY_MARK = "‡"  # flown on a fidelity the controller was not trained for
+IN_SAMPLE_MARK = "§"  # some runs flew a scenario the controller was trained on
+IN_SAMPLE_TEXT = (f"{IN_SAMPLE_MARK} in-sample: some of these runs flew a scenario the controller was trained on"
+                  " (its training scenario's digest), so they measure the fit, not the generalisation")
+# the controllers of the shipped TD3 actor (baselines), trained on soarbench.env.training_scenario() [C]
+SHIPPED_TD3 = ("td3", "optimised-td3", "td3-symmetry", "td3-correction")
 PACKAGES = ("soarbench", "numpy", "scipy", "casadi", "torch", "stable-baselines3", "gymnasium", "matplotlib",
             "jinja2", "aerofiles")
 FIGURES_DIR = "figures"
@@ -157,6 +163,9 @@ class _Context:
     problems: list[str] = field(default_factory=list)
     colours: dict[an.ControllerId, tuple[str, object]] = field(default_factory=dict)  # (colour, line style)
     off_fidelity: set[tuple[an.ControllerId, str]] = field(default_factory=set)
+    in_sample: set[int] = field(default_factory=set)  # indices of records flown on a training scenario
+    trained: dict[an.ControllerId, frozenset[str]] = field(default_factory=dict)  # training digests
+    copies: int = 0  # records dropped as copies of a deterministic flight
 
     def label(self, cid: an.ControllerId, mark: bool = True, fidelity: str | None = None) -> str:
         """The controller's label; † if privileged, ‡ if it flew ``fidelity`` without being trained for it."""
@@ -209,138 +218,227 @@ def _why_no_score(context: _Context, indices: Sequence[int]) -> str:
     return "; ".join(f"{reason} ({count} of {len(flown)} flown)" for reason, count in sorted(reasons.items()))
 
 
+LEADERBOARD_INTRO = (
+    "one table per fidelity (plant), controllers sorted by the interquartile mean of the normalised score S over"
+    " all their runs (0 = {ref}, 1 = {opt}), ties broken by name, with its stratified-bootstrap 95 % interval"
+    " (seeds resampled within each scenario; \"(1 seed)\" where every scenario has one seed, so there is"
+    " nothing to resample and the interval would have zero width). Beside it the mean regret E_opt − E (J/kg;"
+    " 0 = the ceiling). Only competitors are ranked: the privileged controllers ({mark}, they read the true"
+    " air) and the optimal-control references are listed apart below the ranked rows. Controllers without any"
+    " S come last, with the reason.")
+BY_ENERGY = ("No {ref} and {opt} records on these flights, so there is no S: this table ranks by the mean scored"
+             " energy gain ΔE (J/kg, bootstrap 95 % interval) instead.")
+
+
+@dataclass
+class _Entry:
+    """One controller's row of a leaderboard."""
+
+    cid: an.ControllerId
+    estimate: st.Estimate | None
+    strata: dict[str, list[float]]
+    regret: list[float]
+    indices: list[int]
+
+
+def _leaderboard_entry(context: _Context, fidelity: str, cid: an.ControllerId, indices: list[int],
+                       regrets: dict[int, float], by_energy: bool) -> _Entry:
+    records = context.records
+    key = cid if fidelity == SIXDOF else (fidelity, *cid)  # the scores table's key: the same interval
+    if by_energy:
+        strata: dict[str, list[float]] = defaultdict(list)
+        for i in indices:
+            if an.is_flown(records[i]) and math.isfinite(an.energy_gain(records[i])):
+                strata[records[i].scenario_digest].append(an.energy_gain(records[i]))
+        values = [v for d in sorted(strata) for v in strata[d]]
+        estimate = st.bootstrap_mean(values, st.keyed_rng("energy-all", *key), n_resamples=context.n_resamples)
+    else:
+        strata = _score_strata(context, indices)
+        estimate = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)],
+                                               st.keyed_rng("score-all", *key), n_resamples=context.n_resamples)
+    return _Entry(cid, estimate, strata, [regrets[i] for i in indices if i in regrets], indices)
+
+
+def _leaderboard_rows(context: _Context, fidelity: str, entries: list[_Entry], by_energy: bool) -> list[tuple]:
+    """Ranked competitors (competition ranking), then the privileged, the references, and those without a value."""
+    ranked = [e for e in entries if e.estimate is not None and e.cid not in context.privileged
+              and not an.is_reference(e.cid[0])]
+    privileged = [e for e in entries if e.cid in context.privileged and not an.is_reference(e.cid[0])]
+    references = [e for e in entries if an.is_reference(e.cid[0])]
+    unscored = [e for e in entries if e.estimate is None and e not in privileged and e not in references]
+    ranked.sort(key=lambda e: (-e.estimate.point, context.labels[e.cid], e.cid))
+    what = "ΔE" if by_energy else "S"
+
+    def row(rank: str, entry: _Entry, note: str) -> tuple[Cell, ...]:
+        one_seed = _one_seed(entry.strata.values())
+        value = (f"{what} not defined" if entry.estimate is None
+                 else _fmt_estimate(entry.estimate, 1 if by_energy else 2, one_seed=one_seed))
+        notes = [note] if note else []
+        in_sample = sum(i in context.in_sample for i in entry.indices)
+        if in_sample:
+            notes.append(f"{IN_SAMPLE_MARK} {in_sample} of {len(entry.indices)} runs on a scenario it was trained on")
+        return (cell(rank, "num"), cell(_marked(context, entry.cid, fidelity, entry.indices)),
+                cell(value, "num"),
+                cell(f"{entry.estimate.n} / {len(entry.strata)}" if entry.estimate is not None else "—", "num"),
+                cell(_mean_n(entry.regret), "num"),
+                cell("; ".join(notes), "na" if entry.estimate is None else ""))
+
+    rows, previous, rank = [], None, 0
+    for position, entry in enumerate(ranked, start=1):
+        if entry.estimate.point != previous:  # competition ranking: equal values share a rank
+            rank, previous = position, entry.estimate.point
+        rows.append(row(str(rank), entry, ""))
+    rows += [row("priv.", e, f"privileged ({PRIVILEGED_MARK}, reads the true air): a ceiling, not ranked")
+             for e in privileged]
+    rows += [row("ref.", e, "optimal-control reference: not ranked") for e in references]
+    why = (lambda e: "no flown episode") if by_energy else (lambda e: _why_no_score(context, e.indices))
+    rows += [row("—", e, f"{what} not defined: {why(e)}") for e in unscored]
+    return rows
+
+
 def _leaderboard_section(context: _Context) -> Section:
     """One ranked table per fidelity: S (IQM over the runs, stratified-bootstrap 95 % interval over the
-    scenarios' seeds) with the mean regret beside it; the references apart; controllers without S last."""
+    scenarios' seeds) with the mean regret beside it; privileged controllers and references apart; controllers
+    without S last. Without any S on a fidelity (no references), ranked by the scored ΔE instead."""
     records = context.records
-    regrets = an.regrets(records)
-    blocks: list = [
-        Paragraph("one table per fidelity (plant), controllers sorted by the interquartile mean of the"
-                  f" normalised score S over all their runs (0 = {an.REFERENCE_CONTROLLER}, 1 ="
-                  f" {an.OPTIMAL_CONTROLLER}), ties broken by name, with its stratified-bootstrap 95 % interval"
-                  " (seeds resampled within each scenario; \"(1 seed)\" where every scenario has one seed, so"
-                  " there is nothing to resample and the interval would have zero width). Beside it the mean"
-                  " regret E_opt − E (J/kg; 0 = the ceiling). The optimal-control references are listed apart"
-                  f" below the ranked rows, not ranked; {PRIVILEGED_MARK} marks a controller that reads the"
-                  " true air. Controllers without any S come last, with the reason.", lead="Leaderboard:"),
-    ]
+    names = {"ref": an.REFERENCE_CONTROLLER, "opt": an.OPTIMAL_CONTROLLER, "mark": PRIVILEGED_MARK}
+    blocks: list = [Paragraph(LEADERBOARD_INTRO.format(**names), lead="Leaderboard:")]
     if not records:
         blocks.append(Paragraph("The results hold no episode.", lead="Empty:"))
         return Section("leaderboard", "Leaderboard", blocks)
+    regrets = an.regrets(records)
     by_group: dict[tuple[str, an.ControllerId], list[int]] = defaultdict(list)
     for index, record in enumerate(records):
         by_group[(record.fidelity, an.controller_id(record))].append(index)
     for fidelity in sorted({r.fidelity for r in records}, key=_fidelity_order):
-        ranked, references, unscored = [], [], []
-        for cid in _ordered_ids(context, [r for r in records if r.fidelity == fidelity]):
-            indices = by_group[(fidelity, cid)]
-            strata: dict[str, list[float]] = defaultdict(list)
-            for i in indices:
-                if i in context.scores.scores:
-                    strata[records[i].scenario_digest].append(context.scores.scores[i])
-            # the same key as the scores table: the same interval in both
-            key = cid if fidelity == SIXDOF else (fidelity, *cid)
-            estimate = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)],
-                                                   st.keyed_rng("score-all", *key),
-                                                   n_resamples=context.n_resamples)
-            regret = [regrets[i] for i in indices if i in regrets]
-            entry = (cid, estimate, strata, regret, indices)
-            if an.is_reference(cid[0]):
-                references.append(entry)
-            elif estimate is None:
-                unscored.append(entry)
-            else:
-                ranked.append(entry)
-        ranked.sort(key=lambda e: (-e[1].point, context.labels[e[0]], e[0]))
-        unscored.sort(key=lambda e: (context.labels[e[0]], e[0]))
-
-        def row(rank: str, entry, note: str, fidelity: str = fidelity) -> tuple[Cell, ...]:
-            cid, estimate, strata, regret, _ = entry
-            score = ("S not defined" if estimate is None
-                     else _fmt_estimate(estimate, 2, one_seed=_one_seed(strata.values())))
-            return (cell(rank, "num"), cell(context.label(cid, fidelity=fidelity)), cell(score, "num"),
-                    cell(f"{estimate.n} / {len(strata)}" if estimate is not None else "—", "num"),
-                    cell(_fmt(float(np.mean(regret)), 1) + f" (n = {len(regret)})" if regret else "—", "num"),
-                    cell(note, "na" if estimate is None else ""))
-
-        rows = []
-        previous, rank = None, 0
-        for position, entry in enumerate(ranked, start=1):
-            if entry[1].point != previous:  # competition ranking: equal scores share a rank
-                rank, previous = position, entry[1].point
-            rows.append(row(str(rank), entry, ""))
-        rows += [row("ref.", entry, "optimal-control reference: not ranked") for entry in references]
-        rows += [row("—", entry, f"S not defined: {_why_no_score(context, entry[4])}") for entry in unscored]
+        ids = _ordered_ids(context, [r for r in records if r.fidelity == fidelity])
+        by_energy = not any(i in context.scores.scores for cid in ids for i in by_group[(fidelity, cid)])
+        entries = [_leaderboard_entry(context, fidelity, cid, by_group[(fidelity, cid)], regrets, by_energy)
+                   for cid in ids]
         suffix = "" if fidelity == SIXDOF else f"-{_slug(fidelity)}"
+        if by_energy:
+            blocks.append(Paragraph(BY_ENERGY.format(**names), lead=f"Ranked by ΔE ({fidelity}):"))
+        value = "mean ΔE scored (J/kg) [95 % CI]" if by_energy else "S: IQM [95 % CI]"
         blocks.append(Table(f"leaderboard{suffix}",
-                            ("rank", "controller", "S: IQM [95 % CI]", "runs / scenarios",
-                             "mean regret E_opt − E (J/kg)", "note"),
-                            tuple(rows),
-                            caption=f"Leaderboard, {fidelity}: all suites of this fidelity, ranked by S."))
+                            ("rank", "controller", value, "runs / scenarios", "mean regret E_opt − E (J/kg)", "note"),
+                            tuple(_leaderboard_rows(context, fidelity, entries, by_energy)),
+                            caption=f"Leaderboard, {fidelity}: all suites of this fidelity, ranked by"
+                                    f" {'the scored ΔE' if by_energy else 'S'}."))
     return Section("leaderboard", "Leaderboard", blocks)
 
 
-def _summary_section(context: _Context) -> Section:
+@dataclass(frozen=True)
+class SummaryRow:
+    """One suite x controller x fidelity of the summary: the values both tables print (J/kg, ms)."""
+
+    suite: str
+    label: str  # with its marks (†, ‡, §)
+    fidelity: str
+    episodes: int
+    flown: int
+    energy: st.Estimate | None  # scored ΔE, bootstrap mean
+    energy_one_seed: bool
+    raw_mean: float
+    regret: tuple[float, ...]
+    score: st.Estimate | None  # S, stratified-bootstrap IQM
+    score_one_seed: bool
+    captured: tuple[int, int]  # (captured, of)
+    survived: tuple[int, int]
+    decision: tuple[float, float] | None  # (mean, max) ms
+    errors: int
+    failures: int
+
+
+def _summary_row(context: _Context, suite: str, fidelity: str, cid: an.ControllerId, indices: list[int],
+                 regrets: dict[int, float]) -> SummaryRow:
+    records = context.records
+    group = [records[i] for i in indices]
+    flown = [r for r in group if an.is_flown(r)]
+    # the sixdof key stays what it was before fidelity joined the groups: same numbers as before
+    key = (suite, *cid) if fidelity == SIXDOF else (suite, fidelity, *cid)
+    energy = st.bootstrap_mean([an.energy_gain(r) for r in flown], st.keyed_rng("energy", *key),
+                               n_resamples=context.n_resamples)
+    raw = [v for v in (an.raw_energy_gain(r) for r in flown) if math.isfinite(v)]
+    strata = _score_strata(context, indices)
+    score = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)], st.keyed_rng("score", *key),
+                                        n_resamples=context.n_resamples)
+    captured = [c for c in (an.metric(r, "captured") for r in flown) if math.isfinite(c)]
+    decision = [d for d in (an.metric(r, "decision_time_ms") for r in group) if math.isfinite(d)]
+    decision_max = [d for d in (an.metric(r, "decision_time_max_ms") for r in group) if math.isfinite(d)]
+    return SummaryRow(
+        suite, _marked(context, cid, fidelity, indices), fidelity, len(group), len(flown), energy,
+        _one_seed(_by_scenario(flown).values()), float(np.mean(raw)) if raw else math.nan,
+        tuple(regrets[i] for i in indices if i in regrets), score, _one_seed(strata.values()),
+        (sum(c == 1.0 for c in captured), len(captured)),
+        (sum(r.status != Status.TERMINATED for r in flown), len(flown)),
+        (float(np.mean(decision)), float(np.max(decision_max))) if decision and decision_max else None,
+        sum(r.status in FAILED_STATUSES for r in group),  # controller errors, timeouts, crashes
+        sum(r.status == Status.SOLVER_FAILURE for r in group))
+
+
+def _score_strata(context: _Context, indices: Iterable[int]) -> dict[str, list[float]]:
+    """The S of these records by scenario digest (the strata of the stratified bootstrap)."""
+    strata: dict[str, list[float]] = defaultdict(list)
+    for i in indices:
+        if i in context.scores.scores:
+            strata[context.records[i].scenario_digest].append(context.scores.scores[i])
+    return strata
+
+
+def _marked(context: _Context, cid: an.ControllerId, fidelity: str, indices: Iterable[int]) -> str:
+    """The label with † and ‡, and § where some of these runs flew a scenario the controller was trained on."""
+    label = context.label(cid, fidelity=fidelity)
+    return f"{label} {IN_SAMPLE_MARK}" if any(i in context.in_sample for i in indices) else label
+
+
+def summary_rows(context: _Context) -> list[SummaryRow]:
+    """Every suite x controller x fidelity, in the report's order."""
     records = context.records
     regrets = an.regrets(records)
-    rows = []
     # fidelity is part of every group: a 6-DOF and a point-mass flight are different results
     by_group: dict[tuple[str, str, an.ControllerId], list[int]] = defaultdict(list)
     for index, record in enumerate(records):
         by_group[(record.suite, record.fidelity, an.controller_id(record))].append(index)
+    rows = []
     for suite, fidelity in sorted({(r.suite, r.fidelity) for r in records},
                                   key=lambda pair: (pair[0], _fidelity_order(pair[1]))):
         group_records = [r for r in records if r.suite == suite and r.fidelity == fidelity]
         for cid in _ordered_ids(context, group_records):
-            indices = by_group[(suite, fidelity, cid)]
-            group = [records[i] for i in indices]
-            flown = [r for r in group if an.is_flown(r)]
-            # the sixdof key stays what it was before fidelity joined the groups: same numbers as before
-            key = (suite, *cid) if fidelity == SIXDOF else (suite, fidelity, *cid)
-            energy = st.bootstrap_mean([an.energy_gain(r) for r in flown],
-                                       st.keyed_rng("energy", *key), n_resamples=context.n_resamples)
-            raw = [an.raw_energy_gain(r) for r in flown]
-            raw = [v for v in raw if math.isfinite(v)]
-            regret = [regrets[i] for i in indices if i in regrets]
-            strata: dict[str, list[float]] = defaultdict(list)
-            for i in indices:
-                if i in context.scores.scores:
-                    strata[records[i].scenario_digest].append(context.scores.scores[i])
-            score = st.stratified_bootstrap_iqm([strata[d] for d in sorted(strata)],
-                                                st.keyed_rng("score", *key),
-                                                n_resamples=context.n_resamples)
-            captured = [an.metric(r, "captured") for r in flown]
-            captured = [c for c in captured if math.isfinite(c)]
-            decision = [an.metric(r, "decision_time_ms") for r in group]
-            decision = [d for d in decision if math.isfinite(d)]
-            decision_max = [an.metric(r, "decision_time_max_ms") for r in group]
-            decision_max = [d for d in decision_max if math.isfinite(d)]
-            errors = sum(r.status in FAILED_STATUSES for r in group)  # controller errors, timeouts, crashes
-            failures = sum(r.status == Status.SOLVER_FAILURE for r in group)
-            rows.append((
-                cell(suite), cell(context.label(cid, fidelity=fidelity)), cell(fidelity), cell(len(group), "num"),
-                cell(len(flown), "num"),
-                cell(_fmt_estimate(energy, one_seed=_one_seed(_by_scenario(flown).values())), "num"),
-                cell(_fmt(float(np.mean(raw)), 1) if raw else "—", "num"),
-                cell(_fmt(float(np.mean(regret)), 1) + f" (n = {len(regret)})" if regret else "—", "num"),
-                cell(_fmt_estimate(score, 2, one_seed=_one_seed(strata.values()))
-                     + (f" (n = {score.n})" if score else ""), "num"),
-                cell(_fraction(sum(c == 1.0 for c in captured), len(captured)), "num"),
-                cell(_fraction(sum(r.status != Status.TERMINATED for r in flown), len(flown)), "num"),
-                cell(f"{_fmt(float(np.mean(decision)), 2)} / {_fmt(float(np.max(decision_max)), 2)}"
-                     if decision and decision_max else "—", "num"),
-                cell(errors, "warn" if errors else "num"),
-                cell(failures, "warn" if failures else "num"),
-            ))
-    table = Table(
+            rows.append(_summary_row(context, suite, fidelity, cid, by_group[(suite, fidelity, cid)], regrets))
+    return rows
+
+
+def _mean_n(values: Sequence[float]) -> str:
+    return _fmt(float(np.mean(values)), 1) + f" (n = {len(values)})" if values else "—"
+
+
+def _summary_table(rows: Sequence[SummaryRow]) -> Table:
+    cells = []
+    for row in rows:
+        cells.append((
+            cell(row.suite), cell(row.label), cell(row.fidelity), cell(row.episodes, "num"), cell(row.flown, "num"),
+            cell(_fmt_estimate(row.energy, one_seed=row.energy_one_seed), "num"),
+            cell(_fmt(row.raw_mean, 1), "num"), cell(_mean_n(row.regret), "num"),
+            cell(_fmt_estimate(row.score, 2, one_seed=row.score_one_seed)
+                 + (f" (n = {row.score.n})" if row.score else ""), "num"),
+            cell(_fraction(*row.captured), "num"), cell(_fraction(*row.survived), "num"),
+            cell(f"{_fmt(row.decision[0], 2)} / {_fmt(row.decision[1], 2)}" if row.decision else "—", "num"),
+            cell(row.errors, "warn" if row.errors else "num"),
+            cell(row.failures, "warn" if row.failures else "num"),
+        ))
+    return Table(
         "summary",
         ("suite", "controller", "fidelity", "episodes", "flown", "mean ΔE scored (J/kg) [95 % CI]",
          "mean raw ΔE at end (J/kg)", "mean regret E_opt − E (J/kg)", "S: IQM [95 % CI]",
          "captured", "survived", "decision time mean / max (ms)", "controller errors", "solver failures"),
-        tuple(rows),
+        tuple(cells),
         caption="Every suite x controller x fidelity. Energies and rates over the flown episodes (ok or"
                 " terminated).",
     )
+
+
+def _summary_section(context: _Context) -> Section:
+    table = _summary_table(summary_rows(context))
     blocks = [
         Paragraph(f"{PRIVILEGED_MARK} privileged: the controller reads the true air (optimal-control"
                   " references, clairvoyant MPC); its numbers are a ceiling, not a competitor.",
@@ -376,7 +474,22 @@ def _summary_section(context: _Context) -> Section:
     if not context.scores.references_present:
         blocks.append(Paragraph(f"S is not computed: the records need both {an.REFERENCE_CONTROLLER} and"
                                 f" {an.OPTIMAL_CONTROLLER} episodes.", lead="Missing:"))
+    blocks += _counting_notes(context)
     return Section("summary-section", "Summary", [*blocks, table])
+
+
+def _counting_notes(context: _Context) -> list[Paragraph]:
+    """The legend of § and the count of copies, where the records have any."""
+    notes = []
+    if context.in_sample:
+        notes.append(Paragraph(IN_SAMPLE_TEXT + f" ({len(context.in_sample)} of {len(context.records)} runs).",
+                               lead="Legend:"))
+    if context.copies:
+        notes.append(Paragraph(f"{context.copies} stored records are seeds of a deterministic scenario (no"
+                               " seeded air component) that flew the same flight as a lower seed of the same"
+                               " controller: each such flight counts once, so no interval is drawn from"
+                               " copies.", lead="Counted once:"))
+    return notes
 
 
 def _scores_section(context: _Context) -> Section:
@@ -507,7 +620,13 @@ def read_learning_curves(folder: Path) -> tuple[list[fg.LearningCurve], list[str
 def _learning_section(context: _Context, learning_curves: str | Path | bool) -> Section | None:
     if learning_curves is False:
         return None
-    folder = shipped_learning_curves() if learning_curves is True else Path(learning_curves)
+    if learning_curves is True:
+        # the shipped logs are the TD3 actor's training: shown only where the records hold a controller of it
+        if not context.trained:
+            return None
+        folder = shipped_learning_curves()
+    else:
+        folder = Path(learning_curves)
     if folder is None:
         return None  # the baselines are not installed: nothing shipped to show
     section = Section("learning", "Learning curves: the TD3 training seeds", [
@@ -572,17 +691,19 @@ def _scenario_figure(context: _Context, suite: str, digest: str, records: Sequen
     seed_text = f"seed {_seed_ranges(seeds)}"
     thermal = an.first_thermal(first.scenario) is not None
     title = f"{where} ({seed_text})"
+    drawn = fg.reference_legend([t.record.controller for t in traces if t.reference])
+    references = f" References: {drawn}." if drawn else ""
     if thermal:
         start_h = (first.scenario.get("start") or {}).get("h", "?")
         caption = (f"{where}: top view over the updraft at t = 0 s and h = {start_h} m, with altitude and"
-                   f" energy gain against time; the lowest seed of each controller ({seed_text})."
-                   f" Dashed black: optimal-control references; dotted grey: {an.REFERENCE_CONTROLLER}.")
+                   f" energy gain against time; the lowest seed of each controller ({seed_text}).{references}"
+                   f" Dotted grey: {an.REFERENCE_CONTROLLER}.")
 
         def build() -> object:
             return fg.scenario_figure(title, first.scenario, traces)
     else:
         caption = (f"{where}: altitude, airspeed and energy gain against time; the lowest seed of each"
-                   f" controller ({seed_text}). Dashed black: optimal-control references.")
+                   f" controller ({seed_text}).{references}")
 
         def build() -> object:
             return fg.timeseries_figure(title, traces)
@@ -624,7 +745,8 @@ def _paper_section(context: _Context) -> Section:
                   " states nothing for that scenario.", lead="Rules:"),
     ])
     overview = []
-    for table in paper.paper_tables(context.records, context.roles):
+    # only the paper suites the records hold: a table of a suite never flown says nothing (fidelity "")
+    for table in [t for t in paper.paper_tables(context.records, context.roles) if t.fidelity]:
         finding = table.finding
         # the sixdof (the paper's plant) table keeps the plain id; another fidelity's gets a suffix
         suffix = "" if table.fidelity in (SIXDOF, "") else f"-{_slug(table.fidelity)}"
@@ -677,8 +799,8 @@ def _paper_section(context: _Context) -> Section:
                          cell(finding.finding), cell(table.verdict.text, table.verdict.style)))
     section.blocks.insert(0, Table("paper-verdicts", ("table", "suite", "fidelity", "paper's finding",
                                                       "reproduces?"),
-                                   tuple(overview), caption="Overview of the five tables, one row per fidelity"
-                                                            " flown."))
+                                   tuple(overview), caption="Overview of the paper's tables whose suites the"
+                                                            " records hold, one row per fidelity flown."))
     return section
 
 
@@ -885,24 +1007,97 @@ def _provenance_section(context: _Context, n_resamples: int) -> Section:
 
 
 def _context(records: Sequence[EpisodeRecord], roles: dict[str, str] | None, n_resamples: int) -> _Context:
-    ordered = _sorted_records(records)
+    # copies of a deterministic flight count once (lowest seed first in the store's order)
+    ordered, copies = an.distinct_flights(_sorted_records(records))
     context = _Context(
         records=ordered, labels=an.controller_labels(ordered), privileged=an.privileged_ids(ordered),
         roles=dict(paper.default_roles(ordered), **(roles or {})), scores=an.normalised_scores(ordered),
-        n_resamples=n_resamples,
+        n_resamples=n_resamples, copies=copies,
     )
     context.off_fidelity = {(an.controller_id(r), r.fidelity) for r in ordered if r.off_training_fidelity}
+    context.trained = training_digests(ordered)
+    context.in_sample = {i for i, r in enumerate(ordered)
+                         if r.scenario_digest in context.trained.get(an.controller_id(r), ())}
     return context
 
 
-def summary(records: Sequence[EpisodeRecord], n_resamples: int = st.DEFAULT_RESAMPLES) -> tuple[Table, an.ScoreSet]:
-    """The report's summary table of ``records`` and the scores it rests on: what ``soarbench results`` prints.
+def _manifest_digests(folder: Path | None) -> dict[str, frozenset[str]]:
+    """Weights version (sha256, first 12 hex: TD3Controller.version) -> training scenario digests, from the
+    shipped TD3 manifests (``*.json``), read as data; a file that is not one is skipped."""
+    import json
+
+    out: dict[str, frozenset[str]] = {}
+    for path in sorted(folder.glob("*.json")) if folder is not None else ():
+        try:
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+            training = manifest.get("training") or {}
+            digests = [training.get("scenario_digest"), *(training.get("training_scenario_digests") or ()),
+                       *(manifest.get("training_scenario_digests") or ())]
+            version = str(manifest["weights_sha256"])[:12]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+        out[version] = frozenset(d for d in digests if isinstance(d, str))
+    return out
+
+
+@functools.cache
+def _training_scenario_digest() -> str:
+    from soarbench.env import training_scenario
+
+    return training_scenario().digest()
+
+
+def training_digests(records: Iterable[EpisodeRecord]) -> dict[an.ControllerId, frozenset[str]]:
+    """The scenario digests each trained controller of ``records`` was trained on (what the records tell).
+
+    The records carry no training scenario, so this knows the shipped TD3 actor only: a controller named
+    as one of :data:`SHIPPED_TD3`, or whose version is a shipped TD3 manifest's weights hash, was trained
+    on ``soarbench.env.training_scenario()`` (its digest today) and the scenarios its manifest names.
+    """
+    by_version = _manifest_digests(shipped_learning_curves())
+    out = {}
+    for cid in sorted({an.controller_id(r) for r in records}):
+        digests = set(by_version.get(cid[1], ()))
+        if cid[0] in SHIPPED_TD3 or cid[1] in by_version:
+            digests.add(_training_scenario_digest())
+            out[cid] = frozenset(digests)
+    return out
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What ``soarbench results`` prints: the summary in full and in brief, the scores, and notes."""
+
+    full: Table
+    brief: Table
+    scores: an.ScoreSet
+    notes: tuple[str, ...]  # the legend of § and the count of copies, where there are any
+
+
+BRIEF_HEADER = ("controller", "suite", "fidelity", "runs", "S [95 % CI]", "ΔE", "regret")
+
+
+def _brief_table(rows: Sequence[SummaryRow]) -> Table:
+    """The columns a user reads first: S with its interval, the scored ΔE and the mean regret (J/kg)."""
+    cells = []
+    for row in rows:
+        runs = str(row.episodes) if row.flown == row.episodes else f"{row.flown}/{row.episodes}"
+        cells.append((cell(row.label), cell(row.suite), cell(row.fidelity), cell(runs, "num"),
+                      cell(_fmt_estimate(row.score, 2, one_seed=row.score_one_seed), "num"),
+                      cell(_fmt(row.energy.point if row.energy else math.nan, 1), "num"),
+                      cell(_fmt(float(np.mean(row.regret)), 1) if row.regret else "—", "num")))
+    return Table("summary-brief", BRIEF_HEADER, tuple(cells))
+
+
+def summary(records: Sequence[EpisodeRecord], n_resamples: int = st.DEFAULT_RESAMPLES) -> Summary:
+    """The report's summary of ``records`` and the scores it rests on: what ``soarbench results`` prints.
 
     One summary, computed once: the terminal and the report show the same numbers.
     """
     context = _context(records, None, n_resamples)
-    table = next(block for block in _summary_section(context).blocks if isinstance(block, Table))
-    return table, context.scores
+    rows = summary_rows(context)
+    notes = tuple(f"{p.lead} {p.text}" for p in _counting_notes(context))
+    return Summary(_summary_table(rows), _brief_table(rows), context.scores, notes)
 
 
 def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: str = DEFAULT_TITLE, *,

@@ -8,8 +8,8 @@ chunk (PNG from Agg carries no date), so the same records give byte-identical fi
 Figures (the paper's numbers refer to Aerospace 10(10):895, 2023):
 
 * :func:`scenario_figure` — top view of the trajectories over the updraft contours, with altitude
-  and energy gain against time (the paper's Figures 5, 6, 10, 11, 12, 14); optimal-control references
-  are drawn dashed in black;
+  and energy gain against time (the paper's Figures 5, 6, 10, 11, 12, 14); each optimal-control
+  reference has its own dark colour and dash (:func:`reference_style`), the same in every figure;
 * :func:`timeseries_figure` — altitude, airspeed and energy gain against time, for scenarios without
   a thermal (Dryden turbulence: the paper's Figure 15);
 * :func:`policy_map_figure` — commanded theta and phi over (tau, w) for a controller that is a
@@ -63,9 +63,17 @@ RC: dict[str, Any] = {
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22",
            "#17becf")
 # Line styles cycled with the colours: 9 colours x 5 styles (coprime) give 45 distinct pairs, and
-# neighbours in the controller order differ in both, so more than ten controllers stay apart. Dashed is
-# kept for the references (black), dotted for wings-level (grey); these styles are drawn in colour.
+# neighbours in the controller order differ in both, so more than ten controllers stay apart. The
+# references have dark colours of their own (below), dotted grey is wings-level's.
 LINESTYLES: tuple[Any, ...] = ("-", (0, (6, 2)), "-.", (0, (1, 1.2)), (0, (6, 1.5, 1, 1.5, 1, 1.5)))
+# The optimal-control references, in the declared order (optimal-interface, optimal-airframe,
+# steady-circling): (colour name, colour, dash name, dash) [C]. Colours outside PALETTE, so a reference is
+# never mistaken for a controller; distinct dashes, so they stay apart in greyscale too.
+REFERENCE_STYLES: tuple[tuple[str, str, str, Any], ...] = (
+    ("black", "black", "dashed", (0, (5, 2))),
+    ("maroon", "#800000", "dash-dotted", (0, (8, 2, 1.5, 2))),
+    ("navy", "#000080", "long-dashed", (0, (12, 3))),
+)
 GRID_POINTS = 81  # per axis of the updraft contour grid
 INSET_RATIO = 6.0  # an inset for the thermal core where the view is this many core radii across or more
 LEGEND_COLUMNS = 4
@@ -109,9 +117,29 @@ class Trace:
     linestyle: Any = "-"
 
 
+def _reference_index(name: str) -> int:
+    names = an.REFERENCE_NAMES
+    return names.index(name) if name in names else 0
+
+
+def reference_style(name: str) -> dict[str, Any]:
+    """The line of reference ``name``: its own colour and dash (:data:`REFERENCE_STYLES`) in every figure."""
+    _, colour, _, dash = REFERENCE_STYLES[_reference_index(name) % len(REFERENCE_STYLES)]
+    return {"color": colour, "linestyle": dash, "linewidth": 1.4}
+
+
+def reference_legend(names: Sequence[str]) -> str:
+    """Caption text for the references drawn: "optimal-interface black dashed, ..."; "" for none."""
+    parts = []
+    for name in names:
+        colour, _, dash, _ = REFERENCE_STYLES[_reference_index(name) % len(REFERENCE_STYLES)]
+        parts.append(f"{name} {colour} {dash}")
+    return ", ".join(parts)
+
+
 def trace_style(trace: Trace) -> dict[str, Any]:
     if trace.reference:
-        return {"color": "black", "linestyle": "--", "linewidth": 1.3}
+        return reference_style(trace.record.controller)
     if trace.record.controller == an.REFERENCE_CONTROLLER:
         return {"color": "0.45", "linestyle": ":", "linewidth": 1.3}
     return {"color": trace.colour, "linestyle": trace.linestyle, "linewidth": 1.2}

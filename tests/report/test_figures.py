@@ -128,7 +128,10 @@ def test_report_profiles_are_clipped_stated_and_banded(tmp_path):
     assert len(captured["bands"]) == len(captured["curves"])
     assert any(band is not None and np.any(band[1] > band[0]) for band in captured["bands"])  # two seeds
     page = (tmp_path / "index.html").read_text(encoding="utf-8")
-    n_runs = sum(1 for r in records if r.controller != "lonely")
+    # the references fly the same flight on every seed of these deterministic scenarios: counted once
+    from soarbench.report.analysis import distinct_flights
+
+    n_runs = sum(1 for r in distinct_flights(records)[0] if r.controller != "lonely")
     assert f"1 of {n_runs} runs have S &lt; -1.0" in page
     assert "Clipped: τ is shown over [-1.0, 1.2]" in page
     figure = original(captured["curves"], captured["thresholds"], captured["bands"])
@@ -164,12 +167,17 @@ def test_learning_curves_of_the_training_seeds(rendered, tmp_path):
     assert len(dict(_html_tables(_read(tmp_path / "broken")[0]))["learning-seeds"]) == 3
     write_report([], tmp_path / "none", load_controllers=False, learning_curves=False)
     assert 'id="learning"' not in _read(tmp_path / "none")[0]
-    # by default, the shipped seeds, where the baselines are installed
+    # by default, the shipped seeds, where the baselines are installed, and only for records that hold a
+    # controller of the shipped TD3 actor (issue 28, item 11): a user's own run without one has no curves
     shipped = shipped_learning_curves()
     if shipped is not None:
         assert sorted(shipped.glob("seed_*_episodes.csv"))
-        write_report([], tmp_path / "shipped", load_controllers=False)
+        with_td3 = [r for r in fx.paper_records() if r.suite == "paper-t2"]
+        write_report(with_td3, tmp_path / "shipped", load_controllers=False)
         assert 'id="learning-seeds"' in _read(tmp_path / "shipped")[0]
+        without = [r for r in with_td3 if "td3" not in r.controller]
+        write_report(without, tmp_path / "no-td3", load_controllers=False)
+        assert 'id="learning"' not in _read(tmp_path / "no-td3")[0]
 
 
 def test_learning_curve_legend_is_outside_the_data():

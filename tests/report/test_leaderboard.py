@@ -20,9 +20,14 @@ def _ranked_records(seeds=(0, 1)):
     records = []
     for name, (x, y) in (("a", (-50.0, -50.0)), ("b", (50.0, 50.0))):
         scene = fx.scenario(f"lb-{name}", BELL, x, y)
-        # "zeta" and "alpha" fly the same: a tie, broken by name
-        records += fx._standard("mine", scene, {"zeta": ("circle", 1.2), "alpha": ("circle", 1.2),
-                                                "mid": ("circle", 0.5), "mpc": ("circle", 2.0)}, seeds=seeds)
+        # "zeta" and "alpha" fly the same: a tie, broken by name. The scenario is deterministic, so the
+        # controllers' seeds differ only where a controller draws from its seed: here each seed climbs a little
+        # more (a distinct flight), while the references fly the same flight on every seed (copies: counted once)
+        for seed in seeds:
+            more = 0.05 * seed
+            records += fx._standard("mine", scene, {"zeta": ("circle", 1.2 + more), "alpha": ("circle", 1.2 + more),
+                                                    "mid": ("circle", 0.5 + more), "mpc": ("circle", 2.0 + more)},
+                                    seeds=(seed,))
         start = (scene.start.x, scene.start.y)
         for seed in seeds:
             records.append(fx.record("mine", scene, "optimal-airframe", fx.flight(start, "circle", climb=2.8),
@@ -60,10 +65,10 @@ def test_leaderboard_ranks_by_score_per_fidelity_with_references_apart(tmp_path)
     header, *rows = tables["leaderboard"]
     assert header == ["rank", "controller", "S: IQM [95 % CI]", "runs / scenarios",
                       "mean regret E_opt − E (J/kg)", "note"]
-    # sorted by S (mpc is privileged: marked, but ranked as the controller it is); tie alpha = zeta by name;
-    # the references after the ranked rows; the controller without S last
+    # sorted by S; tie alpha = zeta by name; mpc is privileged (it reads the true air): above every competitor,
+    # but listed apart and never ranked (issue 28, item 11); the references after it; the controller without S last
     assert [(row[0], row[1]) for row in rows] == [
-        ("1", "mpc †"), ("2", "alpha"), ("2", "zeta"), ("4", "mid"), ("5", "wings-level"),
+        ("1", "alpha"), ("1", "zeta"), ("3", "mid"), ("4", "wings-level"), ("priv.", "mpc †"),
         ("ref.", "optimal-interface †"), ("ref.", "optimal-airframe †"), ("—", "lonely")]
     by_name = {row[1]: row for row in rows}
     mid = _expected_scores(records, "mid", "sixdof")
@@ -76,7 +81,9 @@ def test_leaderboard_ranks_by_score_per_fidelity_with_references_apart(tmp_path)
     assert by_name["mid"][4] == f"{np.mean(regret):.1f} (n = 4)"
     assert by_name["lonely"][2] == "S not defined"
     assert by_name["lonely"][5].startswith("S not defined: no flown wings-level record (E_ref)")
-    assert "not ranked" in by_name["optimal-airframe †"][5]
+    assert "not ranked" in by_name["optimal-airframe †"][5] and "not ranked" in by_name["mpc †"][5]
+    # the mpc's S is shown all the same, above the best competitor's
+    assert float(by_name["mpc †"][2].split()[0]) > float(by_name["alpha"][2].split()[0])
     # the point mass has its own board, where mid leads: the fidelities are never pooled
     _, *point_rows = tables["leaderboard-pointmass"]
     assert point_rows[0][1] == "mid"
@@ -115,8 +122,14 @@ def test_a_users_own_suite_shows_no_empty_paper_sections(tmp_path):
     assert "no records of suite" not in page + markdown
     assert not [line for line in files.problems if "paper's Table" in line]
     assert "leaderboard" in ids and 'id="suites"' in page  # the user's suite is there, with its figures
-    # one paper suite among the records brings the paper's tables back, the missing ones marked n/a
+    # one paper suite among the records brings its own table back, and only its own (issue 28, item 11):
+    # Tables 3-6 of suites never flown are neither shown nor listed as missing
     paper_t2 = [r for r in fx.paper_records() if r.suite == "paper-t2"]
-    write_report(_ranked_records() + paper_t2, tmp_path / "with-paper", load_controllers=False)
-    page = _read(tmp_path / "with-paper")[0]
-    assert "paper-t2" in dict(_html_tables(page)) and "no records of suite paper-t6" in page
+    files = write_report(_ranked_records() + paper_t2, tmp_path / "with-paper", load_controllers=False)
+    page, markdown = _read(tmp_path / "with-paper")
+    tables = dict(_html_tables(page))
+    assert "paper-t2" in tables and not [t for t in tables if re.fullmatch(r"paper-t[3-6].*", t)]
+    assert [row[1] for row in tables["paper-verdicts"][1:]] == ["paper-t2"]
+    for suite in ("paper-t3", "paper-t4", "paper-t5", "paper-t6"):
+        assert suite not in page + markdown
+        assert not [line for line in files.problems if suite in line]

@@ -47,6 +47,11 @@ class _Tables(HTMLParser):
             self._cell.append(data)
 
 
+def _unmarked(label: str) -> str:
+    """A summary label without the in-sample mark (§), which rows of the TD3 training scenario carry."""
+    return label.removesuffix(" §")
+
+
 def _html_tables(text: str) -> list[tuple[str, list[list[str]]]]:
     parser = _Tables()
     parser.feed(text)
@@ -102,7 +107,9 @@ def test_summary_numbers_privilege_marks_and_paper_verdicts(rendered, report_rec
     tables = dict(_html_tables(page))
     summary = tables["summary"]
     header = summary[0]
-    rows = {(row[0], row[1]): dict(zip(header, row, strict=True)) for row in summary[1:]}
+    # the fixtures' paper-t2 start (-50, -50) is the TD3 training scenario: td3's rows there are in-sample (§)
+    rows = {(row[0], _unmarked(row[1])): dict(zip(header, row, strict=True)) for row in summary[1:]}
+    assert {row[1] for row in summary[1:] if row[0] == "paper-t2" and "td3" in row[1]} == {"td3 §", "optimised-td3 §"}
     td3_t2 = [r.metrics["energy_gain_J_per_kg"] for r in report_records
               if r.suite == "paper-t2" and r.controller == "td3"]
     # every td3 flight of the fixtures survives the horizon: scored and raw gains are the same
@@ -248,10 +255,10 @@ def test_failed_episodes_and_missing_references_render_marked(tmp_path):
             in problems)
     assert ("paper-t3 (sixdof): S not computed for 2 of 2 flown episodes: no flown wings-level record (E_ref)"
             in problems)
-    for suite in ("paper-t4", "paper-t5", "paper-t6"):
-        assert f"{suite}: no records" in problems
+    for suite in ("paper-t4", "paper-t5", "paper-t6"):  # suites the records do not hold need nothing
+        assert suite not in problems and suite not in page
     tables = dict(_html_tables(page))
-    summary = {(row[0], row[1]): row for row in tables["summary"][1:]}
+    summary = {(row[0], _unmarked(row[1])): row for row in tables["summary"][1:]}
     header = tables["summary"][0]
     td3 = dict(zip(header, summary[("paper-t2", "td3")], strict=True))
     assert td3["controller errors"] == "1" and td3["episodes"] == "2" and td3["flown"] == "1"
@@ -262,7 +269,7 @@ def test_failed_episodes_and_missing_references_render_marked(tmp_path):
     t2_rows = {row[0]: row for row in tables["paper-t2"][1:]}
     assert t2_rows["t2-b"][-1] == "n/a: td3 flew no episode here (errors only)"
     assert "no flown episode (1 failed)" in t2_rows["t2-b"][2]
-    assert tables["paper-t6"][1][0] == "no records of suite paper-t6"
+    assert "paper-t6" not in tables
     assert 'class="warn"' in page and 'class="na"' in page
     assert "Missing or failed" in markdown and "IPOPT: Maximum\\_Iterations\\_Exceeded" in markdown
 
@@ -331,7 +338,7 @@ def test_fidelities_are_never_pooled(tmp_path):
     page, markdown = _read(tmp_path)
     tables_html = dict(_html_tables(page))
     header, *rows = tables_html["summary"]
-    td3 = [dict(zip(header, row, strict=True)) for row in rows if row[1] == "td3"]
+    td3 = [dict(zip(header, row, strict=True)) for row in rows if _unmarked(row[1]) == "td3"]
     assert sorted(row["fidelity"] for row in td3) == ["pointmass", "sixdof"]
     assert {row["fidelity"]: row["survived"] for row in td3} == {"sixdof": "4/4 (100 %)",
                                                                  "pointmass": "0/4 (0 %)"}
@@ -357,7 +364,7 @@ def test_flights_off_the_trained_fidelity_are_marked(tmp_path):
     files = write_report(records, tmp_path, load_controllers=False)
     page, _ = _read(tmp_path)
     tables = dict(_html_tables(page))
-    labels = {(row[1], row[2]) for row in tables["summary"][1:]}
+    labels = {(_unmarked(row[1]), row[2]) for row in tables["summary"][1:]}
     assert ("td3 ‡", "pointmass") in labels and ("td3", "sixdof") in labels
     assert any(row[0] == "td3 ‡" for row in tables["scores-all"][1:]) is False  # no E_opt on the point mass
     assert "td3 ‡" in tables["paper-t2-pointmass"][0] and "td3" in tables["paper-t2"][0]
