@@ -268,13 +268,28 @@ def list_(what: str = typer.Argument(..., help="suites or controllers"),
         fail(f"list takes 'suites' or 'controllers', got {what!r}")
 
 
-def _print_unwrapped(table: Table) -> None:
-    """A table on a terminal fits the terminal; piped (files, scripts, tests), each row stays one line."""
+def _print_unwrapped(table: Table, fit: Console | None = None) -> None:
+    """Print ``table``: on a terminal it fits the terminal; piped (files, scripts, tests), each row stays one line.
+
+    ``fit``: wrap the table to that console's width instead, wider only where a column that must not wrap
+    (a controller's name) needs it.
+    """
+    from rich.measure import Measurement
+
+    if fit is not None:
+        def least(column) -> int:  # a no-wrap column at its full width; any other folds down to 6 characters
+            if not column.no_wrap:
+                return 6
+            options = fit.options.update(width=100_000)
+            return max(Measurement.get(fit, options, text).maximum for text in (column.header, *column.cells))
+
+        needed = sum(least(column) + 2 for column in table.columns)  # + the padding
+        target = fit if needed <= fit.width else Console(width=needed, force_terminal=fit.is_terminal)
+        target.print(table)
+        return
     if console.is_terminal:
         console.print(table)
         return
-    from rich.measure import Measurement
-
     needed = Measurement.get(console, console.options.update(width=100_000), table).maximum
     # print() clamps a width to the console's, so a console of the table's own width prints it
     Console(width=max(console.width, needed)).print(table)
@@ -330,10 +345,19 @@ def _same_metrics(a, b) -> bool:
         np.float64(a.metrics[name]).tobytes() == np.float64(b.metrics[name]).tobytes() for name in a.metrics)
 
 
+def _json_number(value: object) -> float | None:
+    """A stored metric for JSON: the number, or None for NaN, infinities and what is not a number."""
+    try:
+        return _finite_or_none(float(value))  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+
+
 @app.command()
 def results(
     path: str = typer.Argument(..., help="results store"),
-    as_json: bool = typer.Option(False, "--json", help="JSON lines, one per episode"),
+    as_json: bool = typer.Option(False, "--json", help="JSON lines, one per episode, with every stored metric"),
+    wide: bool = typer.Option(False, "--wide", help="every column of the report's summary (about 260 characters)"),
     recompute: bool = typer.Option(False, "--recompute",
                                    help="compute every registered metric again from the stored trajectories"
                                         " and store them (nothing is flown again)"),
@@ -350,47 +374,77 @@ def results(
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))
     if as_json:
-        from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
+        from soarbench.report.analysis import controller_id, energy_gain, normalised_scores, regrets, survived
+        from soarbench.report.build import training_digests
 
         scores = normalised_scores(records)
         regret = regrets(records)
+        trained = training_digests(records)
         for i, r in enumerate(records):
+            digests = trained.get(controller_id(r))
             print(json.dumps({
-                "suite": r.suite, "controller": r.controller, "privileged": r.privileged,
-                "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
+                "suite": r.suite, "controller": r.controller, "controller_version": r.controller_version,
+                "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
                 "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),  # raw, at the flight's end
                 # the scored gain (an early end charged, soarbench.report.analysis) and what it stands on
                 "scored_energy_gain_J_per_kg": _finite_or_none(energy_gain(r)), "survived": survived(r),
-                **{name: _finite_or_none(float(r.metrics.get(name, math.nan)))
+                **{name: _json_number(r.metrics.get(name, math.nan))
                    for name in ("captured", "altitude_gain_m", "decision_time_ms")},
                 "score_S": scores.scores.get(i), "regret_J_per_kg": regret.get(i),
-                "status": r.status, "end_reason": r.end_reason,
+                "status": r.status, "end_reason": r.end_reason, "message": r.message,
                 # true: flown on a fidelity the controller does not declare it was trained for; null: it declares none
                 "off_training_fidelity": (None if not math.isfinite(r.metrics.get("off_training_fidelity", math.nan))
                                           else r.off_training_fidelity),
+                # true: a trained controller flown on its training scenario; null: no training scenario known
+                "in_sample": None if digests is None else r.scenario_digest in digests,
+                "metrics": {name: _json_number(value) for name, value in sorted(r.metrics.items())},
             }, sort_keys=True))
         for line in scores.beats:
             print(f"warning: {line}", file=sys.stderr)
         return
     # the report's own summary (soarbench.report.build.summary): one definition of every column
-    from soarbench.report.build import OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
+    from soarbench.report.build import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
 
-    summary_table, scores = summary(records)
-    table = Table(*summary_table.header)
-    for row in summary_table.rows:
+    import os
+
+    from rich import box
+
+    result = summary(records)
+    out = console
+    if not wide and not console.is_terminal:  # piped: COLUMNS wide, else 100
+        columns = os.environ.get("COLUMNS", "")
+        out = Console(width=int(columns) if columns.isdigit() and int(columns) > 0 else 100)
+    if wide:
+        table = Table(*result.full.header)
+    else:
+        table = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+        for index, name in enumerate(result.brief.header):
+            # a controller's name is never cut, nor S and its interval: the other columns wrap instead
+            table.add_column(name, no_wrap=index in (0, 4), overflow="fold", justify="left" if index < 3 else "right")
+    for row in (result.full if wide else result.brief).rows:
         table.add_row(*(escape(c.text) for c in row))
-    _print_unwrapped(table)
-    console.print(f"{PRIVILEGED_MARK} privileged (reads the true air: a ceiling, not a competitor); {OFF_FIDELITY_MARK}"
-                  " flown on a fidelity it was not trained for. dE is scored: a flight ended at a limit is charged"
-                  " the still-air minimum-sink loss for the rest of the horizon (soarbench report has the legend)",
-                  highlight=False, markup=False)
-    if scores.missing:
-        console.print("S and regret need the wings-level and optimal-interface records"
-                      " (soarbench run --controller wings-level; soarbench optimal):", highlight=False)
-        for line in scores.missing:
-            console.print(f"  {line}", highlight=False, markup=False)
-    for line in scores.beats:
-        console.print(f"[bold red]REFERENCE BEATEN[/]: {escape(line)}", highlight=False)
+    _print_unwrapped(table, fit=None if wide else out)
+
+    def say(text: str) -> None:
+        out.print(text, highlight=False, markup=False)
+
+    if not wide:
+        say("S: normalised score, IQM [95 % CI]; ΔE: mean scored energy gain (J/kg); regret: mean E_opt − E"
+            " (J/kg); --wide: every column")
+    say(f"{PRIVILEGED_MARK} privileged (reads the true air: a ceiling, not a competitor)")
+    say(f"{OFF_FIDELITY_MARK} flown on a fidelity it was not trained for")
+    say(f"{IN_SAMPLE_MARK} in-sample: some runs flew a scenario the controller was trained on")
+    say("dE is scored: a flight ended at a limit is charged the still-air minimum-sink loss for the rest of the"
+        " horizon (soarbench report has the legend)")
+    for note in result.notes:
+        say(note)
+    if result.scores.missing:
+        say("S and regret need the wings-level and optimal-interface records (soarbench run --controller"
+            " wings-level; soarbench optimal):")
+        for line in result.scores.missing:
+            say(f"  {line}")
+    for line in result.scores.beats:
+        out.print(f"[bold red]REFERENCE BEATEN[/]: {escape(line)}", highlight=False)
 
 
 @app.command()
