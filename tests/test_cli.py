@@ -123,11 +123,11 @@ def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
               "wings-level,tests.harness.faulty_controllers:SixdofOnly", "--results", results,
               "--fidelity", "pointmass", cwd=REPO)
     table = soarbench("results", results).stdout
-    assert "tests.harness.faulty_controllers:SixdofOnly ‡" in table
+    assert "sixdof-only ‡" in table  # stored under the name it declares
     assert "‡ flown on a fidelity it was not trained" in table
     rows = [json.loads(line) for line in soarbench("results", results, "--json").stdout.splitlines()]
     marks = {r["controller"]: r["off_training_fidelity"] for r in rows}
-    assert marks == {"wings-level": None, "tests.harness.faulty_controllers:SixdofOnly": True}
+    assert marks == {"wings-level": None, "sixdof-only": True}
 
 
 def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
