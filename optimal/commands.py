@@ -174,6 +174,7 @@ def _verify(entries, names, starts, shipped_file, openmp) -> None:
     """``--verify``: a table of fresh solve vs shipped energy per shipped reference; exit 1 on a disagreement."""
     from rich.table import Table
 
+    from optimal._compile import PROGRESS_EVERY
     from optimal.references import verify_shipped
 
     if shipped_file is None:
@@ -188,7 +189,7 @@ def _verify(entries, names, starts, shipped_file, openmp) -> None:
         table.add_row(v.reference, v.scenario_name, "any" if v.seed is None else str(v.seed), show(v.shipped),
                       show(v.solved), v.verdict)
 
-    done = verify_shipped(entries, names, starts, shipped_file, on_task=report, openmp=openmp)
+    done = verify_shipped(entries, names, starts, shipped_file, on_task=report, openmp=openmp, progress=PROGRESS_EVERY)
     if not done:
         fail("--verify: no shipped reference of these scenarios (nothing to compare); run soarbench optimal")
     console.print(table)

@@ -34,12 +34,13 @@ starts from, so the result does not depend on how many jobs run or on a run bein
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
 import math
 from collections import defaultdict
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -443,14 +444,23 @@ def solve(task: ReferenceTask) -> list[EpisodeRecord]:
     ``task.progress`` iterations (:func:`optimal._compile.reporting`), each line naming the task: in a worker
     of ``-j N`` too, whose output is the command's."""
     flight = task.scenario.with_seed(task.air_seed)
-    if not task.progress or task.reference == CIRCLING:
+    with _reported(task, task.progress):
         return _SOLVERS[task.reference](task, flight)
+
+
+@contextlib.contextmanager
+def _reported(task: ReferenceTask, every: int) -> Iterator[None]:
+    """Around ``task``'s solve: its estimate first, then IPOPT's progress every ``every`` iterations, each line
+    prefixed with the reference and scenario (nothing where ``every`` is 0, or for steady circling)."""
+    if not every or task.reference == CIRCLING:
+        yield
+        return
     from optimal._compile import report, reporting
 
-    seed = f" seed {task.air_seed}" if is_clairvoyant(flight) else ""
-    with reporting(f"{task.reference} {task.targets[0][2]}{seed}", task.progress):
+    seed = f" seed {task.air_seed}" if is_clairvoyant(task.scenario) else ""
+    with reporting(f"{task.reference} {task.targets[0][2]}{seed}", every):
         report(estimate(task))
-        return _SOLVERS[task.reference](task, flight)
+        yield
 
 
 # Seconds per IPOPT iteration and per node (one 1 s command) of the compiled interface NLP, exact Hessian
@@ -461,8 +471,9 @@ def solve(task: ReferenceTask) -> list[EpisodeRecord]:
 _INTERFACE_NODE_ITERATION_S = {False: (0.0094, 0.025), True: (0.0059, 0.025)}
 # IPOPT iterations of one cold start, air without turbulence: 17 for the 8 s flight above; the shipped
 # 100 s references took 31-299 (optimal/data/references.json, ipopt_iterations); the cap is 300
-# (interface_optimal's max_iter)
+# (interface_optimal's max_iter). The low end is 15 below 50 nodes, 30 from there.
 _INTERFACE_ITERATIONS = (15, 300)
+_LONG_FLIGHT_NODES, _LONG_FLIGHT_MIN_ITERATIONS = 50, 30
 # Through turbulence, per start (100 nodes, README "Speed", paper-t6 and the general suite's Dryden seeds):
 # up to 400 limited-memory iterations of ~1.2 s then up to 300 exact ones of ~4.5 s beside another solve;
 # the shipped seeds took 407-700 iterations, 1919-2896 s. Per node: 12-15 ms and 40-60 ms.
@@ -494,9 +505,10 @@ def estimate(task: ReferenceTask) -> str:
                f" (solved once per scenario) and building this seed's NLPs")
         return f"estimate {_span(low, high)} ({how})"
     per_node = _INTERFACE_NODE_ITERATION_S[task.openmp]
-    low = starts * _INTERFACE_ITERATIONS[0] * nodes * per_node[0]
+    fewest = _LONG_FLIGHT_MIN_ITERATIONS if nodes >= _LONG_FLIGHT_NODES else _INTERFACE_ITERATIONS[0]
+    low = starts * fewest * nodes * per_node[0]
     high = starts * _INTERFACE_ITERATIONS[1] * nodes * per_node[1]
-    how = (f"{starts} start{'s' if starts > 1 else ''} x {_INTERFACE_ITERATIONS[0]}-{_INTERFACE_ITERATIONS[1]}"
+    how = (f"{starts} start{'s' if starts > 1 else ''} x {fewest}-{_INTERFACE_ITERATIONS[1]}"
            f" IPOPT iterations x {nodes} nodes x {per_node[0] * 1000:.1f}-{per_node[1] * 1000:.0f} ms"
            f" ({'--openmp' if task.openmp else 'serial'})")
     return f"estimate {_span(low, high)} ({how}), plus building its NLP the first time"
@@ -950,14 +962,14 @@ class Verification:
 def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str],
                    starts: int = 2, shipped: str | Path = SHIPPED_FILE,
                    on_task: Callable[[Verification], None] | None = None,
-                   openmp: bool = False) -> list[Verification]:
+                   openmp: bool = False, progress: int = 0) -> list[Verification]:
     """Solve every shipped reference of ``entries`` again from scratch and compare it with the file.
 
     A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
     A shipped ceiling that was re-solved from a better flight (``--improve``) may stand above a fresh
     multi-start: that is said, and agrees, as long as the fresh solve does not exceed it. The mirror
     image of a freshly solved scenario is that fresh optimum mirrored, and a neighbour's fresh optimum
-    is its warm start, as in :func:`run_references`. ``openmp`` as there. Nothing is stored.
+    is its warm start, as in :func:`run_references`. ``openmp`` and ``progress`` as there. Nothing is stored.
     """
     from optimal.airframe import airframe_optimal
 
@@ -981,12 +993,16 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
         if result is None and task.reference == INTERFACE:
             neighbour = nearest.get(id(task))
             warm = fresh_results.get(id(neighbour))
-            if warm is not None and warm.ok:
-                result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp)
-            else:
-                result, _ = solve_interface(flight, starts, openmp=openmp)
+            shown = dataclasses.replace(task, openmp=_parallel_nodes(flight, openmp),
+                                        warm_commands=warm.commands if warm is not None and warm.ok else ())
+            with _reported(shown, progress):
+                if warm is not None and warm.ok:
+                    result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp)
+                else:
+                    result, _ = solve_interface(flight, starts, openmp=openmp)
         if result is None:
-            result = airframe_optimal(flight, starts, openmp=_parallel_nodes(flight, openmp))
+            with _reported(dataclasses.replace(task, openmp=_parallel_nodes(flight, openmp)), progress):
+                result = airframe_optimal(flight, starts, openmp=_parallel_nodes(flight, openmp))
         fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]
