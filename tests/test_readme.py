@@ -62,7 +62,7 @@ def stored(results: Path, cwd: Path) -> list[dict]:
 
 def test_readme_suite_file_flies_every_scenario(tmp_path):
     """Defect 1 of issue 9: a scenario outside every sub-suite used to be dropped without a word."""
-    (example,) = code_blocks(section("Scenario suites and the suite file format"), "toml")
+    (example,) = code_blocks(section("Write a suite"), "toml")
     (tmp_path / "my-suite.toml").write_text(example)
     data = tomllib.loads(example)
     seeds = {s["name"]: len(s.get("seeds", range(s.get("n_seeds", 1)))) for s in data["scenario"]}
@@ -93,9 +93,9 @@ def test_readme_controller_runs_as_written_through_the_installed_command(tmp_pat
     assert [line.split()[:2] for line in lines] == [["soarbench", "run"], ["soarbench", "results"]]
     outputs = [soarbench(*shlex.split(line)[1:], cwd=tmp_path).stdout for line in lines]
     assert "4 episodes flown" in outputs[0]
-    assert "paper-t2" in outputs[1] and "my_controller:TauFollower" in outputs[1]
+    assert "paper-t2" in outputs[1] and "tau-follower" in outputs[1]  # stored under the name it declares
     rows = stored(tmp_path / "results", tmp_path)
-    assert len(rows) == 4 and {r["controller"] for r in rows} == {"my_controller:TauFollower"}
+    assert len(rows) == 4 and {r["controller"] for r in rows} == {"tau-follower"}
     assert {r["fidelity"] for r in rows} == {"sixdof"}
     assert all(r["status"] in ("ok", "terminated") for r in rows)
     assert all(isinstance(r["energy_gain_J_per_kg"], float) for r in rows)

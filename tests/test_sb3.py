@@ -160,8 +160,8 @@ def test_train_bad_options_are_one_line_exit_2(tmp_path):
 
 
 def test_readme_sb3_section_runs_through_the_installed_command(tmp_path):
-    shell, python = code_blocks(section("SB3 (stable-baselines3)")), code_blocks(section("SB3 (stable-baselines3)"),
-                                                                                  "python")
+    text = section("Train and evaluate an SB3 agent")
+    shell, python = code_blocks(text), code_blocks(text, "python")
     (commands,), (snippet,) = shell, python
     lines = [shlex.split(line) for line in commands.splitlines() if line.strip()]
     assert len(lines) + len(snippet.splitlines()) <= 10
@@ -182,7 +182,7 @@ def test_readme_sb3_section_runs_through_the_installed_command(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["sb3-sac-model_0", file_version(tmp_path / "runs" / "sac" / "model_0.zip")]
     table = soarbench("results", "results", cwd=tmp_path).stdout
-    assert "sb3:SAC:runs/sac/model_0.zip" in table
+    assert "sb3-sac-model_0" in table  # the file flown by sb3:ALGO:PATH is stored under the model's name
 
 
 def _member(path: Path, name: str) -> bytes:
