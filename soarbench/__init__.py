@@ -4,12 +4,12 @@ One CasADi glider model (6-DOF with a PID attitude autopilot, and its 3-DOF redu
 gymnasium environment, a batched simulator and the optimal-control references.
 """
 
+import importlib
+from typing import Any
+
 from gymnasium.envs.registration import register
 
-from soarbench.atmosphere import Air
 from soarbench.controllers import Controller, Observation
-from soarbench.model.plant import Fidelity, make_plant
-from soarbench.scenarios import Scenario, StartState
 
 __version__ = "0.1.0"
 
@@ -24,6 +24,28 @@ register(
     max_episode_steps=None,
     disable_env_checker=False,
 )
+
+# imported on first use (PEP 562): the controller host (soarbench.harness.host) imports soarbench.controllers,
+# hence this package, and must not load the simulator (CasADi, the plant, the air) it keeps away from [C]
+_LAZY = {"Air": "soarbench.atmosphere", "Fidelity": "soarbench.model.plant", "make_plant": "soarbench.model.plant",
+         "Scenario": "soarbench.scenarios", "StartState": "soarbench.scenarios"}
+_SUBPACKAGES = ("atmosphere", "model", "scenarios", "flight", "env", "harness", "report", "ranges")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"soarbench.{name}")
+    else:
+        raise AttributeError(f"module 'soarbench' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = ["ENV_ID", "Air", "Controller", "Fidelity", "Observation", "Scenario", "StartState", "make_plant",
            "__version__"]

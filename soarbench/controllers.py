@@ -11,7 +11,9 @@ A controller is any object with
   ``off_training_fidelity``). Not declared: it claims nothing, nothing is marked,
 * optional ``weights_files`` (paths): the files its behaviour is read from; without an explicit
   ``version`` the version is a hash of their bytes, so a retrained model is never confused with the old,
-* ``reset(scenario, seed)`` before each episode (it may take 5x the per-decision time budget, or
+* ``reset(scenario, seed)`` before each episode (a non-privileged controller gets a
+  :class:`PublicScenario`, nothing that identifies the scenario, and seed 0; a privileged one the true
+  Scenario and seed; it may take 5x the per-decision time budget, or
   ``reset_time_budget_s`` seconds if the controller declares that attribute, for one that plans
   before the flight), and
 * ``act(observation) -> (pitch_cmd, roll_cmd)`` in radians, once per 1 s step, within the run's
@@ -35,10 +37,13 @@ import os
 import re
 import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from soarbench.scenarios import Scenario
+if TYPE_CHECKING:  # annotations only: the controller host imports this module without the simulator
+    from soarbench.model.airframe import Airframe
+    from soarbench.scenarios import Scenario, StartState
 
 ENTRY_POINT_GROUP = "soarbench.controllers"
 
@@ -70,13 +75,55 @@ class Observation:
     scenario: Scenario | None = None
 
 
+START_FIELDS = ("x", "y", "h", "airspeed", "heading", "roll", "pitch")  # StartState's, in this order
+
+
+@dataclass(frozen=True)
+class PublicScenario:
+    """What a non-privileged controller is told of its scenario in ``reset``: nothing that identifies it.
+
+    The horizon (s), the episode limits (m, m/s), the start state and the glider's own airframe; no name,
+    digest, seed, tags or air (DESIGN.md, "The controller boundary"): the paper's agent knows nothing of
+    the realisation [P], so the ``seed`` passed with it is always 0 [C]. ``start`` and ``airframe`` are
+    built on first use (they import the model), so a controller that never reads them never pays for it.
+    """
+
+    horizon: float  # s
+    min_altitude: float  # m
+    min_airspeed: float  # m/s
+    max_airspeed: float  # m/s
+    start_values: tuple[float, ...] = field(repr=False)  # START_FIELDS
+    airframe_values: Mapping[str, Any] = field(repr=False, compare=False)  # Airframe's fields
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> PublicScenario:
+        """The public part of ``scenario``."""
+        import dataclasses
+
+        return cls(float(scenario.horizon), float(scenario.min_altitude), float(scenario.min_airspeed),
+                   float(scenario.max_airspeed), tuple(float(getattr(scenario.start, name)) for name in START_FIELDS),
+                   dataclasses.asdict(scenario.airframe))
+
+    @cached_property
+    def start(self) -> StartState:
+        from soarbench.scenarios import StartState
+
+        return StartState(**dict(zip(START_FIELDS, self.start_values, strict=True)))
+
+    @cached_property
+    def airframe(self) -> Airframe:
+        from soarbench.model.airframe import Airframe
+
+        return Airframe(**self.airframe_values)
+
+
 @runtime_checkable
 class Controller(Protocol):
     """A soaring controller (module docstring)."""
 
     name: str
 
-    def reset(self, scenario: Scenario, seed: int) -> None: ...
+    def reset(self, scenario: PublicScenario | Scenario, seed: int) -> None: ...
 
     def act(self, observation: Observation) -> tuple[float, float]: ...
 
@@ -176,14 +223,17 @@ def _check_factory(spec: str, factory: Any) -> None:
                                  f" {getattr(target, '__qualname__', target)!r}")
 
 
-def make_controller(spec: str) -> Controller:
+def make_controller(spec: str, factory: Callable[[], Controller] | None = None) -> Controller:
     """Build the controller named ``spec``; checks it has the interface.
+
+    ``factory``: :func:`controller_factory` of ``spec`` looked up before (the controller host builds one
+    object per episode without reading the registry each time).
 
     Raises:
         ControllerLoadError: unknown or unimportable (:class:`ControllerNotFound`), or its constructor
             raised; one line naming the controller and the error.
     """
-    factory = controller_factory(spec)
+    factory = factory or controller_factory(spec)
     try:
         controller = factory()
     except (Exception, SystemExit) as error:  # the plug-in's own code (sys.exit too): name it and its error in one line

@@ -5,8 +5,12 @@
   wall-clock watchdog here). A controller that exits, crashes, hangs or leaves threads or processes
   running ends only its own episode (``controller_crashed``, ``timeout``, ``controller_error``) and
   its worker is replaced; the run goes on. Workers live from episode to episode.
-* ``inline``: one episode after the other in this process, without isolation (tests that patch
-  soarbench in this process, debugging with pdb); not offered by the CLI.
+* ``inline``: one episode after the other in this process, every controller in this process too: NOT
+  isolated (tests that patch soarbench in this process, debugging with pdb); not offered by the CLI.
+
+Inside a worker (local, Ray), every non-privileged controller is built and flown in its own controller
+host process (:mod:`soarbench.harness.host`): the worker keeps the simulator, metrics, record and
+watchdog, the host gets observations and commands through a pipe of plain numbers.
 * ``ray``: a local Ray instance, or a cluster given as ``ray://host:port`` (``--executor ray://...``).
 
 Pools of other work (the optimal references: :func:`execute`; training seeds and sweeps, which need
@@ -43,9 +47,17 @@ from soarbench.controllers import (
     version_note,
 )
 from soarbench.harness import workers
+from soarbench.harness.host import HostedController, HostFault
 from soarbench.harness.metrics import TIME_BUDGET
 from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES, EpisodeKey, EpisodeRecord, Status
-from soarbench.harness.runner import EpisodeTask, git_commit, run_episode, timeout_message
+from soarbench.harness.runner import (
+    BUILD_WALL_LIMIT_S,
+    HOST_BACKSTOP_S,
+    EpisodeTask,
+    git_commit,
+    run_episode,
+    timeout_message,
+)
 from soarbench.harness.store import ResultStore
 
 
@@ -125,8 +137,31 @@ def _info(spec: str) -> ControllerInfo:
     return _INFO[spec] if spec in _INFO else describe_controllers([spec])[spec]
 
 
-def _describe_controller(name: str) -> tuple[str, ControllerInfo | None, str | None]:
-    """(name, its ControllerInfo, None), or (name, None, the one-line error) when it cannot be built."""
+def _describe_controller(name: str,
+                         build_limit_s: float | None = None) -> tuple[str, ControllerInfo | None, str | None]:
+    """(name, its ControllerInfo, None), or (name, None, the one-line error) when it cannot be built.
+
+    Built in a controller host (:mod:`soarbench.harness.host`): the constructor of a non-privileged
+    controller never runs beside the store; a privileged one (as its host build declares) is built again
+    here, as its episodes are.
+    """
+    limit = BUILD_WALL_LIMIT_S if build_limit_s is None else build_limit_s
+    try:
+        host = HostedController(name, limit, reaper=workers.in_worker())
+    except HostFault as fault:
+        why = f"building it did not finish within {limit:g} s" if fault.kind == "timeout" else str(fault)
+        if why.startswith(f"controller {name!r}"):
+            return name, None, why
+        why = why.removesuffix(" in the controller's build")
+        return name, None, f"controller {name!r} could not be built: {why}"
+    info = host.info
+    host.close()
+    if not info["privileged"]:
+        try:
+            identity = controller_id(name, _Named(info["name"]))
+        except ControllerLoadError as error:
+            return name, None, str(error)
+        return name, ControllerInfo(info["version"], identity, False, info["note"]), None
     try:
         controller = make_controller(name)
         info = ControllerInfo(controller_version(controller), controller_id(name, controller),
@@ -138,13 +173,24 @@ def _describe_controller(name: str) -> tuple[str, ControllerInfo | None, str | N
 
 def _describe_in_worker(item: tuple[str, float]) -> tuple[str, ControllerInfo | None, str | None]:
     name, limit = item
-    with workers.watched("build", limit):
-        return _describe_controller(name)
+    # the host's build has its own deadline, kept here; building a privileged one again here is the controller's
+    with workers.watched("build", 2 * limit + HOST_BACKSTOP_S):
+        return _describe_controller(name, limit)
+
+
+class _Named:
+    def __init__(self, name: str | None) -> None:
+        self.name = name
 
 
 def identified(tasks: Iterable[EpisodeTask]) -> list[EpisodeTask]:
-    """The tasks with each one's record id (``controller_id``) filled in from its described controller."""
-    return [t if t.controller_id else dataclasses.replace(t, controller_id=_info(t.controller).id) for t in tasks]
+    """The tasks with each one's record id (``controller_id``), privilege and version filled in from its
+    described controller (so an episode runs where its description says, and a build that reports
+    another version is refused instead of storing a row under a new key)."""
+    return [t if t.controller_id and t.privileged is not None and t.version else
+            dataclasses.replace(t, controller_id=t.controller_id or _info(t.controller).id,
+                                privileged=_info(t.controller).privileged, version=_info(t.controller).version)
+            for t in tasks]
 
 
 def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,
@@ -166,6 +212,11 @@ def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,
 
 def _fly(task: EpisodeTask) -> EpisodeRecord:
     return run_episode(task)
+
+
+def _fly_beside_the_simulator(task: EpisodeTask) -> EpisodeRecord:
+    """The episode with its controller in this worker, not in a host: NOT isolated (benchmarks' baseline)."""
+    return run_episode(task, inline=True)
 
 
 def failure_record(task: EpisodeTask, version: str, privileged: bool, failure: workers.WorkerFailure) -> EpisodeRecord:
@@ -197,18 +248,29 @@ def episode_pool(jobs: int) -> workers.WorkerPool:
 def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, executor: str = "local",
               on_record: Callable[[EpisodeRecord], None] | None = None,
               versions: Mapping[str, str] | None = None, retry: Iterable[str] = ALWAYS_RETRIED,
-              pool: workers.WorkerPool | None = None) -> RunSummary:
+              pool: workers.WorkerPool | None = None, memory_limit_bytes: int | None = None,
+              hosted: bool = True) -> RunSummary:
     """Fly every task not yet stored (or stored with a status in ``retry``); write each record as it arrives.
 
     ``pool``: workers started early (:func:`episode_pool`, before a progress bar's thread exists, so
     they are forked), used by the local executor and closed at the end.
+    ``memory_limit_bytes``: each controller host's address space (default 4 GiB, RLIMIT_AS).
+    ``hosted`` False (local executor only): the controllers run in the workers beside the simulator, as
+    before the controller host existed; NOT isolated, for ``benchmarks/host_overhead.py``'s baseline.
+    The ``inline`` executor flies every controller in this process, NOT isolated either (tests that patch
+    soarbench here, debugging).
     """
     if versions is None:
         versions = controller_versions(t.controller for t in tasks)
-    tasks = identified(tasks)
+    hidden = (str(store.path),)
+    tasks = [dataclasses.replace(t, hidden_paths=hidden, **({} if memory_limit_bytes is None else
+                                                            {"memory_limit_bytes": int(memory_limit_bytes)}))
+             for t in identified(tasks)]
     retry = tuple(retry)
     stored = store.statuses()
-    todo = pending_tasks(tasks, store, versions, retry)
+    # one controller's episodes one after the other: a worker's controller host serves them all (each
+    # episode builds a fresh controller object in it); the order changes no episode's numbers
+    todo = sorted(pending_tasks(tasks, store, versions, retry), key=lambda t: t.controller)
     again = {task_key(t, versions[t.controller]) for t in todo} & set(stored)
     flown = 0
     failed: Counter[str] = Counter()
@@ -230,11 +292,13 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
                                        + (f"; {record.message}" if record.message else ""))
         return failure_record(task, versions[task.controller], _info(task.controller).privileged, failure)
 
-    if executor == "local":
+    if executor == "local" and not hosted:
+        workers.run_isolated(todo, _fly_beside_the_simulator, keep, jobs, on_failure, pool=pool)
+    elif executor == "local":
         workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool)
     elif executor == "inline":  # this process, no isolation: tests that patch soarbench, debugging
         for task in todo:
-            keep(_fly(task))
+            keep(run_episode(task, inline=True))
     else:
         execute(todo, _fly, keep, jobs=jobs, executor=executor)
     return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), flown=flown, errors=sum(failed.values()),

@@ -4,6 +4,14 @@ No autoreset, one explicit seed per episode. The runner drives :class:`soarbench
 the controller's commands in rad, records the trajectory at 1 s (every state, the commands flown,
 tau, w, energy, reward) and computes the metrics from it afterwards.
 
+Where the controller runs (issue 31; DESIGN.md, "The controller boundary"): a non-privileged one is
+built and flown in its own controller host process (:mod:`soarbench.harness.host`), which gets the
+observation's numbers and a :class:`soarbench.controllers.PublicScenario` (no name, digest, seed or
+air; seed 0) and can reach nothing of this process: the simulator, metrics, record, store and the
+deadline stay here. A host is kept for the next episode of the same controller after a clean episode
+(each episode builds a fresh controller object in it) and replaced after any failure. Privileged
+controllers, one handed in as an object, and the inline executor fly in this process (not isolated).
+
 Fault isolation: a controller that raises (``SystemExit`` included), returns NaN/inf or the wrong
 shape ends only its own episode, recorded with status ``controller_error`` and a one-line message; one
 over its time budget, with status ``timeout`` and a message naming the reset or the decision budget.
@@ -15,15 +23,19 @@ controller declares in ``decision_time_budget_s`` / ``reset_time_budget_s``). A 
 budget when it used more CPU time than the budget (the worker's process time: what the controller
 computed, not how busy the machine is, so a loaded machine does not turn results into timeouts),
 or when it has not returned after :func:`wall_limit` of wall time (a sleep, a hang, a lock). No
-signal or alarm ever interrupts a call: in an isolated worker (:mod:`soarbench.harness.workers`,
+signal or alarm ever interrupts a call. A hosted controller's budget is the host's CPU clock read from
+here, and this process ends the host (its whole process tree) at the wall limit or as soon as the CPU
+budget is spent. For a controller in this process: in an isolated worker (:mod:`soarbench.harness.workers`,
 how ``run_tasks`` flies every episode) the parent's watchdog kills the worker at the wall limit; in
 this process the call runs to its end and is judged afterwards.
 """
 
 from __future__ import annotations
 
+import atexit
 import math
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,9 +46,24 @@ from typing import Any
 import numpy as np
 
 import soarbench
-from soarbench.controllers import Controller, Observation, controller_version, is_privileged, trained_fidelities
+from soarbench.controllers import (
+    Controller,
+    Observation,
+    PublicScenario,
+    controller_version,
+    is_privileged,
+    trained_fidelities,
+)
 from soarbench.flight import Flight, FlightObservation, clip_command
 from soarbench.harness import workers
+from soarbench.harness.host import (
+    DEFAULT_MEMORY_LIMIT_BYTES,
+    OBSERVATION_FIELDS,
+    CommandError,
+    HostedController,
+    HostFault,
+    command_values,
+)
 from soarbench.harness.metrics import (
     OFF_TRAINING_FIDELITY,
     TIME_BUDGET,
@@ -68,6 +95,10 @@ class ControllerTimeout(ControllerFault):
     """A reset or decision over its time budget; the message names which budget."""
 
 
+class ControllerCrash(ControllerFault):
+    """The controller's host process died (exit code or signal) inside a call; the message says how."""
+
+
 def wall_limit(budget_s: float) -> float:
     """The wall time after which a call of CPU budget ``budget_s`` is ended: 10 x budget + 1 s."""
     return WALL_FACTOR * budget_s + WALL_GRACE_S
@@ -95,6 +126,10 @@ class EpisodeTask:
     fidelity: str = "sixdof"
     time_budget_s: float = DEFAULT_TIME_BUDGET_S
     controller_id: str = ""  # the name its record is stored under; "" = what the built controller declares
+    privileged: bool | None = None  # as described (executors.identified); None: the host's build says
+    version: str = ""  # the version described before the run; a build that reports another is refused
+    memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES  # the controller host's address space (RLIMIT_AS)
+    hidden_paths: tuple[str, ...] = ()  # never in the host's environment (the results store)
 
     @property
     def id(self) -> str:
@@ -119,11 +154,11 @@ def git_commit() -> str:
 def _checked_command(output: Any) -> np.ndarray:
     """The controller's output as (theta_cmd, phi_cmd) in rad; Flight.step clips it to the plant's box."""
     try:
-        command = np.asarray(output, dtype=float)
-    except (TypeError, ValueError):
-        raise ControllerFault(f"act() must return (pitch_cmd, roll_cmd) in rad, got {output!r:.80}") from None
-    if command.shape != (2,):
-        raise ControllerFault(f"act() must return 2 numbers (pitch_cmd, roll_cmd), got shape {command.shape}")
+        command = np.asarray(command_values(output), dtype=float)
+    except CommandError as error:
+        raise ControllerFault(str(error)) from None
+    except _controller_exceptions() as error:  # a __float__ of the controller's that raises: its error
+        raise ControllerFault(_one_line(error)) from None
     if not np.all(np.isfinite(command)):
         raise ControllerFault(f"act() returned a non-finite command {command.tolist()}")
     return command
@@ -186,17 +221,199 @@ def timeout_message(phase: str, at_time: float, task: EpisodeTask, budgets: tupl
             f" (decision budget {decision:g} s)")
 
 
+class _Local:
+    """A controller in this process: privileged ones, one handed in, the inline executor. Not isolated."""
+
+    def __init__(self, controller: Controller, record_id: str, task: EpisodeTask) -> None:
+        self.controller, self.record_id = controller, record_id
+        self.privileged = is_privileged(controller)
+        self.version = controller_version(controller)
+        self.trained = trained_fidelities(controller)
+        # a controller that plans (an optimiser) may declare longer budgets; its decision times are recorded
+        self.decision_budget = max(task.time_budget_s, float(getattr(controller, "decision_time_budget_s", 0.0)))
+        self.reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR,
+                                float(getattr(controller, "reset_time_budget_s", 0.0)))
+
+    def reset(self, scenario: Scenario, seed: int) -> None:
+        if self.privileged:
+            _call("reset", self.reset_budget, 0.0, self.controller.reset, scenario, seed)
+        else:  # what the hosted controller gets: nothing that identifies the scenario, seed 0
+            _call("reset", self.reset_budget, 0.0, self.controller.reset, PublicScenario.of(scenario), 0)
+
+    def act(self, observation: Observation) -> tuple[np.ndarray, float]:
+        output, elapsed = _call("act", self.decision_budget, observation.time, self.controller.act, observation)
+        return _checked_command(output), elapsed
+
+    def finish(self) -> str | None:
+        return None  # in a worker, workers._leftovers looks after the item
+
+    def close(self, reusable: bool = False) -> None:
+        pass
+
+
+HOST_BACKSTOP_S = 30.0  # the parent's watchdog ends a worker that overran its own wait on the host by this much
+_HOST_FAULTS = {"timeout": ControllerTimeout, "crashed": ControllerCrash}
+
+
+class _Hosted:
+    """A controller built and flown in its own host process (:mod:`soarbench.harness.host`)."""
+
+    def __init__(self, host: HostedController, record_id: str, task: EpisodeTask) -> None:
+        self.host, self.record_id, self.privileged = host, record_id, False
+        self.version, self.trained = host.info["version"], host.info["trained_fidelities"]
+        self.decision_budget = max(task.time_budget_s, host.info["decision_time_budget_s"])
+        self.reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR, host.info["reset_time_budget_s"])
+
+    def _fault(self, fault: HostFault) -> ControllerFault:
+        return _HOST_FAULTS.get(fault.kind, ControllerFault)(str(fault))
+
+    def reset(self, scenario: Scenario, seed: int) -> None:
+        public = PublicScenario.of(scenario)
+        limit = wall_limit(self.reset_budget)
+        try:
+            with workers.watched("host", limit + HOST_BACKSTOP_S):
+                self.host.reset((public.horizon, public.min_altitude, public.min_airspeed, public.max_airspeed,
+                                 *public.start_values), dict(public.airframe_values), self.reset_budget, limit)
+        except HostFault as fault:
+            raise self._fault(fault) from None
+
+    def act(self, observation: Observation) -> tuple[np.ndarray, float]:
+        limit = wall_limit(self.decision_budget)
+        values = [getattr(observation, name) for name in OBSERVATION_FIELDS]
+        try:
+            with workers.watched("host", limit + HOST_BACKSTOP_S):
+                command, elapsed = self.host.act(values, self.decision_budget, limit, observation.time)
+        except HostFault as fault:
+            raise self._fault(fault) from None
+        command_array = np.array(command, dtype=float)
+        if not np.all(np.isfinite(command_array)):
+            raise ControllerFault(f"act() returned a non-finite command {command_array.tolist()}")
+        return command_array, elapsed
+
+    def finish(self) -> str | None:
+        with workers.watched("host", 5.0 + HOST_BACKSTOP_S):
+            return self.host.finish()
+
+    def close(self, reusable: bool = False) -> None:
+        """Keep the host for the next episode of this controller only after a clean episode."""
+        if reusable and self.host.alive:
+            _kept_host[0] = self.host
+            workers.kept_children.add(self.host.process.pid)
+        else:
+            self.host.close()
+
+
+# the host of the last controller flown here, kept for its next episode (each gets a freshly built object)
+_kept_host: list[HostedController | None] = [None]
+
+
+def _host_for(task: EpisodeTask) -> HostedController:
+    """A host with a freshly built controller of ``task``: the kept one when it serves this spec, else a new one."""
+    key = (task.controller, task.memory_limit_bytes, task.hidden_paths, tuple(sys.path))
+    host, _kept_host[0] = _kept_host[0], None
+    if host is not None:
+        workers.kept_children.discard(host.process.pid)
+    if host is not None and host.alive and getattr(host, "key", None) == key:
+        host.build(BUILD_WALL_LIMIT_S)
+        return host
+    if host is not None:
+        host.close()
+    host = HostedController(task.controller, BUILD_WALL_LIMIT_S, task.memory_limit_bytes, task.hidden_paths,
+                            reaper=workers.in_worker())
+    host.key = key  # type: ignore[attr-defined]
+    return host
+
+
+def close_kept_host() -> None:
+    """End the host kept for a next episode (at exit; before this process changes what it imports)."""
+    host, _kept_host[0] = _kept_host[0], None
+    if host is not None:
+        workers.kept_children.discard(host.process.pid)
+        host.close()
+
+
+atexit.register(close_kept_host)
+
+
+def _hosted(task: EpisodeTask) -> _Hosted | EpisodeRecord | None:
+    """The task's controller built in a host; a failure record when building failed; None when it is privileged
+    (it is then built in this process, as declared)."""
+    try:
+        with workers.watched("host", BUILD_WALL_LIMIT_S + HOST_BACKSTOP_S):
+            host = _host_for(task)
+    except HostFault as fault:
+        status = {"timeout": Status.TIMEOUT, "crashed": Status.CONTROLLER_CRASHED}.get(fault.kind,
+                                                                                      Status.CONTROLLER_ERROR)
+        message = timeout_message("build", 0.0, task) if fault.kind == "timeout" else f"{fault} (while build)"
+        return _failed_record(task, status, message)
+    if host.info["privileged"]:
+        host.close()
+        return None
+    if task.version and host.info["version"] != task.version:
+        host.close()
+        return _failed_record(task, Status.CONTROLLER_ERROR,
+                              f"controller {task.controller!r} built again reports version"
+                              f" {host.info['version']!r:.60},"
+                              f" not {task.version!r:.60}: its version must not change from one build to the next")
+    try:
+        record_id = task.controller_id or _record_id(task.controller, _Named(host.info["name"]))
+    except BaseException:
+        host.close()
+        raise
+    return _Hosted(host, record_id, task)
+
+
+class _Named:
+    def __init__(self, name: str | None) -> None:
+        self.name = name
+
+
+def _failed_record(task: EpisodeTask, status: str, message: str) -> EpisodeRecord:
+    """The record of an episode whose controller could not be built: nothing flown."""
+    return EpisodeRecord(
+        suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
+        scenario=task.scenario.to_dict(), controller=task.id, controller_version=task.version or "unknown",
+        privileged=bool(task.privileged), seed=task.seed, fidelity=task.fidelity, status=status, end_reason=None,
+        message=message, metrics={TIME_BUDGET: float(task.time_budget_s)}, trajectory={},
+        soarbench_version=soarbench.__version__, git_commit=git_commit(),
+    )
+
+
 def run_episode(task: EpisodeTask, controller: Controller | None = None,
-                make: Callable[[str], Controller] | None = None) -> EpisodeRecord:
-    """Fly ``task`` and return its record (never raises for a controller's fault, nor for the simulator's)."""
+                make: Callable[[str], Controller] | None = None, *, inline: bool = False) -> EpisodeRecord:
+    """Fly ``task`` and return its record (never raises for a controller's fault, nor for the simulator's).
+
+    Where the controller runs: built from ``task.controller`` and not privileged, in its own host process
+    (:mod:`soarbench.harness.host`), which gets the observations and a :class:`PublicScenario` (seed 0)
+    and nothing else. In this process, NOT isolated from the simulator: a privileged controller (as
+    declared), one handed in as ``controller`` or built by ``make``, and every one when ``inline`` (the
+    inline executor: tests that patch soarbench here, debugging). A non-privileged controller gets the same
+    public scenario and seed 0 either way, so both paths fly the same numbers.
+    """
     from soarbench.controllers import make_controller
 
-    record_id = task.id  # a controller handed in by the caller is stored under the task's name
-    if controller is None:
+    pilot: _Local | _Hosted | None = None
+    if controller is not None:
+        pilot = _Local(controller, task.id, task)  # a controller handed in is stored under the task's name
+    elif make is None and not inline and task.privileged is not True:
+        hosted = _hosted(task)
+        if isinstance(hosted, EpisodeRecord):
+            return hosted
+        pilot = hosted
+    if pilot is None:
         with workers.watched("build", BUILD_WALL_LIMIT_S):
-            controller = (make or make_controller)(task.controller)
-        record_id = task.controller_id or _record_id(task.controller, controller)
-    privileged = is_privileged(controller)
+            built = (make or make_controller)(task.controller)
+        pilot = _Local(built, task.controller_id or _record_id(task.controller, built), task)
+    reusable = False
+    try:
+        flown = _fly(task, pilot)
+        reusable = flown.status in (Status.OK, Status.TERMINATED)
+        return flown
+    finally:
+        pilot.close(reusable)
+
+
+def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
     names: tuple[str, ...] = ()
     columns: dict[str, list[float]] = {}
     decision_times: list[float] = []
@@ -222,18 +439,12 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         for extra in ("pitch_cmd", "roll_cmd", "tau", "w", "energy", "reward"):
             columns[extra] = []
         record(reading)  # t = 0: no command yet (nan), reward 0
-        # a controller that plans (an optimiser) may declare longer budgets; its decision times are recorded
-        decision_budget = max(task.time_budget_s, float(getattr(controller, "decision_time_budget_s", 0.0)))
-        reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR,
-                           float(getattr(controller, "reset_time_budget_s", 0.0)))
-        _call("reset", reset_budget, 0.0, controller.reset,
-              flight.scenario if privileged else _public(flight.scenario), task.seed)
+        pilot.reset(flight.scenario, task.seed)
         previous_energy = reading.energy
         while True:
-            observation = _observation(reading, previous_energy, flight.scenario if privileged else None)
-            output, elapsed = _call("act", decision_budget, observation.time, controller.act, observation)
+            observation = _observation(reading, previous_energy, flight.scenario if pilot.privileged else None)
+            command, elapsed = pilot.act(observation)
             decision_times.append(elapsed)
-            command = _checked_command(output)
             if clipped_note is None and np.max(np.abs(command - clip_command(command))) > CLIP_WARNING_RAD:
                 clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by"
                                 f" more than {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of radians?)")
@@ -248,10 +459,18 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
                 break
     except ControllerTimeout as fault:
         status, message = Status.TIMEOUT, str(fault)
+    except ControllerCrash as fault:
+        status, message = Status.CONTROLLER_CRASHED, str(fault)
     except ControllerFault as fault:
         status, message = Status.CONTROLLER_ERROR, str(fault)
     except Exception as error:  # soarbench's own code (simulator, compiled library): not the controller's fault
         status, message = Status.INFRASTRUCTURE_ERROR, _one_line(error)
+    if status not in (Status.TIMEOUT, Status.CONTROLLER_CRASHED):  # a killed host has nothing left to tell
+        leftover = pilot.finish()
+        if leftover is not None:  # threads or processes the controller left running: its fault
+            message = "; ".join(filter(None, [leftover, message]))
+            if status in (Status.OK, Status.TERMINATED):
+                status = Status.CONTROLLER_ERROR
     message = "; ".join(filter(None, [message, clipped_note])) or None
     versions: dict[str, int] = {}
     if flight is not None and names:
@@ -263,12 +482,12 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
     else:
         metrics = {}
     # flying a plant the controller was not trained for is allowed, and marked in every record
-    metrics[OFF_TRAINING_FIDELITY] = off_training_fidelity(trained_fidelities(controller), task.fidelity)
+    metrics[OFF_TRAINING_FIDELITY] = off_training_fidelity(pilot.trained, task.fidelity)
     metrics[TIME_BUDGET] = float(task.time_budget_s)
     return EpisodeRecord(
         suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
-        scenario=task.scenario.to_dict(), controller=record_id,
-        controller_version=controller_version(controller), privileged=privileged, seed=task.seed,
+        scenario=task.scenario.to_dict(), controller=pilot.record_id,
+        controller_version=pilot.version, privileged=pilot.privileged, seed=task.seed,
         fidelity=task.fidelity, status=status, end_reason=end_reason, message=message,
         metrics=metrics, trajectory=columns, soarbench_version=soarbench.__version__,
         git_commit=git_commit(), metrics_version=versions,
@@ -284,12 +503,3 @@ def _record_id(spec: str, controller: Controller) -> str:
         return controller_id(spec, controller)
     except ControllerLoadError:
         return spec
-
-
-def _public(scenario: Scenario) -> Scenario:
-    """What a non-privileged controller may know of the scenario: limits, horizon, start; not the air."""
-    from dataclasses import replace
-
-    from soarbench.atmosphere import Air
-
-    return replace(scenario, air=Air())

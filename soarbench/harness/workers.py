@@ -19,8 +19,10 @@ child processes (it is their subreaper, so a double-forked grandchild counts); a
 worker is replaced. Non-daemon threads and child processes are the item's fault
 (:attr:`WorkerReply.leftover`); a daemon thread only costs the worker.
 
-A process started by a controller that leaves the worker's process group (``setsid``) escapes the
-kill; containing that needs cgroups or a container, which is outside soarbench.
+A non-privileged controller does not run in the worker at all but in a controller host, the worker's
+child (:mod:`soarbench.harness.host`), in the worker's process group; the worker is the subreaper of
+everything the host starts, so a process that left the group (``setsid``, a double fork) is reparented
+to the worker and killed with the host at the episode's end (:meth:`HostedController.close`).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-PHASES = ("idle", "sim", "build", "reset", "act")
+PHASES = ("idle", "sim", "build", "reset", "act", "host")  # host: waiting on a controller host (soarbench's)
 CONTROLLER_PHASES = ("build", "reset", "act")
 _DEADLINE, _PHASE, _TIME = range(3)
 _POLL_S = 0.5  # the longest the parent sleeps without looking at the deadlines
@@ -132,8 +134,11 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}{': ' + text if text else ''}"
 
 
+kept_children: set[int] = set()  # soarbench's own children that outlive an item: a controller host kept for the next
+
+
 def _children() -> list[int]:
-    """This process's child processes (zombies reaped first); Linux /proc, elsewhere none known."""
+    """This process's child processes (zombies reaped first, ``kept_children`` left out); Linux /proc."""
     with contextlib.suppress(ChildProcessError, OSError):
         while os.waitpid(-1, os.WNOHANG)[0] > 0:
             pass
@@ -141,7 +146,7 @@ def _children() -> list[int]:
     with contextlib.suppress(OSError):
         for task in os.listdir("/proc/self/task"):
             with contextlib.suppress(OSError), open(f"/proc/self/task/{task}/children") as handle:
-                pids += [int(pid) for pid in handle.read().split()]
+                pids += [int(pid) for pid in handle.read().split() if int(pid) not in kept_children]
     return pids
 
 

@@ -29,7 +29,7 @@ EXPECTED = {
     "HardExit": ("controller_crashed", "exited with code 1"),
     "Segfaults": ("controller_crashed", "SIGSEGV"),
     "NativeHang": ("timeout", "act at t = 2 s"),
-    "PythonLoop": ("timeout", "decision budget 0.05 s"),
+    "PythonLoop": ("timeout", "decision budget of 0.05 s"),
     "SleepsInReset": ("timeout", "reset"),
     "LeavesThread": ("controller_error", "thread"),
     "LeavesChild": ("controller_error", "child process"),
