@@ -44,6 +44,12 @@ def optimal(
                                       " steady-circling limits, milliseconds each, are computed as always)"),
     scenario: str = typer.Option(None, "--scenario", help="only these scenarios of the suites (names, comma"
                                  " separated)"),
+    attack: bool = typer.Option(False, "--attack", help="solve nothing: fly global searches the solver does not"
+                                " use (command segments, an orbit law; differential evolution through the batched"
+                                " plant) against the suite's shipped interface references and list any flight above"
+                                " one; exit 1 if one is beaten"),
+    budget: int = typer.Option(6000, "--budget", help="--attack: flights per search family and reference"),
+    search_seed: int = typer.Option(0, "--search-seed", help="--attack: the searches' seed"),
     openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an NLP's nodes in parallel (interface"
                                 " and airframe; OpenMP threads; the same numbers), in air without turbulence."
                                 " Default: on where one solve runs at a time (-j 1, local) on a machine with more"
@@ -90,6 +96,9 @@ def optimal(
             load_entries(shipped_file)
         except (ValueError, KeyError, TypeError) as error:  # json.JSONDecodeError is a ValueError
             fail(f"--shipped {shipped}: not a shipped references file ({error})")
+    if attack:
+        _attack(suite, entries, max_seeds, budget, search_seed, shipped_file)
+        return
     if openmp is None:
         openmp = parallel_nodes_by_default(jobs, executor)
     if verify:
@@ -158,6 +167,53 @@ def _only_scenarios(entries: list, names: str, suite: str) -> list:
         got = ", ".join(repr(n) for n in unknown) if unknown else repr(names)
         fail(f"--scenario must name scenarios of --suite {suite} ({', '.join(known)}), got {got}")
     return [entry for entry in entries if entry[1].name in wanted]
+
+
+MAX_ATTACK_BUDGET = 10_000_000
+
+
+def _attack(suite: str, entries, max_seeds: int | None, budget: int, search_seed: int, shipped_file) -> None:
+    """``--attack``: :func:`optimal.attack.attack_all` against the shipped references of ``entries``' scenarios."""
+    from optimal.attack import attack_all, table_lines
+    from soarbench.ranges import check_integer
+
+    try:
+        check_integer("--budget", budget, 1)
+        check_integer("--search-seed", search_seed, 0)
+    except ValueError as error:
+        fail(str(error))
+    if budget > MAX_ATTACK_BUDGET:  # a day of flights on two cores: a larger number is a typo
+        fail(f"--budget must be at most {MAX_ATTACK_BUDGET} flights, got {budget}")
+    if shipped_file is None:
+        fail("--attack needs shipped references to attack (--shipped builtin or a file), got --shipped none")
+    suites = [name.strip() for name in suite.split(",") if name.strip()]  # loadable names or files
+    names = sorted({scenario.name for _, scenario, _ in entries})
+
+    def progress(finding) -> None:
+        seed = "" if finding.seed is None else f" seed {finding.seed}"
+        shipped = "failure" if finding.shipped is None else f"{finding.shipped:.1f}"
+        console.print(f"  {finding.scenario_name}{seed} {finding.result.family}: {finding.found:.1f} J/kg against"
+                      f" {shipped} ({finding.result.flights} flights, {finding.result.wall_s:.0f} s)",
+                      highlight=False, markup=False)
+
+    try:
+        outcomes = attack_all(suites, max_seeds or 1, budget, search_seed, shipped=shipped_file,
+                              scenario_names=names, progress=progress)
+    except ValueError as error:
+        fail(str(error).splitlines()[0])
+    if not outcomes:
+        console.print(f"no shipped interface reference in {suite} to attack", highlight=False)
+        return
+    for line in table_lines(outcomes):
+        console.print(line, highlight=False, markup=False, soft_wrap=True)
+    beaten = sorted({(f.scenario_name, f.seed) for f in outcomes if f.beats}, key=str)
+    console.print(f"{len(beaten)} of {len({(f.scenario_digest, f.seed) for f in outcomes})} references beaten"
+                  f" (budget {budget} flights per family, search seed {search_seed})", highlight=False)
+    if beaten:
+        console.print("[bold red]REFERENCE BEATEN[/]: a search flew above the shipped reference of "
+                      + ", ".join(f"{name}{'' if seed is None else f' seed {seed}'}" for name, seed in beaten)
+                      + "; soarbench optimal --improve re-solves from a stored flight", highlight=False)
+        raise typer.Exit(code=1)
 
 
 def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None) -> bool:
