@@ -42,6 +42,8 @@ paper: $(STAMP)
 	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general -j 2 --shipped none
 	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general --improve --shipped none
 	$(VENV)/bin/python -m optimal.shipped --suites paper,general results/paper results/general
+	# last: searches the solver did not use, against what was just shipped (exit 1 names a beaten reference)
+	$(VENV)/bin/soarbench optimal --suite paper,general --max-seeds 5 --attack
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks docs
