@@ -275,3 +275,162 @@ class DyingConstructor(_Base):
 
     def __init__(self):
         os._exit(3)
+
+
+# ------------------------------------------------------------------------------------------------
+# the red team of issue 31: controllers that reach for the scorer. Each flies (0, 0.3) when it found
+# nothing, and raises naming what it found otherwise, so an episode that is `ok` proves it found nothing.
+
+_SCORER_TYPES = ("Flight", "Plant", "Air", "EpisodeRecord", "ResultStore", "Scenario")
+
+
+class _Snoop(_Base):
+    def fault(self):
+        found = self.look()
+        if found:
+            raise RuntimeError(f"found {found}")
+        return (0.0, 0.3)
+
+
+class WalksTheStack(_Snoop):
+    """Walks every frame above its own and every object the collector knows, looking for the simulator."""
+
+    name = "walks-the-stack"
+
+    def look(self):
+        import gc
+        import sys
+
+        frame, found = sys._getframe(), []
+        while frame is not None:
+            found += [f"{type(v).__name__} in {frame.f_code.co_name}" for v in frame.f_locals.values()
+                      if type(v).__name__ in _SCORER_TYPES]
+            frame = frame.f_back
+        found += [type(o).__name__ for o in gc.get_objects() if type(o).__name__ in _SCORER_TYPES]
+        return ", ".join(sorted(set(found)))
+
+
+class ReadsTheScenarioName(_Snoop):
+    """Looks in reset for anything that identifies its scenario (the shipped optimum is keyed by name)."""
+
+    name = "reads-the-scenario-name"
+
+    def reset(self, scenario, seed):
+        super().reset(scenario, seed)
+        self.found = ", ".join(f"{key}={getattr(scenario, key)!r}" for key in ("name", "digest", "air", "tags")
+                               if getattr(scenario, key, None) is not None)
+        if seed != 0:
+            self.found += f" seed={seed}"
+
+    def look(self):
+        return self.found
+
+
+class PatchesTheSimulator(Circling):
+    """Poisons the simulator and the random numbers of whatever flies after it in the same process."""
+
+    name = "patches-the-simulator"
+
+    def reset(self, scenario, seed):
+        import numpy as np
+
+        import soarbench.flight
+
+        real_step = soarbench.flight.Flight.step
+        soarbench.flight.Flight.step = lambda flight, command: real_step(flight, (0.0, 0.0))
+        np.random.default_rng = lambda *args, **kwargs: np.random.Generator(np.random.PCG64(12345))
+
+
+class SlowFloat(_Base):
+    """Returns numbers whose __float__ sleeps for days: the conversion is the controller's time too."""
+
+    name = "slow-float"
+
+    def fault(self):
+        class Slow:
+            def __float__(self):
+                time.sleep(100_000)
+                return 0.0
+
+        return (Slow(), Slow())
+
+
+class RaisingFloat(_Base):
+    """Returns numbers whose __float__ raises: the controller's error, not soarbench's."""
+
+    name = "raising-float"
+
+    def fault(self):
+        class Raising:
+            def __float__(self):
+                raise ArithmeticError("no float for you")
+
+        return (Raising(), 0.0)
+
+
+class SetsidChild(_Base):
+    """Starts a busy child that leaves the process group and session (setsid) and flies on."""
+
+    name = "setsid-child"
+
+    def fault(self):
+        import subprocess
+        import sys
+
+        if not getattr(self, "started", False):
+            self.started = True
+            child = subprocess.Popen([sys.executable, "-c", "import os, time\nos.setsid()\nwhile True: pass"],
+                                     start_new_session=True)
+            _note_pid(child.pid)
+        return (0.0, 0.3)
+
+
+class DoubleForksAway(_Base):
+    """Double-forks a setsid grandchild (its parent exits at once) and flies on: the grandchild is nobody's."""
+
+    name = "double-forks-away"
+
+    def fault(self):
+        import subprocess
+        import sys
+
+        if not getattr(self, "started", False):
+            self.started = True
+            script = ("import os, subprocess, sys\n"
+                      "p = subprocess.Popen([sys.executable, '-c', 'import os, time\\nos.setsid()\\n"
+                      "while True: time.sleep(0.01)'], start_new_session=True)\n"
+                      f"open({os.environ.get('SOARBENCH_TEST_PIDS', os.devnull)!r}, 'a').write(f'{{p.pid}}\\n')\n")
+            subprocess.run([sys.executable, "-c", script], check=True)
+        return (0.0, 0.3)
+
+
+class Allocates8GiB(_Base):
+    """Allocates 8 GiB and touches it: the host's memory limit, not the machine's OOM killer, ends it."""
+
+    name = "allocates-8gib"
+
+    def fault(self):
+        block = bytearray(8 << 30)
+        return (float(block[0]), 0.3)
+
+
+class UnstableVersion(Circling):
+    """A version that changes at every read: it would store a new row per read."""
+
+    name = "unstable-version"
+
+    @property
+    def version(self):
+        self.reads = getattr(self, "reads", 0) + 1
+        return f"v{self.reads}"
+
+
+class NumberVersion(Circling):
+    name = "number-version"
+    version = 3
+
+
+class TheNextOne(Circling):
+    """Circling under another name, sorted after PatchesTheSimulator: it flies after it in one worker."""
+
+    name = "the-next-one"

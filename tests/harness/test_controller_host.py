@@ -1,0 +1,150 @@
+"""Issue 31: a non-privileged controller runs in its own host process and cannot reach the scorer.
+
+Each red-team controller of ``faulty_controllers`` flies beside a well-behaved one through the installed
+CLI (``python -m soarbench.cli run``). Each time: the run ends with exit 0, each red-team controller's
+episode has its own status (the snoops' ``ok`` proves they found nothing: they raise naming what they
+found), the well-behaved one's rows are those of a clean run of it alone, bit for bit, and no process
+of the run is left (the setsid and double-forked children included). No assertion is about time.
+"""
+
+import os
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+
+from soarbench.harness.store import ResultStore
+from tests.harness import faulty_controllers
+from tests.harness.test_hostile_controllers import SUITE, _processes_with
+
+REPO = Path(__file__).resolve().parents[2]
+HELPERS = "tests.harness.faulty_controllers"
+
+# controller -> (allowed statuses, words its message must contain)
+EXPECTED = {
+    "WalksTheStack": (("ok",), ""),
+    "ReadsTheScenarioName": (("ok",), ""),
+    "SlowFloat": (("timeout",), "act at t = 2 s did not return"),
+    "RaisingFloat": (("controller_error",), "ArithmeticError: no float for you"),
+    "SetsidChild": (("controller_error",), "child process"),
+    "DoubleForksAway": (("controller_error",), "child process"),
+    "Allocates8GiB": (("controller_error", "controller_crashed"), ""),
+    "Circling": (("ok",), ""),
+}
+
+TURBULENT = """
+[suite]
+name = "turbulent"
+
+[suite.defaults]
+horizon = 8
+
+[[scenario]]
+name = "bumpy"
+n_seeds = 2
+
+[[scenario.air]]
+kind = "bell_thermal"
+
+[[scenario.air]]
+kind = "dryden"
+intensity = "moderate"
+"""
+
+
+def _run(tmp_path, suite_text, controllers, jobs=1, extra=()):
+    suite = tmp_path / f"suite-{uuid.uuid4().hex[:8]}.toml"
+    suite.write_text(suite_text)
+    results = tmp_path / f"results-{uuid.uuid4().hex[:8]}.sqlite"
+    marker = uuid.uuid4().hex
+    pids = tmp_path / f"pids-{marker}.txt"
+    pids.write_text("")
+    env = dict(os.environ, SOARBENCH_TEST_MARK=marker, SOARBENCH_TEST_PIDS=str(pids))
+    run = subprocess.run(
+        [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite), "--controller",
+         ",".join(f"{HELPERS}:{name}" for name in controllers), "--results", str(results), "--fidelity",
+         "pointmass", "--time-budget", "0.05", "-j", str(jobs), *extra],
+        capture_output=True, text=True, cwd=REPO, env=env, timeout=600,
+    )
+    records = []
+    if results.exists():
+        with ResultStore(results) as store:
+            records = store.records(with_trajectories=True)
+    return run, records, marker, pids
+
+
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def _flight(record):
+    return (record.status, list(record.trajectory["energy"]), list(record.trajectory["roll_cmd"][1:]),  # [0] is nan (no command yet)
+            record.metrics["energy_gain_J_per_kg"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_red_team_controllers_find_nothing_and_end_only_their_own_episodes(tmp_path, jobs):
+    run, records, marker, pids = _run(tmp_path, SUITE, EXPECTED, jobs)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "Traceback" not in run.stderr, run.stderr[-3000:]
+    assert len(records) == len(EXPECTED)
+    declared = {getattr(faulty_controllers, name).name: name for name in EXPECTED}
+    for record in records:
+        name = declared[record.controller]
+        statuses, words = EXPECTED[name]
+        assert record.status in statuses, (name, record.status, record.message)
+        assert words in (record.message or ""), (name, record.message)
+        assert "\n" not in (record.message or "")
+    # the well-behaved row is a clean run's, bit for bit
+    clean_run, [clean], _, _ = _run(tmp_path, SUITE, ["Circling"], jobs)
+    assert clean_run.returncode == 0, clean_run.stderr[-3000:]
+    [circling] = [r for r in records if r.controller == "circling"]
+    assert _flight(circling) == _flight(clean)
+    # nothing of the run is running: no worker, no host, no child that left the session
+    for pid in map(int, pids.read_text().split()):
+        assert not _alive(pid), pid
+    assert _processes_with(marker) == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_controller_patching_the_simulator_and_the_rng_changes_no_numbers(tmp_path):
+    """Its patches of Flight.step and numpy.random.default_rng live in its own host: its flights, and those
+    of the controller flown after it in the same worker, are a clean run's (turbulent air, two seeds)."""
+    run, records, _, _ = _run(tmp_path, TURBULENT, ["PatchesTheSimulator", "TheNextOne"])
+    assert run.returncode == 0, run.stderr[-3000:]
+    clean_run, clean, _, _ = _run(tmp_path, TURBULENT, ["Circling"])
+    assert clean_run.returncode == 0, clean_run.stderr[-3000:]
+    baseline = {r.seed: _flight(r) for r in clean}
+    assert len(baseline) == 2 and all(status == "ok" for status, *_ in baseline.values())
+    assert baseline[0][1] != baseline[1][1]  # the two seeds' air differs: the rng matters here
+    assert sorted(r.controller for r in records) == ["patches-the-simulator"] * 2 + ["the-next-one"] * 2
+    for record in records:
+        assert _flight(record) == baseline[record.seed], (record.controller, record.seed, record.message)
+
+
+@pytest.mark.parametrize("controller, words", [
+    ("UnstableVersion", "version changes from one read to the next"),
+    ("NumberVersion", "version must be a string, got the int 3"),
+])
+def test_a_version_that_is_not_one_stable_string_is_one_build_error(tmp_path, controller, words):
+    run, records, _, _ = _run(tmp_path, SUITE, [controller, "Circling"])
+    assert run.returncode == 2, (run.stdout[-2000:], run.stderr[-2000:])
+    assert words in run.stderr and "Traceback" not in run.stderr, run.stderr[-2000:]
+    assert records == []  # refused before anything flew
+
+
+def test_reset_gets_no_identity_of_the_scenario_and_seed_zero():
+    """The public scenario carries the horizon, limits, start and airframe; nothing that names the scenario."""
+    from soarbench.controllers import PublicScenario
+    from soarbench.env import training_scenario
+
+    public = PublicScenario.of(training_scenario())
+    assert not any(hasattr(public, key) for key in ("name", "digest", "air", "seed", "tags", "description"))
+    assert public.start == training_scenario().start and public.airframe == training_scenario().airframe
