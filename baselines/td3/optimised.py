@@ -24,9 +24,11 @@ w_th = 0.1 m/s [P]. How the networks are made (:func:`train_correction`):
 
 In flight the agent receives ``tau_c = k(w) (w_L - w_R)``, k evaluated at the current w.
 
-Strategy symmetry [P]: the agent always receives ``-|tau|`` (the side it learnt best: clockwise, tau < 0);
-its roll command is negated when the true tau > 0; the pitch command is left as it is [P]. With both
-on, the sign is that of the corrected tau (k(w) > 0, so the same as tau's).
+Strategy symmetry [P]: the agent always receives the tau of the side it learnt best, ``-|tau|`` for an
+actor that circles clockwise (tau < 0, the paper's) and ``+|tau|`` for one that circles counter-clockwise
+(its manifest's ``circling_side``, measured by :mod:`baselines.td3.circling` [C]); its roll command is
+negated when the true tau lies on the other side; the pitch command is left as it is [P]. With both on,
+the sign is that of the corrected tau (k(w) > 0, so the same as tau's).
 
 Controllers: ``optimised-td3`` (both), ``td3-symmetry`` and ``td3-correction`` (each alone, ablations).
 """
@@ -46,6 +48,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from baselines.td3.circling import CLOCKWISE, SIDES, circling_side
 from baselines.td3.controllers import DEFAULT_ACTOR, POLICY_DIR, TD3Controller
 from baselines.td3.policy import (
     ActorPolicy,
@@ -139,9 +142,13 @@ class _AugmentedTD3(TD3Controller):
                  weak: str | Path | None = None) -> None:
         super().__init__(policy)
         self.correction = CorrectionModule.load(strong, weak) if self.use_correction else None
+        # the side the actor learnt (baselines.td3.circling, measured once and kept in its manifest)
+        self.side = circling_side(self.actor.manifest, self.actor.network.path) if self.use_symmetry else None
         parts = [self.actor.sha256, f"correction={self.use_correction}", f"symmetry={self.use_symmetry}"]
         if self.correction is not None:
             parts += [self.correction.strong.sha256, self.correction.weak.sha256]
+        if self.side not in (None, CLOCKWISE):  # the clockwise side is what symmetry always fed: same versions
+            parts.append(f"side={self.side}")
         # one hash of every file and switch that changes behaviour
         self.version = hashlib.sha256("|".join(parts).encode()).hexdigest()[:12]
 
@@ -157,9 +164,10 @@ class _AugmentedTD3(TD3Controller):
         tau = self.torque(difference, w)
         if not self.use_symmetry:
             return self.actor.policy_map(tau, w)
-        theta, phi = self.actor.policy_map(-np.abs(tau), w)
-        # the agent flew the mirror image (tau < 0 side): mirror its roll back when the truth is tau > 0
-        return theta, np.where(tau > 0, -phi, phi)
+        learnt = SIDES[self.side]  # the sign of tau on the side the actor learnt
+        theta, phi = self.actor.policy_map(learnt * np.abs(tau), w)
+        # on the other side the agent flew the mirror image: mirror its roll back
+        return theta, np.where(tau * learnt < 0, -phi, phi)
 
 
 class OptimisedTD3(_AugmentedTD3):

@@ -320,6 +320,7 @@ def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
+    from baselines.td3.circling import record_circling_side
     from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
     from soarbench.env import TORQUE_SCALE, ThermalSoaringEnv, training_scenario
 
@@ -381,6 +382,7 @@ def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
             "training_curve": _curve_summary(episodes, evals, config.stop_window),
         }
         save_network(actor, spec, stem, "td3-actor", manifest)
+        record_circling_side(stem)  # the side strategy symmetry feeds it (baselines.td3.circling)
         _write_csv(out / f"seed_{seed}_episodes.csv", episodes,
                    ["episode", "first_step", "last_step", "return_J_per_kg", "length_steps", "end_reason",
                     "counted", "ma40"])

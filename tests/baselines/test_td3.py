@@ -26,6 +26,7 @@ from baselines.td3.optimised import (
 from baselines.td3.policy import (
     ActorPolicy,
     MLPSpec,
+    PolicyFileError,
     action_spec,
     build_mlp,
     load_network,
@@ -66,6 +67,8 @@ def test_short_training_through_the_cli_writes_loadable_files(tmp_path):
     manifest = json.loads((tmp_path / "chosen.json").read_text())
     assert manifest["training"]["fidelity"] == "pointmass" and manifest["training"]["stopped_by"] == "cap"
     assert manifest["observation"]["torque_scale_k"] == 100.0
+    assert manifest["circling_side"] in ("clockwise", "counter-clockwise")  # measured for strategy symmetry
+    assert manifest["circling_side_evidence"]["flight"].startswith("paper-training, pointmass")
     controller = TD3Controller(tmp_path / "chosen.json")
     assert controller.version == manifest["weights_sha256"][:12]
     theta, phi = controller.policy_map(np.array([-5.0, 0.0, 5.0]), np.array([1.0, 1.0, 1.0]))
@@ -303,3 +306,59 @@ def test_copy_of_policy_elsewhere_loads(tmp_path):
         shutil.copy(DEFAULT_ACTOR.with_suffix(suffix), tmp_path / f"chosen{suffix}")
     copied = load_network(tmp_path / "chosen.safetensors", kind="td3-actor")
     assert copied.sha256 == TD3Controller().actor.sha256
+
+
+def _mirrored_actor(tmp_path, source=DEFAULT_ACTOR):
+    """A copy of ``source`` that flies the mirror image: tau enters negated, roll leaves negated (exact)."""
+    from baselines.td3.circling import record_circling_side
+
+    original = ActorPolicy.load(source)
+    module = original.network.module
+    spec = original.network.spec
+    mirrored = build_mlp(spec)
+    state = {name: tensor.clone() for name, tensor in module.state_dict().items()}
+    state["layers.0.weight"][:, 0] *= -1.0  # the input tau
+    last = f"layers.{len(spec.hidden) * 2}"
+    state[f"{last}.weight"][1, :] *= -1.0  # the output roll
+    state[f"{last}.bias"][1] *= -1.0
+    mirrored.load_state_dict(state)
+    manifest = {key: original.manifest[key] for key in ("observation", "action", "training")}
+    path = save_network(mirrored, spec, tmp_path / "mirrored", "td3-actor", manifest)
+    record_circling_side(path)
+    return path
+
+
+def test_the_learnt_side_is_measured_and_shipped_with_each_actor():
+    """Seeds 1 and 3 circle counter-clockwise on the training flight; symmetry must feed them +|tau|."""
+    from baselines.td3.circling import measure_circling_side
+
+    for seed in range(5):
+        path = DEFAULT_ACTOR.with_name(f"seed_{seed}.json")
+        actor = ActorPolicy.load(path)
+        assert actor.manifest["circling_side"] == measure_circling_side(actor)["side"], seed
+    assert [ActorPolicy.load(DEFAULT_ACTOR.with_name(f"seed_{s}.json")).manifest["circling_side"]
+            for s in range(5)] == ["clockwise", "counter-clockwise", "clockwise", "counter-clockwise", "clockwise"]
+
+
+def test_a_counter_clockwise_copy_under_symmetry_flies_the_originals_symmetric_flight_to_the_bit(tmp_path):
+    mirrored = _mirrored_actor(tmp_path)
+    assert json.loads(mirrored.read_text())["circling_side"] == "counter-clockwise"
+    original, copy = TD3Symmetry(), TD3Symmetry(policy=mirrored)
+    tau, w = np.meshgrid(np.linspace(-40.0, 40.0, 81), np.linspace(-1.0, 8.0, 10))
+    (theta, phi), (theta_copy, phi_copy) = original.policy_map(tau, w), copy.policy_map(tau, w)
+    assert np.array_equal(theta, theta_copy)
+    sided = tau != 0.0  # at tau = 0 exactly each flies its own learnt side's answer: mirror images there
+    assert np.array_equal(phi[sided], phi_copy[sided]) and np.array_equal(phi[~sided], -phi_copy[~sided])
+    scenario = replace(training_scenario(), start=StartState(x=-50.0, y=50.0))  # the thermal on the left
+    flown = [run_episode(EpisodeTask("t", scenario, "td3-symmetry", 0, "sixdof"), controller=c)
+             for c in (original, copy)]
+    assert flown[0].trajectory == flown[1].trajectory and flown[0].status == "ok"
+
+
+def test_symmetry_refuses_an_actor_without_a_recorded_side(tmp_path):
+    mirrored = _mirrored_actor(tmp_path)
+    manifest = json.loads(mirrored.read_text())
+    del manifest["circling_side"]
+    mirrored.write_text(json.dumps(manifest))
+    with pytest.raises(PolicyFileError, match="circling_side"):
+        TD3Symmetry(policy=mirrored)
