@@ -129,6 +129,8 @@ def run(
                                       " reset: 5x"),
     retry_failed: bool = typer.Option(False, "--retry-failed", help="fly stored controller_error, timeout and"
                                       " controller_crashed rows again (infrastructure_error rows always are)"),
+    memory_limit: float = typer.Option(4.0, "--memory-limit", help="GiB of address space each controller's"
+                                       " own process may use (0 < GiB <= 1024)"),
 ) -> None:
     """Fly every scenario x seed of the suites with every controller; resumes where a run stopped."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -136,7 +138,7 @@ def run(
     from soarbench.controllers import ControllerLoadError
     from soarbench.harness.executors import describe_controllers, episode_pool, pending_tasks, run_tasks
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
-    from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask, check_time_budget
+    from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask, check_memory_limit, check_time_budget
     from soarbench.model.plant import check_fidelity
 
     try:
@@ -147,6 +149,7 @@ def run(
         fail(f"--jobs must be in [1, {MAX_JOBS}], got {jobs}")
     try:
         time_budget = check_time_budget(time_budget)
+        memory_limit_bytes = check_memory_limit(memory_limit)
     except ValueError as error:
         fail(str(error))
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
@@ -202,7 +205,8 @@ def run(
         with Progress(*columns, console=console, transient=False) as progress:
             bar = progress.add_task("episodes", total=len(todo))
             summary = run_tasks(tasks, store, jobs=jobs, executor=executor, versions=versions,
-                                on_record=lambda record: progress.advance(bar), retry=retry, pool=pool)
+                                on_record=lambda record: progress.advance(bar), retry=retry, pool=pool,
+                                memory_limit_bytes=memory_limit_bytes)
     reused = Counter(t.controller for t in tasks) - Counter(t.controller for t in todo)
     for spec, message in _first_messages(store, todo, versions):
         console.print(f"  {infos[spec].id}, first message: {message}", highlight=False, markup=False)

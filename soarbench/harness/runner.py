@@ -115,6 +115,20 @@ def check_time_budget(value: object) -> float:
     return budget
 
 
+MAX_MEMORY_LIMIT_GIB = 1024.0
+
+
+def check_memory_limit(value: object) -> int:
+    """``value`` GiB as the controller host's address-space limit in bytes, or ValueError naming --memory-limit."""
+    try:
+        gib = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        gib = math.nan
+    if isinstance(value, bool) or not (math.isfinite(gib) and 0.0 < gib <= MAX_MEMORY_LIMIT_GIB):
+        raise ValueError(f"--memory-limit must be a number of GiB in (0, {MAX_MEMORY_LIMIT_GIB:g}], got {value!r}")
+    return int(gib * (1 << 30))
+
+
 @dataclass(frozen=True)
 class EpisodeTask:
     """One episode to fly: what the executors distribute."""

@@ -434,3 +434,16 @@ class TheNextOne(Circling):
     """Circling under another name, sorted after PatchesTheSimulator: it flies after it in one worker."""
 
     name = "the-next-one"
+
+
+class Allocates1GiB(_Base):
+    """Allocates 1 GiB: within the default memory limit, over a --memory-limit of 0.75 GiB."""
+
+    name = "allocates-1gib"
+
+    def fault(self):
+        import mmap
+
+        block = mmap.mmap(-1, 1 << 30)  # address space, untouched: no time spent, no memory used
+        block.close()
+        return (0.0, 0.3)

@@ -148,3 +148,16 @@ def test_reset_gets_no_identity_of_the_scenario_and_seed_zero():
     public = PublicScenario.of(training_scenario())
     assert not any(hasattr(public, key) for key in ("name", "digest", "air", "seed", "tags", "description"))
     assert public.start == training_scenario().start and public.airframe == training_scenario().airframe
+
+
+def test_memory_limit_is_settable_per_run_and_refused_in_one_line_when_out_of_range(tmp_path):
+    default, [record], _, _ = _run(tmp_path, SUITE, ["Allocates1GiB"])
+    assert default.returncode == 0 and record.status == "ok", (default.stderr[-2000:], record.message)
+    small, [record], _, _ = _run(tmp_path, SUITE, ["Allocates1GiB"], extra=("--memory-limit", "0.75"))
+    assert small.returncode == 0, small.stderr[-2000:]
+    assert record.status in ("controller_error", "controller_crashed"), record.message
+    assert record.status == "controller_crashed" or "Cannot allocate memory" in record.message, record.message
+    for bad in ("0", "-1", "nan", "2000", "lots"):
+        refused, records, _, _ = _run(tmp_path, SUITE, ["Circling"], extra=("--memory-limit", bad))
+        assert refused.returncode == 2 and records == [], (bad, refused.stderr[-2000:])
+        assert "--memory-limit" in refused.stderr and "Traceback" not in refused.stderr, refused.stderr[-2000:]
