@@ -165,6 +165,9 @@ def run(
             from soarbench.controllers import everyday_controllers
 
             controllers = everyday_controllers()
+        from soarbench.controllers import expand_population
+
+        controllers = expand_population(controllers)  # name@all: every training seed of a registered population
         if not controllers:
             fail("--controller must name at least one controller (soarbench list controllers)")
         # every controller is built once (in an isolated worker) before the store is opened: one that
@@ -260,14 +263,24 @@ def list_(what: str = typer.Argument(..., help="suites or controllers"),
         for name in names:
             console.print(name, highlight=False)
     elif what == "controllers":
-        from soarbench.controllers import available_controllers
+        from soarbench.controllers import ControllerLoadError, available_controllers, population
 
         registered = available_controllers()
+        members = {}
+        for name in registered:
+            try:
+                members[name] = population(name)
+            except ControllerLoadError:  # a plug-in that does not load: listed, without a population
+                members[name] = ()
         if as_json:
-            print(json.dumps(registered, sort_keys=True))
+            listing = {**registered, **{f"{name}@{seed}": registered[name]
+                                        for name, seeds in members.items() for seed in seeds}}
+            print(json.dumps(listing, sort_keys=True))
             return
         for name, target in registered.items():
-            console.print(f"{name}  ({target})", highlight=False)
+            seeds = members[name]
+            also = f"; training seeds: {', '.join(f'{name}@{s}' for s in seeds)} ({name}@all)" if seeds else ""
+            console.print(f"{name}  ({target}{also})", highlight=False, soft_wrap=True)
     else:
         fail(f"list takes 'suites' or 'controllers', got {what!r}")
 
@@ -407,11 +420,11 @@ def results(
             print(f"warning: {line}", file=sys.stderr)
         return
     # the report's own summary (soarbench.report.build.summary): one definition of every column
-    from soarbench.report.build import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
-
     import os
 
     from rich import box
+
+    from soarbench.report.build import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
 
     result = summary(records)
     out = console

@@ -177,12 +177,59 @@ def _load_target(target: str, *, user_given: bool = False) -> Any:
     return obj
 
 
+def population(name: str) -> tuple[int, ...]:
+    """The training seeds of the registered controller ``name`` that fly as ``name@N`` (() for none).
+
+    A registered class offers them with a classmethod ``population()`` (the seeds) and a classmethod
+    ``for_seed(seed)`` building the agent of that seed, as the shipped TD3 variants do.
+    """
+    registered = available_controllers()
+    if name not in registered:
+        return ()
+    factory = _load_target(registered[name])
+    members = getattr(factory, "population", None)
+    return tuple(int(seed) for seed in members()) if callable(members) else ()
+
+
+def expand_population(specs: list[str]) -> list[str]:
+    """``name@all`` replaced by ``name@N`` for every seed of :func:`population` (other specs as given)."""
+    expanded: list[str] = []
+    for spec in specs:
+        base, at, member = spec.rpartition("@")
+        if at and member == "all" and base in available_controllers():
+            seeds = population(base)
+            if not seeds:
+                raise ControllerNotFound(f"controller {spec!r}: {base!r} has no population of training seeds")
+            expanded += [f"{base}@{seed}" for seed in seeds]
+        else:
+            expanded.append(spec)
+    return expanded
+
+
+def _population_factory(spec: str, base: str, member: str) -> Callable[[], Controller]:
+    """``base@N``: the agent of training seed N of the registered population ``base``."""
+    import functools
+
+    seeds = population(base)
+    if not seeds:
+        raise ControllerNotFound(f"controller {spec!r}: {base!r} has no population of training seeds")
+    if not member.isdigit() or int(member) not in seeds:
+        raise ControllerNotFound(f"controller {spec!r}: {base!r} has training seeds"
+                                 f" {', '.join(map(str, seeds))} (write {base}@N or {base}@all)")
+    factory = _load_target(available_controllers()[base])
+    return functools.partial(factory.for_seed, int(member))
+
+
 def controller_factory(spec: str) -> Callable[[], Controller]:
-    """A no-argument factory for the controller named ``spec`` (registered name or ``module:attr``)."""
+    """A no-argument factory for the controller named ``spec`` (registered name, ``name@N`` for a training
+    seed of a registered population, ``module:attr`` or ``sb3:ALGO:PATH``)."""
     spec = spec.strip()
     if spec.startswith(SB3_PREFIX):
         return _sb3_factory(spec)
     registered = available_controllers()
+    base, at, member = spec.rpartition("@")
+    if at and base in registered:
+        return _population_factory(spec, base, member)
     if spec in registered:
         target = registered[spec]
     elif _SPEC.match(spec):
@@ -304,8 +351,9 @@ def version_note(spec: str, controller: Any) -> str | None:
 def controller_id(spec: str, controller: Any) -> str:
     """The name the controller's records are stored and reported under.
 
-    A registered controller: its registry name. Any other (``module:attr``, ``sb3:ALGO:PATH``): the
-    ``name`` it declares, so one controller is one row however it was named on the command line.
+    A registered controller: its registry name (``name@N`` for one seed of its population). Any other
+    (``module:attr``, ``sb3:ALGO:PATH``): the ``name`` it declares, so one controller is one row however it
+    was named on the command line.
 
     Raises:
         ControllerLoadError: the declared name is not a non-empty one-line string of at most 200
@@ -313,7 +361,8 @@ def controller_id(spec: str, controller: Any) -> str:
     """
     spec = spec.strip()
     registered = available_controllers()
-    if spec in registered:
+    base, at, _ = spec.rpartition("@")
+    if spec in registered or (at and base in registered):  # a registered name, or one seed of its population
         return spec
     name = getattr(controller, "name", None)
     if not (isinstance(name, str) and name.strip() and len(name) <= 200 and "\n" not in name

@@ -20,6 +20,12 @@ POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 DEFAULT_ACTOR = POLICY_DIR / "td3" / "chosen.json"
 
 
+def shipped_seeds() -> tuple[int, ...]:
+    """The seeds of the shipped TD3 actors (``seed_<N>.json`` beside ``chosen.json``), ascending."""
+    found = (path.stem.removeprefix("seed_") for path in DEFAULT_ACTOR.parent.glob("seed_*.json"))
+    return tuple(sorted(int(stem) for stem in found if stem.isdigit()))
+
+
 class TD3Controller:
     """Fly a TD3 actor: observation [tau, w] -> (theta_cmd, phi_cmd) in rad.
 
@@ -38,6 +44,18 @@ class TD3Controller:
         # the plant its manifest says it was trained on; manifests without one are the paper's 6-DOF
         training = self.actor.manifest.get("training") or {}
         self.trained_fidelities = (str(training.get("fidelity", "sixdof")),)
+
+    @classmethod
+    def population(cls) -> tuple[int, ...]:
+        """The training seeds shipped beside the chosen actor: each flies as ``<name>@<seed>``."""
+        return shipped_seeds()
+
+    @classmethod
+    def for_seed(cls, seed: int) -> TD3Controller:
+        """The agent of training seed ``seed`` (``td3@3``: ``baselines/policies/td3/seed_3.json``)."""
+        controller = cls(policy=DEFAULT_ACTOR.with_name(f"seed_{int(seed)}.json"))
+        controller.name = f"{cls.name}@{int(seed)}"
+        return controller
 
     @property
     def torque_scale(self) -> float:

@@ -49,7 +49,7 @@ import numpy as np
 import torch
 
 from baselines.td3.circling import CLOCKWISE, SIDES, circling_side
-from baselines.td3.controllers import DEFAULT_ACTOR, POLICY_DIR, TD3Controller
+from baselines.td3.controllers import DEFAULT_ACTOR, POLICY_DIR, TD3Controller, shipped_seeds
 from baselines.td3.policy import (
     ActorPolicy,
     LoadedNetwork,
@@ -137,6 +137,18 @@ class _AugmentedTD3(TD3Controller):
 
     use_correction = True
     use_symmetry = True
+
+    @classmethod
+    def population(cls) -> tuple[int, ...]:
+        """The shipped seeds this variant can fly: with the correction module, only the seeds whose actor the
+        shipped correction networks were fitted around (their manifests' ``frozen_actor_sha256``)."""
+        seeds = shipped_seeds()
+        if not cls.use_correction:
+            return seeds
+        fitted = {CorrectionNet.load(path).network.manifest.get("training", {}).get("frozen_actor_sha256")
+                  for path in (DEFAULT_STRONG, DEFAULT_WEAK)}
+        return tuple(seed for seed in seeds
+                     if {ActorPolicy.load(DEFAULT_ACTOR.with_name(f"seed_{seed}.json")).sha256} == fitted)
 
     def __init__(self, policy: str | Path | None = None, strong: str | Path | None = None,
                  weak: str | Path | None = None) -> None:
