@@ -327,7 +327,8 @@ def _host_for(task: EpisodeTask) -> HostedController:
     host, _kept_host[0] = _kept_host[0], None
     if host is not None:
         workers.kept_children.discard(host.process.pid)
-    if host is not None and host.alive and getattr(host, "key", None) == key:
+    # a kept host that died meanwhile (its parent thread ended: PDEATHSIG) is replaced, never blamed
+    if host is not None and host.alive and host.process.poll() is None and getattr(host, "key", None) == key:
         host.build(BUILD_WALL_LIMIT_S)
         return host
     if host is not None:
