@@ -34,8 +34,8 @@ def test_results_counts_every_failed_status_as_an_error(tmp_path):
     path = tmp_path / "r.sqlite"
     with ResultStore(path) as store:
         store.write(_records())
-    out = subprocess.run([sys.executable, "-m", "soarbench.cli", "results", str(path)], capture_output=True,
-                         text=True, cwd=REPO, timeout=600)
+    out = subprocess.run([sys.executable, "-m", "soarbench.cli", "results", str(path), "--wide"],
+                         capture_output=True, text=True, cwd=REPO, timeout=600)  # --wide: the errors column
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     header = [cell.strip() for cell in re.split("[│┃]", next(line for line in lines if "controller errors" in line))]
