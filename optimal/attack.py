@@ -188,6 +188,23 @@ def table_lines(outcomes: Sequence[Finding]) -> list[str]:
     return lines
 
 
+def _other_versions(args: argparse.Namespace) -> str:
+    """Why nothing matched, where the file holds interface entries of these scenarios for other versions."""
+    from soarbench.scenarios import load_suite
+
+    digests = {sc.digest() for name in args.suite for s in name.split(",") if s.strip()
+               for sc in load_suite(s).scenarios if not args.scenario or sc.name in args.scenario}
+    key = _interface_key(load_suite(args.suite[0].split(",")[0]).scenarios[0], None)
+    others = [k for k in load_entries(args.shipped) if k.reference == INTERFACE and k.scenario_digest in digests
+              and (k.reference_version, k.model_version) != (key.reference_version, key.model_version)]
+    if not others:
+        return ""
+    entries = "1 entry" if len(others) == 1 else f"{len(others)} entries"
+    verb = "is" if len(others) == 1 else "are"
+    return (f"; {entries} of these scenarios in {Path(args.shipped).name} {verb} of another reference or model"
+            f" version (this soarbench: reference version {key.reference_version}, model {key.model_version})")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2 (DESIGN.md: errors at the boundary)
         print(f"{self.prog}: {message}", file=sys.stderr)
@@ -267,7 +284,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (SuiteError, ValueError) as error:
         parser.error(str(error).splitlines()[0])
     if not outcomes:
-        print("no shipped interface reference among those suites, scenarios and seeds")
+        print(f"no shipped interface reference among those suites, scenarios and seeds{_other_versions(args)}")
     else:
         print("\n".join(table_lines(outcomes)))
         beaten = len({(f.scenario_digest, f.seed) for f in outcomes if f.beats})

@@ -149,7 +149,6 @@ def test_attack_refuses_a_tampered_reference(tmp_path, suite_file, scenario):
     (["--suite", "paper-t4", "--seeds", "0,x"], "--seeds"),
     (["--suite", "no-such-suite"], "no-such-suite"),
     (["--suite", "paper-t4", "--scenario", "t4-wmax-99"], "t4-wmax-99"),
-    (["--suite", "paper-t4", "--scenario", "t4-wmax-3", "--budget", "10"], "budget"),
     (["--budget", "10"], "--suite"),
 ])
 def test_bad_option_is_one_line_and_exit_2(options, names):
@@ -159,3 +158,22 @@ def test_bad_option_is_one_line_and_exit_2(options, names):
     assert len(lines) == 1, done.stderr
     assert names in lines[0] and "Traceback" not in done.stderr
     assert done.stdout == ""
+
+
+def test_too_small_a_budget_is_one_line_and_exit_2(tmp_path, suite_file, scenario):
+    planted_file(tmp_path / "references.json", scenario)
+    done = attack_command("--suite", str(suite_file), "--shipped", str(tmp_path / "references.json"), "--budget", "10")
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "budget must be at least" in lines[0] and "Traceback" not in done.stderr
+    assert done.stdout == ""
+
+
+def test_no_matching_reference_says_why(tmp_path, suite_file, scenario):
+    planted_file(tmp_path / "references.json", scenario)
+    data = json.loads((tmp_path / "references.json").read_text())
+    data["entries"][0]["reference_version"] = "000000000000"  # solved by another version of the reference
+    (tmp_path / "references.json").write_text(json.dumps(data))
+    done = attack_command("--suite", str(suite_file), "--shipped", str(tmp_path / "references.json"))
+    assert done.returncode == 0, done.stderr
+    assert "no shipped interface reference" in done.stdout and "1 entry of these scenarios" in done.stdout
