@@ -56,7 +56,7 @@ from optimal.guesses import (
     with_cold_starts,
 )
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
-from optimal.result import OPTIMAL_VERSION, ReferenceResult, model_version
+from optimal.result import OPTIMAL_VERSION, REFERENCE_EPOCH, ReferenceResult, model_version
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import decision_time_metrics, evaluate_metrics, failure_note
@@ -80,7 +80,7 @@ model (3-DOF) is named in its ``message``."""
 def reference_version(reference: str) -> str:
     """12 hex digits naming what a reference's numbers depend on (module docstring)."""
     settings = {k.value: v for k, v in SUBSTEPS.items()}
-    text = f"soarbench {soarbench.__version__}; optimal {OPTIMAL_VERSION}; {reference}; RK4 sub-steps {settings}"
+    text = f"{REFERENCE_EPOCH}; optimal {OPTIMAL_VERSION}; {reference}; RK4 sub-steps {settings}"
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 

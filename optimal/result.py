@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-import soarbench
 from soarbench.model.airframe import MODEL_VERSION
 from soarbench.model.plant import SUBSTEPS, Plant
 
@@ -41,9 +40,17 @@ def check_not_interrupted(status: str, what: str) -> None:
 MAX_RELATIVE_DISCREPANCY = 0.005
 
 
+# The package version the references' keys were first made under. A reference's numbers depend on the
+# model, the formulation (OPTIMAL_VERSION), the sub-steps and the airframe, not on the package's version
+# (a CLI or docs release changes no optimum), so the keys keep this string instead of following
+# soarbench.__version__: a package release never strands the shipped references. Change OPTIMAL_VERSION
+# (or the model) when the numbers change.
+REFERENCE_EPOCH = "soarbench 0.1.0"
+
+
 def model_version(plant: Plant, extra: str = "") -> str:
-    """What the numbers depend on: soarbench and reference versions, plant fidelity, sub-steps, airframe."""
-    text = (f"soarbench {soarbench.__version__}; model {MODEL_VERSION}; optimal {OPTIMAL_VERSION}; "
+    """What the numbers depend on: reference version, model, plant fidelity, sub-steps, airframe."""
+    text = (f"{REFERENCE_EPOCH}; model {MODEL_VERSION}; optimal {OPTIMAL_VERSION}; "
             f"{plant.fidelity.value} ({SUBSTEPS[plant.fidelity]} RK4/s); airframe {plant.airframe.name}; "
             f"settings {plant.settings!r}")
     return f"{text}; {extra}" if extra else text

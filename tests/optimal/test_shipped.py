@@ -266,3 +266,14 @@ def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(
         (line,) = capsys.readouterr().err.splitlines()
         assert exit_.value.code == 2 and why in line and line.startswith("python -m optimal.shipped: ")
     assert (tmp_path / "out.json").read_bytes() == written
+
+
+def test_a_package_release_keeps_the_shipped_references_keys(monkeypatch):
+    """The reference version names what the numbers depend on; the package's version is not one of them."""
+    import soarbench
+    from optimal.references import INTERFACE, reference_version
+
+    before = reference_version(INTERFACE)
+    monkeypatch.setattr(soarbench, "__version__", "99.0.0")
+    assert reference_version(INTERFACE) == before
+    assert before in {entry["reference_version"] for entry in load_entries().values()}
