@@ -64,17 +64,18 @@ def load_suites(names: str) -> list:
 
 
 def open_store(path: str, create: bool) -> Any:
-    """The results store of ``--results`` (a :class:`soarbench.harness.store.ResultStore`); a bad path: :func:`fail`."""
-    from pathlib import Path
+    """The results store of ``--results`` (a :class:`soarbench.harness.store.ResultStore`); a bad path: :func:`fail`.
 
+    ``create`` False (``results``, ``export``): a path where no store exists is refused, nothing is created
+    (``soarbench results /`` makes no ``/results.sqlite``). Opening checks every row (checksum, status), so
+    ``run`` refuses a damaged store exactly as ``results`` does, before it flies or writes anything.
+    """
     from soarbench.harness.store import ResultStore
 
     if not path.strip():
         fail("--results must name a results store (a folder or a .sqlite file), got ''")
-    if not create and not Path(path).exists():
-        fail(f"results {path!r} does not exist")
     try:
-        return ResultStore(path)
+        return ResultStore(path, create=create)
     except ValueError as error:
         fail(str(error))
 

@@ -4,12 +4,16 @@ Where the file lives
     ``ResultStore(PATH)`` (the CLI's ``--results PATH``) opens ``PATH`` itself when it names a file
     with a suffix (``runs/paper.sqlite``); when ``PATH`` is an existing directory or has no suffix
     (``runs/paper``) the store is ``PATH/results.sqlite``. Missing parent directories are created.
-    See :func:`resolve_store_path`.
+    See :func:`resolve_store_path`. Only a path that does not exist is made a new store, and only when
+    asked (``create=True``, ``soarbench run``); an existing empty (0-byte) file, or an SQLite file
+    without soarbench's tables, is refused: it is somebody's file, not a new store.
 
-Schema (version 1)
+Schema (version 2)
     ``meta(key TEXT PRIMARY KEY, value TEXT)``
-        ``format = 'soarbench-results'`` and ``schema_version = '1'``. A file without them, or with
-        another version, is refused with a one-line ``ValueError`` and left untouched.
+        ``format = 'soarbench-results'`` and ``schema_version = '2'``. A file without them, or with
+        another version, is refused with a one-line ``ValueError`` and left untouched. Any schema
+        object that is not one of the store's own (a trigger, a view, an extra table or index) is
+        refused the same way: a trigger planted in a store would run inside every later write.
     ``episodes``
         one row per :class:`EpisodeKey`, ``UNIQUE(scenario_digest, controller, controller_version,
         seed, fidelity, suite)``, plus ``scenario_name``, ``scenario_json``, ``privileged``
@@ -18,13 +22,29 @@ Schema (version 1)
         metric name -> version of each metric computed from the trajectory; absent in rows written
         before metrics had versions), ``soarbench_version``, ``git_commit`` and
         ``created_at`` (UTC ISO 8601 of the write; provenance only, never compared or exported by
-        default).
+        default), and ``checksum``: the sha256 of the row's canonical content (every column above
+        and the row's trajectory, blob included: :func:`row_checksum`), verified on every read
+        (``records``, ``statuses``, ``keys``, ``trajectory``, ``verify``); a row that does not match,
+        or whose status is not one of :class:`Status`, is refused in one line naming the row. It
+        detects damage and edits made outside soarbench (bit flips, a changed metric); it is not a
+        signature: whoever can write the file can also compute a checksum.
     ``trajectories``
         one row per episode (``episode_id`` references ``episodes.id``): ``columns_json`` (the
         column names in order), ``n_rows`` (samples per column, 1 s apart), ``encoding`` and
         ``data``. Encoding ``f8-shuffle-zlib``: the columns as little-endian float64, concatenated
         column after column, byte-shuffled (all first bytes, then all second bytes, ...) and
         zlib-compressed. Decoding gives the stored floats back bit for bit; no pickle anywhere.
+    ``leases(key TEXT PRIMARY KEY, pid, host, claimed_at)``
+        an episode being flown: :meth:`ResultStore.claim` takes a key before its episode is flown,
+        :meth:`ResultStore.release` gives it back, so several runs on one store fly each episode
+        once. A lease whose process is gone (same host, pid not alive) is stale and taken over; a
+        lease of another host is honoured for ``LEASE_STALE_AFTER_S``.
+
+Upgrading a version 1 store [C]
+    A store of schema version 1 (before row checksums and leases) is upgraded in place the first time
+    it is opened for writing (``soarbench results PATH`` or ``soarbench run``): one transaction adds
+    the columns and computes each existing row's checksum from its content as it is then (trusted
+    once). Opened read-only (``soarbench report``) it is refused with one line naming that command.
 
 Concurrency and crashes
     Several processes may write to one file: WAL lets readers run beside the one writer, each
@@ -41,11 +61,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import operator
 import os
+import socket
 import sqlite3
 import stat
+import tempfile
 import time
 import zlib
 from collections.abc import Iterable, Iterator, Sequence
@@ -61,13 +84,18 @@ from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
 
 __all__ = [
     "DEFAULT_FILENAME",
+    "LEASE_STALE_AFTER_S",
     "SCHEMA_VERSION",
     "ResultStore",
     "resolve_store_path",
+    "row_checksum",
 ]
 
 DEFAULT_FILENAME = "results.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+# A lease of another host cannot be checked for a live process: it is honoured this long (s) [C], longer
+# than any one episode or reference solve (the longest, a turbulent interface solve, takes ~50 min).
+LEASE_STALE_AFTER_S = 6 * 3600.0
 _FORMAT = "soarbench-results"
 # 'Soar' in the header's application_id, so that `file(1)` and other tools can tell a store apart.
 _APPLICATION_ID = 0x536F6172
@@ -82,6 +110,12 @@ _KEY_COLUMNS = ("scenario_digest", "controller", "controller_version", "seed", "
 # between two digests or versions that share a scenario name.
 _ORDER_BY = "suite, scenario_name, controller, seed, fidelity, controller_version, scenario_digest"
 
+_LEASES_TABLE = """CREATE TABLE leases (
+        key        TEXT    PRIMARY KEY,
+        pid        INTEGER NOT NULL,
+        host       TEXT    NOT NULL,
+        claimed_at REAL    NOT NULL
+    )"""
 _SCHEMA = (
     """CREATE TABLE meta (
         key   TEXT PRIMARY KEY,
@@ -105,6 +139,7 @@ _SCHEMA = (
         soarbench_version  TEXT    NOT NULL,
         git_commit         TEXT    NOT NULL,
         created_at         TEXT    NOT NULL,
+        checksum           TEXT    NOT NULL DEFAULT '',
         UNIQUE (scenario_digest, controller, controller_version, seed, fidelity, suite)
     )""",
     "CREATE INDEX episodes_report_order ON episodes (suite, scenario_name, controller, seed, fidelity)",
@@ -115,12 +150,28 @@ _SCHEMA = (
         encoding     TEXT    NOT NULL,
         data         BLOB    NOT NULL
     )""",
+    _LEASES_TABLE,
 )
+# The schema objects a store holds (type, name) besides SQLite's own statistics tables; anything else is refused.
+_OWN_OBJECTS = frozenset({
+    ("table", "meta"), ("table", "episodes"), ("table", "trajectories"), ("table", "leases"),
+    ("index", "episodes_report_order"), ("index", "sqlite_autoindex_meta_1"),
+    ("index", "sqlite_autoindex_episodes_1"), ("index", "sqlite_autoindex_leases_1"),
+})
+_COLUMNS = {
+    "meta": ("key", "value"),
+    "episodes": ("id", "scenario_digest", "controller", "controller_version", "seed", "fidelity", "suite",
+                 "scenario_name", "scenario_json", "privileged", "status", "end_reason", "message", "metrics_json",
+                 "soarbench_version", "git_commit", "created_at", "checksum"),
+    "trajectories": ("episode_id", "columns_json", "n_rows", "encoding", "data"),
+    "leases": ("key", "pid", "host", "claimed_at"),
+}
 
 _EPISODE_INSERT = (
     "INSERT INTO episodes (scenario_digest, controller, controller_version, seed, fidelity, suite,"
     " scenario_name, scenario_json, privileged, status, end_reason, message, metrics_json,"
-    " soarbench_version, git_commit, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    " soarbench_version, git_commit, created_at, checksum)"
+    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
     # Only a clash on the episode key is skipped (resume = rerun); any other violation still raises.
     " ON CONFLICT (scenario_digest, controller, controller_version, seed, fidelity, suite) DO NOTHING"
 )
@@ -130,12 +181,29 @@ _TRAJECTORY_INSERT = (
 _RECORD_SELECT = (
     "SELECT e.scenario_digest, e.controller, e.controller_version, e.seed, e.fidelity, e.suite,"
     " e.scenario_name, e.scenario_json, e.privileged, e.status, e.end_reason, e.message, e.metrics_json,"
-    " e.soarbench_version, e.git_commit, e.created_at, e.id{trajectory} FROM episodes e{join}"
+    " e.soarbench_version, e.git_commit, e.created_at, e.id, e.checksum, t.columns_json, t.n_rows, t.encoding,"
+    " t.data FROM episodes e LEFT JOIN trajectories t ON t.episode_id = e.id"
     " WHERE (:suite IS NULL OR e.suite = :suite) AND (:controller IS NULL OR e.controller = :controller)"
     f" ORDER BY {', '.join('e.' + name.strip() for name in _ORDER_BY.split(','))}"
 )
-_TRAJECTORY_FIELDS = ", t.columns_json, t.n_rows, t.encoding, t.data"
-_TRAJECTORY_JOIN = " LEFT JOIN trajectories t ON t.episode_id = e.id"
+_EPISODE_FIELDS = 16  # the episode columns of a row before its id (_EPISODE_INSERT's order)
+
+
+def row_checksum(episode_row: Sequence[Any], trajectory_row: Sequence[Any] | None) -> str:
+    """sha256 (hex) of one episode's canonical content: its 16 episode columns and its trajectory row.
+
+    Canonical: the values as a JSON array in ``_EPISODE_INSERT``'s column order, the trajectory's
+    ``columns_json``, ``n_rows``, ``encoding`` and the sha256 of its blob (null where no trajectory row
+    exists), so any changed byte of a row, its blob included, changes the checksum.
+    """
+    values = list(episode_row[:_EPISODE_FIELDS])
+    if trajectory_row is None or trajectory_row[-1] is None:
+        values.append(None)
+    else:
+        columns_json, n_rows, encoding, data = trajectory_row[-4:]
+        values.append([columns_json, n_rows, encoding, hashlib.sha256(bytes(data)).hexdigest()])
+    text = json.dumps(values, ensure_ascii=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
 def resolve_store_path(path: str | os.PathLike[str]) -> Path:
@@ -180,40 +248,57 @@ def _transaction(conn: sqlite3.Connection, begin: str) -> Iterator[None]:
 class ResultStore:
     """The SQLite results store of one ``--results PATH``; see the module docstring for the schema.
 
-    ``ResultStore(path)`` creates the store (and missing directories) if it does not exist, checks an
-    existing one and refuses anything else with a one-line ``ValueError`` naming the path: a file
-    that is not a soarbench store, an unknown schema version, a read-only file, a directory that
-    cannot be created. A refused file is never modified. ``readonly=True`` opens an existing store
-    for reading only (a read-only file, a committed reference store); ``write`` then refuses.
-    ``busy_timeout_s`` (s) is how long a call waits for another process's write lock.
+    ``ResultStore(path)`` creates the store (and missing directories) if no file is at its path, checks
+    an existing one and refuses anything else with a one-line ``ValueError`` naming the path: a file
+    that is not a soarbench store (an empty file included), an unknown schema version or schema
+    object, a read-only file, a directory that cannot be created, a path the system cannot name (too
+    long). A refused file is never modified. ``create=False`` refuses a path where no store exists
+    instead of creating one (what a command that only reads asks: ``soarbench results /`` must not
+    make ``/results.sqlite``). ``readonly=True`` opens an existing store for reading only (a read-only
+    file, a committed reference store); ``write`` then refuses. ``busy_timeout_s`` (s) is how long a
+    call waits for another process's write lock.
 
     Use as a context manager, or call :meth:`close`.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, readonly: bool = False,
-                 busy_timeout_s: float = 30.0) -> None:
+                 busy_timeout_s: float = 30.0, create: bool = True) -> None:
         if sqlite3.sqlite_version_info < (3, 24, 0):  # ON CONFLICT ... DO NOTHING needs 3.24
             raise RuntimeError(
                 f"the results store needs SQLite >= 3.24, this Python has {sqlite3.sqlite_version}")
-        self.path = resolve_store_path(path)
+        self.path = Path(path)
+        try:
+            self.path = resolve_store_path(path)
+        except OSError as err:  # ENAMETOOLONG, ELOOP, ...: the system cannot even look at the path
+            raise self._fail(f"unusable path ({err.strerror or err})") from None
         self.readonly = readonly
+        self.create = create and not readonly
         self.busy_timeout_s = float(busy_timeout_s)
         self._pid = os.getpid()
+        self._host = socket.gethostname()
         self._conn: sqlite3.Connection | None = None
-        self._conn = self._open()
+        try:
+            self._conn = self._open()
+        except OSError as err:
+            raise self._fail(f"unusable path ({err.strerror or err})") from None
 
     # ----------------------------------------------------------------------------------- opening
 
     def _fail(self, what: str) -> ValueError:
-        return ValueError(f"results store {self.path}: {what}")
+        where = str(self.path)
+        if len(where) > 200:  # a 5000-character path would bury the reason
+            where = f"{where[:80]}...{where[-80:]} ({len(where)} characters)"
+        return ValueError(f"results store {where}: {what}")
 
     def _open(self) -> sqlite3.Connection:
         path = self.path
         if path.exists() and not path.is_file():
             raise self._fail("is not a regular file (a directory or a special file)")
+        if path.exists() and path.stat().st_size == 0:
+            raise self._fail("is an empty (0-byte) file, not a results store; remove it to start a new store there")
+        if not path.exists() and not self.create:
+            raise self._fail("does not exist (nothing to read)")
         if self.readonly:
-            if not path.exists():
-                raise self._fail("does not exist (nothing to read)")
             # mode=ro: SQLite itself refuses every write, so reading can never change the file.
             uri = f"file:{quote(str(path.absolute()))}?mode=ro"
             wal = path.with_name(path.name + "-wal")
@@ -224,29 +309,68 @@ class ResultStore:
             conn = self._connect(uri, uri=True)
         else:
             self._check_writable_location()
-            is_new = not path.exists() or path.stat().st_size == 0
+            if not path.exists():
+                self._create_new()
+            # An existing file is checked before anything is written to it: a foreign database is refused
+            # without a single byte of it changed.
             conn = self._connect(str(path))
-            if is_new:
-                # Only a new, empty file gets WAL before the check: an existing file is checked first,
-                # so that a foreign database is refused without a single byte of it changed.
-                self._enable_wal(conn)
         try:
-            self._check_or_create_schema(conn)
+            self._check_schema(conn)
             self._check_integrity(conn)
             if not self.readonly:
                 self._enable_wal(conn)
                 # FULL: a committed batch is on disk, not only in the OS cache, before write() returns.
                 conn.execute("PRAGMA synchronous = FULL")
+                self._upgrade(conn)
+            # every row's checksum and status, once per open: whoever opens a store (results, report, run,
+            # optimal) refuses a damaged one before reading or writing anything of it
+            try:
+                rows = conn.execute(_RECORD_SELECT, {"suite": None, "controller": None}).fetchall()
+            except sqlite3.DatabaseError as err:
+                raise self._fail(f"damaged results store ({err}); nothing was read or written") from None
+            for row in rows:
+                self._check_row(row)
         except BaseException:
             conn.close()
             raise
         return conn
 
+    def _create_new(self) -> None:
+        """Make the store at ``self.path``, which does not exist: built whole in a file of its own beside
+        it, then linked into place, which fails if another process made the store meanwhile (its store
+        is then opened). So only a path with no file becomes a new store, never an existing empty one."""
+        path = self.path
+        fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".new")
+        os.close(fd)
+        try:
+            os.unlink(temporary)  # SQLite makes the file; mkstemp only reserved a unique name
+            conn = self._connect(temporary)
+            try:
+                with _transaction(conn, "BEGIN IMMEDIATE"):
+                    for statement in _SCHEMA:
+                        conn.execute(statement)
+                    conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
+                                     [("format", _FORMAT), ("schema_version", str(SCHEMA_VERSION))])
+                    conn.execute(f"PRAGMA application_id = {_APPLICATION_ID}")
+            finally:
+                conn.close()
+            with contextlib.suppress(FileExistsError):  # another process linked its own first: use that
+                os.link(temporary, path)
+        except sqlite3.Error as err:
+            raise self._fail(f"cannot create: {err}") from None
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
+            for leftover in (temporary + "-journal",):
+                with contextlib.suppress(OSError):
+                    os.unlink(leftover)
+
     def _check_writable_location(self) -> None:
         path = self.path
         directory = path.parent
         try:
-            directory.mkdir(parents=True, exist_ok=True)
+            if self.create:
+                directory.mkdir(parents=True, exist_ok=True)
         except (FileExistsError, NotADirectoryError):
             blocker = _first_non_directory(directory)
             raise self._fail(f"{blocker} is a file where a directory is expected") from None
@@ -283,7 +407,7 @@ class ResultStore:
                 break
             except sqlite3.OperationalError as err:
                 # Switching needs the file to itself for a moment, and SQLite reports a clash here at
-                # once instead of through the busy handler (two processes creating one new store).
+                # once instead of through the busy handler (two processes opening one new store).
                 if time.monotonic() > deadline or not _is_busy(err):
                     raise self._fail(f"cannot switch to WAL mode: {err}") from None
                 time.sleep(0.02)
@@ -292,24 +416,54 @@ class ResultStore:
         if str(mode).lower() != "wal":
             raise self._fail(f"cannot switch to WAL mode (SQLite kept journal_mode={mode})")
 
-    def _check_or_create_schema(self, conn: sqlite3.Connection) -> None:
+    def _check_schema(self, conn: sqlite3.Connection) -> None:
+        """Refuse (one line) a file that is not a soarbench store of a known version with only its own objects."""
         try:
-            # IMMEDIATE takes the write lock, so two processes creating one new store at once do it in
-            # turn: the second finds the first one's schema instead of racing to create its own.
-            with _transaction(conn, "BEGIN" if self.readonly else "BEGIN IMMEDIATE"):
-                listing = conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
-                tables = {row[0] for row in listing}
-                if not tables and not self.readonly:
-                    for statement in _SCHEMA:
-                        conn.execute(statement)
-                    conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
-                                     [("format", _FORMAT), ("schema_version", str(SCHEMA_VERSION))])
-                    conn.execute(f"PRAGMA application_id = {_APPLICATION_ID}")
-                else:
-                    self._check_meta(conn, tables)
+            with _transaction(conn, "BEGIN"):
+                objects = {(kind, name) for kind, name in
+                           conn.execute("SELECT type, name FROM sqlite_master")}
+                tables = {name for kind, name in objects if kind == "table"}
+                self._check_meta(conn, tables)
+                version = self._version(conn)
+                own = _OWN_OBJECTS if version == SCHEMA_VERSION else _OWN_OBJECTS - {
+                    ("table", "leases"), ("index", "sqlite_autoindex_leases_1")}
+                # SQLite's own statistics tables (ANALYZE) hold no code; everything else must be ours
+                foreign = sorted(o for o in objects - own if not o[1].startswith("sqlite_stat"))
+                if foreign:
+                    kind, name = foreign[0]
+                    more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+                    raise self._fail(f"unknown schema object {kind} {name!r}{more}: a results store holds only"
+                                     " its own tables; nothing was read or written (remove it with sqlite3 if it"
+                                     " is yours)")
+                for table, expected in _COLUMNS.items():
+                    if table == "leases" and version != SCHEMA_VERSION:
+                        continue
+                    found = tuple(row[1] for row in conn.execute(f"PRAGMA table_info({table})"))
+                    if version != SCHEMA_VERSION and table == "episodes":
+                        expected = expected[:-1]  # version 1: no checksum yet
+                    if found != expected:
+                        raise self._fail(f"damaged results store (table {table} has columns {', '.join(found)},"
+                                         f" expected {', '.join(expected)}); nothing was read or written")
         except sqlite3.DatabaseError as err:
             # "file is not a database", "database disk image is malformed", ...
             raise self._fail(f"not a soarbench results store ({err})") from None
+
+    @staticmethod
+    def _version(conn: sqlite3.Connection) -> int:
+        return int(dict(conn.execute("SELECT key, value FROM meta").fetchall())["schema_version"])
+
+    def _upgrade(self, conn: sqlite3.Connection) -> None:
+        """A version 1 store made version 2 in one transaction: the checksum column, each row's checksum, leases."""
+        with _transaction(conn, "BEGIN IMMEDIATE"):
+            if self._version(conn) == SCHEMA_VERSION:  # another process upgraded it while this one waited
+                return
+            conn.execute("ALTER TABLE episodes ADD COLUMN checksum TEXT NOT NULL DEFAULT ''")
+            conn.execute(_LEASES_TABLE)
+            sql = _RECORD_SELECT.replace("e.checksum", "e.id")
+            rows = conn.execute(sql, {"suite": None, "controller": None}).fetchall()
+            conn.executemany("UPDATE episodes SET checksum = ? WHERE id = ?",
+                             [(row_checksum(row[:_EPISODE_FIELDS], row[-4:]), row[_EPISODE_FIELDS]) for row in rows])
+            conn.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
 
     def _check_integrity(self, conn: sqlite3.Connection) -> None:
         """PRAGMA quick_check on open: a damaged file is refused (one line) before anything reads or writes it."""
@@ -328,9 +482,12 @@ class ResultStore:
         if meta.get("format") != _FORMAT:
             raise self._fail(f"not a soarbench results store (meta format is {meta.get('format')!r})")
         version = meta.get("schema_version")
-        if version != str(SCHEMA_VERSION):
+        if version == "1" and self.readonly:
+            raise self._fail("schema version 1 (before row checksums); upgrade it once with"
+                             f" `soarbench results {self.path}` (computes each row's checksum), then read it")
+        if version not in ("1", str(SCHEMA_VERSION)):
             raise self._fail(f"schema version {version!r} is not known to this soarbench (it reads"
-                             f" {SCHEMA_VERSION}); use the soarbench version that wrote it")
+                             f" {SCHEMA_VERSION} and upgrades 1); use the soarbench version that wrote it")
         missing = {"episodes", "trajectories"} - tables
         if missing:
             raise self._fail(f"damaged results store (missing tables: {', '.join(sorted(missing))})")
@@ -433,12 +590,20 @@ class ResultStore:
         if not updates:
             return 0
         conn = self._connection()
-        sql = f"UPDATE episodes SET metrics_json = ? WHERE {' AND '.join(f'{name} = ?' for name in _KEY_COLUMNS)}"
+        select = (_RECORD_SELECT.split(" WHERE ")[0] + " WHERE "
+                  + " AND ".join(f"e.{name} = ?" for name in _KEY_COLUMNS))
         updated = 0
         try:
             with _transaction(conn, "BEGIN IMMEDIATE"):
-                for row in updates:
-                    updated += conn.execute(sql, row).rowcount
+                for metrics_json, *key in updates:
+                    row = conn.execute(select, key).fetchone()
+                    if row is None:
+                        continue
+                    self._check_row(row)  # a damaged row is refused, never given a fresh checksum
+                    episode_row = (*row[:12], metrics_json, *row[13:_EPISODE_FIELDS])
+                    updated += conn.execute("UPDATE episodes SET metrics_json = ?, checksum = ? WHERE id = ?",
+                                            (metrics_json, row_checksum(episode_row, row[-4:]),
+                                             row[_EPISODE_FIELDS])).rowcount
         except sqlite3.Error as err:
             err.add_note(f"results store {self.path}")
             raise
@@ -447,14 +612,73 @@ class ResultStore:
     # --------------------------------------------------------------------------------- reading
 
     def keys(self) -> set[EpisodeKey]:
-        """Every stored episode key."""
-        rows = self._connection().execute(f"SELECT {', '.join(_KEY_COLUMNS)} FROM episodes")
-        return {EpisodeKey(*row) for row in rows}
+        """Every stored episode key (each row's checksum verified)."""
+        return set(self.statuses())
 
     def statuses(self) -> dict[EpisodeKey, str]:
-        """Every stored episode key -> its status (what a rerun decides to fly again from)."""
-        rows = self._connection().execute(f"SELECT {', '.join(_KEY_COLUMNS)}, status FROM episodes")
-        return {EpisodeKey(*row[:-1]): row[-1] for row in rows}
+        """Every stored episode key -> its status (what a rerun decides to fly again from).
+
+        Each row is checked (checksum, status) first: a run never reuses a row it would refuse to show.
+        """
+        statuses = {}
+        for row in self._select_rows(None, None):
+            self._check_row(row)
+            statuses[EpisodeKey(*row[:len(_KEY_COLUMNS)])] = row[9]
+        return statuses
+
+    # ---------------------------------------------------------------------------- leases
+
+    def claim(self, keys: Iterable[EpisodeKey], retry: Iterable[str] = ()) -> list[EpisodeKey]:
+        """Take a lease on each of ``keys`` that no other live process holds; return those taken, in order.
+
+        A key already stored is not taken (another run flew it meanwhile) unless its stored status is in
+        ``retry``. A lease is stale, and taken over, when its process is gone (this host, pid not alive)
+        or, of another host, after ``LEASE_STALE_AFTER_S``. One transaction: two processes claiming
+        the same keys at once get disjoint sets. Give each back with :meth:`release` once its record is
+        written (or the episode is abandoned); a process that dies leaves stale leases, taken over later.
+        """
+        if self.readonly:
+            raise self._fail("opened readonly=True; cannot claim episodes")
+        wanted = list(dict.fromkeys(keys))
+        if not wanted:
+            return []
+        again = set(retry)
+        where = " AND ".join(f"{name} = ?" for name in _KEY_COLUMNS)
+        conn = self._connection()
+        now = time.time()
+        taken = []
+        with _transaction(conn, "BEGIN IMMEDIATE"):
+            for key in wanted:
+                stored = conn.execute(f"SELECT status FROM episodes WHERE {where}", _key_values(key)).fetchone()
+                if stored is not None and stored[0] not in again:
+                    continue
+                name = _lease_name(key)
+                lease = conn.execute("SELECT pid, host, claimed_at FROM leases WHERE key = ?", (name,)).fetchone()
+                if lease is not None and not self._stale(*lease, now):
+                    continue
+                conn.execute("INSERT OR REPLACE INTO leases (key, pid, host, claimed_at) VALUES (?, ?, ?, ?)",
+                             (name, os.getpid(), self._host, now))
+                taken.append(key)
+        return taken
+
+    def release(self, key: EpisodeKey) -> None:
+        """Give back this process's lease on ``key`` (nothing if it holds none)."""
+        if self.readonly:
+            return
+        conn = self._connection()
+        with _transaction(conn, "BEGIN IMMEDIATE"):
+            conn.execute("DELETE FROM leases WHERE key = ? AND pid = ? AND host = ?",
+                         (_lease_name(key), os.getpid(), self._host))
+
+    def leases(self) -> dict[EpisodeKey, tuple[int, str, float]]:
+        """Every lease: key -> (pid, host, claimed_at in s since the epoch)."""
+        rows = self._connection().execute("SELECT key, pid, host, claimed_at FROM leases").fetchall()
+        return {EpisodeKey(*json.loads(name)): (int(pid), host, float(at)) for name, pid, host, at in rows}
+
+    def _stale(self, pid: int, host: str, claimed_at: float, now: float) -> bool:
+        if host != self._host:
+            return now - float(claimed_at) > LEASE_STALE_AFTER_S
+        return int(pid) != os.getpid() and not _pid_alive(int(pid))
 
     def has(self, key: EpisodeKey) -> bool:
         """Whether an episode with ``key`` is stored."""
@@ -484,13 +708,13 @@ class ResultStore:
     def trajectory(self, key: EpisodeKey) -> dict[str, list[float]]:
         """The trajectory of the episode ``key``: column name -> floats at 1 s. ``KeyError`` if absent."""
         row = self._connection().execute(
-            "SELECT e.id, t.columns_json, t.n_rows, t.encoding, t.data FROM episodes e"
-            f"{_TRAJECTORY_JOIN} WHERE {' AND '.join(f'e.{name} = ?' for name in _KEY_COLUMNS)}",
+            _RECORD_SELECT.split(" WHERE ")[0] + " WHERE " + " AND ".join(f"e.{name} = ?" for name in _KEY_COLUMNS),
             _key_values(key),
         ).fetchone()
         if row is None:
             raise KeyError(key)
-        return self._decode_trajectory(row[0], *row[1:])
+        self._check_row(row)
+        return self._decode_trajectory(row[_EPISODE_FIELDS], *row[-4:])
 
     def verify(self) -> list[str]:
         """Check the whole file; return the problems found (empty: every row is complete).
@@ -521,13 +745,14 @@ class ResultStore:
         return None if row is None else int(row[0])
 
     def _select_rows(self, suite: str | None, controller: str | None,
-                     with_trajectories: bool) -> list[tuple[Any, ...]]:
-        """The raw rows in the report order, read by one SELECT: one consistent snapshot."""
-        sql = _RECORD_SELECT.format(trajectory=_TRAJECTORY_FIELDS if with_trajectories else "",
-                                    join=_TRAJECTORY_JOIN if with_trajectories else "")
+                     with_trajectories: bool = True) -> list[tuple[Any, ...]]:
+        """The raw rows in the report order, read by one SELECT: one consistent snapshot.
+
+        Always with the trajectory columns: a row's checksum covers its blob, so even a read without
+        trajectories hashes them (sha256, ~1 GB/s: a 100 MB store in a fraction of a second)."""
         # fetchall: the snapshot is read at once, so a slow consumer never holds a read transaction open.
         try:
-            return self._connection().execute(sql, {"suite": suite, "controller": controller}).fetchall()
+            return self._connection().execute(_RECORD_SELECT, {"suite": suite, "controller": controller}).fetchall()
         except sqlite3.DatabaseError as err:  # a page damaged after the open check
             raise self._fail(f"damaged results store ({err})") from None
 
@@ -537,7 +762,23 @@ class ResultStore:
         for row in self._select_rows(suite, controller, with_trajectories):
             yield self._decode_row(row, with_trajectories)
 
+    def _check_row(self, row: tuple[Any, ...]) -> None:
+        """Refuse (one line naming the row) a row whose checksum does not match or whose status is unknown."""
+        episode_id, checksum = row[_EPISODE_FIELDS], row[_EPISODE_FIELDS + 1]
+        try:
+            expected = row_checksum(row[:_EPISODE_FIELDS], row[-4:])
+        except (TypeError, ValueError):  # a value of a type soarbench never writes (a float key, a blob text)
+            expected = None
+        if checksum != expected:
+            raise self._fail(f"episode row {episode_id}: its checksum does not match its content (changed or"
+                             " damaged outside soarbench); nothing was read (restore a backup, or delete the row"
+                             " and fly it again)")
+        if row[9] not in _KNOWN_STATUSES:
+            raise self._fail(f"episode row {episode_id}: status {row[9]!r} is not one of"
+                             f" {', '.join(sorted(_KNOWN_STATUSES))}")
+
     def _decode_row(self, row: tuple[Any, ...], with_trajectories: bool) -> tuple[EpisodeRecord, str]:
+        self._check_row(row)
         (digest, controller_id, version, seed, fidelity, suite_name, scenario_name, scenario_json,
          privileged, status, end_reason, message, metrics_json, soarbench_version, git_commit,
          created_at, episode_id) = row[:17]
@@ -546,7 +787,7 @@ class ResultStore:
             metrics, versions = _decode_metrics(json.loads(metrics_json))
         except (ValueError, TypeError, AttributeError) as err:
             raise self._fail(f"episode row {episode_id}: undecodable JSON ({err})") from None
-        trajectory = self._decode_trajectory(episode_id, *row[17:]) if with_trajectories else {}
+        trajectory = self._decode_trajectory(episode_id, *row[-4:]) if with_trajectories else {}
         record = EpisodeRecord(
             suite=suite_name, scenario_name=scenario_name, scenario_digest=digest, scenario=scenario,
             controller=controller_id, controller_version=version, privileged=bool(privileged),
@@ -576,6 +817,25 @@ def _reopen(path: str, readonly: bool, busy_timeout_s: float) -> ResultStore:
 def _is_busy(err: sqlite3.OperationalError) -> bool:
     text = str(err).lower()
     return "locked" in text or "busy" in text
+
+
+def _lease_name(key: EpisodeKey) -> str:
+    return json.dumps(list(_key_values(key)), separators=(",", ":"))
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host (a zombie counts as gone: it flies nothing)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process holds the pid
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True  # no /proc (macOS): kill(0) said it exists
 
 
 def _has_write_bits(path: Path) -> bool:
@@ -654,7 +914,8 @@ def _encode_record(record: EpisodeRecord, created_at: str) -> tuple[tuple[Any, .
         text("message", optional=True), metrics_json,
         text("soarbench_version"), text("git_commit"), created_at,
     )
-    return episode_row, _encode_trajectory(record.trajectory, where)
+    trajectory_row = _encode_trajectory(record.trajectory, where)
+    return (*episode_row, row_checksum(episode_row, trajectory_row)), trajectory_row
 
 
 def _encode_metrics(record: EpisodeRecord, where: str) -> str:
