@@ -193,8 +193,12 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
                                  f" {entry['energy_gain_J_per_kg']:.6f}: not exported")
             entry["energy_gain_J_per_kg"] = flown
         by_key[_key_of(entry)] = entry
-    return sorted(by_key.values(), key=lambda e: (e["reference"], e["scenario_digest"], -1 if e["seed"] is None
-                                                  else e["seed"]))
+    return sorted(by_key.values(), key=entry_order)
+
+
+def entry_order(entry: Mapping[str, Any]) -> tuple[str, str, int]:
+    """The order of a shipped file's entries: reference, scenario digest, seed (none first)."""
+    return entry["reference"], entry["scenario_digest"], -1 if entry["seed"] is None else int(entry["seed"])
 
 
 def _better(entry: Mapping[str, Any], kept: Mapping[str, Any] | None) -> bool:
