@@ -1,7 +1,7 @@
 """Gymnasium environments: the paper's thermal-soaring task on the shared plant.
 
-``gymnasium.make("soarbench/ThermalSoaring-v0", fidelity="sixdof" | "pointmass", scenario=...)`` and
-``gymnasium.make_vec("soarbench/ThermalSoaring-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+``gymnasium.make("soarbench/ThermalSoaring-v1", fidelity="sixdof" | "pointmass", scenario=...)`` and
+``gymnasium.make_vec("soarbench/ThermalSoaring-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 both step the same compiled ``Plant.step`` Function (the vector env maps it over N gliders). The
 single env wraps :class:`soarbench.flight.Flight`, the public flight loop the harness drives with
 commands in rad; the vector env holds one ``Flight`` per glider (scenario, plant, start, air) and
@@ -284,13 +284,17 @@ class ThermalSoaringEnv(gym.Env):
     ``updraft_right``, ``command`` ((theta_cmd, phi_cmd) rad), ``end_reason`` (None while flying).
 
     ## Version History
-    * v0: initial version. Revised without a new id (dynamics, observations and rewards unchanged,
-      bit for bit, for an explicit seed): an unseeded ``reset()`` used to fly the scenario's own seed
-      again (one turbulence realisation forever) and now draws a new seed from ``np_random``; finite
-      observation bounds; ``suite``, ``options={"scenario": ...}``, ``render_mode``; the registration's
-      ``max_episode_steps=100`` (a TimeLimit that ended every episode of a 200 s scenario at 100 s with
-      ``end_reason`` None) removed: the scenario's horizon ends the episode; the vector env's infos carry
-      the single env's keys.
+    * v0: the registration before model v2 (soarbench 0.1.0): model v1 dynamics (a wing polar without
+      its stall, a [-10, 0] deg pitch box, Dryden gusts in time, not a frozen spatial field) and a
+      TimeLimit of 100 steps in the registration (a 200 s scenario ended at 100 s, ``end_reason``
+      None). Revised without a new id (observations and rewards unchanged for an explicit seed): an
+      unseeded ``reset()`` draws a new seed from ``np_random``; finite observation bounds; ``suite``,
+      ``options={"scenario": ...}``, ``render_mode``. No longer registered:
+      ``gym.make("soarbench/ThermalSoaring-v0")`` raises gymnasium's ``DeprecatedEnv`` naming v1.
+    * v1 (soarbench 0.2.0): model v2 dynamics (LADAC's EasyGlider polar with its recoverable stall, the
+      point mass's elevator-bounded alpha, a frozen spatial Dryden field, a [-10, +10] deg pitch box;
+      ``MODEL_VERSION`` 2 in every scenario digest); the scenario's horizon ends the episode (no TimeLimit
+      in the registration: ``end_reason`` "horizon"); the vector env's infos carry the single env's keys.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}

@@ -25,6 +25,12 @@ from soarbench.scenarios import Scenario, StartState, load_suite
 
 FIDELITIES = ["sixdof", "pointmass"]
 
+# gymnasium's checkers (its env checker, the PassiveEnvChecker gym.make wraps around the env, the vector env's
+# checks) warn through gymnasium.logger ("WARN: ..."), SB3's check_env through warnings: here both are errors,
+# so a conformance regression fails instead of scrolling past
+pytestmark = [pytest.mark.filterwarnings("error:.*WARN: "),
+              pytest.mark.filterwarnings("error::UserWarning:stable_baselines3.common.env_checker")]
+
 
 def _turbulent_scenario() -> Scenario:
     return Scenario("dryden", air=Air((DrydenTurbulence(seed=0),)), start=StartState(x=0.0, y=0.0))
