@@ -1,7 +1,9 @@
 """soarbench: a benchmark suite for autonomous thermal soaring of an unpowered glider.
 
 One CasADi glider model (6-DOF with a PID attitude autopilot, and its 3-DOF reduction) feeds a
-gymnasium environment, a batched simulator and the optimal-control references.
+gymnasium environment, a batched simulator and the optimal-control references. The harness is a
+library too (:mod:`soarbench.api`): ``soarbench.run``, ``soarbench.load_results``, ``soarbench.evaluate``
+and ``soarbench.optimal_references`` do what ``soarbench run`` / ``results`` / ``optimal`` do.
 """
 
 import importlib
@@ -11,9 +13,9 @@ from gymnasium.envs.registration import register
 
 from soarbench.controllers import Controller, Observation
 
-__version__ = "0.1.0"
-
-ENV_ID = "soarbench/ThermalSoaring-v0"
+# The env id's version is the env's (soarbench.env.ThermalSoaringEnv's "Version History"): v1 is model v2.
+# v0 is not registered, so gymnasium refuses it (DeprecatedEnv: "... Please use `soarbench/ThermalSoaring-v1`").
+ENV_ID = "soarbench/ThermalSoaring-v1"
 
 register(
     id=ENV_ID,
@@ -28,12 +30,34 @@ register(
 # imported on first use (PEP 562): the controller host (soarbench.harness.host) imports soarbench.controllers,
 # hence this package, and must not load the simulator (CasADi, the plant, the air) it keeps away from [C]
 _LAZY = {"Air": "soarbench.atmosphere", "Fidelity": "soarbench.model.plant", "make_plant": "soarbench.model.plant",
-         "Scenario": "soarbench.scenarios", "StartState": "soarbench.scenarios"}
-_SUBPACKAGES = ("atmosphere", "model", "scenarios", "flight", "env", "harness", "report", "ranges")
+         "Scenario": "soarbench.scenarios", "StartState": "soarbench.scenarios",
+         "run": "soarbench.api", "load_results": "soarbench.api", "evaluate": "soarbench.api",
+         "optimal_references": "soarbench.api", "RunResult": "soarbench.api", "InputError": "soarbench.api"}
+_SUBPACKAGES = ("atmosphere", "model", "scenarios", "flight", "env", "harness", "report", "ranges", "api")
+
+
+def _package_version() -> str:
+    """The installed distribution's version (pyproject.toml's, the one place it is written); outside an
+    installation, the source checkout's pyproject.toml, else "0+unknown"."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("soarbench")
+    except importlib.metadata.PackageNotFoundError:
+        import tomllib
+        from pathlib import Path
+
+        try:
+            with open(Path(__file__).resolve().parents[1] / "pyproject.toml", "rb") as file:
+                return str(tomllib.load(file)["project"]["version"])
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return "0+unknown"
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
+    if name == "__version__":
+        value: Any = _package_version()
+    elif name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
     elif name in _SUBPACKAGES:
         value = importlib.import_module(f"soarbench.{name}")
@@ -44,8 +68,8 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+    return sorted({*globals(), *_LAZY, "__version__"})
 
 
-__all__ = ["ENV_ID", "Air", "Controller", "Fidelity", "Observation", "Scenario", "StartState", "make_plant",
-           "__version__"]
+__all__ = ["ENV_ID", "Air", "Controller", "Fidelity", "InputError", "Observation", "RunResult", "Scenario",
+           "StartState", "__version__", "evaluate", "load_results", "make_plant", "optimal_references", "run"]

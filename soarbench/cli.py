@@ -9,10 +9,8 @@ the core imports no plug-in.
 from __future__ import annotations
 
 import importlib.metadata
-import importlib.util
 import math
 import sys
-from collections import Counter
 
 import numpy as np
 import typer
@@ -21,7 +19,6 @@ from rich.markup import escape
 from rich.table import Table
 
 from soarbench.cli_support import COMMANDS_GROUP, command_group, console, fail, training_output
-from soarbench.cli_support import load_suites as _load_suites
 from soarbench.cli_support import open_store as _open_store
 
 app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
@@ -113,9 +110,6 @@ def demo(
                   f"{reading.altitude:.1f} m, airspeed {reading.airspeed:.2f} m/s")
 
 
-MAX_JOBS = 1024  # worker processes of one run
-
-
 @app.command()
 def run(
     suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
@@ -135,115 +129,34 @@ def run(
     """Fly every scenario x seed of the suites with every controller; resumes where a run stopped."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
+    from soarbench.api import InputError
+    from soarbench.api import run as run_suites
     from soarbench.controllers import ControllerLoadError
-    from soarbench.harness.executors import describe_controllers, episode_pool, pending_tasks, run_tasks
-    from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
-    from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask, check_memory_limit, check_time_budget
-    from soarbench.model.plant import check_fidelity
+    from soarbench.scenarios import SuiteError
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    progress = Progress(*columns, console=console, transient=False)
+    bar: list = []
+
+    def advance(done: int, total: int) -> None:
+        if not bar:  # the first call comes after the workers start: forked before the bar's thread exists
+            progress.start()
+            bar.append(progress.add_task("episodes", total=total))
+        else:
+            progress.advance(bar[0])
 
     try:
-        check_fidelity(fidelity)
-    except ValueError as error:
+        result = run_suites(suite, controller, results=results, jobs=jobs, executor=executor, fidelity=fidelity,
+                            time_budget=time_budget, retry_failed=retry_failed, progress=advance,
+                            memory_limit=memory_limit, on_note=lambda line: print(f"note: {line}", file=sys.stderr))
+    except InputError as error:  # the refusal naming the option (--jobs ...), not the library's parameter
+        fail(error.option_message)
+    except (ControllerLoadError, SuiteError) as error:
         fail(str(error))
-    if not 1 <= jobs <= MAX_JOBS:
-        fail(f"--jobs must be in [1, {MAX_JOBS}], got {jobs}")
-    try:
-        time_budget = check_time_budget(time_budget)
-        memory_limit_bytes = check_memory_limit(memory_limit)
-    except ValueError as error:
-        fail(str(error))
-    retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
-    if not (executor in ("local", "ray") or executor.startswith("ray://")):
-        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
-    if executor != "local" and importlib.util.find_spec("ray") is None:
-        fail(f"--executor {executor} needs the 'ray' package, which is not installed: pip install 'soarbench[ray]'"
-             " (or use --executor local)")
-    suites = _load_suites(suite)
-    controllers = [c.strip() for c in controller.split(",") if c.strip()]
-    try:
-        if controllers == ["all"]:
-            from soarbench.controllers import everyday_controllers
-
-            controllers = everyday_controllers()
-        from soarbench.controllers import expand_population
-
-        controllers = expand_population(controllers)  # name@all: every training seed of a registered population
-        if not controllers:
-            fail("--controller must name at least one controller (soarbench list controllers)")
-        # every controller is built once (in an isolated worker) before the store is opened: one that
-        # cannot be built (unknown, unimportable, its constructor raises, hangs past the episodes' build
-        # limit or kills its process) is one line, exit 2, and no store is created
-        infos = describe_controllers(controllers, build_limit_s=BUILD_WALL_LIMIT_S)
-    except ControllerLoadError as error:
-        fail(str(error))
-    versions = {spec: info.version for spec, info in infos.items()}
-    for spec in controllers:
-        if infos[spec].note:
-            print(f"note: {infos[spec].note}", file=sys.stderr)
-    # two specs of one controller (same declared name and version) fly once
-    by_id: dict[str, str] = {}
-    for spec in controllers:
-        by_id.setdefault(infos[spec].id, spec)
-    controllers = list(by_id.values())
-    tasks, once = [], []
-    for s in suites:
-        for scenario, seeds in s.entries:
-            if len(seeds) > 1 and not scenario.seeded:
-                # no seeded air: every seed flies the same flight, so copies would only fake a spread
-                once.append(f"{s.name}/{scenario.name}")
-                seeds = seeds[:1]
-            tasks += [EpisodeTask(s.name, scenario, name, seed, fidelity, time_budget, infos[name].id)
-                      for seed in seeds for name in controllers]
-    if once:
-        print(f"note: {len(once)} scenario{'s' if len(once) != 1 else ''} without seeded air (turbulence) fly once"
-              f" per controller whatever their seeds say, seed {'their first' if len(once) != 1 else 'its first'}"
-              f" (the other seeds would be the same flight): {', '.join(once)}", file=sys.stderr)
-    store = _open_store(results, create=True)
-    with store:
-        todo = pending_tasks(tasks, store, versions, retry)
-        columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                   TimeRemainingColumn())
-        # the workers start before the progress bar's thread does: forked, they start in milliseconds
-        pool = episode_pool(min(jobs, len(todo))) if executor == "local" and todo else None
-        with Progress(*columns, console=console, transient=False) as progress:
-            bar = progress.add_task("episodes", total=len(todo))
-            summary = run_tasks(tasks, store, jobs=jobs, executor=executor, versions=versions,
-                                on_record=lambda record: progress.advance(bar), retry=retry, pool=pool,
-                                memory_limit_bytes=memory_limit_bytes)
-    reused = Counter(t.controller for t in tasks) - Counter(t.controller for t in todo)
-    for spec, message in _first_messages(store, todo, versions):
-        console.print(f"  {infos[spec].id}, first message: {message}", highlight=False, markup=False)
-    failures = ", ".join(f"{count} {status}" for status, count in sorted(summary.by_status.items()))
-    console.print(f"{summary.flown} episodes flown, {summary.skipped} reused from the store (same scenario"
-                  f" digest, controller version, seed, fidelity), {summary.errors} failed"
-                  f"{' (' + failures + ')' if failures else ''}"
-                  f"{f', {summary.retried} stored failures flown again' if summary.retried else ''}"
-                  f" -> {store.path}", highlight=False, markup=False)
-    for name in sorted(reused):
-        console.print(f"  reused: {reused[name]} of {infos[name].id} version {versions[name]} ({fidelity})",
-                      highlight=False, markup=False)
-    console.print(f"stored under suite{'s' if len(suites) > 1 else ''}: "
-                  + ", ".join(f"{s.name} ({len(s.entries)} scenario{'s' if len(s.entries) != 1 else ''})"
-                              for s in suites), highlight=False, markup=False)
-
-
-def _first_messages(store, flown: list, versions: dict[str, str]) -> list[tuple[str, str]]:
-    """(spec, "status: message") of each controller's first episode just flown that failed or carries a
-    message (a warning of an episode that flew, such as commands clipped far outside the box)."""
-    from soarbench.harness.executors import task_key
-    from soarbench.harness.records import FAILED_STATUSES
-    from soarbench.harness.store import ResultStore
-
-    if not flown:
-        return []
-    wanted = {task_key(t, versions[t.controller]): t.controller for t in flown}
-    first: dict[str, str] = {}
-    with ResultStore(store.path, readonly=True) as reader:
-        for record in reader.records():
-            spec = wanted.get(record.key)
-            if spec is not None and spec not in first and (record.status in FAILED_STATUSES or record.message):
-                first[spec] = f"{record.status}: {record.message or 'no message'}"
-    return sorted(first.items())
+    finally:
+        progress.stop()
+    for line in result.lines():
+        console.print(line, highlight=False, markup=False)
 
 
 @app.command("list")
@@ -391,14 +304,13 @@ def results(
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))
     if as_json:
-        from soarbench.report.analysis import controller_id, energy_gain, normalised_scores, regrets, survived
-        from soarbench.report.build import training_digests
+        from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
+        from soarbench.report.build import in_sample, training_digests
 
         scores = normalised_scores(records)
         regret = regrets(records)
         trained = training_digests(records)
         for i, r in enumerate(records):
-            digests = trained.get(controller_id(r))
             print(json.dumps({
                 "suite": r.suite, "controller": r.controller, "controller_version": r.controller_version,
                 "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
@@ -413,7 +325,7 @@ def results(
                 "off_training_fidelity": (None if not math.isfinite(r.metrics.get("off_training_fidelity", math.nan))
                                           else r.off_training_fidelity),
                 # true: a trained controller flown on its training scenario; null: no training scenario known
-                "in_sample": None if digests is None else r.scenario_digest in digests,
+                "in_sample": in_sample(r, trained),
                 "metrics": {name: _json_number(value) for name, value in sorted(r.metrics.items())},
             }, sort_keys=True))
         for line in scores.beats:
@@ -522,6 +434,9 @@ def report(
 
     from soarbench.report import write_report
 
+    if out.startswith("-"):  # `report --out --help` must not write a folder named --help
+        fail(f"--out must name a folder, not an option (it starts with '-'), got {out!r}; write ./{out} for such a"
+             " folder")
     if Path(out).exists() and not Path(out).is_dir():
         fail(f"--out {out!r} is a file; give a folder for index.html, report.md and figures/")
     records = _report_records(results_path, with_trajectories=True)
@@ -652,16 +567,62 @@ _add_plugin_commands(app)
 command_group(app, "train", "Train learned controllers.").command("sb3")(train_sb3)
 
 
+_SIGNALLED: list[str] = []  # the signal that ended this process (SIGTERM), for main's one line
+
+
 def _terminated(signum: int, frame: object) -> None:
     """SIGTERM ends a run like Ctrl-C: worker processes are stopped, stored records are kept."""
+    import signal
+
+    if not _SIGNALLED:
+        _SIGNALLED.append(signal.Signals(signum).name)
     raise KeyboardInterrupt
 
 
+def _stopped() -> None:
+    """One line and exit 130 (128 + SIGINT, as a shell reports Ctrl-C), for Ctrl-C and SIGTERM alike."""
+    what = _SIGNALLED[0] if _SIGNALLED else "Ctrl-C"
+    print(f"error: interrupted ({what}); every record stored before it is kept", file=sys.stderr)
+    sys.exit(130)
+
+
+def _environment_failure(error: BaseException) -> tuple[str, int] | None:
+    """(one line, exit code) for a failure of the machine, not of soarbench: a full disk or a file size limit
+    (exit 1: what was stored is kept, SQLite rolled back the open transaction), a path too long (exit 2).
+    None for anything else (a bug keeps its traceback)."""
+    import errno
+    import sqlite3
+
+    seen: set[int] = set()
+    current: BaseException | None = error
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        notes = " ".join(getattr(current, "__notes__", ()))
+        where = f" ({notes})" if notes else ""
+        if isinstance(current, OSError) and current.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            target = f" {current.filename}" if current.filename else ""
+            return (f"cannot write{target}: {current.strerror or current}{where}; nothing stored before is lost, free"
+                    " some space and run the command again (it resumes)", 1)
+        if isinstance(current, OSError) and current.errno == errno.ENAMETOOLONG:
+            name = str(current.filename or "")
+            shown = f" {name[:60]}...({len(name)} characters)" if len(name) > 80 else f" {name}" if name else ""
+            return f"path{shown}: {current.strerror}; give a shorter path", 2
+        if isinstance(current, sqlite3.DatabaseError) and any(
+                text in str(current).lower() for text in ("disk is full", "disk i/o error")):
+            return (f"cannot write the results store{where}: {current} (a full disk or a file size limit); nothing"
+                    " stored before is lost, free some space and run the command again (it resumes)", 1)
+        current = current.__cause__ or current.__context__
+    return None
+
+
 def main() -> None:
-    """Entry point: click's usage errors (unknown option, wrong type, missing argument) become one line."""
+    """Entry point: click's usage errors (unknown option, wrong type, missing argument) become one line, and so do
+    an interrupt (SIGTERM, Ctrl-C: exit 130), a full disk (exit 1) and a path too long (exit 2)."""
     import signal
 
     signal.signal(signal.SIGTERM, _terminated)
+    if hasattr(signal, "SIGXFSZ"):  # past RLIMIT_FSIZE a write fails with EFBIG (one line) instead of a core dump
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     # typer vendors click; its UsageError is the base of BadParameter, which typer exports
     usage_error = typer.BadParameter.__mro__[1]
     try:
@@ -672,8 +633,16 @@ def main() -> None:
             sys.exit(0)
         print(f"error: {message}", file=sys.stderr)
         sys.exit(2)
-    except typer.Abort:
-        sys.exit(130)
+    except (typer.Abort, KeyboardInterrupt):
+        _stopped()
+    except Exception as error:
+        if _SIGNALLED:  # the interrupt came back as another error (CasADi wraps one raised inside an IPOPT callback)
+            _stopped()
+        failure = _environment_failure(error)
+        if failure is None:
+            raise
+        print(f"error: {' '.join(failure[0].split())}", file=sys.stderr)
+        sys.exit(failure[1])
     sys.exit(code if isinstance(code, int) else 0)
 
 
