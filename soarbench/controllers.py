@@ -9,6 +9,9 @@ A controller is any object with
 * optional ``trained_fidelities`` (tuple of "sixdof" / "pointmass"): the plants it was trained or
   tuned on; flying it on another is allowed, and every record and report marks it (metric
   ``off_training_fidelity``). Not declared: it claims nothing, nothing is marked,
+* optional ``training_scenario_digests`` (strings, ``Scenario.digest()``): the scenarios it was trained or
+  selected on; every record of one of them is marked in-sample (metric ``in_sample``). Not declared: it
+  claims nothing,
 * optional ``weights_files`` (paths): the files its behaviour is read from; without an explicit
   ``version`` the version is a hash of their bytes, so a retrained model is never confused with the old,
 * ``reset(scenario, seed)`` before each episode (a non-privileged controller gets a
@@ -291,6 +294,7 @@ def make_controller(spec: str, factory: Callable[[], Controller] | None = None) 
     if missing:
         raise ControllerNotFound(f"controller {spec!r} lacks {', '.join(missing)} (see soarbench.Controller)")
     trained_fidelities(controller)  # a bad declaration is refused here, before anything flies
+    training_scenarios(controller)
     return controller
 
 
@@ -388,6 +392,22 @@ def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
         raise ControllerLoadError(f"controller {getattr(controller, 'name', controller)!r}: trained_fidelities"
                                   f" must name {' or '.join(FIDELITIES)}, got {unknown[0]!r}")
     return tuple(str(name) for name in names)
+
+
+MAX_TRAINING_SCENARIOS = 100_000
+
+
+def training_scenarios(controller: Any) -> tuple[str, ...] | None:
+    """The scenario digests ``controller`` declares it was trained or selected on, or None (it declares none)."""
+    declared = getattr(controller, "training_scenario_digests", None)
+    if declared is None:
+        return None
+    digests = (declared,) if isinstance(declared, str) else tuple(declared)
+    if len(digests) > MAX_TRAINING_SCENARIOS or not all(isinstance(d, str) and 0 < len(d) <= 64 for d in digests):
+        raise ControllerLoadError(f"controller {getattr(controller, 'name', controller)!r}: training_scenario_digests"
+                                  f" must be at most {MAX_TRAINING_SCENARIOS} scenario digests (strings), got"
+                                  f" {declared!r:.80}")
+    return digests
 
 
 def is_privileged(controller: Any) -> bool:

@@ -185,12 +185,13 @@ def from_sb3(path: str | Path, algo: str = "SAC", name: str | None = None, versi
         version: default the sha256 of the file's bytes (first 16 hex).
         deterministic: ``model.predict(obs, deterministic=...)``; True flies the policy's mean action.
 
-    The controller declares ``trained_fidelities`` from the ``manifest.json`` beside the file when
-    that manifest (``soarbench train sb3``) lists this file with its hash (:func:`manifest_fidelity`);
-    otherwise it claims nothing.
+    The controller declares ``trained_fidelities`` and ``training_scenario_digests`` from the
+    ``manifest.json`` beside the file when that manifest (``soarbench train sb3``) lists this file with its
+    hash (:func:`manifest_fidelity`); otherwise it claims nothing.
     """
     model = load_model(path, algo)
     trained = manifest_fidelity(path)
+    training = manifest_training_digests(path) if trained is not None else None
 
     def policy(obs: np.ndarray) -> np.ndarray:
         action, _ = model.predict(obs, deterministic=deterministic)
@@ -200,7 +201,22 @@ def from_sb3(path: str | Path, algo: str = "SAC", name: str | None = None, versi
     controller = PolicyController(policy, label, version or file_version(path))
     if trained is not None:
         controller.trained_fidelities = (trained,)  # type: ignore[attr-defined]
+    if training is not None:  # its records on these scenarios are marked in-sample
+        controller.training_scenario_digests = training  # type: ignore[attr-defined]
     return controller
+
+
+def manifest_training_digests(path: str | Path) -> tuple[str, ...] | None:
+    """The training scenarios' digests of the manifest beside ``path`` (``training_scenario_digests``), or
+    None where it records none; call it only after :func:`manifest_fidelity` found the file listed."""
+    try:
+        manifest = json.loads(Path(path).with_name("manifest.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    digests = manifest.get("training_scenario_digests") if isinstance(manifest, dict) else None
+    if not (isinstance(digests, list) and all(isinstance(d, str) for d in digests)):
+        return None
+    return tuple(digests)
 
 
 def manifest_fidelity(path: str | Path) -> str | None:

@@ -236,6 +236,18 @@ def test_sb3_model_flown_off_its_training_fidelity_is_marked(trained, tmp_path):
     assert not hasattr(from_sb3(alone), "trained_fidelities")
 
 
+def test_sb3_model_flown_on_its_training_suite_is_in_sample_and_elsewhere_not(trained, tmp_path):
+    """Issue 28.5: the records of a model on the scenarios it was trained on are marked in-sample."""
+    spec = f"sb3:SAC:{trained / 'model_0.zip'}"
+    for suite in ("paper-t2", "paper-t5"):  # trained on paper-t2
+        soarbench("run", "--suite", suite, "--controller", spec, "--fidelity", "pointmass", "--results", "res",
+                  cwd=tmp_path)
+    rows = [json.loads(line) for line in soarbench("results", "res", "--json", cwd=tmp_path).stdout.splitlines()]
+    assert {(row["suite"], row["in_sample"]) for row in rows} == {("paper-t2", True), ("paper-t5", False)}
+    table = soarbench("results", "res", cwd=tmp_path).stdout
+    assert "§" in table  # the in-sample mark on the paper-t2 row
+
+
 def test_a_model_loaded_as_another_algorithm_is_one_line(tmp_path):
     """Issue 28.13a: a PPO file loaded as SAC raised AttributeError: 'NoneType' object has no attribute ..."""
     import stable_baselines3

@@ -44,6 +44,11 @@ class TD3Controller:
         # the plant its manifest says it was trained on; manifests without one are the paper's 6-DOF
         training = self.actor.manifest.get("training") or {}
         self.trained_fidelities = (str(training.get("fidelity", "sixdof")),)
+        # the scenarios it learnt on, and those it was selected on (a chosen agent): its records there are in-sample
+        chosen = self.actor.manifest.get("chosen") or {}
+        self.training_scenario_digests = tuple(d for d in (training.get("scenario_digest"),
+                                                           *(chosen.get("selection_scenario_digests") or ()))
+                                               if isinstance(d, str))
 
     @classmethod
     def population(cls) -> tuple[int, ...]:

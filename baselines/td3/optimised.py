@@ -161,6 +161,9 @@ class _AugmentedTD3(TD3Controller):
             parts += [self.correction.strong.sha256, self.correction.weak.sha256]
         if self.side not in (None, CLOCKWISE):  # the clockwise side is what symmetry always fed: same versions
             parts.append(f"side={self.side}")
+        if self.correction is not None:  # the k sweep's flights trained the module: in-sample for it
+            starts = (self.correction.strong.network.manifest.get("training") or {}).get("starts") or ()
+            self.training_scenario_digests = (*self.training_scenario_digests, *sweep_digests(starts))
         # one hash of every file and switch that changes behaviour
         self.version = hashlib.sha256("|".join(parts).encode()).hexdigest()[:12]
 
@@ -254,11 +257,21 @@ def fly_scales(actor: ActorPolicy, scenario: Scenario, k_values: Sequence[float]
     return totals.tolist(), w0
 
 
+def sweep_scenario(x: float, y: float) -> Scenario:
+    """The k sweep's flight from start (x, y) m: the training thermal, heading +x, h0 = 100 m, V0 = 8 m/s."""
+    return replace(training_scenario(), name=f"k-sweep-{x:g}-{y:g}", start=StartState(x=x, y=y))
+
+
+def sweep_digests(starts: Sequence[Sequence[float]]) -> tuple[str, ...]:
+    """The scenario digests of the k sweep's flights from ``starts`` ((x, y) m each)."""
+    return tuple(sweep_scenario(float(x), float(y)).digest() for x, y in starts)
+
+
 def _sweep_start(args: tuple[str, tuple[float, float], tuple[float, ...], str]) -> dict[str, Any]:
     actor_path, (x, y), k_values, fidelity = args
     torch.set_num_threads(1)
     actor = _cached_actor(actor_path)
-    scenario = replace(training_scenario(), name=f"k-sweep-{x:g}-{y:g}", start=StartState(x=x, y=y))
+    scenario = sweep_scenario(x, y)
     rewards, w0 = fly_scales(actor, scenario, k_values, fidelity)
     return {"x": x, "y": y, "w0": w0, "rewards": rewards}
 
@@ -353,8 +366,29 @@ def fit_branch(w: Sequence[float], k: Sequence[float], seed: int = 0, iterations
         with torch.no_grad():
             rmse = float(torch.sqrt(torch.mean((module(x) - y) ** 2)))
     record = {"pairs": int(len(w_arr)), "rmse_log10_k": rmse, "constant_fallback": constant,
-              "iterations": 0 if constant else iterations, "learning_rate": learning_rate, "seed": seed}
+              "iterations": 0 if constant else iterations, "learning_rate": learning_rate, "seed": seed,
+              **fit_quality(w_arr, target, module.eval())}
     return module.eval(), record
+
+
+def fit_quality(w: np.ndarray, target: np.ndarray, module: torch.nn.Module) -> dict[str, float]:
+    """How much of the labels' variance (log10 k) the fit explains, and how much any function of w could.
+
+    ``r2``: 1 - SSE/SST of the fitted network. ``explainable_share``: 1 - (variance within groups of
+    equal w)/SST: starts at the same updraft (the same radius of a round thermal, other bearings) can
+    want different k, and no function of w can tell them apart, so this is the most any w -> k fit can
+    reach. Both NaN with fewer than two pairs or labels without variance.
+    """
+    if len(w) < 2 or float(np.var(target)) == 0.0:
+        return {"r2": math.nan, "explainable_share": math.nan}
+    with torch.no_grad():
+        fitted = module(torch.as_tensor(feature(w), dtype=torch.float32).reshape(-1, 1)).numpy().ravel()
+    total = float(np.sum((target - target.mean()) ** 2))
+    within = 0.0
+    for value in np.unique(np.round(w, 9)):
+        group = target[np.round(w, 9) == value]
+        within += float(np.sum((group - group.mean()) ** 2))
+    return {"r2": 1.0 - float(np.sum((target - fitted) ** 2)) / total, "explainable_share": 1.0 - within / total}
 
 
 @dataclass(frozen=True)

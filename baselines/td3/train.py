@@ -31,7 +31,8 @@ The "brief" protocol as implemented. Tags: [P] stated by the paper, [I] inferred
   every ``eval_every`` steps after the warm-up and once at the stop, the current actor flies one
   deterministic episode (no noise) on the training scenario; each seed keeps the actor snapshot with
   the best such return (``keep="best"``; ``keep="final"`` keeps the last actor), and ``chosen`` is
-  the seed whose kept actor has the best evaluation return (ties: lower seed).
+  the seed whose kept actor has the best mean energy gain over Table 2's four starts, the paper's four
+  initial positions (:mod:`baselines.td3.select`; ties: lower seed).
 
 Outputs in ``out_dir``: ``seed_<s>.safetensors`` + ``seed_<s>.json`` (the kept actor, see
 :mod:`baselines.td3.policy`), ``seed_<s>_episodes.csv`` (every training episode's return),
@@ -56,6 +57,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from baselines.td3.select import select
 from soarbench.harness.executors import process_pool
 from soarbench.model.plant import check_fidelity
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
@@ -405,27 +407,6 @@ def _sb3_version() -> str:
     return stable_baselines3.__version__
 
 
-def choose_best(results: Sequence[SeedResult]) -> SeedResult:
-    """The seed whose kept actor has the best deterministic training-scenario return (ties: lower seed)."""
-    return sorted(results, key=lambda r: (-r.eval_return, r.seed))[0]
-
-
-def write_chosen(result: SeedResult, out_dir: str | Path) -> Path:
-    """Copy ``seed_<s>.*`` to ``chosen.*`` (same bytes, so the same hash); returns the manifest path."""
-    out = Path(out_dir)
-    source = Path(result.policy_path)
-    manifest = json.loads(source.read_text())
-    weights = source.with_name(manifest["weights"]).read_bytes()
-    (out / "chosen.safetensors").write_bytes(weights)
-    manifest["weights"] = "chosen.safetensors"
-    manifest["name"] = "td3-chosen"
-    manifest["chosen"] = {"from": source.name, "seed": result.seed,
-                          "rule": "best deterministic training-scenario return of the kept actors [C]"}
-    target = out / "chosen.json"
-    target.write_text(json.dumps(manifest, indent=2) + "\n")
-    return target
-
-
 def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", max_steps: int = 60_000,
               out_dir: str | Path = DEFAULT_OUT, jobs: int = 1,
               progress: Callable[[ProgressUpdate], None] | None = None,
@@ -471,9 +452,10 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
                     results.append(future.result())
             _drain(updates, progress)
         results.sort(key=lambda r: seeds.index(r.seed))
-    best = choose_best(results)
-    chosen = write_chosen(best, out)
-    summary = TrainingSummary(config, tuple(results), best.seed, str(chosen), str(out),
+    # the paper's selection: the best mean over Table 2's four starts (baselines.td3.select)
+    best, _ = select(out, seeds=[r.seed for r in results], fidelity=config.fidelity)
+    chosen = out / "chosen.json"
+    summary = TrainingSummary(config, tuple(results), best, str(chosen), str(out),
                               round(time.perf_counter() - started, 2), jobs)
     (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
     return summary
@@ -491,5 +473,5 @@ def _drain(updates: Any, progress: Callable[[ProgressUpdate], None] | None) -> N
 
 __all__ = [
     "DEFAULT_OUT", "LogLinearSchedule", "ProgressUpdate", "SeedResult", "TrainingConfig", "TrainingSummary",
-    "choose_best", "moving_average", "plateau_reached", "train_seed", "train_td3", "write_chosen",
+    "moving_average", "plateau_reached", "train_seed", "train_td3",
 ]

@@ -142,6 +142,7 @@ class _Host:
                 is_privileged,
                 make_controller,
                 trained_fidelities,
+                training_scenarios,
                 version_note,
             )
         except BaseException as error:  # noqa: BLE001
@@ -164,10 +165,12 @@ class _Host:
                                           f" ({declared!r:.40}, {again!r:.40}): it must be one stable string")
             name = getattr(controller, "name", None)
             fidelities = trained_fidelities(controller)
+            training = training_scenarios(controller)
             info = {
                 "version": version, "name": name if isinstance(name, str) else None,
                 "privileged": is_privileged(controller), "note": version_note(spec, controller),
                 "trained_fidelities": list(fidelities) if fidelities is not None else None,
+                "training_scenario_digests": list(training) if training is not None else None,
                 "decision_time_budget_s": float(getattr(controller, "decision_time_budget_s", 0.0)),
                 "reset_time_budget_s": float(getattr(controller, "reset_time_budget_s", 0.0)),
             }
@@ -484,6 +487,10 @@ def _checked_info(info: Any, spec: str) -> dict[str, Any]:
     fidelities = info.get("trained_fidelities")
     if fidelities is not None and not (isinstance(fidelities, list) and all(isinstance(f, str) for f in fidelities)):
         raise refuse("trained_fidelities must be names")
+    training = info.get("training_scenario_digests")
+    if training is not None and not (isinstance(training, list) and len(training) <= 100_000
+                                     and all(isinstance(d, str) and 0 < len(d) <= 64 for d in training)):
+        raise refuse("training_scenario_digests must be scenario digests (strings)")
     budgets = {}
     for key in ("decision_time_budget_s", "reset_time_budget_s"):
         value = info.get(key)
@@ -492,7 +499,8 @@ def _checked_info(info: Any, spec: str) -> dict[str, Any]:
         budgets[key] = float(value)
     return {"version": version, "name": name, "privileged": info.get("privileged") is True,
             "note": note if isinstance(note, str) else None,
-            "trained_fidelities": tuple(fidelities) if fidelities is not None else None, **budgets}
+            "trained_fidelities": tuple(fidelities) if fidelities is not None else None,
+            "training_scenario_digests": tuple(training) if training is not None else None, **budgets}
 
 
 if __name__ == "__main__":

@@ -25,6 +25,8 @@ Measured at flight time, not functions of the trajectory (:data:`FLIGHT_METRICS`
 * ``off_training_fidelity``: 1 if the episode flew a fidelity (plant) the controller does not declare
   in its ``trained_fidelities`` (``soarbench.controllers``), 0 if it flew one it declares, NaN if it
   declares none. The runner sets it from the controller.
+* ``in_sample``: 1 if the episode's scenario digest is one the controller declares it was trained or
+  selected on (``training_scenario_digests``, ``soarbench.controllers``), 0 if not, NaN if it declares none.
 * ``time_budget_s``: the run's per-decision time budget (``--time-budget``) the episode flew under: a
   run parameter kept with the record, so a result is never read without the budget it was flown with.
 """
@@ -51,10 +53,11 @@ if TYPE_CHECKING:
 ENTRY_POINT_GROUP = "soarbench.metrics"
 CAPTURE_WINDOW_S = 30.0
 OFF_TRAINING_FIDELITY = "off_training_fidelity"
+IN_SAMPLE = "in_sample"
 TIME_BUDGET = "time_budget_s"
 METRICS_VERSION_KEY = "metrics_version"  # the key of the versions beside the metrics in the store
 # measured while flying (wall clock, the controller, the run's options): never from the trajectory
-FLIGHT_METRICS = ("decision_time_ms", "decision_time_max_ms", OFF_TRAINING_FIDELITY, TIME_BUDGET)
+FLIGHT_METRICS = ("decision_time_ms", "decision_time_max_ms", OFF_TRAINING_FIDELITY, IN_SAMPLE, TIME_BUDGET)
 
 
 class MetricPluginWarning(UserWarning):
@@ -118,6 +121,13 @@ class MetricSpec:
 def thermal_geometry(air: Air, t: np.ndarray, h: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """For each thermal: (centre x, centre y, radius) at the given times and altitudes (m)."""
     return [(*thermal.centre(t), np.asarray(thermal.core_radius(h), dtype=float)) for thermal in thermals_of(air)]
+
+
+def in_sample(training: Sequence[str] | None, scenario_digest: str) -> float:
+    """The ``in_sample`` metric (module docstring) from the declared training scenario digests."""
+    if training is None:
+        return math.nan
+    return 1.0 if scenario_digest in training else 0.0
 
 
 def off_training_fidelity(trained: Sequence[str] | None, fidelity: str) -> float:

@@ -53,6 +53,7 @@ from soarbench.controllers import (
     controller_version,
     is_privileged,
     trained_fidelities,
+    training_scenarios,
 )
 from soarbench.flight import Flight, FlightObservation, clip_command
 from soarbench.harness import workers
@@ -65,11 +66,13 @@ from soarbench.harness.host import (
     command_values,
 )
 from soarbench.harness.metrics import (
+    IN_SAMPLE,
     OFF_TRAINING_FIDELITY,
     TIME_BUDGET,
     decision_time_metrics,
     evaluate_metrics,
     failure_note,
+    in_sample,
     off_training_fidelity,
 )
 from soarbench.harness.records import EpisodeRecord, Status
@@ -243,6 +246,7 @@ class _Local:
         self.privileged = is_privileged(controller)
         self.version = controller_version(controller)
         self.trained = trained_fidelities(controller)
+        self.training = training_scenarios(controller)
         # a controller that plans (an optimiser) may declare longer budgets; its decision times are recorded
         self.decision_budget = max(task.time_budget_s, float(getattr(controller, "decision_time_budget_s", 0.0)))
         self.reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR,
@@ -275,6 +279,7 @@ class _Hosted:
     def __init__(self, host: HostedController, record_id: str, task: EpisodeTask) -> None:
         self.host, self.record_id, self.privileged = host, record_id, False
         self.version, self.trained = host.info["version"], host.info["trained_fidelities"]
+        self.training = host.info["training_scenario_digests"]
         self.decision_budget = max(task.time_budget_s, host.info["decision_time_budget_s"])
         self.reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR, host.info["reset_time_budget_s"])
 
@@ -498,6 +503,7 @@ def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
         metrics = {}
     # flying a plant the controller was not trained for is allowed, and marked in every record
     metrics[OFF_TRAINING_FIDELITY] = off_training_fidelity(pilot.trained, task.fidelity)
+    metrics[IN_SAMPLE] = in_sample(pilot.training, task.scenario.digest())  # flown on a training scenario?
     metrics[TIME_BUDGET] = float(task.time_budget_s)
     return EpisodeRecord(
         suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),

@@ -207,6 +207,17 @@ def ordered_controllers(ids: Iterable[ControllerId], roles: Sequence[str] = ()) 
     return sorted(set(ids), key=lambda cid: (*controller_sort_key(cid[0], roles), cid[1]))
 
 
+def populations(ids: Iterable[ControllerId]) -> dict[str, list[ControllerId]]:
+    """Training-seed populations among ``ids``: base name -> its members ``base@N`` (two or more seeds)."""
+    groups: dict[str, list[ControllerId]] = defaultdict(list)
+    for cid in ids:
+        base, at, seed = cid[0].rpartition("@")
+        if at and seed.isdigit():
+            groups[base].append(cid)
+    return {base: sorted(group, key=lambda cid: int(cid[0].rpartition("@")[2]))
+            for base, group in sorted(groups.items()) if len(group) >= 2}
+
+
 def privileged_ids(records: Iterable[EpisodeRecord]) -> set[ControllerId]:
     """Controllers of which any record is privileged (it read the true air)."""
     return {controller_id(r) for r in records if r.privileged}

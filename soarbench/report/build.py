@@ -226,6 +226,11 @@ LEADERBOARD_INTRO = (
     " 0 = the ceiling). Only competitors are ranked: the privileged controllers ({mark}, they read the true"
     " air) and the optimal-control references are listed apart below the ranked rows. Controllers without any"
     " S come last, with the reason.")
+POPULATION_NOTE = (
+    "a trained agent is ranked as its population: every training seed flown ({}) pooled into one entry, its S"
+    " the IQM over training seeds x episodes, the interval from resampling the runs within each scenario, so"
+    " the training seeds' spread gives it width even on deterministic scenarios (Agarwal et al. 2021: the run"
+    " is the unit). The unsuffixed name is the one selected agent, ranked on its own.")
 BY_ENERGY = ("No {ref} and {opt} records on these flights, so there is no S: this table ranks by the mean scored"
              " energy gain ΔE (J/kg, bootstrap 95 % interval) instead.")
 
@@ -313,8 +318,19 @@ def _leaderboard_section(context: _Context) -> Section:
     for fidelity in sorted({r.fidelity for r in records}, key=_fidelity_order):
         ids = _ordered_ids(context, [r for r in records if r.fidelity == fidelity])
         by_energy = not any(i in context.scores.scores for cid in ids for i in by_group[(fidelity, cid)])
+        populations = an.populations(ids)
+        members = {cid for group in populations.values() for cid in group}
         entries = [_leaderboard_entry(context, fidelity, cid, by_group[(fidelity, cid)], regrets, by_energy)
-                   for cid in ids]
+                   for cid in ids if cid not in members]
+        for base, group in populations.items():
+            cid = (f"{base}@all", f"{len(group)} seeds")
+            context.labels[cid] = f"{base}@all ({len(group)} training seeds)"
+            indices = sorted(i for member in group for i in by_group[(fidelity, member)])
+            entries.append(_leaderboard_entry(context, fidelity, cid, indices, regrets, by_energy))
+        if populations:
+            blocks.append(Paragraph(POPULATION_NOTE.format(", ".join(
+                f"{base}@all: {', '.join(context.labels[m] for m in group)}" for base, group in populations.items())),
+                lead=f"Populations ({fidelity}):"))
         suffix = "" if fidelity == SIXDOF else f"-{_slug(fidelity)}"
         if by_energy:
             blocks.append(Paragraph(BY_ENERGY.format(**names), lead=f"Ranked by ΔE ({fidelity}):"))
@@ -751,13 +767,15 @@ def _paper_section(context: _Context) -> Section:
         # the sixdof (the paper's plant) table keeps the plain id; another fidelity's gets a suffix
         suffix = "" if table.fidelity in (SIXDOF, "") else f"-{_slug(table.fidelity)}"
         fidelity_text = table.fidelity or "—"
-        header = ["scenario", "parameter", *(context.label(cid, fidelity=table.fidelity) for cid in table.controllers),
+        # the training seeds' agents (name@N) are judged together below ("Over the training seeds")
+        members = {cid for group in an.populations(table.controllers).values() for cid in group}
+        shown = [cid for cid in table.controllers if cid not in members]
+        header = ["scenario", "parameter", *(context.label(cid, fidelity=table.fidelity) for cid in shown),
                   "paper expects", "reproduces?"]
         rows = []
         for row in table.rows:
             rows.append((cell(row.scenario_name), cell(row.parameter),
-                         *(_paper_cell(row.by_controller.get(cid), table.airspeeds)
-                           for cid in table.controllers),
+                         *(_paper_cell(row.by_controller.get(cid), table.airspeeds) for cid in shown),
                          cell("; ".join(row.checks) or "not stated"),
                          cell(row.verdict.text, row.verdict.style)))
         blocks: list = [
@@ -801,7 +819,35 @@ def _paper_section(context: _Context) -> Section:
                                                       "reproduces?"),
                                    tuple(overview), caption="Overview of the paper's tables whose suites the"
                                                             " records hold, one row per fidelity flown."))
+    population = _population_section(context)
+    if population is not None:
+        section.children.insert(0, population)
     return section
+
+
+def _population_section(context: _Context) -> Section | None:
+    """Every check of Tables 2-6 over the training seeds (td3@N, optimised-td3@N), "holds for k/n"."""
+    seeds = paper.population_seeds(context.records)
+    if len(seeds) < 2:
+        return None
+    findings = paper.population_findings(context.records)
+    mark = {True: "Y", False: "n", None: "?"}
+    rows = tuple((cell(f"Table {item.table[1:]}"), cell(item.where), cell(item.check),
+                  *(cell(mark[value]) for _, value in item.per_seed),
+                  cell(f"{item.held}/{len(item.per_seed)}", "num"),
+                  cell(item.verdict, {"reproduces": "yes", "does not reproduce": "no"}.get(item.verdict, "na")))
+                 for item in findings)
+    header = ("table", "where", "check", *(f"s{seed}" for seed in seeds), "holds for", "verdict")
+    return Section("paper-population", "Over the training seeds", [
+        Paragraph(paper.POPULATION_RULE + ". Y: holds for that seed, n: does not, ?: cannot be checked (an agent"
+                  " of that seed is missing). The tables below show the selected agent only; these rows are the"
+                  " findings stated over every seed flown.", lead="Rule, fixed before looking:"),
+        Paragraph("Table 2's four starts are the selection flights of the unsuffixed td3 (the best mean over"
+                  " them, baselines/td3/select.py): for the selected agent they are in-sample; every other"
+                  " table is out of sample.", lead="Selection:"),
+        Table("paper-population", header, rows,
+              caption=f"Each paper check with the agents of training seeds {', '.join(map(str, seeds))}."),
+    ])
 
 
 def _other_suites_section(context: _Context) -> Section | None:
@@ -1016,9 +1062,19 @@ def _context(records: Sequence[EpisodeRecord], roles: dict[str, str] | None, n_r
     )
     context.off_fidelity = {(an.controller_id(r), r.fidelity) for r in ordered if r.off_training_fidelity}
     context.trained = training_digests(ordered)
-    context.in_sample = {i for i, r in enumerate(ordered)
-                         if r.scenario_digest in context.trained.get(an.controller_id(r), ())}
+    context.in_sample = {i for i, r in enumerate(ordered) if in_sample(r, context.trained)}
     return context
+
+
+def in_sample(record: EpisodeRecord, trained: dict[an.ControllerId, frozenset[str]]) -> bool | None:
+    """Whether ``record`` flew a scenario its controller was trained or selected on: its ``in_sample``
+    metric where the controller declared its training scenarios when it flew, else what ``trained``
+    (:func:`training_digests`) knows; None when neither tells."""
+    flown = record.metrics.get("in_sample", math.nan)
+    if math.isfinite(flown):
+        return flown == 1.0
+    digests = trained.get(an.controller_id(record))
+    return None if digests is None else record.scenario_digest in digests
 
 
 def _manifest_digests(folder: Path | None) -> dict[str, frozenset[str]]:
@@ -1052,7 +1108,8 @@ def training_digests(records: Iterable[EpisodeRecord]) -> dict[an.ControllerId, 
 
     The records carry no training scenario, so this knows the shipped TD3 actor only: a controller named
     as one of :data:`SHIPPED_TD3`, or whose version is a shipped TD3 manifest's weights hash, was trained
-    on ``soarbench.env.training_scenario()`` (its digest today) and the scenarios its manifest names.
+    on ``soarbench.env.training_scenario()`` (its digest today) and the scenarios its manifest names; the
+    selected agent (the unsuffixed names) also on the flights it was selected on (``chosen.json``).
     """
     by_version = _manifest_digests(shipped_learning_curves())
     out = {}
@@ -1060,8 +1117,25 @@ def training_digests(records: Iterable[EpisodeRecord]) -> dict[an.ControllerId, 
         digests = set(by_version.get(cid[1], ()))
         if cid[0] in SHIPPED_TD3 or cid[1] in by_version:
             digests.add(_training_scenario_digest())
+            if cid[0] in SHIPPED_TD3:  # the selected agent was chosen on these flights: in-sample for it too
+                digests |= _selection_digests(shipped_learning_curves())
             out[cid] = frozenset(digests)
     return out
+
+
+@functools.cache
+def _selection_digests(folder: Path | None) -> frozenset[str]:
+    """The scenarios the shipped ``chosen`` TD3 agent was selected on (its manifest's ``selection_suite``)."""
+    import json
+
+    from soarbench.scenarios import SuiteError, load_suite
+
+    try:
+        chosen = json.loads((folder / "chosen.json").read_text(encoding="utf-8")).get("chosen") or {}
+        suite = load_suite(str(chosen["selection_suite"]))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, SuiteError):
+        return frozenset()
+    return frozenset(scenario.digest() for scenario in suite.scenarios)
 
 
 @dataclass(frozen=True)

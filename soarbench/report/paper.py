@@ -499,3 +499,72 @@ def _paper_table(key: str, finding: Finding, fidelity: str, suite_records: Seque
         verdict = _combine(row_results + table_results)
     return PaperTable(finding, fidelity, tuple(ids), tuple(rows), tuple(table_checks), verdict,
                       tuple(notes), spec.airspeeds)
+
+
+# ------------------------------------------------------------------------------- over the seeds
+
+# The rule a finding over the trained population is judged by, fixed before any seed was looked at [C]:
+# a finding "holds" for a seed when its check passes with that seed's agents in the TD3 roles; over all
+# the seeds flown, it reproduces when it holds for at least 4 in 5 of them, is mixed for 2-3 in 5, and
+# does not reproduce for at most 1 in 5; n/a when a seed's check cannot be made.
+POPULATION_RULE = ("a finding reproduces when it holds for ≥ 4/5 of the training seeds, is mixed for 2–3/5,"
+                   " does not reproduce for ≤ 1/5 (each seed's own td3@N and optimised-td3@N in the roles)")
+
+
+@dataclass(frozen=True)
+class PopulationFinding:
+    """One check of one paper table, evaluated with each training seed's agents in the TD3 roles."""
+
+    table: str  # "t2" ... "t6"
+    where: str  # the scenario's parameter, or "table" for a table-wide check
+    check: str
+    per_seed: tuple[tuple[int, bool | None], ...]
+
+    @property
+    def held(self) -> int:
+        return sum(1 for _, value in self.per_seed if value is True)
+
+    @property
+    def verdict(self) -> str:
+        """By :data:`POPULATION_RULE`."""
+        values = [value for _, value in self.per_seed]
+        if not values or any(value is None for value in values):
+            return "n/a"
+        share = self.held / len(values)
+        return "reproduces" if share >= 0.8 - 1e-12 else "mixed" if share >= 0.4 - 1e-12 else "does not reproduce"
+
+
+def population_seeds(records: Sequence[EpisodeRecord]) -> tuple[int, ...]:
+    """The training seeds N whose ``td3@N`` flew the paper suites in ``records``."""
+    seeds = {int(r.controller.rpartition("@")[2]) for r in records
+             if r.controller.startswith(f"{TD3}@") and r.controller.rpartition("@")[2].isdigit()
+             and r.suite.startswith("paper-")}
+    return tuple(sorted(seeds))
+
+
+def population_findings(records: Sequence[EpisodeRecord], fidelity: str = "sixdof") -> list[PopulationFinding]:
+    """Every check of Tables 2-6 with each seed's agents (``td3@N``, ``optimised-td3@N``) in the roles."""
+    seeds = population_seeds(records)
+    flown = [r for r in records if r.fidelity == fidelity]
+    values: dict[tuple[str, str, str], list[tuple[int, bool | None]]] = defaultdict(list)
+    order: list[tuple[str, str, str]] = []
+    for seed in seeds:
+        roles = {TD3: f"{TD3}@{seed}", OPTIMISED: f"{OPTIMISED}@{seed}"}
+        for table in paper_tables(flown, roles):
+            if table.fidelity != fidelity:
+                continue
+            key = table.finding.table
+            for row in table.rows:
+                checks = _SPECS[key].checks(row.scenario)
+                for check in checks:
+                    item = (key, row.parameter, check.label)
+                    if item not in values:
+                        order.append(item)
+                    values[item].append((seed, check.test(row.outcomes)))
+            for (label, _, test) in _SPECS[key].table_checks:
+                item = (key, "table", label)
+                if item not in values:
+                    order.append(item)
+                values[item].append((seed, test(table.rows) if table.rows else None))
+    return [PopulationFinding(table, where, check, tuple(values[(table, where, check)]))
+            for table, where, check in order]
