@@ -304,14 +304,13 @@ def results(
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))
     if as_json:
-        from soarbench.report.analysis import controller_id, energy_gain, normalised_scores, regrets, survived
-        from soarbench.report.build import training_digests
+        from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
+        from soarbench.report.build import in_sample, training_digests
 
         scores = normalised_scores(records)
         regret = regrets(records)
         trained = training_digests(records)
         for i, r in enumerate(records):
-            digests = trained.get(controller_id(r))
             print(json.dumps({
                 "suite": r.suite, "controller": r.controller, "controller_version": r.controller_version,
                 "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
@@ -326,7 +325,7 @@ def results(
                 "off_training_fidelity": (None if not math.isfinite(r.metrics.get("off_training_fidelity", math.nan))
                                           else r.off_training_fidelity),
                 # true: a trained controller flown on its training scenario; null: no training scenario known
-                "in_sample": None if digests is None else r.scenario_digest in digests,
+                "in_sample": in_sample(r, trained),
                 "metrics": {name: _json_number(value) for name, value in sorted(r.metrics.items())},
             }, sort_keys=True))
         for line in scores.beats:
@@ -644,6 +643,8 @@ def main() -> None:
             raise
         print(f"error: {' '.join(failure[0].split())}", file=sys.stderr)
         sys.exit(failure[1])
+    if code == 130:  # typer returns 130, silently, for a KeyboardInterrupt (Ctrl-C, or SIGTERM via _terminated)
+        _stopped()
     sys.exit(code if isinstance(code, int) else 0)
 
 
