@@ -14,6 +14,11 @@ import typer
 from soarbench.cli_support import console, fail, load_suites, open_store
 
 
+# One solve per seed of a turbulent scenario takes ~10-50 min on two cores: 10000 seeds is already years of
+# solving, so a larger number is a typo (10^21 once started solving), refused before anything runs [C].
+MAX_SEEDS = 10_000
+
+
 def register(app: typer.Typer) -> None:
     """Add ``soarbench optimal`` to the CLI (the ``soarbench.commands`` entry point)."""
     app.command()(optimal)
@@ -79,8 +84,10 @@ def optimal(
         if name not in REFERENCES:
             fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
     suites = load_suites(suite)
-    if max_seeds is not None and max_seeds < 1:
-        fail(f"--max-seeds must be >= 1, got {max_seeds}")
+    if max_seeds is not None and not 1 <= max_seeds <= MAX_SEEDS:
+        most = max((len(seeds) for s in suites for _, seeds in s.entries), default=0)
+        fail(f"--max-seeds must be in [1, {MAX_SEEDS}], got {max_seeds} (these suites' scenarios have at most"
+             f" {most} seeds)")
     entries = [(s.name, flight, seeds[:max_seeds]) for s in suites for flight, seeds in s.entries]
     if scenario is not None:
         entries = _only_scenarios(entries, scenario, suite)
