@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test bench paper lint clean
+.PHONY: venv test test-fast bench paper lint clean
 
 venv: $(STAMP)
 
@@ -19,6 +19,11 @@ $(STAMP): pyproject.toml
 # --dist loadgroup: tests that share one expensive optimal-control solve (xdist_group) run on one worker.
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup
+
+# Everything but the tests marked slow (NLP solves, the browser, training, kill -9 / SIGTERM and hostile runs:
+# tests/conftest.py and @pytest.mark.slow); make test still runs them all.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow"
 
 # The main job: the paper suite with every registered non-expensive controller, its optimal-control
 # references (shipped with soarbench: each re-flown through the simulator and checked; nothing is solved, and

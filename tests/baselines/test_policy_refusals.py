@@ -12,9 +12,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("torch")
-
-from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network  # noqa: E402
+from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -54,6 +54,7 @@ def soarbench(*args):
                           timeout=600, check=False)
 
 
+@pytest.mark.slow
 def test_short_training_through_the_cli_writes_loadable_files(tmp_path):
     result = soarbench("train", "td3", "--seeds", "1", "--fidelity", "pointmass", "--max-steps", "300",
                        "--out", str(tmp_path))
@@ -89,6 +90,7 @@ def test_bad_training_options_get_one_line_and_exit_2(args, field):
     assert result.stdout.strip() == ""  # not even an empty progress bar before the error
 
 
+@pytest.mark.slow
 def test_training_with_updates_is_deterministic(tmp_path):
     config = TrainingConfig(learning_starts=100, batch_size=32, eval_every=100)
     hashes = []

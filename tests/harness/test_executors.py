@@ -78,6 +78,7 @@ def _until_stored(child: subprocess.Popen, results: Path, count: int) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
     results = tmp_path / "results"
     suite = Path(__file__).with_name("slow_suite.toml")
@@ -103,6 +104,7 @@ def test_kill_9_then_rerun_gives_the_uninterrupted_rows(tmp_path):
         assert len(keys) == len(set(keys))
 
 
+@pytest.mark.slow
 def test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored(tmp_path):
     results = tmp_path / "results"
     suite = Path(__file__).with_name("slow_suite.toml")

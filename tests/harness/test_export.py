@@ -74,7 +74,8 @@ def test_trajectory_csv_export_is_a_long_table(tmp_path: Path) -> None:
 
 
 def test_parquet_export_reads_back(tmp_path: Path) -> None:
-    pq = pytest.importorskip("pyarrow.parquet")
+    import pyarrow.parquet as pq  # a hard dependency (pyproject.toml): never skipped
+
     records = [make_record(i) for i in range(7)]
     with ResultStore(tmp_path / "r.sqlite") as store:
         store.write(records)

@@ -297,6 +297,7 @@ def _assert_complete_and_resumable(store_path: Path, total: int, n_samples: int 
     return len(stored)
 
 
+@pytest.mark.slow
 def test_sigkill_during_a_write_loop_leaves_a_consistent_resumable_store(store_path: Path) -> None:
     total = 3000
     started = SPAWN.Event()
@@ -317,6 +318,7 @@ def test_sigkill_during_a_write_loop_leaves_a_consistent_resumable_store(store_p
     assert 40 <= stored < total, "the kill must land while the writer still had batches to go"
 
 
+@pytest.mark.slow
 def test_sigkill_inside_an_open_transaction_rolls_it_back(store_path: Path) -> None:
     inside = SPAWN.Event()
     writer = SPAWN.Process(target=_hang_inside_a_transaction, args=(str(store_path), inside))

@@ -53,7 +53,6 @@ def test_build_report_reads_the_store_read_only(store_path, tmp_path):
 
 
 def test_export_igc_command(store_path, tmp_path):
-    pytest.importorskip("aerofiles", reason="aerofiles not installed (pip install aerofiles)")
     out = tmp_path / "flight.igc"
     result = RUNNER.invoke(app, ["export-igc", str(store_path), "--episode", "paper-t2/t2-start/td3/0",
                                  "--out", str(out), "--lat", "47.5", "--lon", "-122.3"])

@@ -8,12 +8,10 @@ import math
 
 import numpy as np
 import pytest
+from aerofiles.igc import Reader  # a hard dependency (pyproject.toml): never skipped
 
-pytest.importorskip("aerofiles", reason="aerofiles not installed (pip install aerofiles)")
-from aerofiles.igc import Reader  # noqa: E402
-
-from soarbench.report import export_igc  # noqa: E402
-from soarbench.report.igc import geodetic_to_local, local_to_geodetic  # noqa: E402
+from soarbench.report import export_igc
+from soarbench.report.igc import geodetic_to_local, local_to_geodetic
 from tests.report import fixtures as fx  # noqa: E402
 
 # 0.001 minute of arc: 1.852 m of latitude; of longitude 1.852 cos(lat) m
