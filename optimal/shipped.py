@@ -27,8 +27,10 @@ same solves give the same bytes (``tests/optimal/test_shipped.py``).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import re
 import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -44,6 +46,13 @@ from soarbench.scenarios import Scenario
 
 SHIPPED_FILE = Path(__file__).parent / "data" / "references.json"
 FORMAT = 1
+# sha256 of SHIPPED_FILE as the maintainers exported it (``python -m optimal.shipped`` rewrites this line when it
+# writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
+# other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
+# the energy they really fly to) re-flies perfectly and would pass for the ceiling.
+SHIPPED_SHA256 = "7f59d9b3b4201202d1afc9265fa07c8e8b70526e09324fe0464116b59d3f1adc"
+# the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
+USER_SUPPLIED = "user-supplied references file"
 
 # The flown energy of an entry must match the shipped one to this (J/kg): the same commands through
 # the same Plant.step give the same flight to rounding (~1e-9 J/kg between compiled C and CasADi's
@@ -94,17 +103,51 @@ def _key_of(entry: Mapping[str, Any]) -> ShippedKey:
                       entry["reference_version"], entry["model_version"])
 
 
+def is_package_file(path: str | Path) -> bool:
+    """Whether ``path`` is the package's own shipped file (pinned by SHIPPED_SHA256), not a user's."""
+    try:
+        return Path(path).resolve() == SHIPPED_FILE.resolve()
+    except OSError:
+        return False
+
+
 def _read(path: Path) -> dict[str, Any]:
-    data = json.loads(path.read_text())
+    raw = path.read_bytes()
+    if is_package_file(path) and hashlib.sha256(raw).hexdigest() != SHIPPED_SHA256:
+        raise ValueError(f"{path}: the package's shipped references do not match the sha256 pinned in"
+                         f" optimal/shipped.py (SHIPPED_SHA256 {SHIPPED_SHA256[:12]}..., the file"
+                         f" {hashlib.sha256(raw).hexdigest()[:12]}...): changed after export; reinstall soarbench,"
+                         " or pass your own file as --shipped FILE (re-flown and marked user-supplied)")
+    data = json.loads(raw.decode("utf-8"))
     if data.get("format") != FORMAT:
         raise ValueError(f"{path}: shipped references format {data.get('format')!r}, this soarbench reads {FORMAT}")
     return data
 
 
+_warned: set[Path] = set()  # user files whose untrusted failures were already warned of (one line per file)
+
+
 def load_entries(path: str | Path = SHIPPED_FILE) -> dict[ShippedKey, dict[str, Any]]:
-    """The entries of a shipped file by key (an absent file has none)."""
+    """The entries of a shipped file by key (an absent file has none).
+
+    The package's file must match SHIPPED_SHA256. Any other file is user-supplied: each entry is marked
+    (``user_supplied``: its records say so in their message, :func:`result_of`), and its ``solver_failure``
+    entries are not taken at all (a failure cannot be re-flown, so it would be trusted blindly: the solve is
+    run instead), with one warning line on stderr per file.
+    """
     path = Path(path)
-    return {_key_of(e): e for e in _read(path)["entries"]} if path.exists() else {}
+    if not path.exists():
+        return {}
+    entries = _read(path)["entries"]
+    if is_package_file(path):
+        return {_key_of(e): e for e in entries}
+    kept = {_key_of(e): {**e, "user_supplied": path.name} for e in entries if e.get("status") == Status.OK}
+    failures = len(entries) - len(kept)
+    if failures and path.resolve() not in _warned:
+        _warned.add(path.resolve())
+        print(f"warning: --shipped {path}: {failures} solver_failure entr{'y' if failures == 1 else 'ies'} of a"
+              f" {USER_SUPPLIED} not trusted (a failure cannot be re-flown): solved instead", file=sys.stderr)
+    return kept
 
 
 def verify_tolerance(path: str | Path = SHIPPED_FILE) -> float:
@@ -279,7 +322,11 @@ def below_tracked_airframe(entries: Iterable[Mapping[str, Any]], scenarios: Mapp
 
 
 def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
-    """Write a shipped file: sorted, deterministic (module docstring), one entry per line."""
+    """Write a shipped file: sorted, deterministic (module docstring), one entry per line.
+
+    Writing the package's own file also pins it: the SHIPPED_SHA256 line of this module is rewritten to the
+    new file's sha256 (a maintainer's step, in a source checkout; commit both together).
+    """
     header = {"format": FORMAT, "resimulation_tolerance_J_per_kg": RESIMULATION_TOLERANCE,
               "turbulent_resimulation_tolerance_J_per_kg": TURBULENT_RESIMULATION_TOLERANCE,
               "verify_tolerance": VERIFY_TOLERANCE}
@@ -289,6 +336,17 @@ def write_entries(path: str | Path, entries: list[dict[str, Any]]) -> None:
     json.loads(text)  # the file is plain JSON
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(text)
+    if is_package_file(path):
+        pin(hashlib.sha256(text.encode("utf-8")).hexdigest())
+
+
+def pin(digest: str, module: Path = Path(__file__)) -> None:
+    """Rewrite this module's SHIPPED_SHA256 line to ``digest`` (the exporter's step: the code pins the data)."""
+    source = module.read_text()
+    pinned, count = re.subn(r'^SHIPPED_SHA256 = "[0-9a-f]*"$', f'SHIPPED_SHA256 = "{digest}"', source, flags=re.M)
+    if count != 1:
+        raise RuntimeError(f"{module}: no single SHIPPED_SHA256 line to pin the shipped file's sha256 in")
+    module.write_text(pinned)
 
 
 def _where(entry: Mapping[str, Any]) -> str:
@@ -307,7 +365,9 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
                   command_names=("pitch_cmd", "roll_cmd") if kind == "interface" else ("alpha", "bank"),
                   solve_time_s=math.nan, iterations=int(entry["ipopt_iterations"]), starts=(),
                   clairvoyant=entry["seed"] is not None, model_version=f"model {entry['model_version']}",
-                  notes=(f"shipped: {entry['how']}",))
+                  notes=(f"shipped: {entry['how']}" + (f" ({USER_SUPPLIED} {entry['user_supplied']}, re-flown here;"
+                                                      " not the package's pinned references)"
+                                                      if entry.get("user_supplied") else ""),))
     if entry["status"] != Status.OK:
         return ReferenceResult(status="solver_failure", ipopt_status=entry["how"], energy_gain_J_per_kg=None,
                                nlp_energy_gain=None, discrepancy=None, commands=(), trajectory=None,
