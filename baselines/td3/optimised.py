@@ -132,6 +132,16 @@ class CorrectionModule:
         return np.where(self.is_strong(w), self.strong(w), self.weak(w))
 
 
+def _fitted_around(seed: int) -> bool:
+    """Whether ``correction/seed_<seed>/``'s two networks were fitted around that seed's shipped actor."""
+    folder = CORRECTION_DIR / f"seed_{int(seed)}"
+    if not (folder / "strong.json").is_file() or not (folder / "weak.json").is_file():
+        return False
+    actor = ActorPolicy.load(DEFAULT_ACTOR.with_name(f"seed_{int(seed)}.json")).sha256
+    return all(CorrectionNet.load(folder / f"{branch}.json").network.manifest.get("training", {})
+               .get("frozen_actor_sha256") == actor for branch in ("strong", "weak"))
+
+
 class _AugmentedTD3(TD3Controller):
     """The frozen TD3 actor with the correction module and/or strategy symmetry around it."""
 
@@ -140,15 +150,21 @@ class _AugmentedTD3(TD3Controller):
 
     @classmethod
     def population(cls) -> tuple[int, ...]:
-        """The shipped seeds this variant can fly: with the correction module, only the seeds whose actor the
-        shipped correction networks were fitted around (their manifests' ``frozen_actor_sha256``)."""
+        """The shipped seeds this variant can fly: with the correction module, the seeds whose own correction
+        networks ship (``correction/seed_<N>/``, fitted around that seed's actor: their ``frozen_actor_sha256``)."""
         seeds = shipped_seeds()
         if not cls.use_correction:
             return seeds
-        fitted = {CorrectionNet.load(path).network.manifest.get("training", {}).get("frozen_actor_sha256")
-                  for path in (DEFAULT_STRONG, DEFAULT_WEAK)}
-        return tuple(seed for seed in seeds
-                     if {ActorPolicy.load(DEFAULT_ACTOR.with_name(f"seed_{seed}.json")).sha256} == fitted)
+        return tuple(seed for seed in seeds if _fitted_around(seed))
+
+    @classmethod
+    def for_seed(cls, seed: int) -> _AugmentedTD3:
+        """Training seed ``seed``'s actor with its own correction networks (``correction/seed_<N>/``)."""
+        folder = CORRECTION_DIR / f"seed_{int(seed)}"
+        strong, weak = (folder / "strong.json", folder / "weak.json") if cls.use_correction else (None, None)
+        controller = cls(policy=DEFAULT_ACTOR.with_name(f"seed_{int(seed)}.json"), strong=strong, weak=weak)
+        controller.name = f"{cls.name}@{int(seed)}"
+        return controller
 
     def __init__(self, policy: str | Path | None = None, strong: str | Path | None = None,
                  weak: str | Path | None = None) -> None:

@@ -237,8 +237,8 @@ def test_symmetry_mirrors_roll_and_keeps_pitch():
     theta_m, phi_m = symmetric.policy_map(-tau, w)
     np.testing.assert_allclose(theta, theta_m, rtol=0, atol=1e-12)
     np.testing.assert_allclose(phi, -phi_m, rtol=0, atol=1e-12)
-    # on the side the agent learnt (tau < 0) the wrapper is the agent itself
-    left = tau < 0
+    # on the side the agent learnt (its manifest's circling_side) the wrapper is the agent itself
+    left = tau < 0 if symmetric.side == "clockwise" else tau > 0
     theta_p, phi_p = plain.policy_map(tau[left], w[left])
     np.testing.assert_allclose(theta[left], theta_p, atol=1e-12)
     np.testing.assert_allclose(phi[left], phi_p, atol=1e-12)
@@ -311,7 +311,8 @@ def test_copy_of_policy_elsewhere_loads(tmp_path):
 
 
 def _mirrored_actor(tmp_path, source=DEFAULT_ACTOR):
-    """A copy of ``source`` that flies the mirror image: tau enters negated, roll leaves negated (exact)."""
+    """A copy of ``source`` that flies the mirror image: tau enters negated, roll leaves negated (exact); it
+    circles the other way."""
     from baselines.td3.circling import record_circling_side
 
     original = ActorPolicy.load(source)
@@ -342,10 +343,10 @@ def test_the_learnt_side_is_measured_and_shipped_with_each_actor():
             for s in range(5)] == ["clockwise", "counter-clockwise", "clockwise", "counter-clockwise", "clockwise"]
 
 
-def test_a_counter_clockwise_copy_under_symmetry_flies_the_originals_symmetric_flight_to_the_bit(tmp_path):
+def test_a_mirrored_copy_under_symmetry_flies_the_originals_symmetric_flight_to_the_bit(tmp_path):
     mirrored = _mirrored_actor(tmp_path)
-    assert json.loads(mirrored.read_text())["circling_side"] == "counter-clockwise"
     original, copy = TD3Symmetry(), TD3Symmetry(policy=mirrored)
+    assert {original.side, copy.side} == {"clockwise", "counter-clockwise"}  # the copy learnt the other side
     tau, w = np.meshgrid(np.linspace(-40.0, 40.0, 81), np.linspace(-1.0, 8.0, 10))
     (theta, phi), (theta_copy, phi_copy) = original.policy_map(tau, w), copy.policy_map(tau, w)
     assert np.array_equal(theta, theta_copy)

@@ -43,14 +43,25 @@ def test_td3_at_all_flies_each_shipped_seed_under_its_own_name_and_weights(tmp_p
     assert "td3-symmetry@3" in versions and len(set(seeds.values())) == 5
 
 
-def test_a_seed_without_its_correction_module_is_one_line(tmp_path):
-    run = soarbench("run", "--suite", "paper-t2", "--controller", "optimised-td3@2", "--results", "r", cwd=tmp_path)
+def test_a_seed_that_was_not_trained_is_one_line(tmp_path):
+    run = soarbench("run", "--suite", "paper-t2", "--controller", "optimised-td3@7", "--results", "r", cwd=tmp_path)
     lines = [line for line in run.stderr.splitlines() if line.strip()]
     assert run.returncode == 2 and len(lines) == 1, run.stderr
-    assert "has training seeds 4" in lines[0] and not (tmp_path / "r").exists()
+    assert "has training seeds 0, 1, 2, 3, 4" in lines[0] and not (tmp_path / "r").exists()
+
+
+def test_every_seed_has_its_own_correction_module_fitted_around_its_actor():
+    from baselines.td3.optimised import OptimisedTD3
+
+    versions = {OptimisedTD3.for_seed(seed).version for seed in range(5)}
+    assert len(versions) == 5
+    for seed in range(5):
+        controller = OptimisedTD3.for_seed(seed)
+        fitted = controller.correction.strong.network.manifest["training"]["frozen_actor_sha256"]
+        assert fitted == controller.actor.sha256
 
 
 def test_list_controllers_names_every_seed(tmp_path):
     listing = json.loads(soarbench("list", "controllers", "--json", cwd=tmp_path).stdout)
     assert {f"td3@{s}" for s in range(5)} <= set(listing) and "td3-symmetry@1" in listing
-    assert "optimised-td3@4" in listing and "optimised-td3@1" not in listing  # correction fitted for seed 4 only
+    assert {f"optimised-td3@{s}" for s in range(5)} <= set(listing)
