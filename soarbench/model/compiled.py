@@ -14,7 +14,8 @@ before the library is moved into place) and is checked before every load; a libr
 match (corrupted, truncated: once a SIGBUS or "handle!=nullptr" in every episode) is rebuilt. A
 library of an older cache without a hash file is checked for a complete ELF image, then hashed.
 The compiler is ended with all its processes (gcc's cc1 and as) when the compile is interrupted
-(Ctrl-C, SIGTERM), and build folders a killed process left behind are removed by the next build.
+(Ctrl-C, SIGTERM); a process killed with -9 mid-compile cannot end it, so its build folder records the
+compiler's pid and start time and the next build ends that compiler (if it still runs) and removes the folder.
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ def cached_library(source: bytes, stem: str, flags: Sequence[str], cc: str) -> P
             c_file.write_bytes(source)
             built = Path(tmp, library.name)
             log.info("compiling %s (once per source)", stem)
-            returncode, stderr = _run_compiler([cc, *flags, str(c_file), "-o", str(built), "-lm"])
+            returncode, stderr = _run_compiler([cc, *flags, str(c_file), "-o", str(built), "-lm"],
+                                               record=Path(tmp, _COMPILER_RECORD))
             if returncode != 0:
                 log.warning("compiling %s failed, using CasADi's virtual machine: %s", stem, stderr.strip()[:500])
                 return None
@@ -188,6 +190,7 @@ def _remove_abandoned_builds(directory: Path) -> None:
         except ValueError:
             continue
         if pid != os.getpid() and not _alive(pid):
+            _reap_compiler(folder / _COMPILER_RECORD)
             shutil.rmtree(folder, ignore_errors=True)
 
 
@@ -201,13 +204,44 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _run_compiler(command: list[str]) -> tuple[int, str]:
+_COMPILER_RECORD = "compiler.pid"  # in a build folder: "<pid> <start time>" of the compiler it runs
+
+
+def _start_time(pid: int) -> str | None:
+    """The start time of process ``pid`` (clock ticks since boot, /proc/PID/stat field 22): with the pid it names
+    one process, never a later one that reused the pid. None where it is gone (or there is no /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            fields = handle.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return None if fields[0] == "Z" else fields[19]
+
+
+def _reap_compiler(record: Path) -> None:
+    """End the compiler (and its cc1, as) that a killed process left running in its build folder (kill -9 of
+    the parent ends the parent alone: the compiler stays in its process group and compiles on)."""
+    try:
+        pid_text, started = record.read_text().split()
+        pid = int(pid_text)
+    except (OSError, ValueError):
+        return
+    if pid > 1 and _start_time(pid) == started:  # that very compiler, not a process that reused its pid
+        _kill_tree(pid)
+
+
+def _run_compiler(command: list[str], record: Path | None = None) -> tuple[int, str]:
     """Run the compiler; interrupted (Ctrl-C, SIGTERM as KeyboardInterrupt), end it with every process it started.
 
     gcc is a driver: killing it alone leaves cc1 compiling on under PID 1, so its descendants are
     ended too (it stays in the caller's process group, so a killed worker takes it along as well).
+    ``record``: where its pid and start time are written, so that the next build reaps it if this process is
+    killed with -9 meanwhile (:func:`_remove_abandoned_builds`).
     """
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if record is not None:
+        with contextlib.suppress(OSError):
+            record.write_text(f"{process.pid} {_start_time(process.pid) or 0}\n")
     try:
         _, stderr = process.communicate()
     except BaseException:
