@@ -1,6 +1,6 @@
 """soarbench as a library (issue 33, item 1): soarbench.run, load_results, evaluate, optimal_references.
 
-The README example (``EXAMPLE``, to move into README.md's "Python API" section) runs as a user runs it: a
+The README's "Python API" example runs as a user runs it: a
 script in a fresh folder, through the installed package. The rest asserts that the library and the command
 agree (same store, same numbers, same printed summary), that bad input is one line naming the parameter
 before anything is created, and what each column of the results frame means.
@@ -26,36 +26,12 @@ from soarbench.harness.store import ResultStore
 from soarbench.report import analysis
 from soarbench.scenarios import SuiteError
 from tests.report import fixtures
+from tests.test_readme import code_blocks, section
 
 SOARBENCH = Path(sys.executable).with_name("soarbench")
 
-# The README's "Python API" example (README.md is another engineer's: this text moves there).
-EXAMPLE = '''\
-import soarbench
-
-# what `soarbench run` does: fly controllers over a suite into a results store (a rerun resumes)
-run = soarbench.run("paper-t5", ["wings-level", "fixed-attitude"], results="results", fidelity="pointmass")
-print(run.flown, "episodes flown ->", run.store)
-
-# one row per episode: every metric, the raw and the scored energy gain, survived, regret and S
-episodes = soarbench.load_results("results")
-print(episodes.groupby("controller")["energy_gain_scored_J_per_kg"].mean().round(1).to_dict())
-
-
-# from a training script: a controller object flown in this process over a suite, no store
-class Circle:
-    name, version = "circle", "1"
-
-    def reset(self, scenario, seed):
-        pass
-
-    def act(self, observation):
-        return (-0.03, 0.35)  # pitch and roll commands in rad
-
-
-flights = soarbench.evaluate(Circle(), "paper-t2", fidelity="pointmass")
-print(flights[["scenario", "seed", "energy_gain_scored_J_per_kg", "survived"]].to_string(index=False))
-'''
+# The README's "Python API" example, exactly as written there
+(EXAMPLE,) = code_blocks(section("Python API"), "python")
 
 SUITE = """
 [suite]
