@@ -271,6 +271,10 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
     # one controller's episodes one after the other: a worker's controller host serves them all (each
     # episode builds a fresh controller object in it); the order changes no episode's numbers
     todo = sorted(pending_tasks(tasks, store, versions, retry), key=lambda t: t.controller)
+    # a lease on each episode before it flies (ResultStore.claim): runs sharing a store fly each episode once;
+    # what another live run holds is left to it (counted as skipped), a dead run's leases are taken over
+    claimed = set(store.claim([task_key(t, versions[t.controller]) for t in todo], retry=retry))
+    todo = [t for t in todo if task_key(t, versions[t.controller]) in claimed]
     again = {task_key(t, versions[t.controller]) for t in todo} & set(stored)
     flown = 0
     failed: Counter[str] = Counter()
@@ -279,6 +283,8 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
         nonlocal flown
         # a retried key replaces its stored failed row; any other key is new (or stored meanwhile: skipped)
         store.write([record], replace=record.key in again)
+        store.release(record.key)
+        claimed.discard(record.key)
         flown += 1
         if record.status in FAILED_STATUSES:
             failed[record.status] += 1
@@ -292,15 +298,20 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
                                        + (f"; {record.message}" if record.message else ""))
         return failure_record(task, versions[task.controller], _info(task.controller).privileged, failure)
 
-    if executor == "local" and not hosted:
-        workers.run_isolated(todo, _fly_beside_the_simulator, keep, jobs, on_failure, pool=pool)
-    elif executor == "local":
-        workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool)
-    elif executor == "inline":  # this process, no isolation: tests that patch soarbench, debugging
-        for task in todo:
-            keep(run_episode(task, inline=True))
-    else:
-        execute(todo, _fly, keep, jobs=jobs, executor=executor)
+    try:
+        if executor == "local" and not hosted:
+            workers.run_isolated(todo, _fly_beside_the_simulator, keep, jobs, on_failure, pool=pool)
+        elif executor == "local":
+            workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool)
+        elif executor == "inline":  # this process, no isolation: tests that patch soarbench, debugging
+            for task in todo:
+                keep(run_episode(task, inline=True))
+        else:
+            execute(todo, _fly, keep, jobs=jobs, executor=executor)
+    finally:  # an interrupted or failed run gives back what it did not fly (a killed one leaves stale leases)
+        with contextlib.suppress(Exception):
+            for key in list(claimed):
+                store.release(key)
     return RunSummary(planned=len(tasks), skipped=len(tasks) - len(todo), flown=flown, errors=sum(failed.values()),
                       by_status=dict(failed), retried=len(again))
 
