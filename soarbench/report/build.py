@@ -550,7 +550,8 @@ def _scores_section(context: _Context) -> Section:
     low, high = PROFILE_RANGE
     thresholds = np.linspace(low, high, 221)
     bands = []
-    for fidelity, cid in groups:
+    members = {cid for group in an.populations(cid for _, cid in groups).values() for cid in group}
+    for fidelity, cid in (g for g in groups if g[1] not in members):  # a curve per selected agent, not per seed
         strata = per_group[(fidelity, cid)]
         values = [s for d in sorted(strata) for s in strata[d]]
         label = f"{context.label(cid)} ({fidelity})" if several else context.label(cid)
@@ -684,7 +685,9 @@ def _any_record(records: Sequence[EpisodeRecord], cid: an.ControllerId) -> Episo
 def _traces(context: _Context, records: Sequence[EpisodeRecord]) -> tuple[list[fg.Trace], list[int]]:
     """One trace per controller: its lowest seed with a trajectory; and the seeds drawn."""
     traces, seeds = [], []
-    for cid in _ordered_ids(context, records):
+    ids = _ordered_ids(context, records)
+    members = {cid for group in an.populations(ids).values() for cid in group}  # the seeds' agents: tables only
+    for cid in (cid for cid in ids if cid not in members):
         candidates = [r for r in records if an.controller_id(r) == cid
                       and an.column(r, "x") is not None and an.column(r, "y") is not None]
         if not candidates:
@@ -904,7 +907,9 @@ def _policy_section(context: _Context, load_controllers: bool | Iterable[str]) -
     tau, w = _observation_ranges(context.records)
     not_maps, failed = [], []
     # the optimal-control references are records, not controllers: nothing to load
-    names = sorted({r.controller for r in context.records if not an.is_reference(r.controller)},
+    members = {cid[0] for group in an.populations({an.controller_id(r) for r in context.records}).values()
+               for cid in group}  # the training seeds' agents: the selected one's map stands for them
+    names = sorted({r.controller for r in context.records if not an.is_reference(r.controller)} - members,
                    key=lambda name: an.controller_sort_key(name, _role_names(context)))
     if load_controllers is True:
         # a name read from the store is data: only what is installed under the registry's names is loaded
