@@ -110,7 +110,8 @@ def test_a_trained_controller_on_its_training_scenario_is_marked_in_sample(tmp_p
     trained = training_scenario()
     assert fx.scenario("t2-start-sw", BELL, -50.0, -50.0).digest() == trained.digest()
     records = []
-    for name, (x, y) in (("sw", (-50.0, -50.0)), ("ne", (50.0, 50.0))):
+    # (50, 50) would be in-sample too: the selected agent was chosen on Table 2's four starts
+    for name, (x, y) in (("sw", (-50.0, -50.0)), ("far", (-80.0, 0.0))):
         records += fx._standard("my-suite", fx.scenario(f"start-{name}", BELL, x, y),
                                 {controller: ("circle", 1.0), "ardusoar": ("circle", 0.9)})
     write_report(records, tmp_path, load_controllers=False)
