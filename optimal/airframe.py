@@ -1,6 +1,8 @@
 """Airframe-optimal reference: the 3-DOF point mass with continuous (alpha, bank) controls.
 
-A looser ceiling than the interface reference (SPEC 2): no autopilot, no attitude lag, no action box;
+An independent estimate beside the interface reference, not a bound of it (SPEC 2 asks for a relaxation by
+construction; model v2's point mass is not one: the 6-DOF's pitch-rate lift costs no drag, and the interface
+reference lies above this one on 13 of the paper's 18 solves): no autopilot, no attitude lag, no action box;
 the glider may fly any angle of attack and bank within the airframe's envelope
 (:mod:`optimal.limits`), changed as often as the control grid allows. The equations are the 3-DOF
 plant's own (:func:`soarbench.model.pointmass.air_relative_dynamics`: lift of the trimmed airframe,

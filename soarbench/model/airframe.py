@@ -48,7 +48,8 @@ MODEL_VERSION = "2"
 """Version of the plant's equations (airframe polar, post-stall, turbulence); part of every scenario
 digest, so no stored result of one model version is ever reused by another. v1: sigmoid blend to a
 flat plate at 8 deg, CD0 = 0.010, time-only Dryden gusts, pitch box [-10, 0] deg. v2: this module's
-LADAC polar with its stall, the spatial Dryden field, pitch box [-10, +8] deg."""
+LADAC polar with its stall, the spatial Dryden field, pitch box [-10, +10] deg
+(``soarbench.model.plant.PITCH_MIN``/``PITCH_MAX``)."""
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,8 @@ from soarbench.model.airframe import GRAVITY
 #   E_ref      the trivial glide's controller (baselines: wings-level),
 #   E_opt      the interface-optimal reference record (optimal: optimal-interface),
 #   references every optimal-control reference record (optimal): drawn as references, never flagged for
-#              being above E_opt (the airframe and steady-circling ceilings are looser by design).
+#              being above E_opt (the airframe reference is an independent estimate and steady circling an
+#              equilibrium climb rate: neither is a flight of the scored plant, so neither can "beat" it).
 # ``optimal-mpc`` is a privileged *controller*, scored and flagged like any other. Read them as
 # REFERENCE_CONTROLLER, OPTIMAL_CONTROLLER and REFERENCE_NAMES (module attributes, resolved on first use).
 SCORE_ROLES_GROUP = "soarbench.score_roles"
