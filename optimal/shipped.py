@@ -365,8 +365,10 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
                   command_names=("pitch_cmd", "roll_cmd") if kind == "interface" else ("alpha", "bank"),
                   solve_time_s=math.nan, iterations=int(entry["ipopt_iterations"]), starts=(),
                   clairvoyant=entry["seed"] is not None, model_version=f"model {entry['model_version']}",
-                  notes=(f"shipped: {entry['how']}" + (f" ({USER_SUPPLIED} {entry['user_supplied']}, re-flown here;"
-                                                      " not the package's pinned references)"
+                  # the mark is a part of its own: _how_it_was_made drops it, so a store filled from a file
+                  # exports the same file again
+                  notes=(f"shipped: {entry['how']}" + (f"; {USER_SUPPLIED} {entry['user_supplied']}, re-flown here,"
+                                                      " not the package's pinned references"
                                                       if entry.get("user_supplied") else ""),))
     if entry["status"] != Status.OK:
         return ReferenceResult(status="solver_failure", ipopt_status=entry["how"], energy_gain_J_per_kg=None,
