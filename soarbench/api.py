@@ -221,8 +221,9 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
     flown_suites = load_suites(suites)
     specs = [str(name) for name in _names(controllers, "controllers")]
-    if specs == ["all"]:
-        specs = everyday_controllers()
+    if "all" in specs:  # every everyday controller, in the place where "all" stands (with others beside it)
+        at = specs.index("all")
+        specs = specs[:at] + everyday_controllers() + [s for s in specs[at + 1:] if s != "all"]
     specs = expand_population(specs)  # name@all: every training seed of a registered population
     if not specs:
         raise _refuse("controllers", "--controller", "must name at least one controller (soarbench list controllers)")

@@ -114,7 +114,8 @@ def demo(
 def run(
     suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
     controller: str = typer.Option(..., "--controller", help="controller name(s) or module:attr, comma separated;"
-                                   " 'all' = every registered one not marked expensive"),
+                                   " 'all' = every registered one not marked expensive; NAME@all = every"
+                                   " training seed of NAME"),
     results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),

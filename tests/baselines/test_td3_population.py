@@ -65,3 +65,15 @@ def test_list_controllers_names_every_seed(tmp_path):
     listing = json.loads(soarbench("list", "controllers", "--json", cwd=tmp_path).stdout)
     assert {f"td3@{s}" for s in range(5)} <= set(listing) and "td3-symmetry@1" in listing
     assert {f"optimised-td3@{s}" for s in range(5)} <= set(listing)
+
+
+def test_all_combines_with_the_seeds_of_a_population(tmp_path):
+    from soarbench.controllers import everyday_controllers
+
+    (tmp_path / "suite.toml").write_text(SUITE)
+    run = soarbench("run", "--suite", "suite.toml", "--controller", "all,td3@all", "--results", "r",
+                    "--fidelity", "pointmass", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    with ResultStore(tmp_path / "r") as store:
+        names = {r.controller for r in store.records()}
+    assert names == set(everyday_controllers()) | {f"td3@{s}" for s in range(5)}
