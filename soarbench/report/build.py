@@ -301,6 +301,26 @@ def _leaderboard_rows(context: _Context, fidelity: str, entries: list[_Entry], b
     return rows
 
 
+def _entries(context: _Context, fidelity: str, ids: Sequence[an.ControllerId],
+             by_group: dict[tuple[str, an.ControllerId], list[int]], regrets: dict[int, float], by_energy: bool,
+             keep: set[int] | None) -> list[_Entry]:
+    """The leaderboard entries of ``ids`` over the records in ``keep`` (None: all), populations pooled."""
+    def chosen(cid: an.ControllerId) -> list[int]:
+        return [i for i in by_group[(fidelity, cid)] if keep is None or i in keep]
+
+    populations = an.populations(ids)
+    members = {cid for group in populations.values() for cid in group}
+    entries = [_leaderboard_entry(context, fidelity, cid, chosen(cid), regrets, by_energy)
+               for cid in ids if cid not in members and chosen(cid)]
+    for base, group in populations.items():
+        cid = (f"{base}@all", f"{len(group)} seeds")
+        context.labels[cid] = f"{base}@all ({len(group)} training seeds)"
+        indices = sorted(i for member in group for i in chosen(member))
+        if indices:
+            entries.append(_leaderboard_entry(context, fidelity, cid, indices, regrets, by_energy))
+    return entries
+
+
 def _leaderboard_section(context: _Context) -> Section:
     """One ranked table per fidelity: S (IQM over the runs, stratified-bootstrap 95 % interval over the
     scenarios' seeds) with the mean regret beside it; privileged controllers and references apart; controllers
@@ -315,18 +335,12 @@ def _leaderboard_section(context: _Context) -> Section:
     by_group: dict[tuple[str, an.ControllerId], list[int]] = defaultdict(list)
     for index, record in enumerate(records):
         by_group[(record.fidelity, an.controller_id(record))].append(index)
+    # out of sample: the scenarios on which no trained controller of these records was trained or selected
+    tainted = {records[i].scenario_digest for i in context.in_sample}
     for fidelity in sorted({r.fidelity for r in records}, key=_fidelity_order):
         ids = _ordered_ids(context, [r for r in records if r.fidelity == fidelity])
         by_energy = not any(i in context.scores.scores for cid in ids for i in by_group[(fidelity, cid)])
         populations = an.populations(ids)
-        members = {cid for group in populations.values() for cid in group}
-        entries = [_leaderboard_entry(context, fidelity, cid, by_group[(fidelity, cid)], regrets, by_energy)
-                   for cid in ids if cid not in members]
-        for base, group in populations.items():
-            cid = (f"{base}@all", f"{len(group)} seeds")
-            context.labels[cid] = f"{base}@all ({len(group)} training seeds)"
-            indices = sorted(i for member in group for i in by_group[(fidelity, member)])
-            entries.append(_leaderboard_entry(context, fidelity, cid, indices, regrets, by_energy))
         if populations:
             blocks.append(Paragraph(POPULATION_NOTE.format(", ".join(
                 f"{base}@all: {', '.join(context.labels[m] for m in group)}" for base, group in populations.items())),
@@ -335,11 +349,23 @@ def _leaderboard_section(context: _Context) -> Section:
         if by_energy:
             blocks.append(Paragraph(BY_ENERGY.format(**names), lead=f"Ranked by ΔE ({fidelity}):"))
         value = "mean ΔE scored (J/kg) [95 % CI]" if by_energy else "S: IQM [95 % CI]"
-        blocks.append(Table(f"leaderboard{suffix}",
-                            ("rank", "controller", value, "runs / scenarios", "mean regret E_opt − E (J/kg)", "note"),
+        header = ("rank", "controller", value, "runs / scenarios", "mean regret E_opt − E (J/kg)", "note")
+        flown = {records[i].scenario_digest for cid in ids for i in by_group[(fidelity, cid)]}
+        outside = flown - tainted
+        if tainted & flown and outside:
+            keep = {i for cid in ids for i in by_group[(fidelity, cid)] if records[i].scenario_digest in outside}
+            entries = _entries(context, fidelity, ids, by_group, regrets, by_energy, keep)
+            blocks.append(Table(f"leaderboard-out-of-sample{suffix}", header,
+                                tuple(_leaderboard_rows(context, fidelity, entries, by_energy)),
+                                caption=f"Out of sample, {fidelity}: the {len(outside)} of {len(flown)} scenarios on"
+                                        " which no trained controller here was trained or selected (by scenario"
+                                        " digest), ranked by " + ("the scored ΔE." if by_energy else "S.")))
+        entries = _entries(context, fidelity, ids, by_group, regrets, by_energy, None)
+        blocks.append(Table(f"leaderboard{suffix}", header,
                             tuple(_leaderboard_rows(context, fidelity, entries, by_energy)),
                             caption=f"Leaderboard, {fidelity}: all suites of this fidelity, ranked by"
-                                    f" {'the scored ΔE' if by_energy else 'S'}."))
+                                    f" {'the scored ΔE' if by_energy else 'S'}"
+                                    + (f"; {IN_SAMPLE_MARK} marks the in-sample runs." if tainted & flown else ".")))
     return Section("leaderboard", "Leaderboard", blocks)
 
 

@@ -42,3 +42,16 @@ def test_the_leaderboard_ranks_the_population_as_one_entry_with_an_interval(tmp_
     assert "(1 seed)" not in row  # the seeds' spread gives the interval its width on a deterministic scenario
     assert "| td3@3 |" not in board  # members are listed apart, not ranked
     assert "Over the training seeds" in report and "holds for" in report
+
+
+def test_the_first_ranking_is_out_of_sample_when_a_trained_agent_flew_its_training_scenario(tmp_path):
+    bell = (fx.BellThermal(w_max=8.0, radius=50.0),)
+    records = []
+    for name, (x, y) in (("sw", (-50.0, -50.0)), ("far", (-80.0, 0.0))):  # sw: td3's training start
+        records += fx._standard("my-suite", fx.scenario(f"start-{name}", bell, x, y),
+                                {"td3": ("circle", 1.0), "ardusoar": ("circle", 0.9)})
+    report = write_report(records, tmp_path, load_controllers=False).report_md.read_text()
+    board = report.split("\n## Leaderboard", 1)[1].split("\n## ", 1)[0]
+    oos, full = board.split("Out of sample, sixdof: the 1 of 2 scenarios", 1)[1].split("Leaderboard, sixdof: all", 1)
+    assert "| 1 | td3 | " in oos and "| 1 / 1 |" in oos  # ranked on the one scenario nobody trained on
+    assert "| 1 | td3 § | " in full and "§ 1 of 2 runs on a scenario it was trained on" in full
