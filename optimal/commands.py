@@ -13,7 +13,6 @@ import typer
 
 from soarbench.cli_support import console, fail, load_suites, open_store
 
-
 # One solve per seed of a turbulent scenario takes ~10-50 min on two cores: 10000 seeds is already years of
 # solving, so a larger number is a typo (10^21 once started solving), refused before anything runs [C].
 MAX_SEEDS = 10_000

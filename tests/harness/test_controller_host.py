@@ -84,7 +84,8 @@ def _alive(pid):
 
 
 def _flight(record):
-    return (record.status, list(record.trajectory["energy"]), list(record.trajectory["roll_cmd"][1:]),  # [0] is nan (no command yet)
+    # roll_cmd[0] is nan: no command yet at t = 0
+    return (record.status, list(record.trajectory["energy"]), list(record.trajectory["roll_cmd"][1:]),
             record.metrics["energy_gain_J_per_kg"])
 
 
