@@ -157,7 +157,7 @@ def run(
     finally:
         progress.stop()
     for line in result.lines():
-        console.print(line, highlight=False, markup=False)
+        console.print(line, highlight=False, markup=False, soft_wrap=True)  # a long store path stays on its line
 
 
 @app.command("list")

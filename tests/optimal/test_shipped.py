@@ -96,21 +96,15 @@ def test_every_shipped_entry_is_of_a_built_in_scenario_and_this_model():
         assert (entry["energy_gain_J_per_kg"] is None) == (entry["status"] != Status.OK)
 
 
-def test_a_failure_entry_is_stored_as_a_failure_without_solving(tmp_path):
-    from optimal.references import plan, shipped_key
-
-    (task,) = plan(SUITE, [INTERFACE])
-    key = dataclasses.asdict(shipped_key(task))
-    failure = {**key, "scenario_name": SHORT.name, "optimal_version": "x", "status": Status.SOLVER_FAILURE,
-               "how": "solver_failure (IPOPT: Maximum_Iterations_Exceeded); starts: a: Maximum_Iterations_Exceeded",
-               "ipopt_iterations": 300, "starts_tried": 1, "starts_converged": 0, "energy_gain_J_per_kg": None,
-               "nlp_energy_gain_J_per_kg": None}
-    path = tmp_path / "failure.json"
-    write_entries(path, [failure])
+def test_a_failure_entry_of_the_package_is_stored_as_a_failure_without_solving(tmp_path):
+    """The package's file is pinned, so its solver failures are taken as they are (a user's file's failures
+    are solved instead: tests/optimal/test_shipped_pin.py)."""
+    suite = load_suite("paper-t6")
+    (scenario,) = suite.scenarios
     with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references(SUITE, store, [INTERFACE], shipped=path)
+        summary = run_references([(suite.name, scenario, [1])], store, [AIRFRAME])  # seed 1: a shipped failure
         records = store.records()
-    assert (summary.shipped, summary.solved, summary.failures) == (1, 0, 2)
+    assert (summary.shipped, summary.solved, summary.failures) == (1, 0, 1)
     assert {r.status for r in records} == {Status.SOLVER_FAILURE}
     assert all("Maximum_Iterations_Exceeded" in r.message and "shipped" in r.message for r in records)
 
@@ -256,7 +250,10 @@ def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(
     (warning,) = err.splitlines()
     assert warning.startswith(f"warning: {INTERFACE} of {scenario.name}") and "td3 (seed 0)" in warning
     assert "1 interface ceiling below a rival flight (warned above)" in out
-    assert list(load_entries(tmp_path / "out.json").values()) == [entry]  # written all the same, as it was
+    # written all the same, as it was (read back from a user's path, each entry carries the user-supplied mark)
+    written = [{k: v for k, v in e.items() if k != "user_supplied"}
+               for e in load_entries(tmp_path / "out.json").values()]
+    assert written == [entry]
     # bad input: one line naming it, exit 2, and the file already written stays as it is
     written = (tmp_path / "out.json").read_bytes()
     for argv, why in ((["--suites", "nosuch", str(tmp_path / "r.sqlite")], "nosuch: no such suite file"),

@@ -83,11 +83,10 @@ def test_every_shipped_turbulent_reference_re_flies_and_one_moved_command_is_ref
         result = result_of(entry, flight)
         assert result.clairvoyant and result.energy_gain_J_per_kg == pytest.approx(entry["energy_gain_J_per_kg"],
                                                                                    abs=1e-3)
-        # a tampered entry (one command changed) is refused, naming the scenario; on paper-t6 seed 0's
-        # chaotic flight even the first roll command moved by 1e-9 rad flies >1e-3 J/kg apart (not every
-        # flight is that sharp: bell-dryden-light's, in a thermal, or paper-t6 seed 1's re-solved one)
-        sharp = (entry["scenario_name"], entry["seed"]) == ("t6-dryden-moderate", 0)
-        for change in (1e-2, 1e-9) if sharp else (1e-2,):
+        # a tampered entry (one command changed by 1e-2 rad) is refused, naming the scenario. (How sharp a
+        # flight is depends on the flight: paper-t6 seed 0's IPOPT iterate moved >1e-3 J/kg for a 1e-9 rad
+        # change of its first roll command; the search flight that replaced it moves 2.6e-4 J/kg.)
+        for change in (1e-2,):
             moved = {**entry, "commands": [list(c) for c in entry["commands"]]}
             roll = moved["commands"][0][1]  # moved towards 0: a command at the box's bound would be clipped back
             moved["commands"][0][1] = roll - change if roll > 0 else roll + change
