@@ -24,7 +24,6 @@ import csv
 import json
 import math
 import multiprocessing as mp
-import queue as queue_module
 import re
 import shlex
 import time
@@ -546,7 +545,7 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
 
     import stable_baselines3
 
-    from soarbench.harness.executors import process_pool
+    from soarbench.harness.executors import drain, process_pool
 
     settings = TrainingSettings(name, suite_obj, timesteps, fidelity, stop_rule, values)
     out_dir = Path(out)
@@ -561,9 +560,9 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
             runs = []
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                _drain(updates, progress)
+                drain(updates, progress)
                 runs.extend(future.result() for future in finished)
-            _drain(updates, progress)
+            drain(updates, progress)
         runs.sort(key=lambda run: run.seed)
     manifest = {
         "format": MANIFEST_FORMAT, "algo": name, "suite": suite_obj.name,
@@ -581,14 +580,6 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
     return runs
 
 
-def _drain(updates: Any, progress: Callable[[SeedProgress], None] | None) -> None:
-    while True:
-        try:
-            update = updates.get_nowait()
-        except (queue_module.Empty, EOFError, OSError):
-            return
-        if progress is not None:
-            progress(update)
 
 
 def in_sample(training: Any, evaluation: Any) -> list[str]:

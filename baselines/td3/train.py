@@ -46,7 +46,6 @@ import csv
 import json
 import math
 import multiprocessing as mp
-import queue as queue_module
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -58,7 +57,7 @@ import numpy as np
 import torch
 
 from baselines.td3.select import select
-from soarbench.harness.executors import process_pool
+from soarbench.harness.executors import drain, process_pool
 from soarbench.model.plant import check_fidelity
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
 
@@ -447,10 +446,10 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
             pending = {pool.submit(train_seed, seed, config, out, updates) for seed in seeds}
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                _drain(updates, progress)
+                drain(updates, progress)
                 for future in finished:
                     results.append(future.result())
-            _drain(updates, progress)
+            drain(updates, progress)
         results.sort(key=lambda r: seeds.index(r.seed))
     # the paper's selection: the best mean over Table 2's four starts (baselines.td3.select)
     best, _ = select(out, seeds=[r.seed for r in results], fidelity=config.fidelity)
@@ -461,14 +460,6 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
     return summary
 
 
-def _drain(updates: Any, progress: Callable[[ProgressUpdate], None] | None) -> None:
-    while True:
-        try:
-            update = updates.get_nowait()
-        except (queue_module.Empty, EOFError, OSError):
-            return
-        if progress is not None:
-            progress(update)
 
 
 __all__ = [

@@ -362,6 +362,19 @@ def _run_ray(items: Sequence[Any], work: Callable[[Any], Any], executor: str, jo
             ray.shutdown()
 
 
+def drain(updates: Any, progress: Callable[[Any], None] | None) -> None:
+    """Pass every update waiting in the queue ``updates`` (a pool's progress messages) to ``progress``."""
+    import queue
+
+    while True:
+        try:
+            update = updates.get_nowait()
+        except (queue.Empty, EOFError, OSError):  # empty, or the manager already gone at the pool's end
+            return
+        if progress is not None:
+            progress(update)
+
+
 @contextlib.contextmanager
 def process_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     """A ``ProcessPoolExecutor`` of ``jobs`` spawned workers that stops like :func:`execute`'s pool.
