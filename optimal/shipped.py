@@ -50,7 +50,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "5218e73fed1b6f174c32b2494df9524f998b6d483ea199d36a962e123cd602f3"
+SHIPPED_SHA256 = "f623d93e6009827be058e7a79834bcd3f377c7550744d07b4960b83efe4e1758"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
