@@ -219,6 +219,11 @@ def populations(ids: Iterable[ControllerId]) -> dict[str, list[ControllerId]]:
             for base, group in sorted(groups.items()) if len(group) >= 2}
 
 
+def population_members(ids: Iterable[ControllerId]) -> set[ControllerId]:
+    """The ids among ``ids`` that belong to a training-seed population (:func:`populations`)."""
+    return {cid for group in populations(ids).values() for cid in group}
+
+
 def privileged_ids(records: Iterable[EpisodeRecord]) -> set[ControllerId]:
     """Controllers of which any record is privileged (it read the true air)."""
     return {controller_id(r) for r in records if r.privileged}

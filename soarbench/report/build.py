@@ -309,7 +309,7 @@ def _entries(context: _Context, fidelity: str, ids: Sequence[an.ControllerId],
         return [i for i in by_group[(fidelity, cid)] if keep is None or i in keep]
 
     populations = an.populations(ids)
-    members = {cid for group in populations.values() for cid in group}
+    members = an.population_members(ids)
     entries = [_leaderboard_entry(context, fidelity, cid, chosen(cid), regrets, by_energy)
                for cid in ids if cid not in members and chosen(cid)]
     for base, group in populations.items():
@@ -576,7 +576,7 @@ def _scores_section(context: _Context) -> Section:
     low, high = PROFILE_RANGE
     thresholds = np.linspace(low, high, 221)
     bands = []
-    members = {cid for group in an.populations(cid for _, cid in groups).values() for cid in group}
+    members = an.population_members(cid for _, cid in groups)
     for fidelity, cid in (g for g in groups if g[1] not in members):  # a curve per selected agent, not per seed
         strata = per_group[(fidelity, cid)]
         values = [s for d in sorted(strata) for s in strata[d]]
@@ -712,7 +712,7 @@ def _traces(context: _Context, records: Sequence[EpisodeRecord]) -> tuple[list[f
     """One trace per controller: its lowest seed with a trajectory; and the seeds drawn."""
     traces, seeds = [], []
     ids = _ordered_ids(context, records)
-    members = {cid for group in an.populations(ids).values() for cid in group}  # the seeds' agents: tables only
+    members = an.population_members(ids)  # the seeds' agents: tables only
     for cid in (cid for cid in ids if cid not in members):
         candidates = [r for r in records if an.controller_id(r) == cid
                       and an.column(r, "x") is not None and an.column(r, "y") is not None]
@@ -797,7 +797,7 @@ def _paper_section(context: _Context) -> Section:
         suffix = "" if table.fidelity in (SIXDOF, "") else f"-{_slug(table.fidelity)}"
         fidelity_text = table.fidelity or "—"
         # the training seeds' agents (name@N) are judged together below ("Over the training seeds")
-        members = {cid for group in an.populations(table.controllers).values() for cid in group}
+        members = an.population_members(table.controllers)
         shown = [cid for cid in table.controllers if cid not in members]
         header = ["scenario", "parameter", *(context.label(cid, fidelity=table.fidelity) for cid in shown),
                   "paper expects", "reproduces?"]
@@ -933,8 +933,8 @@ def _policy_section(context: _Context, load_controllers: bool | Iterable[str]) -
     tau, w = _observation_ranges(context.records)
     not_maps, failed = [], []
     # the optimal-control references are records, not controllers: nothing to load
-    members = {cid[0] for group in an.populations({an.controller_id(r) for r in context.records}).values()
-               for cid in group}  # the training seeds' agents: the selected one's map stands for them
+    # the training seeds' agents: the selected one's map stands for them
+    members = {cid[0] for cid in an.population_members({an.controller_id(r) for r in context.records})}
     names = sorted({r.controller for r in context.records if not an.is_reference(r.controller)} - members,
                    key=lambda name: an.controller_sort_key(name, _role_names(context)))
     if load_controllers is True:
