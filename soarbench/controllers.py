@@ -397,13 +397,19 @@ def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
 MAX_TRAINING_SCENARIOS = 100_000
 
 
+def are_scenario_digests(digests: Any) -> bool:
+    """Whether ``digests`` is a sequence of at most MAX_TRAINING_SCENARIOS short strings (scenario digests)."""
+    return (isinstance(digests, list | tuple) and len(digests) <= MAX_TRAINING_SCENARIOS
+            and all(isinstance(d, str) and 0 < len(d) <= 64 for d in digests))
+
+
 def training_scenarios(controller: Any) -> tuple[str, ...] | None:
     """The scenario digests ``controller`` declares it was trained or selected on, or None (it declares none)."""
     declared = getattr(controller, "training_scenario_digests", None)
     if declared is None:
         return None
     digests = (declared,) if isinstance(declared, str) else tuple(declared)
-    if len(digests) > MAX_TRAINING_SCENARIOS or not all(isinstance(d, str) and 0 < len(d) <= 64 for d in digests):
+    if not are_scenario_digests(digests):
         raise ControllerLoadError(f"controller {getattr(controller, 'name', controller)!r}: training_scenario_digests"
                                   f" must be at most {MAX_TRAINING_SCENARIOS} scenario digests (strings), got"
                                   f" {declared!r:.80}")

@@ -446,7 +446,11 @@ class HostedController:
         except subprocess.TimeoutExpired:
             code = None  # it closed its end of the pipe and lives on: its fault all the same
         self.close()
-        raise HostFault("crashed", f"{_exit_text(code)} in the controller's {what}")
+        from soarbench.harness.workers import exit_text  # the worker's side: the host never imports soarbench
+
+        # "the worker": the host is the controller's worker process, named as an isolated worker's death is
+        raise HostFault("crashed", f"{exit_text(code, 'the worker closed its pipe (exit status unknown)')}"
+                                   f" in the controller's {what}")
 
 
 def _running(pid: int) -> bool:
@@ -459,17 +463,6 @@ def _running(pid: int) -> bool:
 
 def _budget_name(what: str, budget_s: float) -> str:
     return f"its reset budget of {budget_s:g} s" if what == "reset" else f"the decision budget of {budget_s:g} s"
-
-
-def _exit_text(code: int | None) -> str:
-    # "the worker": the host is the controller's worker process, named as an isolated worker's death is
-    if code is None:
-        return "the worker closed its pipe (exit status unknown)"
-    if code < 0:
-        with contextlib.suppress(ValueError):
-            return f"the worker died of signal {signal.Signals(-code).name}"
-        return f"the worker died of signal {-code}"
-    return f"the worker exited with code {code}"
 
 
 def _checked_info(info: Any, spec: str) -> dict[str, Any]:
@@ -487,9 +480,10 @@ def _checked_info(info: Any, spec: str) -> dict[str, Any]:
     fidelities = info.get("trained_fidelities")
     if fidelities is not None and not (isinstance(fidelities, list) and all(isinstance(f, str) for f in fidelities)):
         raise refuse("trained_fidelities must be names")
+    from soarbench.controllers import are_scenario_digests  # the worker's side: the host never imports soarbench
+
     training = info.get("training_scenario_digests")
-    if training is not None and not (isinstance(training, list) and len(training) <= 100_000
-                                     and all(isinstance(d, str) and 0 < len(d) <= 64 for d in training)):
+    if training is not None and not (isinstance(training, list) and are_scenario_digests(training)):
         raise refuse("training_scenario_digests must be scenario digests (strings)")
     budgets = {}
     for key in ("decision_time_budget_s", "reset_time_budget_s"):

@@ -239,9 +239,10 @@ class _Worker:
         return code
 
 
-def _exit_text(code: int | None) -> str:
+def exit_text(code: int | None, unknown: str = "the worker died (exit status unknown)") -> str:
+    """How a process ended, from its exit code (negative: the signal); ``unknown`` where there is none."""
     if code is None:
-        return "the worker died (exit status unknown)"
+        return unknown
     if code < 0:
         with contextlib.suppress(ValueError):
             return f"the worker died of signal {signal.Signals(-code).name}"
@@ -336,7 +337,7 @@ class WorkerPool:
                         phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
                         # a worker killed before its own exit is no different for the item: it died
                         code = worker.kill(wait_s=2.0)
-                        failure = WorkerFailure("crashed", phase, at_time, _exit_text(code))
+                        failure = WorkerFailure("crashed", phase, at_time, exit_text(code))
                     elif reply is None and worker.shared[_DEADLINE] > 0.0 \
                             and time.monotonic() > worker.shared[_DEADLINE] + grace_s:
                         phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
