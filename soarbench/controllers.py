@@ -187,23 +187,28 @@ def population(name: str) -> tuple[int, ...]:
     ``for_seed(seed)`` building the agent of that seed, as the shipped TD3 variants do.
     """
     registered = available_controllers()
-    if name not in registered:
-        return ()
-    factory = _load_target(registered[name])
+    return _members(_load_target(registered[name])) if name in registered else ()
+
+
+def _members(factory: Any) -> tuple[int, ...]:
     members = getattr(factory, "population", None)
     return tuple(int(seed) for seed in members()) if callable(members) else ()
 
 
+def _seeds_or_refuse(spec: str, base: str, seeds: tuple[int, ...]) -> tuple[int, ...]:
+    if not seeds:
+        raise ControllerNotFound(f"controller {spec!r}: {base!r} has no population of training seeds")
+    return seeds
+
+
 def expand_population(specs: list[str]) -> list[str]:
     """``name@all`` replaced by ``name@N`` for every seed of :func:`population` (other specs as given)."""
+    registered = available_controllers()
     expanded: list[str] = []
     for spec in specs:
         base, at, member = spec.rpartition("@")
-        if at and member == "all" and base in available_controllers():
-            seeds = population(base)
-            if not seeds:
-                raise ControllerNotFound(f"controller {spec!r}: {base!r} has no population of training seeds")
-            expanded += [f"{base}@{seed}" for seed in seeds]
+        if at and member == "all" and base in registered:
+            expanded += [f"{base}@{seed}" for seed in _seeds_or_refuse(spec, base, population(base))]
         else:
             expanded.append(spec)
     return expanded
@@ -213,13 +218,11 @@ def _population_factory(spec: str, base: str, member: str) -> Callable[[], Contr
     """``base@N``: the agent of training seed N of the registered population ``base``."""
     import functools
 
-    seeds = population(base)
-    if not seeds:
-        raise ControllerNotFound(f"controller {spec!r}: {base!r} has no population of training seeds")
+    factory = _load_target(available_controllers()[base])
+    seeds = _seeds_or_refuse(spec, base, _members(factory))
     if not member.isdigit() or int(member) not in seeds:
         raise ControllerNotFound(f"controller {spec!r}: {base!r} has training seeds"
                                  f" {', '.join(map(str, seeds))} (write {base}@N or {base}@all)")
-    factory = _load_target(available_controllers()[base])
     return functools.partial(factory.for_seed, int(member))
 
 
