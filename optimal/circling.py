@@ -1,7 +1,8 @@
 """Steady circling: the best sustained climb of the point mass once centred in a thermal.
 
-A descriptive equilibrium climb rate, not a ceiling: the 6-DOF glider can climb faster in its circle
-(its pitch-rate lift costs no drag in model v2), and a glider that starts far from the centre does not
+A descriptive equilibrium climb rate, not a ceiling: the 6-DOF glider flies its circle with pitch
+rate and a free elevator (their lift pays induced drag, but lets the wing fly less angle of attack,
+short of the separation drag past 9 deg), and a glider that starts far from the centre does not
 begin centred. Stored as g x climb x horizon for comparison with the flights.
 
 A glider circling at constant airspeed V, flight-path angle gamma and bank mu on a circle of radius r

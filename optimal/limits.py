@@ -1,17 +1,16 @@
 """Flight-envelope limits of the airframe-level references (3-DOF point mass and steady circling).
 
 The interface reference is bounded by the agents' action box; the airframe references by the airframe
-itself (a wider box, but not a relaxation of the 6-DOF: on model v2 the 6-DOF's pitch-rate lift costs no
-drag and its wind-axis bank can pass 45 deg, so the point mass's optimum can lie below the interface
-reference; README "Concepts"):
+itself (a wider box, but not a relaxation of the 6-DOF: the 6-DOF's lift from pitch rate and elevator
+pays induced drag but spares the wing's separation drag past 9 deg of wing alpha, and its wind-axis bank
+can pass 45 deg, so the point mass's optimum can lie below the interface reference; README "Concepts"):
 
 * angle of attack alpha in [alpha at zero trimmed lift, alpha that full up elevator trims]: the
   range the 3-DOF plant itself allows (``soarbench.model.pointmass``) and the 6-DOF's autopilot can
-  hold. Model v2's stall is recoverable and keeps its lift (the trimmed CL of
-  :func:`soarbench.model.airframe.trimmed_lift_coefficient` peaks at 0.96 near alpha = 8.6 deg and
-  is still 0.80 at the elevator's 14.1 deg), so the post-stall range is flyable and the airframe
-  reference must include it (v1 stopped at the CL peak,
-  where its lift collapsed). Both bounds found numerically from the airframe's own functions, never
+  hold. The stall is recoverable and keeps its lift (the trimmed CL of
+  :func:`soarbench.model.airframe.trimmed_lift_coefficient` peaks at 0.97 near alpha = 8.6 deg and
+  is still 0.74 at the elevator's 15.5 deg), so the post-stall range is flyable and the airframe
+  reference must include it. Both bounds found numerically from the airframe's own functions, never
   typed in;
 * bank |mu| <= ``ROLL_LIMIT`` = 45 deg, the agents' bank limit (SPEC 1: 45...60 deg) [C]: a looser bank
   would make "the airframe can do better" mean "a steeper turn" rather than "better use of the air";

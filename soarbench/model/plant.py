@@ -40,9 +40,9 @@ COMMAND_NAMES = ("pitch_cmd", "roll_cmd")
 
 # The command box, the controller contract of every plant [C: the paper's ranges were lost].
 # Pitch: symmetric about level, +-10 deg. The EasyGlider's steady wings-level glides end at
-# theta = +1.45 deg (minimum sink at +1.4 deg; `soarbench airframe`); above it the wing stalls and the
-# 6-DOF mushes in a stall-recovery cycle (held at +10 deg in still air: mean sink 1.5 m/s, airspeed
-# 5.9-8.3 m/s; tests/model/test_stall.py), so the top of the range is a real, recoverable stall
+# theta = +1.6 deg (minimum sink at +1.5 deg; `soarbench airframe`); above it the wing stalls and the
+# 6-DOF mushes in a stall-recovery cycle (held at +10 deg in still air: mean sink 2.75 m/s, airspeed
+# 5.7-8.1 m/s; tests/model/test_stall.py), so the top of the range is a real, recoverable stall
 # rather than a wall at minimum sink (SPEC 1; model v1's [-10, 0] deg made the optimum ride 0 deg).
 # -10 deg reaches ~16 m/s. Bank up to 45 deg (SPEC: 45..60 deg).
 PITCH_MIN = math.radians(-10.0)

@@ -1,7 +1,10 @@
 """3-DOF point-mass glider behind the same (theta_cmd, phi_cmd) interface [C].
 
 The same airframe and the same lift/drag functions as the 6-DOF plant (lift of the trimmed airframe,
-:func:`~soarbench.model.airframe.trimmed_lift_coefficient`); the rotational dynamics and
+:func:`~soarbench.model.airframe.trimmed_lift_coefficient`, and its drag at that lift,
+:func:`~soarbench.model.airframe.trimmed_drag_coefficient`: the 6-DOF's
+:func:`~soarbench.model.airframe.drag_coefficient_at_lift` at q = 0 and the trim elevator, so both
+fidelities fly the same drag at a given angle of attack and lift); the rotational dynamics and
 the autopilot are replaced by first-order responses of roll and pitch to their commands, with time
 constants fitted to the 6-DOF closed loop (``PointMassResponse``).
 
@@ -17,12 +20,12 @@ kinematic identity for beta = 0 (e.g. Stevens & Lewis, *Aircraft Control and Sim
 
     sin(theta) = cos(alpha) sin(gamma) + sin(alpha) cos(gamma) cos(mu).
 
-The elevator bounds alpha (model v2): past the alpha that full up (or down) elevator trims, the 6-DOF's
+The elevator bounds alpha: past the alpha that full up (or down) elevator trims, the 6-DOF's
 autopilot saturates and the glider no longer follows its pitch command, it mushes. The point mass
 therefore clamps the kinematic alpha, smoothly (C1, within 0.01 deg of a hard clamp 1 deg inside),
 to :func:`~soarbench.model.airframe.elevator_alpha_range` [C]. Held at the top of the pitch range
-in still air, the point mass settles in the full-up-elevator stall (sink 3.0 m/s, alpha 14.1 deg)
-where the 6-DOF cycles through stall and recovery (mean sink 1.5 m/s): a fidelity difference that
+in still air, the point mass settles in the full-up-elevator stall (sink 3.6 m/s, alpha 15.5 deg)
+where the 6-DOF cycles through stall and recovery (mean sink 2.75 m/s): a fidelity difference that
 only shows past the stall.
 """
 
@@ -39,8 +42,8 @@ from soarbench.model.airframe import (
     AIR_DENSITY,
     GRAVITY,
     Airframe,
-    drag_coefficient,
     elevator_alpha_range,
+    trimmed_drag_coefficient,
     trimmed_lift_coefficient,
 )
 from soarbench.model.frames import body_to_ned, wing_tip_positions
@@ -124,7 +127,7 @@ def air_relative_dynamics(airframe: Airframe, air: Air, air_params: Any, positio
         wind_centre, wind_jacobian, wind_time_rate = wind
     dynamic_pressure_area = 0.5 * AIR_DENSITY * airspeed**2 * airframe.wing_area
     lift = dynamic_pressure_area * trimmed_lift_coefficient(airframe, alpha)
-    drag = dynamic_pressure_area * drag_coefficient(airframe, alpha)
+    drag = dynamic_pressure_area * trimmed_drag_coefficient(airframe, alpha)
     aero_force = lift * (ca.cos(bank) * e_climb + ca.sin(bank) * e_right) - drag * e_speed
 
     inertial_velocity = v_air + wind_centre

@@ -27,7 +27,7 @@ from soarbench.model.airframe import (
     AIR_DENSITY,
     GRAVITY,
     Airframe,
-    drag_coefficient,
+    drag_coefficient_at_lift,
     lift_coefficient,
     pitching_moment_coefficient,
 )
@@ -136,7 +136,7 @@ def dynamics(airframe: Airframe, autopilot: AttitudeAutopilot, air: Air,
     half_span_rate = a.span / (2 * airspeed)
     half_chord_rate = a.chord / (2 * airspeed)
     cl = lift_coefficient(a, alpha) + a.CL_q * half_chord_rate * q + a.CL_de * de
-    cd = drag_coefficient(a, alpha)
+    cd = drag_coefficient_at_lift(a, alpha, cl)  # no lift is free: pitch-rate and elevator lift pay drag too
     lift = dynamic_pressure_area * cl
     drag = dynamic_pressure_area * cd
     side = dynamic_pressure_area * (

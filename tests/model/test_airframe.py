@@ -1,4 +1,4 @@
-"""Model v2's airframe against its source: TU Braunschweig's LADAC EasyGlider simple-wing polar.
+"""The airframe against its sources: TU Braunschweig's LADAC EasyGlider simple-wing polar, openKITE's derivatives.
 
 The source points (``LADAC_WING_POINTS``) are LADAC's EasyGlider main wing
 (params_aero_simple_wing_EasyGliderMainWing.m) at the wing's own angle of attack: its stated knots
@@ -20,6 +20,7 @@ from soarbench.model.airframe import (
     drag_coefficient,
     lift_coefficient,
     lift_curve_slope,
+    moment_at_body_axis,
     pitching_moment_coefficient,
     trim_elevator,
     wing_linear_lift,
@@ -36,8 +37,8 @@ def curves(alpha_body: float) -> tuple[float, float, float]:
     return tuple(float(v) for v in _curves(alpha_body))
 
 
-def test_the_model_version_is_2():
-    assert MODEL_VERSION == "2"
+def test_the_model_version_is_3():
+    assert MODEL_VERSION == "3"
 
 
 def test_derived_coefficients_follow_the_source_geometry():
@@ -93,6 +94,23 @@ def test_pitching_moment_is_linear_while_attached_and_breaks_nose_down_past_the_
     # a negative stall breaks nose up (it recovers too)
     alpha = math.radians(-20) - A.wing_incidence
     assert curves(alpha)[2] > A.Cm0 + A.Cm_alpha * alpha
+
+
+def test_the_pitching_moment_is_openkites_at_openkites_lift():
+    # openKITE (data/eg4_xflr.yaml, kite.cpp) applies Cm0 = 0.002 and CL0 = 0.605 at the same angle, its aoa = 0:
+    # here the moment line sits where this wing's attached lift is 0.605, not at the body axis (CL 0.365)
+    source_cm0, source_cl0, source_cl_alpha = 0.002, 0.605, 5.33366
+    at_source_lift = (source_cl0 - A.CL0) / A.CL_alpha - A.wing_incidence
+    assert math.degrees(at_source_lift) == pytest.approx(2.71, abs=0.01)
+    assert float(wing_linear_lift(A, at_source_lift)) == pytest.approx(source_cl0, abs=1e-12)
+    assert curves(at_source_lift)[2] == pytest.approx(source_cm0, abs=1e-12)
+    assert A.Cm0 == moment_at_body_axis(source_cm0, source_cl0, A.Cm_alpha, A.CL0, A.CL_alpha, A.wing_incidence)
+    # the neutral elevator trims at the source's trim lift: CL0 + CLa * (-Cm0/Cma) = 0.616
+    neutral = -A.Cm0 / A.Cm_alpha
+    assert float(trim_elevator(A, neutral)) == pytest.approx(0.0, abs=1e-12)
+    source_trim_lift = source_cl0 - source_cl_alpha * source_cm0 / A.Cm_alpha
+    assert curves(neutral)[0] == pytest.approx(source_trim_lift, abs=1e-3)
+    assert curves(0.0)[0] == pytest.approx(0.365, abs=1e-3)  # the body axis is elsewhere on the lift curve
 
 
 def test_full_up_elevator_trims_just_past_the_stall_not_in_a_deep_one():

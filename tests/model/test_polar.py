@@ -1,9 +1,10 @@
-"""Model v2's polar against its source (LADAC's EasyGlider wing), and both plants fly the same polar."""
+"""The model's polar against its source (LADAC's EasyGlider wing), and both plants fly the same polar."""
 
 import math
 
 import pytest
 
+from soarbench.model.airframe import MODEL_VERSION
 from soarbench.model.plant import PITCH_MAX
 from soarbench.model.polar import glide_polar, source_polar
 
@@ -53,5 +54,5 @@ def test_soarbench_airframe_prints_the_polar_beside_its_source():
     out = subprocess.run([command, "airframe"], capture_output=True, text=True, check=True,
                          env={"COLUMNS": "200", "PATH": str(Path(sys.executable).parent)}).stdout
     source = source_polar()
-    assert "source (LADAC)" in out and "model v2" in out
+    assert "source (LADAC)" in out and f"model v{MODEL_VERSION}" in out
     assert f"{source.min_sink_rate:.3f}" in out and f"{source.best_glide_ratio:.3f}" in out

@@ -1,4 +1,4 @@
-"""A stall is recoverable (model v2): held nose-up the 6-DOF mushes, it does not dive; released, it flies."""
+"""A stall is recoverable: held nose-up the 6-DOF mushes, it does not dive; released, it flies."""
 
 import math
 
@@ -31,8 +31,10 @@ def test_held_at_full_nose_up_command_it_does_not_dive(held_nose_up):
     plant, states = held_nose_up
     sink = (states[0, plant.index("h")] - states[-1, plant.index("h")]) / 60.0
     airspeed = [plant.read(s, STILL)["airspeed"] for s in states[::5]]
-    assert sink < 2.0  # measured 1.54 m/s (v1: a dive at 14 m/s, sinking 12.8 m/s)
-    assert 5.0 < min(airspeed) and max(airspeed) < 30.0  # measured 5.85 ... 8.34 m/s
+    # a mush in the stall at full up elevator (wing alpha up to 25 deg), measured 2.75 m/s; a dive
+    # (model v1's: 14 m/s, sinking 12.8 m/s) gains airspeed, a mush stays near the stall speed
+    assert sink < 3.0
+    assert 5.0 < min(airspeed) and max(airspeed) < 10.0  # measured 5.72 ... 8.05 m/s
 
 
 def test_held_at_full_nose_up_command_the_wing_does_stall(held_nose_up):
@@ -59,7 +61,7 @@ def test_returning_the_pitch_command_to_zero_restores_attached_flow_within_2_sec
         if _wing_alpha(plant, state) < AIRFRAME.alpha_linear_end:
             recovery = (k + 1) * plant.dt
             break
-    assert recovery is not None and recovery < 2.0  # measured 0.86 s
+    assert recovery is not None and recovery < 2.0  # measured 1.12 s
     assert plant.read(state, STILL)["airspeed"] > 7.0
 
 
