@@ -13,9 +13,10 @@ from gymnasium.envs.registration import register
 
 from soarbench.controllers import Controller, Observation
 
-# The env id's version is the env's (soarbench.env.ThermalSoaringEnv's "Version History"): v1 is model v2.
-# v0 is not registered, so gymnasium refuses it (DeprecatedEnv: "... Please use `soarbench/ThermalSoaring-v1`").
-ENV_ID = "soarbench/ThermalSoaring-v1"
+# The env id's version is the env's (soarbench.env.ThermalSoaringEnv's "Version History"): v2 is model v3.
+# v0 and v1 are not registered, so gymnasium refuses them in one line naming this id (DeprecatedEnv:
+# "... Please use `soarbench/ThermalSoaring-v2`").
+ENV_ID = "soarbench/ThermalSoaring-v2"
 
 register(
     id=ENV_ID,

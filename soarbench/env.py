@@ -1,7 +1,7 @@
 """Gymnasium environments: the paper's thermal-soaring task on the shared plant.
 
-``gymnasium.make("soarbench/ThermalSoaring-v1", fidelity="sixdof" | "pointmass", scenario=...)`` and
-``gymnasium.make_vec("soarbench/ThermalSoaring-v1", num_envs=N, vectorization_mode="vector_entry_point")``
+``gymnasium.make("soarbench/ThermalSoaring-v2", fidelity="sixdof" | "pointmass", scenario=...)`` and
+``gymnasium.make_vec("soarbench/ThermalSoaring-v2", num_envs=N, vectorization_mode="vector_entry_point")``
 both step the same compiled ``Plant.step`` Function (the vector env maps it over N gliders). The
 single env wraps :class:`soarbench.flight.Flight`, the public flight loop the harness drives with
 commands in rad; the vector env holds one ``Flight`` per glider (scenario, plant, start, air) and
@@ -290,11 +290,16 @@ class ThermalSoaringEnv(gym.Env):
       None). Revised without a new id (observations and rewards unchanged for an explicit seed): an
       unseeded ``reset()`` draws a new seed from ``np_random``; finite observation bounds; ``suite``,
       ``options={"scenario": ...}``, ``render_mode``. No longer registered:
-      ``gym.make("soarbench/ThermalSoaring-v0")`` raises gymnasium's ``DeprecatedEnv`` naming v1.
+      ``gym.make("soarbench/ThermalSoaring-v0")`` raises gymnasium's ``DeprecatedEnv`` naming v2.
     * v1 (soarbench 0.2.0): model v2 dynamics (LADAC's EasyGlider polar with its recoverable stall, the
       point mass's elevator-bounded alpha, a frozen spatial Dryden field, a [-10, +10] deg pitch box;
       ``MODEL_VERSION`` 2 in every scenario digest); the scenario's horizon ends the episode (no TimeLimit
       in the registration: ``end_reason`` "horizon"); the vector env's infos carry the single env's keys.
+      No longer registered: ``gym.make("soarbench/ThermalSoaring-v1")`` raises ``DeprecatedEnv`` naming v2.
+    * v2 (soarbench 0.3.0): model v3 dynamics (``MODEL_VERSION`` 3): the drag charged on the total lift
+      coefficient, so lift from pitch rate and elevator pays induced drag; openKITE's pitching moment
+      placed at its own lift (less up elevator in trim, a wider elevator-limited alpha range, a deeper
+      stall mush at full nose-up). Observations, actions, rewards and the info keys as in v1.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}

@@ -1,7 +1,7 @@
-"""The env id's version and the package version (issue 33, item 3).
+"""The env id's version and the package version.
 
-``soarbench/ThermalSoaring-v1`` is model v2's env; v0 (before model v2) is refused by gymnasium with one
-line naming v1, through ``gym.make`` and ``gym.make_vec`` alike. The package version is written once, in
+``soarbench/ThermalSoaring-v2`` is model v3's env; v0 (model v1) and v1 (model v2) are refused by gymnasium
+with one line naming v2, through ``gym.make`` and ``gym.make_vec`` alike. The package version is written once, in
 pyproject.toml, and ``soarbench.__version__`` / ``soarbench --version`` read it from the installed metadata.
 """
 
@@ -24,22 +24,22 @@ ROOT = Path(__file__).resolve().parents[1]
 SOARBENCH = Path(sys.executable).with_name("soarbench")
 
 
-def test_v1_is_the_registered_id_of_both_envs():
-    assert soarbench.ENV_ID == "soarbench/ThermalSoaring-v1"
-    spec = gym.spec("soarbench/ThermalSoaring-v1")
+def test_v2_is_the_registered_id_of_both_envs():
+    assert soarbench.ENV_ID == "soarbench/ThermalSoaring-v2"
+    spec = gym.spec("soarbench/ThermalSoaring-v2")
     assert spec.entry_point == "soarbench.env:ThermalSoaringEnv"
     assert spec.vector_entry_point == "soarbench.env:ThermalSoaringVectorEnv"
     assert spec.max_episode_steps is None  # the scenario's horizon ends an episode
-    assert not [env_id for env_id in gym.registry if env_id.startswith("soarbench/") and env_id.endswith("-v0")]
+    assert [env_id for env_id in gym.registry if env_id.startswith("soarbench/")] == ["soarbench/ThermalSoaring-v2"]
 
 
-def test_v1_makes_both_envs():
-    env = gym.make("soarbench/ThermalSoaring-v1", fidelity="pointmass")
+def test_v2_makes_both_envs():
+    env = gym.make("soarbench/ThermalSoaring-v2", fidelity="pointmass")
     try:
         assert isinstance(env.unwrapped, ThermalSoaringEnv)
     finally:
         env.close()
-    envs = gym.make_vec("soarbench/ThermalSoaring-v1", num_envs=2, vectorization_mode="vector_entry_point",
+    envs = gym.make_vec("soarbench/ThermalSoaring-v2", num_envs=2, vectorization_mode="vector_entry_point",
                         fidelity="pointmass")
     try:
         assert isinstance(envs.unwrapped, ThermalSoaringVectorEnv)
@@ -47,24 +47,26 @@ def test_v1_makes_both_envs():
         envs.close()
 
 
+@pytest.mark.parametrize("old", ["v0", "v1"])
 @pytest.mark.parametrize("make", [
-    lambda: gym.make("soarbench/ThermalSoaring-v0"),
-    lambda: gym.make("soarbench/ThermalSoaring-v0", fidelity="pointmass"),
-    lambda: gym.make_vec("soarbench/ThermalSoaring-v0", num_envs=2, vectorization_mode="vector_entry_point"),
+    lambda env_id: gym.make(env_id),
+    lambda env_id: gym.make(env_id, fidelity="pointmass"),
+    lambda env_id: gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point"),
 ], ids=["make", "make-with-kwargs", "make_vec"])
-def test_v0_is_refused_in_one_line_naming_v1(make):
+def test_old_ids_are_refused_in_one_line_naming_v2(make, old):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # gymnasium's own "out of date" warning beside it
         with pytest.raises(DeprecatedEnv) as refused:
-            make()
+            make(f"soarbench/ThermalSoaring-{old}")
     message = str(refused.value)
     assert "\n" not in message
-    assert "soarbench/ThermalSoaring-v1" in message and "v0" in message
+    assert "soarbench/ThermalSoaring-v2" in message and old in message
 
 
-def test_the_env_docstring_has_a_version_history_of_both_ids():
+def test_the_env_docstring_has_a_version_history_of_every_id():
     history = ThermalSoaringEnv.__doc__.split("## Version History", 1)[1]
-    assert "* v0:" in history and "* v1" in history and "model v2" in history
+    assert "* v0:" in history and "* v1" in history and "* v2" in history
+    assert "model v2" in history and "model v3" in history
 
 
 def _pyproject_version() -> str:
@@ -73,7 +75,7 @@ def _pyproject_version() -> str:
 
 
 def test_the_package_version_is_pyprojects():
-    assert _pyproject_version() == "0.2.0"
+    assert _pyproject_version() == "0.3.0"
     # the installed metadata (stale after an edit of pyproject.toml until `make venv` reinstalls)
     assert soarbench.__version__ == _pyproject_version()
 
