@@ -52,10 +52,10 @@ def _duplicates(path: Path) -> int:
             " fidelity, suite HAVING COUNT(*) > 1"))
 
 
-def _damage_cache(cache: Path, rng: random.Random) -> list[str]:
-    # the libraries the reference run loaded: those that got their hash written beside them
+def _damage_cache(cache: Path, records: Path, rng: random.Random) -> list[str]:
+    # the libraries the reference run loaded: those it built and recorded (its state folder is its own)
     libraries = [lib for lib in sorted(cache.glob("step_*.so")) + sorted(cache.glob("readings_*.so"))
-                 if lib.with_name(lib.name + ".sha256").exists()]
+                 if (records / f"{lib.name}.sha256").exists()]
     damaged = []
     for index, library in enumerate(rng.sample(libraries, min(4, len(libraries)))):
         data = bytearray(library.read_bytes())
@@ -83,9 +83,11 @@ def main() -> None:
     rng = random.Random(args.seed)
     work = Path(tempfile.mkdtemp(prefix="soarbench-chaos-"))
     cache = work / "cache"
-    # without the hash files: the reference run writes the hashes of exactly the libraries it loads
+    # with a state folder of its own, so without records: the reference run rebuilds and records exactly the
+    # libraries it loads
     shutil.copytree(cache_dir(), cache, ignore=shutil.ignore_patterns("build-*", "*.lock", "*.sha256"))
-    env = dict(os.environ, SOARBENCH_CACHE=str(cache), PYTHONUNBUFFERED="1")
+    state = work / "state"
+    env = dict(os.environ, SOARBENCH_CACHE=str(cache), SOARBENCH_STATE=str(state), PYTHONUNBUFFERED="1")
 
     def command(store: Path) -> list[str]:
         return [sys.executable, "-m", "soarbench.cli", "run", "--suite", args.suite, "--controller", args.controller,
@@ -100,7 +102,8 @@ def main() -> None:
 
     hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(args.hogs)]
     try:
-        print(f"  damaged cache: {', '.join(_damage_cache(cache, rng)) or 'no libraries found'}")
+        damaged = _damage_cache(cache, state / "libraries", rng)
+        print(f"  damaged cache: {', '.join(damaged) or 'no libraries found'}")
         kills = 0
         for attempt in range(args.kills):
             child = subprocess.Popen(command(disturbed), env=env, stdout=subprocess.DEVNULL,

@@ -9,10 +9,21 @@ its C source and the compiler flags, so a model change can never load a stale li
 next to it makes concurrent processes build it once. Where no C compiler is found the Function is
 returned as it is (CasADi's virtual machine: same numbers, slower).
 
-A damaged cache is never loaded: each library has its sha256 beside it (``<name>.so.sha256``, written
-before the library is moved into place) and is checked before every load; a library that does not
-match (corrupted, truncated: once a SIGBUS or "handle!=nullptr" in every episode) is rebuilt. A
-library of an older cache without a hash file is checked for a complete ELF image, then hashed.
+Only a library that this machine's soarbench built is loaded: the sha256 of each library it builds is
+recorded outside the cache folder, in ``$SOARBENCH_STATE/libraries/<name>.sha256`` (default
+``~/.local/state/soarbench``; written atomically, before the library is moved into place), and kept in
+memory by the process that built or first checked it. Before every load the library's sha256 must be
+one recorded for its name (the process's memory first, else the record file); a library that does not
+match (corrupted, truncated: once a SIGBUS or "handle!=nullptr" in every episode; planted by a
+controller, with a hash file of its own beside it) or that has no record is rebuilt, never loaded.
+The record's folder is outside the cache, so write access to the cache alone plants nothing; a
+controller's host has write access to neither where the machine offers Landlock
+(:mod:`soarbench.harness.host`). Where it does not, a process of the same user can write both, and
+only the in-memory record (a library this process built or checked) is beyond its reach.
+
+The controller host never writes here (``SOARBENCH_CACHE_READ_ONLY=1`` in its environment): it loads a
+recorded library and builds a missing one into a private temporary folder, without a record.
+
 The compiler is ended with all its processes (gcc's cc1 and as) when the compile is interrupted
 (Ctrl-C, SIGTERM); a process killed with -9 mid-compile cannot end it, so its build folder records the
 compiler's pid and start time and the next build ends that compiler (if it still runs) and removes the folder.
@@ -26,9 +37,7 @@ import logging
 import os
 import shutil
 import signal
-import struct
 import subprocess
-import sys
 import tempfile
 import threading
 from collections.abc import Sequence
@@ -71,6 +80,30 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "soarbench"
 
 
+def state_dir() -> Path:
+    """``$SOARBENCH_STATE``, else ``$XDG_STATE_HOME/soarbench``, else ``~/.local/state/soarbench`` [C]."""
+    root = os.environ.get("SOARBENCH_STATE")
+    if root:
+        return Path(root)
+    xdg = os.environ.get("XDG_STATE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".local" / "state") / "soarbench"
+
+
+def record_dir() -> Path:
+    """Where the sha256 of every library this machine built is recorded: outside the cache folder."""
+    return state_dir() / "libraries"
+
+
+READ_ONLY_VARIABLE = "SOARBENCH_CACHE_READ_ONLY"  # "1": load recorded libraries, write nothing (the host)
+MAX_RECORDED_HASHES = 8  # builds kept per library name (gcc's output is deterministic: one, in practice)
+_known: dict[str, frozenset[str]] = {}  # library file name -> the sha256s this process built or checked
+_private: dict[str, Path] = {}  # read-only mode: library file name -> the private build of this process
+
+
+def read_only() -> bool:
+    return os.environ.get(READ_ONLY_VARIABLE) == "1"
+
+
 def compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
@@ -94,41 +127,112 @@ def cached_library(source: bytes, stem: str, flags: Sequence[str], cc: str) -> P
     """The shared library built from C ``source`` with ``flags`` by ``cc``, from the cache or built now.
 
     Named ``<stem>_<hash of source and flags>.so`` in :func:`cache_dir`, so a changed source never
-    loads a stale library; moved into place atomically, so a concurrent process never loads half a
-    file. None (with a warning) where the compiler fails: callers then keep CasADi's virtual machine.
+    loads a stale library; returned from the cache only when its sha256 is recorded for that name
+    (:func:`authentic`), else rebuilt; moved into place atomically, so a concurrent process never
+    loads half a file. In read-only mode (:func:`read_only`: the controller host) a library not in the
+    cache is built into a private temporary folder instead, and nothing is written to the cache or the
+    record. None (with a warning) where the compiler fails: callers then keep CasADi's virtual machine.
     """
     digest = hashlib.sha256(source + " ".join(flags).encode()).hexdigest()[:20]
     directory = cache_dir()
     library = directory / f"{stem}_{digest}.so"
-    if library.exists() and _intact(library):
+    if authentic(library):
         return library
+    if read_only():
+        return _private_library(source, stem, flags, cc, library.name)
     directory.mkdir(parents=True, exist_ok=True)
     with _build_lock(library):
-        if library.exists() and _intact(library):  # built by another process while this one waited
+        if authentic(library):  # built by another process while this one waited
             return library
         if library.exists():
-            log.warning("cached %s is damaged (its sha256 does not match): rebuilding it", library.name)
+            log.warning("cached %s is not a library this machine built (its sha256 is not recorded for its name):"
+                        " rebuilding it", library.name)
             library.unlink(missing_ok=True)
         _remove_abandoned_builds(directory)
         with tempfile.TemporaryDirectory(dir=directory, prefix=f"{_BUILD_PREFIX}{os.getpid()}-") as tmp:
-            c_file = Path(tmp, f"{stem}.c")
-            c_file.write_bytes(source)
-            built = Path(tmp, library.name)
-            log.info("compiling %s (once per source)", stem)
-            returncode, stderr = _run_compiler([cc, *flags, str(c_file), "-o", str(built), "-lm"],
-                                               record=Path(tmp, _COMPILER_RECORD))
-            if returncode != 0:
-                log.warning("compiling %s failed, using CasADi's virtual machine: %s", stem, stderr.strip()[:500])
+            built = _build(source, stem, flags, cc, Path(tmp), library.name)
+            if built is None:
                 return None
-            hash_file = _hash_file(library)
-            temporary_hash = Path(tmp, hash_file.name)
-            temporary_hash.write_text(_sha256(built) + "\n")
-            os.replace(temporary_hash, hash_file)  # the hash first: a library in place always has its hash
+            digest_built = _sha256(built)
+            _record(library.name, digest_built)  # the record first: a library in place always has its record
             os.replace(built, library)
+        # a hash file beside the library (an older cache's) proves nothing: the record is the check
+        _hash_file(library).unlink(missing_ok=True)
     return library
 
 
+def authentic(library: Path) -> bool:
+    """Whether ``library`` is a file this machine's soarbench built under its name: its sha256 is one this
+    process built or checked (in memory), or, for a name this process does not know yet, one in the record
+    file (:func:`record_dir`), which this process then keeps in memory. False where it is missing or has no
+    record (a library from a cache older than the records: rebuilt once)."""
+    try:
+        actual = _sha256(library)
+    except OSError:
+        return False
+    expected = _known.get(library.name)
+    if expected is None:
+        expected = frozenset(_recorded(library.name))
+        if actual not in expected:
+            return False
+        _known[library.name] = expected
+    return actual in expected
+
+
 _BUILD_PREFIX = "build-"
+
+
+def _build(source: bytes, stem: str, flags: Sequence[str], cc: str, folder: Path, name: str) -> Path | None:
+    """Compile ``source`` into ``folder / name``; None (with a warning) where the compiler fails."""
+    c_file = folder / f"{stem}.c"
+    c_file.write_bytes(source)
+    built = folder / name
+    log.info("compiling %s (once per source)", stem)
+    returncode, stderr = _run_compiler([cc, *flags, str(c_file), "-o", str(built), "-lm"],
+                                       record=folder / _COMPILER_RECORD)
+    if returncode != 0:
+        log.warning("compiling %s failed, using CasADi's virtual machine: %s", stem, stderr.strip()[:500])
+        return None
+    return built
+
+
+def _private_library(source: bytes, stem: str, flags: Sequence[str], cc: str, name: str) -> Path | None:
+    """Read-only mode: ``name`` built once per process in a private temporary folder (the host's own)."""
+    if name not in _private:
+        built = _build(source, stem, flags, cc, Path(tempfile.mkdtemp(prefix="soarbench-library-")), name)
+        if built is None:
+            return None
+        _private[name] = built
+    return _private[name]
+
+
+def _record_file(name: str) -> Path:
+    return record_dir() / f"{name}.sha256"
+
+
+def _recorded(name: str) -> list[str]:
+    """The sha256s recorded for library ``name`` (oldest first); none where there is no readable record."""
+    try:
+        lines = _record_file(name).read_text().split()
+    except (OSError, UnicodeDecodeError):
+        return []
+    return [line for line in lines if len(line) == 64 and all(c in "0123456789abcdef" for c in line)]
+
+
+def _record(name: str, digest: str) -> None:
+    """Add ``digest`` to the record of library ``name`` (atomically: a temporary file moved into place, under
+    a lock in the record folder) and to this process's memory."""
+    folder = record_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    record = _record_file(name)
+    with open(folder / f"{name}.lock", "a") as lock:
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        hashes = [h for h in _recorded(name) if h != digest][-(MAX_RECORDED_HASHES - 1):] + [digest]
+        with tempfile.NamedTemporaryFile("w", dir=folder, prefix=f".{name}.", delete=False) as handle:
+            handle.write("\n".join(hashes) + "\n")
+        os.replace(handle.name, record)
+    _known[name] = frozenset(_known.get(name, frozenset()) | {digest})
 
 
 def _hash_file(library: Path) -> Path:
@@ -141,45 +245,6 @@ def _sha256(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def _intact(library: Path) -> bool:
-    """Whether ``library`` is the file that was built: its sha256 matches the one written beside it.
-
-    A library without a hash file (a cache older than the check) is accepted when it is a complete ELF
-    image (the section headers, at the end of the file, are all there) and gets its hash written now.
-    """
-    hash_file = _hash_file(library)
-    try:
-        if hash_file.exists():
-            return hash_file.read_text().strip() == _sha256(library)
-        if not _complete_elf(library):
-            return False
-        with contextlib.suppress(OSError):
-            hash_file.write_text(_sha256(library) + "\n")
-        return True
-    except OSError:
-        return False
-
-
-def _complete_elf(path: Path) -> bool:
-    """An ELF file whose section header table lies within the file (a truncated copy fails)."""
-    try:
-        with open(path, "rb") as handle:
-            header = handle.read(64)
-        size = path.stat().st_size
-    except OSError:
-        return False
-    if len(header) < 64 or header[:4] != b"\x7fELF":
-        return sys.platform == "darwin" or os.name == "nt"  # Mach-O / PE: only the hash check applies
-    little = header[5] == 1
-    if header[4] == 2:  # 64-bit
-        shoff, = struct.unpack_from("<Q" if little else ">Q", header, 0x28)
-        shentsize, shnum = struct.unpack_from("<HH" if little else ">HH", header, 0x3A)
-    else:
-        shoff, = struct.unpack_from("<I" if little else ">I", header, 0x20)
-        shentsize, shnum = struct.unpack_from("<HH" if little else ">HH", header, 0x2E)
-    return 0 < shoff and shoff + shentsize * shnum <= size
 
 
 def _remove_abandoned_builds(directory: Path) -> None:

@@ -52,16 +52,16 @@ def test_a_damaged_cached_library_is_rebuilt_before_it_is_loaded(tmp_path, monke
 
 
 @needs_cc
-def test_an_older_cache_without_hashes_is_checked_for_truncation(tmp_path, monkeypatch):
-    monkeypatch.setenv("SOARBENCH_CACHE", str(tmp_path))
+def test_a_library_without_a_record_of_its_build_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOARBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SOARBENCH_STATE", str(tmp_path / "state"))
     library = cached_library(SOURCE, "twice", FLAGS, compiler())
     size = library.stat().st_size
-    hash_file = library.with_name(library.name + ".sha256")
-    hash_file.unlink()  # as a cache written before the hashes
-    assert cached_library(SOURCE, "twice", FLAGS, compiler()) == library and hash_file.exists()
-    hash_file.unlink()
+    for record in (tmp_path / "state").rglob("*.sha256"):
+        record.unlink()  # as a cache from before the records
     _truncate(library)
-    cached_library(SOURCE, "twice", FLAGS, compiler())
+    monkeypatch.setattr("soarbench.model.compiled._known", {})  # a fresh process's memory
+    assert cached_library(SOURCE, "twice", FLAGS, compiler()) == library
     assert library.stat().st_size == size and _evaluates(library)
 
 
