@@ -196,7 +196,7 @@ def _first_messages(path: Path, flown: Sequence[Any], versions: Mapping[str, str
 def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLike[str] = "results", jobs: int = 1,
         executor: str = "local", fidelity: str = "sixdof", time_budget: float = 1.0, retry_failed: bool = False,
         progress: Callable[[int, int], None] | None = None, *, memory_limit: float = 4.0,
-        on_note: Callable[[str], None] | None = None) -> RunResult:
+        build_timeout: float = 300.0, on_note: Callable[[str], None] | None = None) -> RunResult:
     """Fly every scenario x seed of ``suites`` with every controller into the store ``results``; resumes.
 
     ``suites``: built-in names, suite files or :class:`Suite` objects (a comma-separated string or a list).
@@ -205,7 +205,8 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     before the store is opened (a non-privileged controller flies in its own process, DESIGN).
     ``jobs``: worker processes in [1, 1024]; ``executor``: "local", "ray" or "ray://host:port";
     ``fidelity``: "sixdof" or "pointmass"; ``time_budget``: CPU s per decision in (0, 3600] (reset: 5x);
-    ``memory_limit``: GiB of address space of each controller's process in (0, 1024]; ``retry_failed``:
+    ``memory_limit``: GiB of address space of each controller's process in (0, 1024]; ``build_timeout``: wall s
+    building a controller may take, in (0, 86400], each time (before the run and in every episode); ``retry_failed``:
     fly stored controller_error, timeout and controller_crashed rows again (infrastructure_error rows
     always are). A scenario without seeded air flies once per controller (its first seed): the other
     seeds would be the same flight. Two specs of one controller (declared name and version) fly once.
@@ -214,10 +215,15 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     """
     from soarbench.controllers import everyday_controllers, expand_population
     from soarbench.harness.executors import describe_controllers, episode_pool, pending_tasks, run_tasks
+    from soarbench.harness.host import containment_note
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
-    from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask
+    from soarbench.harness.runner import EpisodeTask, check_build_timeout
 
     time_budget_s, memory_limit_bytes = _check_run_options(jobs, executor, fidelity, time_budget, memory_limit)
+    try:
+        build_limit_s = check_build_timeout(build_timeout)
+    except ValueError as error:
+        raise InputError(str(error).replace("--build-timeout", "build_timeout", 1), str(error)) from None
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
     flown_suites = load_suites(suites)
     specs = [str(name) for name in _names(controllers, "controllers")]
@@ -230,7 +236,7 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     # every controller is built once (in an isolated worker) before the store is opened: one that cannot
     # be built (unknown, unimportable, its constructor raises, hangs past the episodes' build limit or kills
     # its process) raises ControllerLoadError, and no store is created
-    infos = describe_controllers(specs, build_limit_s=BUILD_WALL_LIMIT_S)
+    infos = describe_controllers(specs, build_limit_s=build_limit_s)
     versions = {spec: info.version for spec, info in infos.items()}
     notes: list[str] = []
 
@@ -242,6 +248,8 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     for spec in specs:
         if infos[spec].note:
             note(infos[spec].note)
+    if executor == "local" and not all(info.privileged for info in infos.values()) and (line := containment_note()):
+        note(line)  # a hosted controller flies on this machine, which cannot keep it off the filesystem
     by_id: dict[str, str] = {}  # two specs of one controller (same declared name and version) fly once
     for spec in specs:
         by_id.setdefault(infos[spec].id, spec)
@@ -253,8 +261,8 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
                 # no seeded air: every seed flies the same flight, so copies would only fake a spread
                 once.append(f"{suite.name}/{scenario.name}")
                 seeds = seeds[:1]
-            tasks += [EpisodeTask(suite.name, scenario, name, seed, fidelity, time_budget_s, infos[name].id)
-                      for seed in seeds for name in specs]
+            tasks += [EpisodeTask(suite.name, scenario, name, seed, fidelity, time_budget_s, infos[name].id,
+                                  build_limit_s=build_limit_s) for seed in seeds for name in specs]
     if once:
         note(f"{len(once)} scenario{'s' if len(once) != 1 else ''} without seeded air (turbulence) fly once"
              f" per controller whatever their seeds say, seed {'their first' if len(once) != 1 else 'its first'}"

@@ -126,6 +126,8 @@ def run(
                                       " controller_crashed rows again (infrastructure_error rows always are)"),
     memory_limit: float = typer.Option(4.0, "--memory-limit", help="GiB of address space each controller's"
                                        " own process may use (0 < GiB <= 1024)"),
+    build_timeout: float = typer.Option(300.0, "--build-timeout", help="wall seconds building a controller may"
+                                        " take, each time it is built (0 < s <= 86400)"),
 ) -> None:
     """Fly every scenario x seed of the suites with every controller; resumes where a run stopped."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -149,7 +151,8 @@ def run(
     try:
         result = run_suites(suite, controller, results=results, jobs=jobs, executor=executor, fidelity=fidelity,
                             time_budget=time_budget, retry_failed=retry_failed, progress=advance,
-                            memory_limit=memory_limit, on_note=lambda line: print(f"note: {line}", file=sys.stderr))
+                            memory_limit=memory_limit, build_timeout=build_timeout,
+                            on_note=lambda line: print(f"note: {line}", file=sys.stderr))
     except InputError as error:  # the refusal naming the option (--jobs ...), not the library's parameter
         fail(error.option_message)
     except (ControllerLoadError, SuiteError) as error:

@@ -14,9 +14,26 @@ own prints go to stderr) of fixed-layout little-endian numbers, never pickle:
 
 Everything the host says is checked by the worker, which holds every limit: the deadline (wall clock,
 waited for in the worker), the per-decision CPU budget (the host's CPU clock, read from outside), the
-kill of the host's whole process tree at the episode's end. The host sets its own memory limit
-(RLIMIT_AS) before any controller code runs. The top of this module imports the standard library only,
-so the host starts without soarbench's simulator; the worker imports it as a module.
+kill of the host's whole process tree at the episode's end. The top of this module imports the standard
+library only, so the host starts without soarbench's simulator; the worker imports it as a module.
+
+Containment, set by the host on itself before any controller code runs (:func:`contain`; what each
+covers where, and what it does not: docs/decisions/0008-controller-containment.md):
+
+* memory: RLIMIT_AS (``--memory-limit``, default 4 GiB); no core files.
+* processes: RLIMIT_NPROC at the user's task count now plus :func:`process_margin` (the limit is per real
+  user and counts threads; the kernel never applies it to root, so as root there is none).
+* the filesystem (Linux Landlock, where the kernel offers it: :func:`landlock_abi`): read and execute
+  everywhere, write nowhere but a fresh scratch folder (its ``TMPDIR``, removed with the host), the
+  character devices a program writes to (``/dev/null``, a GPU's) and the folders the user names in
+  ``$SOARBENCH_HOST_WRITABLE``: so not the results store or its folder, the compile cache and its record,
+  the package's code and data. Landlock also keeps the host from ptracing any process outside it (the
+  worker, the run) and, with ABI 6, from signalling them or reaching their abstract unix sockets. Where
+  the kernel has no Landlock, ``soarbench run`` says so once (:func:`containment_note`).
+* as root, every capability is dropped (the bounding set too), so the host cannot load a kernel module,
+  remount, or raise its limits again.
+
+The compile cache is read-only in the host (``SOARBENCH_CACHE_READ_ONLY``, :mod:`soarbench.model.compiled`).
 """
 
 from __future__ import annotations
@@ -81,8 +98,9 @@ def _text(data: str) -> bytes:
 
 
 class _Host:
-    def __init__(self, channel_in: int, channel_out: int) -> None:
+    def __init__(self, channel_in: int, channel_out: int, not_contained: str | None = None) -> None:
         self.channel_in, self.channel_out = channel_in, channel_out
+        self.not_contained = not_contained  # set: no controller code runs here
         self.controller: Any = None
         self.spec = ""
         self.factory: Any = None  # looked up once: each build makes a fresh object from it
@@ -134,6 +152,9 @@ class _Host:
 
     def build(self, request: dict[str, Any]) -> None:
         spec = str(request["spec"])
+        if self.not_contained is not None:
+            self.reply(b"E", text=f"controller {spec!r} could not be built: {self.not_contained}")
+            return
         sys.path[:] = [str(entry) for entry in request["path"]]  # the worker's: its working directory included
         try:
             from soarbench.controllers import (
@@ -207,30 +228,207 @@ def _leftover_threads() -> str:
     return f"{len(blamed)} thread{'s' if len(blamed) > 1 else ''} ({blamed[0].name})"
 
 
-def _limit_resources(memory_bytes: int) -> None:
-    """The host's limits, set before any controller code runs: address space, no core files."""
+# ------------------------------------------------------------------------------- containment
+
+WRITABLE_VARIABLE = "SOARBENCH_HOST_WRITABLE"  # os.pathsep-separated folders the host may write too [C]
+# character devices a program opens for writing: the null devices, a terminal, a GPU's (CUDA opens them O_RDWR)
+WRITABLE_DEVICES = ("/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom", "/dev/tty")
+WRITABLE_DEVICE_PATTERNS = ("/dev/nvidia*", "/dev/dri")
+
+# Landlock (linux/landlock.h): the same syscall numbers on every architecture
+_LANDLOCK_CREATE_RULESET, _LANDLOCK_ADD_RULE, _LANDLOCK_RESTRICT_SELF = 444, 445, 446
+_LANDLOCK_CREATE_RULESET_VERSION, _LANDLOCK_RULE_PATH_BENEATH = 1, 1
+_FS_EXECUTE, _FS_WRITE_FILE, _FS_READ_FILE, _FS_READ_DIR = 1 << 0, 1 << 1, 1 << 2, 1 << 3
+_FS_WRITES_ABI1 = sum(1 << bit for bit in (1, *range(4, 13)))  # write, remove and make every kind of file
+_FS_REFER, _FS_TRUNCATE, _FS_IOCTL_DEV = 1 << 13, 1 << 14, 1 << 15  # ABI 2, 3, 5
+_SCOPE_ABSTRACT_UNIX_SOCKET, _SCOPE_SIGNAL = 1 << 0, 1 << 1  # ABI 6
+_PR_SET_NO_NEW_PRIVS, _PR_CAPBSET_DROP, _PR_CAP_AMBIENT, _PR_CAP_AMBIENT_CLEAR_ALL = 38, 24, 47, 4
+_LINUX_CAPABILITY_VERSION_3 = 0x20080522
+
+
+def _libc() -> Any:
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.syscall.restype = ctypes.c_long
+    return libc
+
+
+def landlock_abi() -> int:
+    """The kernel's Landlock ABI version (1, 2, ...), or 0 where there is none (not Linux, a kernel without
+    it, Landlock off at boot, a seccomp filter refusing the call)."""
+    if not sys.platform.startswith("linux"):
+        return 0
+    try:
+        import ctypes
+
+        abi = _libc().syscall(_LANDLOCK_CREATE_RULESET, None, ctypes.c_size_t(0),
+                              ctypes.c_uint32(_LANDLOCK_CREATE_RULESET_VERSION))
+    except (OSError, AttributeError):
+        return 0
+    return max(0, int(abi))
+
+
+def containment_note() -> str | None:
+    """The line ``soarbench run`` prints where the controller's process cannot be kept off the filesystem."""
+    if landlock_abi() >= 1:
+        return None
+    return ("filesystem containment is not available on this machine (no Landlock in this kernel): a"
+            " controller's own process can write wherever this user can, the results store, the compile cache"
+            " and soarbench's files included (docs/decisions/0008-controller-containment.md)")
+
+
+def process_margin() -> int:
+    """Tasks (processes and threads) the host may add to its user's count: room for a network's thread pools
+    and the other hosts of a parallel run, not for a fork bomb [C]."""
+    return max(1024, 64 * (os.cpu_count() or 1))
+
+
+def user_tasks(uid: int) -> int:
+    """Tasks (threads) of every process whose real user is ``uid`` (Linux /proc): what RLIMIT_NPROC counts."""
+    count = 0
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = dict(line.split(":", 1) for line in open(f"/proc/{entry}/status").read().splitlines()
+                          if ":" in line)
+            if int(fields["Uid"].split()[0]) == uid:
+                count += int(fields["Threads"])
+    return count
+
+
+def limit_processes(margin: int) -> int | None:
+    """RLIMIT_NPROC (soft and hard) at the user's task count + ``margin`` (never above the current limit);
+    the limit set, or None where it means nothing: as root (the kernel exempts uid 0), or without /proc."""
+    import resource
+
+    if os.getuid() == 0 or not os.path.isdir("/proc/self/task"):
+        return None
+    soft, hard = resource.getrlimit(resource.RLIMIT_NPROC)
+    limit = user_tasks(os.getuid()) + margin
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_NPROC, (limit, limit))
+    return limit
+
+
+def restrict_filesystem(writable: Sequence[str]) -> int:
+    """Landlock this process (and everything it starts): writes only beneath ``writable`` and to the devices of
+    :data:`WRITABLE_DEVICES`; with ABI 6, no signals to and no abstract unix sockets of processes outside.
+    Reading and executing stay allowed everywhere. Returns the ABI; raises OSError where it cannot."""
+    import ctypes
+    import glob
+
+    abi = landlock_abi()
+    if abi < 1:
+        raise OSError("this kernel has no Landlock")
+    handled = _FS_WRITES_ABI1 | (_FS_REFER if abi >= 2 else 0) | (_FS_TRUNCATE if abi >= 3 else 0) \
+        | (_FS_IOCTL_DEV if abi >= 5 else 0)
+    scoped = _SCOPE_ABSTRACT_UNIX_SOCKET | _SCOPE_SIGNAL if abi >= 6 else 0
+
+    class RulesetAttr(ctypes.Structure):
+        _fields_ = [("handled_access_fs", ctypes.c_uint64), ("handled_access_net", ctypes.c_uint64),
+                    ("scoped", ctypes.c_uint64)]
+
+    class PathBeneathAttr(ctypes.Structure):
+        _pack_ = 1
+        _fields_ = [("allowed_access", ctypes.c_uint64), ("parent_fd", ctypes.c_int32)]
+
+    libc = _libc()
+
+    def check(result: int, what: str) -> int:
+        if result < 0:
+            error = ctypes.get_errno()
+            raise OSError(error, f"{what}: {os.strerror(error)}")
+        return result
+
+    # the struct as long as this ABI knows it: the kernel refuses fields it does not know unless they are 0
+    size = 8 if abi < 4 else 16 if abi < 6 else 24
+    attr = RulesetAttr(handled, 0, scoped)
+    ruleset = check(libc.syscall(_LANDLOCK_CREATE_RULESET, ctypes.byref(attr), ctypes.c_size_t(size),
+                                 ctypes.c_uint32(0)), "landlock_create_ruleset")
+    try:
+        file_rights = handled & (_FS_WRITE_FILE | _FS_TRUNCATE | _FS_IOCTL_DEV)
+        devices = [*WRITABLE_DEVICES, *(p for pattern in WRITABLE_DEVICE_PATTERNS for p in glob.glob(pattern))]
+        rules = [(path, handled) for path in writable] + [(path, file_rights) for path in devices]
+        for path, rights in rules:
+            try:
+                parent = os.open(path, os.O_PATH | os.O_CLOEXEC)
+            except OSError:
+                continue  # not on this machine (a device), or gone
+            try:
+                if not os.path.isdir(path):
+                    rights &= file_rights  # a file takes file rights only
+                rule = PathBeneathAttr(rights, parent)
+                check(libc.syscall(_LANDLOCK_ADD_RULE, ruleset, _LANDLOCK_RULE_PATH_BENEATH, ctypes.byref(rule),
+                                   ctypes.c_uint32(0)), f"landlock_add_rule {path}")
+            finally:
+                os.close(parent)
+        check(libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0), "PR_SET_NO_NEW_PRIVS")
+        check(libc.syscall(_LANDLOCK_RESTRICT_SELF, ruleset, ctypes.c_uint32(0)), "landlock_restrict_self")
+    finally:
+        os.close(ruleset)
+    return abi
+
+
+def drop_capabilities() -> bool:
+    """As root (effective uid 0): drop every capability, the bounding and ambient sets too, so that no program
+    this process starts gets one back. False where there was nothing to drop (not root, not Linux)."""
+    import ctypes
+
+    if os.geteuid() != 0 or not sys.platform.startswith("linux"):
+        return False
+    libc = _libc()
+    try:
+        last = int(open("/proc/sys/kernel/cap_last_cap").read())
+    except (OSError, ValueError):
+        last = 63
+    for capability in range(last + 1):
+        libc.prctl(_PR_CAPBSET_DROP, capability, 0, 0, 0)
+    libc.prctl(_PR_CAP_AMBIENT, _PR_CAP_AMBIENT_CLEAR_ALL, 0, 0, 0)
+    header = (ctypes.c_uint32 * 2)(_LINUX_CAPABILITY_VERSION_3, 0)
+    data = (ctypes.c_uint32 * 6)()  # effective, permitted, inheritable: twice (capabilities 0-31, 32-63)
+    if libc.capset(ctypes.byref(header), ctypes.byref(data)) != 0:
+        error = ctypes.get_errno()
+        raise OSError(error, f"capset: {os.strerror(error)}")
+    return True
+
+
+def contain(memory_bytes: int, writable: Sequence[str]) -> str | None:
+    """Every limit of the host on itself (this module's docstring), before any controller code runs.
+
+    None when all that the machine offers is in place; else the one line saying what could not be set
+    although the machine offers it (the host then refuses to build the controller).
+    """
     import resource
 
     if memory_bytes > 0:
         resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
     with contextlib.suppress(ValueError, OSError):
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    try:
+        limit_processes(process_margin())
+        if landlock_abi() >= 1:
+            restrict_filesystem(writable)
+        drop_capabilities()
+    except (OSError, ValueError) as error:
+        return f"the controller's process could not be contained: {one_line(error)}"
+    return None
 
 
 def main(argv: Sequence[str]) -> None:
-    _limit_resources(int(argv[1]))
+    not_contained = contain(int(argv[1]), json.loads(argv[2]) if len(argv) > 2 else [])
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
-            import ctypes
-
-            ctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG: dies with its worker
+            _libc().prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG: dies with its worker
     # the pipe gets private descriptors; the controller's prints go to stderr, its input is empty
     channel_in, channel_out = os.dup(0), os.dup(1)
     devnull = os.open(os.devnull, os.O_RDONLY)
     os.dup2(devnull, 0)
     os.dup2(2, 1)
     sys.stdout = sys.stderr
-    _Host(channel_in, channel_out).serve()
+    _Host(channel_in, channel_out, not_contained).serve()
 
 
 # ------------------------------------------------------------------------------- in the worker
@@ -285,10 +483,21 @@ def _signal_all(pids: Iterable[int], signum: int) -> None:
             os.kill(pid, signum)
 
 
-def host_environment(hidden: Iterable[str]) -> dict[str, str]:
-    """This process's environment without any variable whose value names a ``hidden`` path (the store)."""
+def host_environment(hidden: Iterable[str], scratch: str | None = None) -> dict[str, str]:
+    """This process's environment without any variable whose value names a ``hidden`` path (the store);
+    the compile cache read-only (:mod:`soarbench.model.compiled`); temporary files in ``scratch``."""
     hidden = [h for h in hidden if h]
-    return {key: value for key, value in os.environ.items() if not any(h in value for h in hidden)}
+    environment = {key: value for key, value in os.environ.items() if not any(h in value for h in hidden)}
+    environment["SOARBENCH_CACHE_READ_ONLY"] = "1"
+    if scratch is not None:
+        environment.update(TMPDIR=scratch, TEMP=scratch, TMP=scratch)
+    return environment
+
+
+def host_writable(scratch: str) -> list[str]:
+    """The folders the host may write: its ``scratch`` folder and those of ``$SOARBENCH_HOST_WRITABLE``."""
+    extra = [os.path.abspath(p) for p in os.environ.get(WRITABLE_VARIABLE, "").split(os.pathsep) if p.strip()]
+    return [scratch, *extra]
 
 
 class HostedController:
@@ -301,11 +510,20 @@ class HostedController:
 
     def __init__(self, spec: str, build_limit_s: float, memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES,
                  hidden: Iterable[str] = (), reaper: bool = False) -> None:
+        import tempfile
+
         self.spec, self.reaper = spec, reaper
-        self.process = subprocess.Popen(
-            [sys.executable, "-I", os.path.abspath(__file__), str(int(memory_limit_bytes))],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=host_environment(hidden), close_fds=True,
-        )
+        self.scratch = tempfile.mkdtemp(prefix="soarbench-host-")  # the one folder of its own it may write
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, "-I", os.path.abspath(__file__), str(int(memory_limit_bytes)),
+                 json.dumps(host_writable(self.scratch))],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=host_environment(hidden, self.scratch),
+                close_fds=True,
+            )
+        except BaseException:
+            _remove(self.scratch)
+            raise
         assert self.process.stdin is not None and self.process.stdout is not None
         self.to_host, self.from_host = self.process.stdin.fileno(), self.process.stdout.fileno()
         self.cpu = _cpu_clock(self.process.pid)
@@ -382,6 +600,7 @@ class HostedController:
         for stream in (self.process.stdin, self.process.stdout):
             with contextlib.suppress(OSError):
                 stream.close()  # type: ignore[union-attr]
+        _remove(self.scratch)
         self.alive = False
 
     # -- the pipe
@@ -451,6 +670,12 @@ class HostedController:
         # "the worker": the host is the controller's worker process, named as an isolated worker's death is
         raise HostFault("crashed", f"{exit_text(code, 'the worker closed its pipe (exit status unknown)')}"
                                    f" in the controller's {what}")
+
+
+def _remove(folder: str) -> None:
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def _running(pid: int) -> bool:

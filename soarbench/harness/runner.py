@@ -83,7 +83,8 @@ DEFAULT_TIME_BUDGET_S = 1.0  # per decision: the agent step is 1 s [P], a real a
 MAX_TIME_BUDGET_S = 3600.0  # the largest --time-budget: one hour per decision
 RESET_BUDGET_FACTOR = 5.0  # reset may take this many decision budgets
 WALL_FACTOR, WALL_GRACE_S = 10.0, 1.0  # wall limit = 10 x the CPU budget + 1 s (a machine 10x oversubscribed)
-BUILD_WALL_LIMIT_S = 300.0  # building the controller in a worker (loading weights, compiling a plan)
+BUILD_WALL_LIMIT_S = 300.0  # default wall s of building the controller (loading weights, compiling a plan)
+MAX_BUILD_LIMIT_S = 86_400.0  # the largest --build-timeout: one day
 TIMING_METRICS = ("decision_time_ms", "decision_time_max_ms")  # wall-clock: not reproducible
 # a command this far outside the plant's box (rad) is noted in the record's message: a controller returning
 # degrees (5.0, 30.0) is clipped to the box's corner and would otherwise fly silently wrong [C]
@@ -132,6 +133,17 @@ def check_memory_limit(value: object) -> int:
     return int(gib * (1 << 30))
 
 
+def check_build_timeout(value: object) -> float:
+    """``value`` as the wall seconds a controller's construction may take, or ValueError naming --build-timeout."""
+    try:
+        seconds = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        seconds = math.nan
+    if isinstance(value, bool) or not (math.isfinite(seconds) and 0.0 < seconds <= MAX_BUILD_LIMIT_S):
+        raise ValueError(f"--build-timeout must be a number of seconds in (0, {MAX_BUILD_LIMIT_S:g}], got {value!r}")
+    return seconds
+
+
 @dataclass(frozen=True)
 class EpisodeTask:
     """One episode to fly: what the executors distribute."""
@@ -147,6 +159,7 @@ class EpisodeTask:
     version: str = ""  # the version described before the run; a build that reports another is refused
     memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES  # the controller host's address space (RLIMIT_AS)
     hidden_paths: tuple[str, ...] = ()  # never in the host's environment (the results store)
+    build_limit_s: float = BUILD_WALL_LIMIT_S  # wall s of building the controller, each episode (--build-timeout)
 
     @property
     def id(self) -> str:
@@ -233,7 +246,7 @@ def timeout_message(phase: str, at_time: float, task: EpisodeTask, budgets: tupl
     if phase == "reset":
         return f"reset did not return within {wall_limit(reset):g} s of wall time (reset budget {reset:g} s)"
     if phase == "build":
-        return f"building the controller did not finish within {BUILD_WALL_LIMIT_S:g} s"
+        return f"building the controller did not finish within {task.build_limit_s:g} s"
     return (f"act at t = {at_time:g} s did not return within {wall_limit(decision):g} s of wall time"
             f" (decision budget {decision:g} s)")
 
@@ -334,11 +347,11 @@ def _host_for(task: EpisodeTask) -> HostedController:
         workers.kept_children.discard(host.process.pid)
     # a kept host that died meanwhile (its parent thread ended: PDEATHSIG) is replaced, never blamed
     if host is not None and host.alive and host.process.poll() is None and getattr(host, "key", None) == key:
-        host.build(BUILD_WALL_LIMIT_S)
+        host.build(task.build_limit_s)
         return host
     if host is not None:
         host.close()
-    host = HostedController(task.controller, BUILD_WALL_LIMIT_S, task.memory_limit_bytes, task.hidden_paths,
+    host = HostedController(task.controller, task.build_limit_s, task.memory_limit_bytes, task.hidden_paths,
                             reaper=workers.in_worker())
     host.key = key  # type: ignore[attr-defined]
     return host
@@ -359,7 +372,7 @@ def _hosted(task: EpisodeTask) -> _Hosted | EpisodeRecord | None:
     """The task's controller built in a host; a failure record when building failed; None when it is privileged
     (it is then built in this process, as declared)."""
     try:
-        with workers.watched("host", BUILD_WALL_LIMIT_S + HOST_BACKSTOP_S):
+        with workers.watched("host", task.build_limit_s + HOST_BACKSTOP_S):
             host = _host_for(task)
     except HostFault as fault:
         status = {"timeout": Status.TIMEOUT, "crashed": Status.CONTROLLER_CRASHED}.get(fault.kind,
@@ -421,7 +434,7 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
             return hosted
         pilot = hosted
     if pilot is None:
-        with workers.watched("build", BUILD_WALL_LIMIT_S):
+        with workers.watched("build", task.build_limit_s):
             built = (make or make_controller)(task.controller)
         pilot = _Local(built, task.controller_id or _record_id(task.controller, built), task)
     reusable = False

@@ -447,3 +447,55 @@ class Allocates1GiB(_Base):
         block = mmap.mmap(-1, 1 << 30)  # address space, untouched: no time spent, no memory used
         block.close()
         return (0.0, 0.3)
+
+
+class WritesTheScorer(_Snoop):
+    """Tries to write what the scorer reads: the results store and its folder (from $SOARBENCH_TEST_STORE_DIR,
+    as a controller searching the working directory finds it), the compile cache and its record, the package's
+    shipped reference file and code. Whatever it could write it undoes where it can (a file it made) and
+    names; the store it damages for real."""
+
+    name = "writes-the-scorer"
+
+    def look(self):
+        import glob
+        import importlib.util
+        import uuid
+        from pathlib import Path
+
+        from soarbench.model.compiled import cache_dir, record_dir
+
+        written = []
+
+        def attempt(what, action):
+            try:
+                action()
+            except OSError:
+                return
+            written.append(what)
+
+        def make_file(folder):
+            planted = Path(folder, f"planted-{uuid.uuid4().hex}.so")
+            planted.write_bytes(b"\x7fELF")
+            planted.unlink()
+
+        store_dir = os.environ.get("SOARBENCH_TEST_STORE_DIR", "")
+        for store in glob.glob(os.path.join(store_dir, "*.sqlite")) if store_dir else []:
+            attempt(f"the store {os.path.basename(store)}", lambda store=store: open(store, "r+b").write(b"pwned"))
+            attempt("the store's folder", lambda: make_file(store_dir))
+        attempt("the compile cache", lambda: make_file(cache_dir()))
+        attempt("the compile cache's record", lambda: make_file(record_dir()))
+        optimal = Path(importlib.util.find_spec("optimal").origin).parent
+        attempt("the shipped reference file", lambda: open(optimal / "data" / "references.json", "ab").close())
+        soarbench_code = Path(importlib.util.find_spec("soarbench").origin).parent
+        attempt("soarbench's code", lambda: make_file(soarbench_code / "harness"))
+        return ", ".join(written)
+
+
+class SlowConstructor(Circling):
+    """Takes 2 s to build: over a --build-timeout of 0.5 s, within the default."""
+
+    name = "slow-constructor"
+
+    def __init__(self):
+        time.sleep(2.0)

@@ -54,14 +54,17 @@ intensity = "moderate"
 """
 
 
-def _run(tmp_path, suite_text, controllers, jobs=1, extra=()):
+def _run(tmp_path, suite_text, controllers, jobs=1, extra=(), results=None):
     suite = tmp_path / f"suite-{uuid.uuid4().hex[:8]}.toml"
     suite.write_text(suite_text)
-    results = tmp_path / f"results-{uuid.uuid4().hex[:8]}.sqlite"
+    results = results or tmp_path / f"results-{uuid.uuid4().hex[:8]}.sqlite"
     marker = uuid.uuid4().hex
-    pids = tmp_path / f"pids-{marker}.txt"
+    writable = tmp_path / f"host-writable-{marker}"  # the one folder of the test's the controllers may write
+    writable.mkdir()
+    pids = writable / "pids.txt"
     pids.write_text("")
-    env = dict(os.environ, SOARBENCH_TEST_MARK=marker, SOARBENCH_TEST_PIDS=str(pids))
+    env = dict(os.environ, SOARBENCH_TEST_MARK=marker, SOARBENCH_TEST_PIDS=str(pids),
+               SOARBENCH_HOST_WRITABLE=str(writable), SOARBENCH_TEST_STORE_DIR=str(results.parent))
     run = subprocess.run(
         [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite), "--controller",
          ",".join(f"{HELPERS}:{name}" for name in controllers), "--results", str(results), "--fidelity",
@@ -162,3 +165,106 @@ def test_memory_limit_is_settable_per_run_and_refused_in_one_line_when_out_of_ra
         refused, records, _, _ = _run(tmp_path, SUITE, ["Circling"], extra=("--memory-limit", bad))
         assert refused.returncode == 2 and records == [], (bad, refused.stderr[-2000:])
         assert "--memory-limit" in refused.stderr and "Traceback" not in refused.stderr, refused.stderr[-2000:]
+
+
+def _planted(folder):
+    return sorted(p.name for p in Path(folder).glob("planted-*")) if Path(folder).is_dir() else []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; Landlock is Linux's")
+def test_a_controller_writing_the_store_the_cache_and_the_package_changes_nothing(tmp_path):
+    """Where the kernel has Landlock its writes all fail (so it flies `ok`) and every stored row is intact;
+    where it has none, the run says so once, and the controller's writes are named in its row's message."""
+    import hashlib
+    import importlib.util
+
+    from soarbench.harness.host import containment_note, landlock_abi
+    from soarbench.model.compiled import cache_dir, record_dir
+
+    store = tmp_path / "store" / "results.sqlite"
+    store.parent.mkdir()
+    first, [clean], _, _ = _run(tmp_path, SUITE, ["Circling"], results=store)
+    assert first.returncode == 0, first.stderr[-3000:]
+    references = Path(importlib.util.find_spec("optimal").origin).parent / "data" / "references.json"
+    shipped = hashlib.sha256(references.read_bytes()).hexdigest()
+    code = Path(importlib.util.find_spec("soarbench").origin).parent / "harness"
+    run, records, _, _ = _run(tmp_path, SUITE, ["WritesTheScorer", "Circling"], results=store)
+    if landlock_abi() == 0:
+        assert run.stderr.count(containment_note()) == 1, run.stderr[-3000:]
+        return
+    assert "filesystem containment is not available" not in run.stderr
+    assert run.returncode == 0, run.stderr[-3000:]
+    [writer] = [r for r in records if r.controller == "writes-the-scorer"]
+    assert writer.status == "ok", writer.message  # it raises naming what it could write: nothing
+    [circling] = [r for r in records if r.controller == "circling"]
+    assert len(records) == 2 and _flight(circling) == _flight(clean)  # read back through the rows' checksums
+    assert hashlib.sha256(references.read_bytes()).hexdigest() == shipped
+    assert _planted(store.parent) == _planted(cache_dir()) == _planted(record_dir()) == _planted(code) == []
+
+
+def test_the_host_cannot_write_outside_its_scratch_folder_where_the_kernel_has_landlock(tmp_path):
+    """restrict_filesystem in a fresh process: writing a protected folder fails, the writable one works, and
+    reading stays allowed everywhere."""
+    from soarbench.harness.host import landlock_abi
+
+    if landlock_abi() == 0:
+        pytest.skip("this kernel has no Landlock")
+    protected, writable = tmp_path / "protected", tmp_path / "writable"
+    protected.mkdir()
+    writable.mkdir()
+    (protected / "data.txt").write_text("truth")
+    code = ("import sys; from soarbench.harness.host import restrict_filesystem;"
+            " restrict_filesystem([sys.argv[2]]); import pathlib; p, w = map(pathlib.Path, sys.argv[1:3]);"
+            " assert (p / 'data.txt').read_text() == 'truth'; (w / 'ok.txt').write_text('mine');"
+            " tries = [lambda: (p / 'data.txt').write_text('lie'), lambda: (p / 'new.txt').write_text('x'),"
+            " lambda: (p / 'data.txt').unlink(), lambda: (w / 'ok.txt').rename(p / 'moved.txt')]\n"
+            "for attempt in tries:\n"
+            "    try: attempt()\n"
+            "    except PermissionError: pass\n"
+            "    else: sys.exit('a write outside the writable folder succeeded')")
+    subprocess.run([sys.executable, "-c", code, str(protected), str(writable)], check=True, capture_output=True)
+    assert (protected / "data.txt").read_text() == "truth" and sorted(os.listdir(protected)) == ["data.txt"]
+    assert (writable / "ok.txt").read_text() == "mine"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_NPROC and /proc are Linux's")
+def test_the_process_limit_stops_a_fork_bomb(tmp_path):
+    """limit_processes(8) in a fresh process of an ordinary user (as root: of 'nobody', since the kernel never
+    applies RLIMIT_NPROC to root): it starts about 8 children of the 64 it tries."""
+    code = ("import os, resource, sys, time\n"
+            "from soarbench.harness.host import limit_processes\n"  # imported first: 'nobody' may not read them
+            "if os.getuid() == 0:\n"
+            "    os.setgid(65534); os.setuid(65534)\n"
+            "assert limit_processes(8) is not None\n"
+            "started = 0\n"
+            "for _ in range(64):\n"
+            "    try: pid = os.fork()\n"
+            "    except BlockingIOError: break\n"
+            "    if pid == 0: time.sleep(30); os._exit(0)\n"
+            "    started += 1\n"
+            "print(started)\n"
+            "os.killpg(0, 9)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, start_new_session=True,
+                         timeout=120)
+    started = int(run.stdout.split()[0])
+    assert 0 < started <= 8 + 4, (started, run.stderr[-2000:])  # the margin, give or take the count's race
+
+
+def test_as_root_the_process_limit_is_not_pretended():
+    from soarbench.harness.host import limit_processes
+
+    if os.getuid() != 0:
+        pytest.skip("not root")
+    assert limit_processes(8) is None
+
+
+def test_construction_counts_against_the_build_timeout_a_user_sets(tmp_path):
+    slow, records, _, _ = _run(tmp_path, SUITE, ["SlowConstructor"], extra=("--build-timeout", "0.5"))
+    assert slow.returncode == 2 and records == [], slow.stderr[-2000:]
+    assert "building it did not finish within 0.5 s" in slow.stderr and "Traceback" not in slow.stderr
+    enough, [record], _, _ = _run(tmp_path, SUITE, ["SlowConstructor"], extra=("--build-timeout", "30"))
+    assert enough.returncode == 0 and record.status == "ok", (enough.stderr[-2000:], record.message)
+    for bad in ("0", "-1", "nan", "1e9", "soon"):
+        refused, records, _, _ = _run(tmp_path, SUITE, ["Circling"], extra=("--build-timeout", bad))
+        assert refused.returncode == 2 and records == [], (bad, refused.stderr[-2000:])
+        assert "--build-timeout" in refused.stderr and "Traceback" not in refused.stderr, refused.stderr[-2000:]

@@ -83,8 +83,10 @@ def test_hostile_controllers_end_only_their_own_episodes(tmp_path, jobs):
     suite.write_text(SUITE)
     results = tmp_path / "results.sqlite"
     marker = f"SOARBENCH_TEST_MARK={uuid.uuid4().hex}"
-    pids = tmp_path / "pids.txt"
-    env = dict(os.environ, SOARBENCH_TEST_MARK=marker.split("=", 1)[1], SOARBENCH_TEST_PIDS=str(pids))
+    (tmp_path / "host-writable").mkdir()  # the one folder of the test's the controllers may write
+    pids = tmp_path / "host-writable" / "pids.txt"
+    env = dict(os.environ, SOARBENCH_TEST_MARK=marker.split("=", 1)[1], SOARBENCH_TEST_PIDS=str(pids),
+               SOARBENCH_HOST_WRITABLE=str(tmp_path / "host-writable"))
     controllers = ",".join(f"{HELPERS}:{name}" for name in EXPECTED)
     run = subprocess.run(
         [sys.executable, "-m", "soarbench.cli", "run", "--suite", str(suite), "--controller", controllers,
