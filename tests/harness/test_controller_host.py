@@ -268,3 +268,16 @@ def test_construction_counts_against_the_build_timeout_a_user_sets(tmp_path):
         refused, records, _, _ = _run(tmp_path, SUITE, ["Circling"], extra=("--build-timeout", bad))
         assert refused.returncode == 2 and records == [], (bad, refused.stderr[-2000:])
         assert "--build-timeout" in refused.stderr and "Traceback" not in refused.stderr, refused.stderr[-2000:]
+
+
+def test_a_machine_without_landlock_is_told_once_per_run(tmp_path, monkeypatch):
+    import soarbench
+    from soarbench.harness import host
+
+    monkeypatch.setattr(host, "landlock_abi", lambda: 0)  # as on a kernel without it (the hosts keep theirs)
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE)
+    result = soarbench.run(str(suite), [f"{HELPERS}:Circling", f"{HELPERS}:TheNextOne"],
+                           results=tmp_path / "r.sqlite", fidelity="pointmass")
+    told = [line for line in result.notes if "filesystem containment is not available" in line]
+    assert told == [host.containment_note()] and "the results store" in told[0]
