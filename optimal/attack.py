@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
-from optimal.search import FAMILIES, POPULATION, SEGMENTS, SearchResult, has_thermal, search
+from optimal.search import FAMILIES, POPULATION, SEGMENTS, SearchResult, search, search_runs
 from optimal.shipped import (
     RESIMULATION_TOLERANCE,
     SHIPPED_FILE,
@@ -35,12 +35,12 @@ from optimal.shipped import (
     load_entries,
     result_of,
 )
-from soarbench.harness.metrics import thermal_geometry
 from soarbench.harness.records import Status
 from soarbench.scenarios import Scenario
 
 INTERFACE = "optimal-interface"
 FIDELITY = "sixdof"
+DEFAULT_SEED = 1  # not the solver's own search seed (optimal.references.SEARCH_SEED = 0)
 DEFAULT_BUDGET = 6000  # flights per family and reference: the reviewer's ~5,700 (DE) and 2,560 (segments)
 
 
@@ -127,26 +127,15 @@ def targets(suite_names: Sequence[str], max_seeds: int, shipped: str | Path = SH
     return found
 
 
-def _families_for(scenario: Scenario, families: Sequence[str]) -> list[tuple[str, int]]:
-    """(family, thermal index) searches for ``scenario``: the orbit law about each thermal, where there is one."""
-    runs = []
-    for family in families:
-        if family == "orbit":
-            count = len(thermal_geometry(scenario.air, [0.0], [0.0])) if has_thermal(scenario) else 0
-            runs += [("orbit", i) for i in range(count)]
-        else:
-            runs.append((family, 0))
-    return runs
-
-
-def attack_all(suite_names: Sequence[str], max_seeds: int = 1, budget: int = DEFAULT_BUDGET, seed: int = 0, *,
+def attack_all(suite_names: Sequence[str], max_seeds: int = 1, budget: int = DEFAULT_BUDGET,
+               seed: int = DEFAULT_SEED, *,
                shipped: str | Path = SHIPPED_FILE, scenario_names: Sequence[str] = (), seeds: Sequence[int] = (),
                families: Sequence[str] = FAMILIES, segments: int = SEGMENTS, population: int = POPULATION,
                progress=None) -> list[Finding]:
     """Every search against every reference of :func:`targets` (module docstring), in order."""
     outcomes = []
     for target in targets(suite_names, max_seeds, shipped, scenario_names, seeds):
-        for family, thermal in _families_for(target.scenario, families):
+        for family, thermal in search_runs(target.scenario, families):
             result = search(target.scenario, family, budget, seed, segments=segments, population=population,
                             thermal=thermal, air_seed=target.seed)
             shipped_value = target.shipped
@@ -160,7 +149,7 @@ def attack_all(suite_names: Sequence[str], max_seeds: int = 1, budget: int = DEF
     return outcomes
 
 
-def attack(suite_names: Sequence[str], max_seeds: int = 1, budget: int = DEFAULT_BUDGET, seed: int = 0,
+def attack(suite_names: Sequence[str], max_seeds: int = 1, budget: int = DEFAULT_BUDGET, seed: int = DEFAULT_SEED,
            **options: Any) -> list[Finding]:
     """The searches of :func:`attack_all` whose confirmed flight beats its shipped reference."""
     return [f for f in attack_all(suite_names, max_seeds, budget, seed, **options) if f.beats]
@@ -254,7 +243,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scenario", action="append", default=[], help="only this scenario (repeatable)")
     parser.add_argument("--budget", type=_count("--budget", 1), default=DEFAULT_BUDGET,
                         help=f"flights per family and reference (default {DEFAULT_BUDGET})")
-    parser.add_argument("--seed", type=_count("--seed", 0), default=0, help="the searches' seed (default 0)")
+    parser.add_argument("--seed", type=_count("--seed", 0), default=DEFAULT_SEED,
+                        help=f"the searches' seed (default {DEFAULT_SEED}; the solver's own search uses 0)")
     parser.add_argument("--families", type=_families, default=list(FAMILIES),
                         help=f"search families, comma separated (default {','.join(FAMILIES)})")
     parser.add_argument("--segments", type=_count("--segments", 1), default=SEGMENTS,

@@ -30,8 +30,13 @@ def optimal(
                                   help="optimal-interface, optimal-airframe, steady-circling (comma separated) or all"),
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
-    starts: int = typer.Option(2, "--starts", help="simple flights per solve (both turn directions from 2);"
-                               " a solved neighbour's optimum is one start more"),
+    starts: int = typer.Option(2, "--starts", help="simple flights per solve (both turn directions from 2; 0:"
+                               " none, IPOPT polishes the global search's best only); a solved neighbour's optimum"
+                               " is one start more"),
+    search_budget: int = typer.Option(3000, "--search-budget", help="flights per global search before IPOPT"
+                                      " (the orbit law about each thermal, 10 s command segments; differential"
+                                      " evolution through the batched plant; its best is IPOPT's first start);"
+                                      " 0: none"),
     max_seeds: int = typer.Option(None, "--max-seeds", help="solve only the first N seeds of each scenario"
                                   " (turbulence: one solve per seed)"),
     improve: bool = typer.Option(False, "--improve", help="then re-solve every interface reference of these"
@@ -53,7 +58,8 @@ def optimal(
                                 " plant) against the suite's shipped interface references and list any flight above"
                                 " one; exit 1 if one is beaten"),
     budget: int = typer.Option(6000, "--budget", help="--attack: flights per search family and reference"),
-    search_seed: int = typer.Option(0, "--search-seed", help="--attack: the searches' seed"),
+    search_seed: int = typer.Option(1, "--search-seed", help="--attack: the searches' seed (the solver's own"
+                                    " global search uses seed 0)"),
     openmp: bool = typer.Option(None, "--openmp/--no-openmp", help="evaluate an NLP's nodes in parallel (interface"
                                 " and airframe; OpenMP threads; the same numbers), in air without turbulence."
                                 " Default: on where one solve runs at a time (-j 1, local) on a machine with more"
@@ -74,8 +80,12 @@ def optimal(
 
     if jobs < 1:
         fail(f"--jobs must be >= 1, got {jobs}")
-    if starts < 1:
-        fail(f"--starts must be >= 1, got {starts}")
+    if starts < 0:
+        fail(f"--starts must be >= 0, got {starts}")
+    if not 0 <= search_budget <= MAX_ATTACK_BUDGET:
+        fail(f"--search-budget must be in [0, {MAX_ATTACK_BUDGET}] flights, got {search_budget}")
+    if starts == 0 and search_budget == 0:
+        fail("--starts 0 needs a global search to start from (--search-budget > 0)")
     if not (executor in ("local", "ray") or executor.startswith("ray://")):
         fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
     names = list(REFERENCES) if reference.strip() == "all" else [n.strip() for n in reference.split(",") if n.strip()]
@@ -111,7 +121,7 @@ def optimal(
         _verify(entries, names, starts, shipped_file, openmp)
         return
     store = open_store(results, create=True)
-    total = len(plan(entries, names, starts))
+    total = len(plan(entries, names, starts, search_budget))
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with store, Progress(*columns, console=console) as progress:
         bar = progress.add_task("references", total=total)
@@ -124,6 +134,7 @@ def optimal(
                               f" done at {progress.tasks[0].elapsed:.0f} s", highlight=False, markup=False)
 
         summary = run_references(entries, store, names, jobs=jobs, executor=executor, starts=starts,
+                                 search_budget=search_budget,
                                  on_task=finished, shipped=shipped_file, solve_missing=not shipped_only,
                                  openmp=openmp, progress=PROGRESS_EVERY)
     # steady circling is a centred circle's trim (milliseconds), not one of the NLPs --shipped-only leaves out

@@ -47,16 +47,18 @@ from pathlib import Path
 import numpy as np
 
 import soarbench
+from optimal._compile import report
 from optimal.guesses import (
     candidate_guesses,
     fly,
     mean_air,
+    pick_starts,
     point_mass_path,
     rolled_guess,
-    with_cold_starts,
 )
 from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
 from optimal.result import OPTIMAL_VERSION, REFERENCE_EPOCH, ReferenceResult, model_version
+from optimal.search import SearchResult, search, search_runs
 from optimal.shipped import SHIPPED_FILE, RefusedReference, ShippedKey, load_entries, result_of, verify_tolerance
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import decision_time_metrics, evaluate_metrics, failure_note
@@ -71,6 +73,13 @@ AIRFRAME = "optimal-airframe"
 CIRCLING = "steady-circling"
 REFERENCES = (INTERFACE, AIRFRAME, CIRCLING)
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
+SEARCH_FAMILIES = ("orbit", "segments")
+"""The global search before IPOPT [C]: the orbit law about each thermal and 10 s command segments
+(:mod:`optimal.search`); ``ramps`` is left to the attack, so that one family there is new to the solver."""
+SEARCH_BUDGET = 3000  # flights per search (differential evolution alone; IPOPT polishes) [C]
+SEARCH_SEED = 0  # the solver's search seed; the attack's default is another (optimal.attack.DEFAULT_SEED)
+
+
 FIDELITY = "sixdof"
 """Every reference is stored as a ``sixdof`` result: it is the ceiling of the benchmark's main (6-DOF)
 episodes, and the normalised score pairs records of the same fidelity. The airframe reference's own
@@ -121,6 +130,8 @@ class ReferenceTask:
     air_seed: int
     targets: tuple[tuple[str, int, str], ...]
     starts: int = 2
+    # interface only: flights per run of the global search before IPOPT (:func:`global_search`; 0: none)
+    search_budget: int = SEARCH_BUDGET
     # interface only: the mirror image's optimal commands (as flown there) and energy (J/kg). The dynamics
     # are mirror-symmetric, so mirrored (y -> -y) they are this flight's optimum: flown, not solved again
     mirror_commands: tuple[tuple[float, float], ...] = ()
@@ -142,7 +153,7 @@ class ReferenceTask:
 
 
 def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str] = REFERENCES,
-         starts: int = 2) -> list[ReferenceTask]:
+         starts: int = 2, search_budget: int = SEARCH_BUDGET) -> list[ReferenceTask]:
     """Group (suite, scenario, seeds) entries into the fewest solves (module docstring's caching)."""
     for name in references:
         if name not in REFERENCES:
@@ -162,7 +173,8 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
     tasks = []
     for (digest, name, seed), targets in groups.items():
         air_seed = seed if seed is not None else targets[0][1]
-        tasks.append(ReferenceTask(scenarios[digest], name, air_seed, tuple(dict.fromkeys(targets)), starts))
+        tasks.append(ReferenceTask(scenarios[digest], name, air_seed, tuple(dict.fromkeys(targets)), starts,
+                                   search_budget))
     return tasks
 
 
@@ -203,7 +215,8 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         mirrored = result is not None  # else the multi-start below
     warmed = False
     if result is None:
-        result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands, task.openmp)
+        result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands, task.openmp,
+                                         search_budget=task.search_budget)
     solver = _solver_metrics(result)
     records = []
     for target in task.targets:
@@ -214,7 +227,8 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
         episode = run_episode(EpisodeTask(suite, dataclasses.replace(task.scenario, name=name), INTERFACE, seed,
                                           "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
-        note += "".join(f"; {n}" for n in result.notes if n.startswith("shipped")) + _iterate_note(result)
+        note += "".join(f"; {n}" for n in result.notes if n.startswith(("shipped", "global search")))
+        note += _iterate_note(result)
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if warmed:
@@ -235,48 +249,102 @@ def _iterate_note(result: ReferenceResult) -> str:
 
 def _warm_label(result: ReferenceResult, task: ReferenceTask) -> str:
     """What the first start of a warm-started solve was (its start's label says)."""
-    if result.starts and result.starts[0].label == "mean-air-optimum":
+    if any(s.label == "mean-air-optimum" for s in result.starts):
         return "the optimum of this flight in its mean air (turbulence taken out)"
     return f"the optimum of {task.warm_name}, the nearest solved scenario"
 
 
 def _beside(result: ReferenceResult) -> str:
     """' beside N simple flights, the best from <start>' for a warm start with cold starts beside it, else ''."""
-    if len(result.starts) < 2:
+    simple = [s for s in result.starts if not s.label.startswith(("search-", "warm-", "mean-air-optimum"))]
+    if not simple:
         return ""
-    others = len(result.starts) - 1
+    others = len(simple)
     flown = [s for s in result.starts if s.energy_gain is not None]
     best = max(flown, key=lambda s: s.energy_gain).label if flown else "none"
     return f" beside {others} simple flight{'s' if others > 1 else ''}, the best from {best}"
 
 
+def global_search(flight: Scenario, budget: int = SEARCH_BUDGET) -> list[SearchResult]:
+    """The solver's global search on ``flight`` (its air as drawn): one differential evolution of
+    ``budget`` flights per run of :data:`SEARCH_FAMILIES` (:func:`optimal.search.search_runs`), through
+    the batched plant, each best flight confirmed by :func:`optimal.interface.fly_commands`."""
+    found = []
+    for family, thermal in search_runs(flight, SEARCH_FAMILIES):
+        result = search(flight, family, budget, SEARCH_SEED, thermal=thermal, polish=False)
+        report(f"global search {family}{f' about thermal {thermal}' if family == 'orbit' else ''}:"
+               f" {result.energy_gain_J_per_kg:+.1f} J/kg{'' if result.survived else ' (ended at a limit)'},"
+               f" {result.flights} flights, {result.wall_s:.0f} s")
+        found.append(result)
+    return found
+
+
+def _thermal_label(result: SearchResult) -> str:
+    return f" (thermal {result.settings['thermal']})" if result.family == "orbit" else ""
+
+
+def search_note(found: Sequence[SearchResult]) -> str:
+    """One line of evidence: each search's family, budget, seed, best flight and cost."""
+    parts = [f"{r.family}{_thermal_label(r)} {r.energy_gain_J_per_kg:+.1f} J/kg"
+             f"{'' if r.survived else ' ended at a limit'} in {r.flights} flights ({r.wall_s:.0f} s)" for r in found]
+    return (f"global search (differential evolution, seed {SEARCH_SEED}, {SEARCH_BUDGET} flights per run): "
+            + ("; ".join(parts) if parts else "none"))
+
+
+def search_result(flight: Scenario, best: SearchResult, outcomes: Sequence, note: str) -> ReferenceResult:
+    """The interface reference as the search's own flight: where no IPOPT start ended above it."""
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    commands = np.asarray(best.commands, dtype=float)
+    gain, inside, trajectory = fly_commands(plant, flight, commands)
+    return ReferenceResult(kind="interface", scenario_name=flight.name, scenario_digest=flight.digest(), status="ok",
+                           ipopt_status=f"search flight ({best.family})", energy_gain_J_per_kg=gain,
+                           nlp_energy_gain=gain, discrepancy=0.0,
+                           commands=tuple((float(a), float(b)) for a, b in commands.T),
+                           command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0, trajectory=trajectory,
+                           solve_time_s=0.0, iterations=0, starts=tuple(outcomes),
+                           clairvoyant=is_clairvoyant(flight), notes=(note,),
+                           model_version=model_version(plant, "interface: a global search's flight"))
+
+
 def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
-                     warm_commands: Sequence[tuple[float, float]] = (),
-                     openmp: bool = False) -> tuple[ReferenceResult, bool]:
-    """The interface reference of ``flight`` from ``starts`` simple flights, and before them
-    ``warm_commands`` (the optimum of ``warm_name``) flown here, if given
-    (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no neighbour:
-    :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
-    air (:func:`mean_air_optimum`), designed as a start for that flight. ``openmp``: the nodes in parallel
-    (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the result,
-    whether its first start was such a known optimum)."""
+                    warm_commands: Sequence[tuple[float, float]] = (),
+                    openmp: bool = False, search_budget: int = SEARCH_BUDGET) -> tuple[ReferenceResult, bool]:
+    """The interface reference of ``flight``: the best of a global search and IPOPT from every start.
+
+    First :func:`global_search` (``search_budget`` flights per run; 0: none); its best surviving flight is
+    IPOPT's first start (the polish), then ``warm_commands`` (the optimum of ``warm_name``) flown here, if
+    given, then ``starts`` simple flights (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no
+    neighbour: :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
+    air (:func:`mean_air_optimum`), designed as a start for that flight. Where no IPOPT start ends above the
+    search's flight, that flight is the reference. ``openmp``: the nodes in parallel
+    (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the result, whether a
+    start was such a known optimum)."""
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
     parallel = _parallel_nodes(flight, openmp)
+    found = global_search(flight, search_budget) if search_budget > 0 else []
+    survivors = [r for r in found if r.survived]
+    best_search = max(survivors, key=lambda r: r.energy_gain_J_per_kg) if survivors else None
+    chosen = [_flown_guess(flight, best_search.commands, f"search-{best_search.family}")] if best_search else []
+    known = False
     if warm_commands:
-        warm = _flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}")
-        chosen = with_cold_starts(warm, candidate_guesses(plant, flight), starts)
-        return interface_optimal(flight, chosen, openmp=parallel), True
-    if is_clairvoyant(flight):
+        chosen.append(_flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}"))
+        known = True
+    elif is_clairvoyant(flight):
         # through turbulence: first the same flight's optimum in its mean air (continuation), then the
         # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
         # worse than a simple flight (paper-t6 seed 0: -929 J/kg against optimised TD3's -713, both
         # outside the limits) and still the better start: IPOPT climbs from it to a gain
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
-            first = _flown_guess(flight, calm, "mean-air-optimum")
-            chosen = with_cold_starts(first, candidate_guesses(plant, flight), starts - 1)  # in place of one
-            return interface_optimal(flight, chosen, openmp=parallel), True
-    return interface_optimal(flight, starts, openmp=parallel), False
+            chosen.append(_flown_guess(flight, calm, "mean-air-optimum"))
+            known = True
+            starts -= 1  # in place of one simple flight
+    cold = pick_starts(candidate_guesses(plant, flight), max(starts, 0 if chosen else 1))
+    result = interface_optimal(flight, [*chosen, *cold], openmp=parallel)
+    note = search_note(found)
+    if best_search is not None and (not result.ok or result.energy_gain_J_per_kg < best_search.energy_gain_J_per_kg):
+        return search_result(flight, best_search, result.starts, note), known
+    return dataclasses.replace(result, notes=(*result.notes, note)), known
 
 
 def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:
@@ -481,6 +549,10 @@ _TURBULENT_PHASES = ((300, 400, 0.012, 0.015), (10, 300, 0.040, 0.060))
 # The airframe reference (2 starts on the 0.5 s grid, then the 0.25 s refinement), per 100 s of horizon:
 # 3.8-6.2 s alone, 8-19 s beside other jobs; through turbulence 227-570 s per seed (README "Speed")
 _AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
+# The global search, CPU seconds per flight and per second of horizon through the batched 6-DOF: 3000 flights
+# of 30 s in 6 s in a bell thermal beside two other jobs (6.7e-5); the high end a loaded machine. Through
+# Dryden turbulence each step costs ~10x (benchmarks/sim_speed.py).
+_SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (6.7e-4, 2e-3)}
 
 
 def estimate(task: ReferenceTask) -> str:
@@ -496,14 +568,18 @@ def estimate(task: ReferenceTask) -> str:
         return f"estimate {_span(low, high)} ({how}), plus building its NLPs the first time"
     if task.mirror_commands:
         return "the mirror image's optimum, mirrored and flown (milliseconds; solved only if it does not fly)"
-    starts = task.starts + (1 if task.warm_commands else 0)
+    starts = max(task.starts + (1 if task.warm_commands else 0) + (1 if task.search_budget else 0), 1)
+    runs = len(search_runs(flight, SEARCH_FAMILIES)) if task.search_budget else 0
+    search_s = [runs * task.search_budget * flight.horizon * rate for rate in _SEARCH_S_PER_FLIGHT_SECOND[turbulent]]
+    searched = (f"; first {runs} global search{'es' if runs > 1 else ''} of {task.search_budget} flights,"
+                f" {_span(*search_s)}") if runs else ""
     if turbulent:
         low = starts * sum(lo * nodes * t_lo for lo, _, t_lo, _ in _TURBULENT_PHASES)
         high = starts * sum(hi * nodes * t_hi for _, hi, _, t_hi in _TURBULENT_PHASES)
         how = (f"{starts} start{'s' if starts > 1 else ''} x (up to 400 limited-memory iterations x {nodes} nodes x"
                f" 12-15 ms + up to 300 exact x {nodes} x 40-60 ms), after this flight's optimum in its mean air"
                f" (solved once per scenario) and building this seed's NLPs")
-        return f"estimate {_span(low, high)} ({how})"
+        return f"estimate {_span(low + search_s[0], high + search_s[1])} ({how}{searched})"
     per_node = _INTERFACE_NODE_ITERATION_S[task.openmp]
     fewest = _LONG_FLIGHT_MIN_ITERATIONS if nodes >= _LONG_FLIGHT_NODES else _INTERFACE_ITERATIONS[0]
     low = starts * fewest * nodes * per_node[0]
@@ -511,7 +587,8 @@ def estimate(task: ReferenceTask) -> str:
     how = (f"{starts} start{'s' if starts > 1 else ''} x {fewest}-{_INTERFACE_ITERATIONS[1]}"
            f" IPOPT iterations x {nodes} nodes x {per_node[0] * 1000:.1f}-{per_node[1] * 1000:.0f} ms"
            f" ({'--openmp' if task.openmp else 'serial'})")
-    return f"estimate {_span(low, high)} ({how}), plus building its NLP the first time"
+    return f"estimate {_span(low + search_s[0], high + search_s[1])} ({how}{searched}), plus building its NLP" \
+        " the first time"
 
 
 def _span(low: float, high: float) -> str:
@@ -548,7 +625,8 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
                    references: Sequence[str] = REFERENCES, jobs: int = 1, executor: str = "local", starts: int = 2,
                    on_task: Callable[[ReferenceTask], None] | None = None,
                    shipped: str | Path | None = SHIPPED_FILE, solve_missing: bool = True,
-                   openmp: bool = False, progress: int = 0) -> ReferenceRunSummary:
+                   openmp: bool = False, progress: int = 0,
+                   search_budget: int = SEARCH_BUDGET) -> ReferenceRunSummary:
     """Compute and store every reference of ``entries`` (suite, scenario, seeds) not stored yet.
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
@@ -563,7 +641,8 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     """
     from soarbench.harness.executors import execute
 
-    tasks = [dataclasses.replace(task, openmp=openmp, progress=progress) for task in plan(entries, references, starts)]
+    planned = plan(entries, references, starts, search_budget)
+    tasks = [dataclasses.replace(task, openmp=openmp, progress=progress) for task in planned]
     stored = store.keys()
     by_flight = {(k.scenario_digest, k.controller, k.controller_version, k.seed): k for k in stored}
     todo, skipped, copied, solved, failures, from_file, refused, not_shipped = [], 0, 0, 0, 0, 0, [], []

@@ -5,6 +5,9 @@ reference is"). The interface references come from IPOPT multi-start, so this mo
 
 * ``segments``: K piecewise-constant (theta_cmd, phi_cmd) segments over the horizon, 2K parameters in
   the command box (``soarbench.flight.COMMAND_LOW/HIGH``) [C];
+* ``ramps``: the same K segments' knots joined by straight lines (the command interpolated linearly between
+  K + 1 knots at equal spacing over the horizon), 2(K + 1) parameters [C]: a family the solver's own
+  global search (:data:`optimal.references.SEARCH_FAMILIES`) does not fly, kept for the attack;
 * ``orbit``: a 7-parameter orbit-following law about a thermal's centre: the circular vector field of
   Nelson et al. 2007 (IEEE Trans. Robotics 23(3), "Vector field path following for miniature air
   vehicles"), heading chi_d = gamma + d (pi/2 + atan(k (r - r0) / r0)) with gamma the bearing of the
@@ -51,7 +54,7 @@ from soarbench.model.plant import READING_NAMES, Fidelity
 from soarbench.report import analysis
 from soarbench.scenarios import Scenario
 
-FAMILIES = ("segments", "orbit")
+FAMILIES = ("segments", "orbit", "ramps")
 # The batch and fly_commands run the same compiled step column by column, so they agree to rounding
 # (bit for bit on this machine); 1e-9 J/kg is the agreement the brief asks of a confirmed flight.
 CONFIRM_TOLERANCE = 1e-9
@@ -192,6 +195,22 @@ def segment_commands(parameters: np.ndarray, segments: int, steps: int) -> np.nd
     return np.stack([pitch.T, roll.T], axis=1)
 
 
+def ramp_commands(parameters: np.ndarray, knots: int, steps: int) -> np.ndarray:
+    """(n, 2, steps) commands from (2 knots, n) parameters [pitch_1..knots, roll_1..knots]: step k's command
+    interpolated linearly between the knots at equal spacing, the first at step 0 and the last at ``steps - 1``."""
+    parameters = np.asarray(parameters, dtype=float).reshape(2 * knots, -1)
+    where = np.arange(steps) * (knots - 1) / max(steps - 1, 1)
+    left = np.minimum(np.floor(where).astype(int), knots - 2) if knots > 1 else np.zeros(steps, dtype=int)
+    frac = (where - left)[:, None] if knots > 1 else np.zeros((steps, 1))
+    right = np.minimum(left + 1, knots - 1)
+
+    def line(values: np.ndarray) -> np.ndarray:  # (knots, n) -> (steps, n)
+        return values[left] * (1.0 - frac) + values[right] * frac
+
+    pitch, roll = line(parameters[:knots]), line(parameters[knots:])
+    return np.stack([pitch.T, roll.T], axis=1)
+
+
 def segment_bounds(segments: int) -> list[tuple[float, float]]:
     return [(COMMAND_LOW[0], COMMAND_HIGH[0])] * segments + [(COMMAND_LOW[1], COMMAND_HIGH[1])] * segments
 
@@ -226,6 +245,18 @@ def orbit_policy(flyer: BatchFlyer, parameters: np.ndarray, thermal: int = 0):
 
 def has_thermal(scenario: Scenario) -> bool:
     return bool(thermal_geometry(scenario.air, np.zeros(1), np.zeros(1)))
+
+
+def search_runs(scenario: Scenario, families: Sequence[str]) -> list[tuple[str, int]]:
+    """(family, thermal index) searches for ``scenario``: the orbit law about each thermal, where there is one."""
+    runs = []
+    for family in families:
+        if family == "orbit":
+            count = len(thermal_geometry(scenario.air, [0.0], [0.0])) if has_thermal(scenario) else 0
+            runs += [("orbit", i) for i in range(count)]
+        else:
+            runs.append((family, 0))
+    return runs
 
 
 # ----------------------------------------------------------------------------- search
@@ -350,9 +381,12 @@ def confirm(flyer: BatchFlyer, commands: np.ndarray, batch_raw: float, end_step:
 
 
 def search(scenario: Scenario, family: str, budget: int, seed: int = 0, *, segments: int = SEGMENTS,
-           population: int = POPULATION, thermal: int = 0, air_seed: int | None = None) -> SearchResult:
+           population: int = POPULATION, thermal: int = 0, air_seed: int | None = None,
+           polish: bool = True) -> SearchResult:
     """One search of ``family`` on ``scenario`` (its turbulence drawn from ``air_seed`` when given), ``budget``
-    flights in all (module docstring); the result's energy is the confirmed flight's.
+    flights in all (module docstring); the result's energy is the confirmed flight's. ``polish=False``:
+    differential evolution spends the whole budget and nothing polishes its best (the solver's global
+    search, whose best IPOPT then polishes: :func:`optimal.references.global_search`).
 
     Raises ``ValueError`` for an unknown family, a budget too small for one DE generation and the polish,
     or an orbit search on air without a thermal.
@@ -375,6 +409,13 @@ def search(scenario: Scenario, family: str, budget: int, seed: int = 0, *, segme
 
         def evaluate(x: np.ndarray) -> Batch:
             return flyer.fly_sequences(segment_commands(x, segments, steps))
+    elif family == "ramps":
+        segments = max(1, min(int(segments), steps))
+        bounds = segment_bounds(segments + 1)
+        settings = {"segments": segments, "knots": segments + 1}
+
+        def evaluate(x: np.ndarray) -> Batch:
+            return flyer.fly_sequences(ramp_commands(x, segments + 1, steps))
     else:
         bounds = list(ORBIT_BOUNDS)
         settings = {"thermal": int(thermal), "parameters": list(ORBIT_PARAMETERS)}
@@ -382,22 +423,25 @@ def search(scenario: Scenario, family: str, budget: int, seed: int = 0, *, segme
         def evaluate(x: np.ndarray) -> Batch:
             return flyer.fly(orbit_policy(flyer, x, thermal), x.shape[1])
 
-    de_flights = int(budget * DE_SHARE)
-    fd_flights = 0 if turbulent else int(budget * FD_SHARE)
+    de_share = DE_SHARE if polish else 1.0
+    de_flights = int(budget * de_share)
+    fd_flights = 0 if turbulent or not polish else int(budget * FD_SHARE)
     window_flights = int(budget) - de_flights - fd_flights
     if de_flights < 2 * max(population, len(bounds)):
-        raise ValueError(f"budget must be at least {math.ceil(2 * max(population, len(bounds)) / DE_SHARE)}"
+        raise ValueError(f"budget must be at least {math.ceil(2 * max(population, len(bounds)) / de_share)}"
                          f" flights for {family} (two DE generations of {max(population, len(bounds))}), got {budget}")
+    polished = "none" if not polish else "window" if turbulent else "finite-difference, window"
     settings.update(population=int(population), budget=int(budget), de_flights=de_flights, fd_flights=fd_flights,
-                    window_flights=window_flights, polish="window" if turbulent else "finite-difference, window")
+                    window_flights=window_flights, polish=polished)
     parameters, row, flown = _differential_evolution(evaluate, bounds, de_flights, population, seed)
     stages = [("differential-evolution", flown, float(row.scored[0]))]
     commands, score = row.commands[0], float(row.scored[0])
     if fd_flights and row.survived[0]:
         commands, score, used = _fd_ascent(flyer, commands, score, fd_flights)
         stages.append(("finite-difference", used, score))
-    commands, score, used = _window_search(flyer, commands, score, window_flights)
-    stages.append(("window", used, score))
+    if window_flights:
+        commands, score, used = _window_search(flyer, commands, score, window_flights)
+        stages.append(("window", used, score))
     final = flyer.fly_sequences(commands[None])  # the polished flight's end step and raw gain
     energy, survived = confirm(flyer, commands, float(final.raw[0]), int(final.end_step[0]), bool(final.survived[0]))
     return SearchResult(

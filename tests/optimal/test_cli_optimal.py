@@ -24,7 +24,9 @@ def soarbench(*args):
     (["--suite", "no-such-suite"], "no-such-suite"),
     (["--suite", "paper-t2", "--reference", "optimal-magic"], "--reference"),
     (["--suite", "paper-t2", "-j", "0"], "--jobs"),
-    (["--suite", "paper-t2", "--starts", "0"], "--starts"),
+    (["--suite", "paper-t2", "--starts", "-1"], "--starts"),
+    (["--suite", "paper-t2", "--search-budget", "-1"], "--search-budget"),
+    (["--suite", "paper-t2", "--starts", "0", "--search-budget", "0"], "--starts 0"),
     (["--suite", "paper-t2", "--executor", "slurm"], "--executor"),
     (["--suite", "paper-t2", "--max-seeds", "0"], "--max-seeds"),
 ])

@@ -57,12 +57,14 @@ def solve_eight_seconds(tmp_path, *options, **env):
 
 
 def test_a_solve_prints_its_estimate_then_ipopt_progress_and_no_openmp_warning(tmp_path):
-    result = solve_eight_seconds(tmp_path, "--openmp")
+    # no global search: its best would be a start so near the optimum that IPOPT ends before 10 iterations
+    result = solve_eight_seconds(tmp_path, "--openmp", "--search-budget", "0")
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     estimate = next(i for i, line in enumerate(lines) if line.startswith("optimal-interface eight-seconds: estimate"))
     # the estimate names what it is made of: the starts, the iteration range, the nodes, the cost per node
     assert re.search(r"estimate \d+ s-\d+ s \(1 start x 15-300 IPOPT iterations x 8 nodes x", lines[estimate])
+    assert "global search" not in result.stdout
     progress = [i for i, line in enumerate(lines) if PROGRESS.match(line)]
     assert progress and estimate < progress[0], result.stdout
     assert [int(PROGRESS.match(lines[i]).group(1)) for i in progress] == [10 * (k + 1) for k in range(len(progress))]
@@ -80,6 +82,11 @@ def test_where_the_nodes_really_run_serially_one_line_says_so(tmp_path):
     assert "WITH_OPENMP" not in result.stderr + result.stdout
     notes = [line for line in result.stderr.splitlines() if "not in parallel" in line]
     assert len(notes) == 1 and "virtual machine" in notes[0], result.stderr
+    # the global search runs first (the default budget): the estimate counts it, each search says what it found,
+    # and its best flight is IPOPT's first start, one more than --starts 1
+    assert re.search(r"\(2 starts x .*; first 2 global searches of 3000 flights, ", result.stdout)
+    assert re.search(r"global search orbit about thermal 0: \+\d+\.\d J/kg, \d+ flights", result.stdout)
+    assert re.search(r"start 1/2 \(search-(orbit|segments)\)", result.stdout)
 
 
 def test_scenario_takes_only_the_named_scenarios(tmp_path):

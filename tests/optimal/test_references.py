@@ -17,7 +17,7 @@ import pytest
 
 from optimal.airframe import airframe_optimal
 from optimal.circling import steady_circling
-from optimal.interface import interface_optimal, resimulate
+from optimal.interface import fly_commands, interface_optimal, resimulate
 from optimal.references import AIRFRAME, CIRCLING, INTERFACE, ReplayCommands, plan, run_references, shipped_key
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.harness.records import Status
@@ -459,11 +459,9 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
     first, second = records[SHORT.name], records[STRONGER.name]
     assert "warm start" not in first.message
     assert f"warm start: the optimum of {SHORT.name}" in second.message
-    assert "beside 1 simple flight, the best from warm-short-round" in second.message
-    assert second.metrics["starts_tried"] == 2  # the warm start, and the one cold start of a run of one start
-    # how many iterations the continued optimum saves depends on which optimum SHORT's cold start found (5
-    # against 44 on 2026-12-21; 46 against 44 since the TD3 guess flights come from the selected seed 3),
-    # so the test holds the behaviour: the warm start is one start more, and here it won
+    assert "beside 1 simple flight, the best from " in second.message
+    # the global search's best, the warm start, and the one cold start of a run of one start
+    assert second.metrics["starts_tried"] == 3
     assert second.status == "ok" and second.metrics["ipopt_iterations"] > 0
     # the same start position in a stronger thermal: the continued optimum gains more
     assert second.metrics["energy_gain_J_per_kg"] > first.metrics["energy_gain_J_per_kg"]
@@ -501,3 +499,44 @@ def test_improving_is_limited_to_the_flights_asked_for(tmp_path):
         stored = [r for r in store.records() if r.controller == INTERFACE]
     assert len(stored) == 1 and stored[0].message == weak.message  # untouched
     assert stored[0].metrics["energy_gain_J_per_kg"] == weak.metrics["energy_gain_J_per_kg"]
+
+
+@pytest.mark.xdist_group("short-references")  # SHORT's compiled interface NLP
+def test_global_search_is_the_first_start_and_the_reference_is_at_least_its_flight():
+    from optimal.references import solve_interface
+
+    result, _ = solve_interface(SHORT, 0, search_budget=400)
+    assert result.ok
+    assert [s.label for s in result.starts] == ["search-orbit"]  # the best search's flight, polished by IPOPT
+    found = next(n for n in result.notes if n.startswith("global search"))
+    assert "orbit (thermal 0)" in found and "segments" in found  # each run's best is stored as evidence
+    assert result.energy_gain_J_per_kg >= result.starts[0].guess_energy_gain
+    gain, inside, _ = fly_commands(make_plant("sixdof", SHORT.air, SHORT.airframe), SHORT,
+                                   np.array(result.commands).T)
+    assert inside and gain == result.energy_gain_J_per_kg
+
+
+def test_where_ipopt_ends_below_the_search_the_search_flight_is_the_reference(monkeypatch):
+    import optimal.references as references
+
+    def failed(flight, starts, openmp=False):  # every start ends without a flight
+        return _failure(flight)
+
+    monkeypatch.setattr(references, "interface_optimal", failed)
+    flight = dataclasses.replace(SHORT, horizon=10.0)
+    result, _ = references.solve_interface(flight, 0, search_budget=200)
+    assert result.ok and result.ipopt_status.startswith("search flight")
+    assert any(n.startswith("global search") for n in result.notes)
+    gain, inside, _ = fly_commands(make_plant("sixdof", flight.air, flight.airframe), flight,
+                                   np.array(result.commands).T)
+    assert inside and gain == result.energy_gain_J_per_kg > 0  # the search climbs in the thermal
+
+
+def _failure(flight):
+    from optimal.result import ReferenceResult
+
+    return ReferenceResult(kind="interface", scenario_name=flight.name, scenario_digest=flight.digest(),
+                           status="solver_failure", ipopt_status="Maximum_Iterations_Exceeded",
+                           energy_gain_J_per_kg=None, nlp_energy_gain=None, discrepancy=None, commands=(),
+                           command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0, trajectory=None,
+                           solve_time_s=0.0, iterations=0, starts=(), clairvoyant=False, model_version="test")

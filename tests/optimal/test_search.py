@@ -15,7 +15,7 @@ import pytest
 
 from optimal.interface import fly_commands
 from optimal.references import INTERFACE, ReplayCommands, reference_version
-from optimal.search import search
+from optimal.search import ramp_commands, search
 from optimal.shipped import write_entries
 from soarbench.flight import Flight
 from soarbench.model.airframe import MODEL_VERSION
@@ -65,7 +65,7 @@ def replayed_energy(scenario, commands: np.ndarray) -> float:
     return observation.energy - first.energy
 
 
-@pytest.mark.parametrize("family", ["segments", "orbit"])
+@pytest.mark.parametrize("family", ["segments", "orbit", "ramps"])
 def test_searched_best_flies_again_to_its_energy(scenario, family):
     result = search(scenario, family, 240, seed=0, segments=4, population=20)
     assert result.commands.shape == (2, scenario.steps)
@@ -79,6 +79,22 @@ def test_searched_best_flies_again_to_its_energy(scenario, family):
     still, _, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario,
                                np.zeros((2, scenario.steps)))
     assert result.energy_gain_J_per_kg > still
+
+
+def test_ramps_interpolate_between_their_knots():
+    # 3 knots over 5 steps: pitch 0, 0.1, -0.1 at steps 0, 2, 4; roll 0.2, 0.2, 0.4
+    commands = ramp_commands(np.array([[0.0], [0.1], [-0.1], [0.2], [0.2], [0.4]]), 3, 5)
+    assert commands.shape == (1, 2, 5)
+    assert np.allclose(commands[0, 0], [0.0, 0.05, 0.1, 0.0, -0.1])
+    assert np.allclose(commands[0, 1], [0.2, 0.2, 0.2, 0.3, 0.4])
+
+
+def test_unpolished_search_spends_its_budget_on_differential_evolution(scenario):
+    result = search(scenario, "segments", 200, seed=0, segments=4, population=20, polish=False)
+    assert [stage for stage, _, _ in result.stages] == ["differential-evolution"]
+    assert result.settings["polish"] == "none" and result.settings["de_flights"] == 200
+    gain, inside, _ = fly_commands(make_plant("sixdof", scenario.air, scenario.airframe), scenario, result.commands)
+    assert inside and abs(gain - result.energy_gain_J_per_kg) <= 1e-9
 
 
 def test_same_seed_same_search(scenario):
@@ -120,7 +136,7 @@ def test_attack_beats_a_planted_weak_reference(tmp_path, suite_file, scenario):
     assert "bell-short" in table[1] and "BEATEN" in table[1]
     assert table[2].startswith("1 of 1 references beaten")
     data = json.loads(out.read_text())
-    assert {o["family"] for o in data["outcomes"]} == {"segments", "orbit"}
+    assert {o["family"] for o in data["outcomes"]} == {"segments", "orbit", "ramps"}
     for outcome in data["outcomes"]:
         assert outcome["shipped"] == shipped and outcome["beats"] and outcome["found"] > shipped
         commands = np.array(outcome["search"]["commands"]).T
