@@ -5,9 +5,11 @@ local optimum nearest to it. The guesses are therefore real flights of simple co
 the same plant as the reference (so every continuity constraint holds exactly at the start):
 
 * ``circling``: fixed attitude (theta, phi) for the whole flight, the paper's third agent [P];
-* controller flights: the flights of the registered ``pilot-centring``, ``td3`` and
-  ``optimised-td3`` controllers (none privileged), flown by the harness in the same air, so that the
-  reference starts from the best flight any of them knows;
+* controller flights: the flight of the registered ``pilot-centring`` controller (not privileged,
+  not learnt), flown by the harness in the same air. The trained agents are left out, so that a
+  reference does not depend on which training seed was selected; the global search before IPOPT
+  (:func:`optimal.references.global_search`) and ``soarbench optimal --improve`` (every stored
+  controller flight above a reference is a start) cover what they find;
 * ``centring``: a clairvoyant orbit follower that knows where each thermal is (the references see the
   air anyway): it flies the vector field of Beard & McLain, *Small Unmanned Aircraft* (2012),
   sec. 10.2, eq. 10.6,
@@ -43,9 +45,9 @@ from soarbench.scenarios import Scenario
 
 # Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but
 # not saturating response for a glider at ~8 m/s; the guesses only need to reach and hold the orbit.
-# Registered controllers whose own flights join the pool [C]: the reference then starts from the best
-# flight any of them knows, so wherever the NLP converges it is at least as good as they are.
-GUESS_CONTROLLERS = ("pilot-centring", "td3", "optimised-td3")
+# Registered controllers whose own flights join the pool [C]: a classic centring rule, nothing trained
+# (module docstring), so the references do not move when the agents are retrained or reselected.
+GUESS_CONTROLLERS = ("pilot-centring",)
 COURSE_GAIN = 1.2
 FIELD_GAIN = 2.0
 
