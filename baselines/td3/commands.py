@@ -44,12 +44,16 @@ def _check_fidelity(fidelity: Any) -> str:
 
 
 def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", max_steps: int = 60_000,
-                      out: str | None = None, progress: Callable[[Any], None] | None = None) -> str:
-    """``soarbench train td3 [--seeds 5] [-j N] [--fidelity] [--max-steps] [--out]``.
+                      out: str | None = None, progress: Callable[[Any], None] | None = None,
+                      resume: bool = False) -> str:
+    """``soarbench train td3 [--seeds 5] [-j N] [--fidelity] [--max-steps] [--out] [--resume]``.
 
-    Trains seeds 0 .. seeds-1 (:func:`baselines.td3.train.train_td3`) and returns the per-seed table
-    and where the files went.
+    Trains seeds 0 .. seeds-1 (:func:`baselines.td3.train.train_td3`; with ``resume`` a seed already
+    finished in ``out`` with this configuration is kept) and returns the per-seed table and where the
+    files went.
     """
+    if resume and not out:
+        raise ValueError("--resume needs --out: the folder of the run to continue")
     check_integer("--seeds", seeds, 1)
     check_integer("-j/--jobs", jobs, 1)
     check_integer("--max-steps", max_steps, 1)
@@ -58,7 +62,7 @@ def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", m
 
     out_dir = Path(out) if out else default_out_dir("td3")
     summary = train_td3(seeds=tuple(range(seeds)), fidelity=fidelity, max_steps=max_steps, out_dir=out_dir,
-                        jobs=jobs, progress=progress)
+                        jobs=jobs, progress=progress, resume=resume)
     return (f"TD3 ({fidelity}, cap {max_steps} steps, {seeds} seed{'s' if seeds > 1 else ''}, "
             f"{summary.wall_s:.0f} s)\n{summary.table()}\n"
             f"chosen: seed {summary.chosen_seed} -> {summary.chosen_path}\n"
@@ -108,6 +112,8 @@ def train_td3_cli(
     max_steps: int = typer.Option(60_000, "--max-steps", help="step cap per seed when the stop rule does not fire"),
     out: str = typer.Option(None, "--out", help="output folder (default: a new ./policies/td3-<UTC time>;"
                             " never the shipped policies)"),
+    resume: bool = typer.Option(False, "--resume", help="keep the seeds already finished in --out with this"
+                                " configuration; train the rest"),
 ) -> None:
     """Train TD3 agents by the paper's brief protocol; write each seed's policy, logs and the chosen one."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -125,7 +131,8 @@ def train_td3_cli(
                             note=f"episodes {event.episodes}, MA40 {ma} J/kg")
 
         text = training_output(out, lambda: train_td3_command(
-            seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out, progress=update))
+            seeds=seeds, jobs=jobs, fidelity=fidelity, max_steps=max_steps, out=out, progress=update,
+            resume=resume))
     console.print(text, highlight=False, markup=False)
 
 

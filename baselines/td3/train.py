@@ -11,8 +11,14 @@ The "brief" protocol as implemented. Tags: [P] stated by the paper, [I] inferred
   one gradient step per environment step (``train_freq=1``, ``gradient_steps=1``) [P: "target and
   policy update frequency 2"]; discount 0.99 [P].
 * Learning rate 0.01 decaying to 0.001 [P]; shape [C]: log-linear (exponential) in environment steps,
-  ``lr(t) = 0.01 * 0.1 ** (t / max_steps)``, so it reaches 0.001 at the step cap. Actor and critics
-  share it (SB3 uses one schedule for both).
+  ``lr(t) = 0.01 * 0.1 ** (t / max_steps)``, so it reaches 0.001 only at the step cap (60,000 steps).
+  The stop rule below usually ends a run first, and then the rate never gets there: it ends at
+  ``0.01 * 0.1 ** (stop / 60000)``, e.g. 0.0080 at 5,776 steps, 0.0058 at 14,218, 0.0044 at 21,559 (the
+  shipped seeds' first, median and last stops), and the kept snapshot was trained at a rate between 0.01
+  and that. So "0.01 -> 0.001" describes the schedule over the cap, not what a stopped run saw [C: the
+  paper gives neither its run length nor the decay's horizon; its rule stops runs, ours keeps the cap as
+  the horizon so that a run's rate at step t does not depend on when it will stop]. Every evaluation's
+  rate is in ``seed_<s>_evals.csv``. Actor and critics share it (SB3 uses one schedule for both).
 * Lost from the paper, chosen here [C]: actor and critics [64, 64] ReLU (SB3 ``create_mlp``; actor ends
   in tanh), batch 256, replay buffer 1e5 transitions (every transition of a 60k-step run fits),
   Gaussian exploration noise sigma = 0.1 in action units ([-1, 1]), 1000 uniformly random warm-up
@@ -56,7 +62,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from baselines.td3.select import select
+from baselines.td3.select import RULE, select
 from soarbench.harness.executors import drain, process_pool
 from soarbench.model.plant import check_fidelity
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
@@ -176,11 +182,12 @@ class TrainingSummary:
     out_dir: str
     wall_s: float
     jobs: int = 1
+    selection: dict[str, Any] | None = None  # the rule and each seed's mean over its flights (J/kg)
 
     def to_dict(self) -> dict[str, Any]:
         return {"config": self.config.to_dict(), "results": [r.to_dict() for r in self.results],
                 "chosen_seed": self.chosen_seed, "chosen_path": self.chosen_path, "out_dir": self.out_dir,
-                "wall_s": self.wall_s, "jobs": self.jobs}
+                "wall_s": self.wall_s, "jobs": self.jobs, "selection": self.selection}
 
     def table(self) -> str:
         """A plain-text table, one line per seed."""
@@ -406,10 +413,39 @@ def _sb3_version() -> str:
     return stable_baselines3.__version__
 
 
+def finished_seed(out_dir: str | Path, seed: int, config: TrainingConfig) -> SeedResult | None:
+    """The result of seed ``seed`` already trained in ``out_dir`` with ``config``, or None (then it trains).
+
+    A seed counts as finished when its actor loads (the weights are the bytes its manifest hashes), its
+    manifest records this seed, this configuration, the training scenario's digest (which carries the model
+    version, so an actor of an older plant is retrained) and its circling side, and both of its logs exist
+    (the evaluation log is written last). Its result is read back from the manifest.
+    """
+    from baselines.td3.policy import ActorPolicy, PolicyFileError
+    from soarbench.env import training_scenario
+
+    stem = Path(out_dir) / f"seed_{int(seed)}"
+    if not all(stem.with_name(f"{stem.name}{end}").is_file() for end in (".json", "_episodes.csv", "_evals.csv")):
+        return None
+    try:
+        manifest = ActorPolicy.load(stem.with_suffix(".json")).manifest
+    except PolicyFileError:
+        return None
+    training = manifest.get("training") or {}
+    if (training.get("seed") != seed or training.get("config") != config.to_dict()
+            or training.get("scenario_digest") != training_scenario().digest() or "circling_side" not in manifest):
+        return None
+    steps, wall = int(training["steps"]), float(training["wall_s"])
+    return SeedResult(seed, steps, int(training["episodes"]), wall, training.get("final_ma40"),
+                      float(training["kept_eval_return"]), int(training["kept_step"]),
+                      float(training["final_eval_return"]), str(training["stopped_by"]),
+                      str(stem.with_suffix(".json")), round(steps / wall, 1) if wall > 0 else math.inf)
+
+
 def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", max_steps: int = 60_000,
               out_dir: str | Path = DEFAULT_OUT, jobs: int = 1,
               progress: Callable[[ProgressUpdate], None] | None = None,
-              config: TrainingConfig | None = None) -> TrainingSummary:
+              config: TrainingConfig | None = None, resume: bool = False) -> TrainingSummary:
     """Train one TD3 agent per seed with the brief protocol and write the policies, logs and ``chosen``.
 
     Args:
@@ -421,6 +457,9 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
         progress: called with :class:`ProgressUpdate` every ~1000 steps of each seed and at its end
             (in the calling process, also when ``jobs > 1``).
         config: every other setting; ``fidelity`` and ``max_steps`` override its fields.
+        resume: keep every seed already finished in ``out_dir`` with this configuration
+            (:func:`finished_seed`) instead of training it again; the others train. A run stopped part-way
+            (killed, a session ended) is continued by the same command with ``resume=True``.
 
     Returns:
         The :class:`TrainingSummary` (also written as ``summary.json``).
@@ -435,15 +474,23 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     results: list[SeedResult] = []
-    if jobs == 1 or len(seeds) == 1:
-        for seed in seeds:
+    kept = [r for r in (finished_seed(out, seed, config) for seed in seeds) if r is not None] if resume else []
+    for result in kept:
+        if progress is not None:
+            progress(ProgressUpdate(result.seed, result.steps, config.max_steps, result.episodes, result.final_ma40,
+                                    result.eval_return, done=True))
+    results.extend(kept)
+    to_train = [seed for seed in seeds if seed not in {r.seed for r in kept}]
+    if len(to_train) <= 1 or jobs == 1:
+        for seed in to_train:
             results.append(train_seed(seed, config, out, progress))
+        results.sort(key=lambda r: seeds.index(r.seed))
     else:
         # spawned workers (fork would copy torch/CasADi state from this process), all killed at once by an
         # interrupt or the CLI's SIGTERM (soarbench.harness.executors.process_pool, as every pool of soarbench)
-        with mp.get_context("spawn").Manager() as manager, process_pool(min(jobs, len(seeds))) as pool:
+        with mp.get_context("spawn").Manager() as manager, process_pool(min(jobs, len(to_train))) as pool:
             updates = manager.Queue()
-            pending = {pool.submit(train_seed, seed, config, out, updates) for seed in seeds}
+            pending = {pool.submit(train_seed, seed, config, out, updates) for seed in to_train}
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
                 drain(updates, progress)
@@ -452,10 +499,12 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
             drain(updates, progress)
         results.sort(key=lambda r: seeds.index(r.seed))
     # the paper's selection: the best mean over Table 2's four starts (baselines.td3.select)
-    best, _ = select(out, seeds=[r.seed for r in results], fidelity=config.fidelity)
+    best, means = select(out, seeds=[r.seed for r in results], fidelity=config.fidelity)
     chosen = out / "chosen.json"
     summary = TrainingSummary(config, tuple(results), best, str(chosen), str(out),
-                              round(time.perf_counter() - started, 2), jobs)
+                              round(time.perf_counter() - started, 2), jobs,
+                              {"rule": RULE, "means_J_per_kg": {str(seed): round(value["mean"], 2)
+                                                                for seed, value in sorted(means.items())}})
     (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
     return summary
 
@@ -464,5 +513,5 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
 
 __all__ = [
     "DEFAULT_OUT", "LogLinearSchedule", "ProgressUpdate", "SeedResult", "TrainingConfig", "TrainingSummary",
-    "moving_average", "plateau_reached", "train_seed", "train_td3",
+    "finished_seed", "moving_average", "plateau_reached", "train_seed", "train_td3",
 ]
