@@ -526,6 +526,8 @@ def train_sb3(
                                     " policy_kwargs: \"dict(net_arch=[64, 64])\"}; recorded in manifest.json"),
     eval_suite: str = typer.Option("general", "--eval-suite", help="suite the printed evaluation command flies;"
                                    " checked disjoint from the training suite by scenario digest"),
+    resume: bool = typer.Option(False, "--resume", help="keep the seeds already finished in --out with these"
+                                " settings; train the rest"),
 ) -> None:
     """Train SB3 agents over a suite; write model_<seed>.zip, seed_<seed>_episodes.csv and manifest.json."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -547,7 +549,8 @@ def train_sb3(
 
         text = training_output(out, lambda: train_sb3_command(
             algo=algo, suite=suite, seeds=seeds, timesteps=timesteps, out=out, fidelity=fidelity,
-            stop_rule=stop_rule, progress=update, jobs=jobs, hyperparams=hyperparams, eval_suite=eval_suite))
+            stop_rule=stop_rule, progress=update, jobs=jobs, hyperparams=hyperparams, eval_suite=eval_suite,
+            resume=resume))
     console.print(text, highlight=False, markup=False)
 
 

@@ -303,6 +303,18 @@ class TrainingSettings:
     stop_rule: bool
     hyperparams: dict[str, Any]  # read_hyperparams' checked values; {} = SB3's defaults
 
+    def record(self) -> dict[str, Any]:
+        """What a seed's result depends on, JSON-ready: a seed trained with an equal record is the same
+        training (``resume`` keeps it). The libraries' versions are part of it."""
+        import stable_baselines3
+        import torch
+
+        return {"algo": self.algo, "suite": self.suite.name,
+                "training_scenario_digests": [scenario.digest() for scenario in self.suite.scenarios],
+                "fidelity": self.fidelity, "timesteps": self.timesteps, "stop_rule": self.stop_rule,
+                "hyperparameters": self.hyperparams, "stable_baselines3": stable_baselines3.__version__,
+                "torch": torch.__version__}
+
 
 # --------------------------------------------------------------------------------------------------
 # hyperparameter files
@@ -501,24 +513,56 @@ def train_seed(seed: int, settings: TrainingSettings, out_dir: str | Path,
         if report is not None:
             report(SeedProgress(seed, steps, settings.timesteps, len(callback.returns),
                                 callback.returns[-1] if callback.returns else None, done=True))
-        return SeedRun(seed, path.name, file_version(path), steps, len(callback.returns), callback.ma40(),
-                       callback.stopped_by, round(wall, 3), log.name)
+        run = SeedRun(seed, path.name, file_version(path), steps, len(callback.returns), callback.ma40(),
+                      callback.stopped_by, round(wall, 3), log.name)
+        # written last: its presence says the seed finished (resume)
+        document = {"settings": settings.record(), "run": _json_run(run),
+                    "scenarios": [scenario.to_dict() for scenario in settings.suite.scenarios]}
+        (out / f"seed_{seed}_run.json").write_text(json.dumps(document, indent=2, default=str) + "\n")
+        return run
     finally:
         env.close()
         torch.set_num_threads(threads)
 
 
+def _json_run(run: SeedRun) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(run).items()}
+
+
+def finished_seed(out_dir: str | Path, seed: int, settings: TrainingSettings) -> SeedRun | None:
+    """Seed ``seed``'s run already finished in ``out_dir`` with these settings, or None (then it trains).
+
+    Finished: its ``seed_<seed>_run.json`` (written last) records settings equal to ``settings.record()``
+    (algorithm, training scenarios by digest, fidelity, budget, stop rule, hyperparameters, library versions),
+    and its model file and episode log are there, the model with the version the record names.
+    """
+    out = Path(out_dir)
+    try:
+        document = json.loads((out / f"seed_{seed}_run.json").read_text(encoding="utf-8"))
+        run = SeedRun(**document["run"])
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
+        return None
+    if document.get("settings") != settings.record() or run.seed != seed or not (out / run.episodes_csv).is_file():
+        return None
+    model = out / run.model
+    if not model.is_file() or file_version(model) != run.version:
+        return None
+    return run
+
+
 def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timesteps: int = 20_000,
               out: str | Path = "runs/sb3", fidelity: str = "sixdof", stop_rule: bool = False,
               progress: Callable[[SeedProgress], None] | None = None, jobs: int = 1,
-              hyperparams: str | Path | None = None) -> list[SeedRun]:
+              hyperparams: str | Path | None = None, resume: bool = False) -> list[SeedRun]:
     """Train ``seeds`` agents (seeds 0 .. seeds-1) with SB3's ``algo`` over every scenario of ``suite``.
 
     The env is ``ThermalSoaringEnv(suite=suite)``: each episode draws a scenario of the suite and new
     turbulence from the env's generator, seeded with the agent's seed. ``MlpPolicy`` with SB3's default
     hyperparameters for ``algo`` [C], or those of the ``hyperparams`` YAML file (:func:`read_hyperparams`).
-    Writes per seed ``model_<seed>.zip`` and ``seed_<seed>_episodes.csv`` (every episode's return, the
-    TD3 trainer's columns, read by the report's learning curves), and ``manifest.json`` (format
+    Writes per seed ``model_<seed>.zip``, ``seed_<seed>_episodes.csv`` (every episode's return, the
+    TD3 trainer's columns, read by the report's learning curves) and ``seed_<seed>_run.json`` (the seed's
+    result, the settings it was trained with and the training scenarios, written when it finishes), and
+    ``manifest.json`` (format
     :data:`MANIFEST_FORMAT`: algo, suite, its scenarios and their digests ``training_scenario_digests``
     (``Scenario.digest()``, in the order of ``scenarios``: rows of these scenarios are in-sample), fidelity,
     the budget, the hyperparameters, SB3's version, and per seed the model file, its sha256 version,
@@ -530,6 +574,8 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
             (in the calling process, also when ``jobs > 1``).
         jobs: seeds trained at once, each > 1 in its own spawned process
             (:func:`soarbench.harness.executors.process_pool`); a seed's model and returns do not depend on it.
+        resume: keep every seed already finished in ``out`` with these settings (:func:`finished_seed`)
+            instead of training it again, so a stopped run continues where it was.
     """
     from soarbench.model.plant import check_fidelity
     from soarbench.scenarios import load_suite
@@ -550,20 +596,25 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
     settings = TrainingSettings(name, suite_obj, timesteps, fidelity, stop_rule, values)
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if jobs == 1 or seeds == 1:
-        runs = [train_seed(seed, settings, out_dir, progress) for seed in range(seeds)]
+    runs = [run for run in (finished_seed(out_dir, seed, settings) for seed in range(seeds)) if run is not None] \
+        if resume else []
+    for run in runs:
+        if progress is not None:
+            progress(SeedProgress(run.seed, run.timesteps, timesteps, run.episodes, None, done=True))
+    to_train = [seed for seed in range(seeds) if seed not in {run.seed for run in runs}]
+    if jobs == 1 or len(to_train) <= 1:
+        runs += [train_seed(seed, settings, out_dir, progress) for seed in to_train]
     else:
         # spawned workers (a fork would copy torch and CasADi state), killed at once by Ctrl-C or SIGTERM
-        with mp.get_context("spawn").Manager() as manager, process_pool(min(jobs, seeds)) as pool:
+        with mp.get_context("spawn").Manager() as manager, process_pool(min(jobs, len(to_train))) as pool:
             updates = manager.Queue()
-            pending = {pool.submit(train_seed, seed, settings, out_dir, updates) for seed in range(seeds)}
-            runs = []
+            pending = {pool.submit(train_seed, seed, settings, out_dir, updates) for seed in to_train}
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
                 drain(updates, progress)
                 runs.extend(future.result() for future in finished)
             drain(updates, progress)
-        runs.sort(key=lambda run: run.seed)
+    runs.sort(key=lambda run: run.seed)
     manifest = {
         "format": MANIFEST_FORMAT, "algo": name, "suite": suite_obj.name,
         "scenarios": list(suite_obj.names),
@@ -573,8 +624,7 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
         "hyperparameters_file": None if hyperparams is None else str(hyperparams),
         "hyperparameters": values,
         "stable_baselines3": stable_baselines3.__version__,
-        "seeds": [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                   for k, v in asdict(run).items()} for run in runs],
+        "seeds": [_json_run(run) for run in runs],
     }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return runs
@@ -590,7 +640,8 @@ def in_sample(training: Any, evaluation: Any) -> list[str]:
 
 def train_sb3_command(algo: str, suite: str, seeds: int, timesteps: int, out: str | None, fidelity: str,
                       stop_rule: bool, progress: Callable[[SeedProgress], None] | None = None, jobs: int = 1,
-                      hyperparams: str | None = None, eval_suite: str = EVALUATION_SUITE) -> str:
+                      hyperparams: str | None = None, eval_suite: str = EVALUATION_SUITE,
+                      resume: bool = False) -> str:
     """``soarbench train sb3``: train, then a plain-text summary: the models, the suite trained on and
     the command that evaluates them out of sample on ``eval_suite`` (checked disjoint by digest)."""
     from soarbench.scenarios import load_suite
@@ -598,7 +649,7 @@ def train_sb3_command(algo: str, suite: str, seeds: int, timesteps: int, out: st
     out_dir = Path(out) if out else Path("runs") / f"sb3-{str(algo).lower()}"
     evaluation = load_suite(eval_suite)  # a bad --eval-suite fails before training
     runs = train_sb3(algo=algo, suite=suite, seeds=seeds, timesteps=timesteps, out=out_dir, fidelity=fidelity,
-                     stop_rule=stop_rule, progress=progress, jobs=jobs, hyperparams=hyperparams)
+                     stop_rule=stop_rule, progress=progress, jobs=jobs, hyperparams=hyperparams, resume=resume)
     training = load_suite(suite)
     name = algorithm_name(algo)
     lines = [f"{name} on {suite} ({fidelity}), {timesteps} timesteps per seed"

@@ -306,3 +306,29 @@ def test_hyperparameter_file_is_used_and_recorded(tmp_path):
     assert any(isinstance(m, torch.nn.Tanh) for m in layers)
     warning = next(line for line in run.stdout.splitlines() if line.startswith("warning:"))
     assert "paper is not disjoint" in warning and all(name in warning for name in load_suite("paper-t2").names)
+
+
+def test_resume_keeps_a_seed_finished_with_the_same_settings(trained, tmp_path, monkeypatch):
+    """Each seed's run record (seed_<s>_run.json, written last) lets a stopped run continue where it was."""
+    import shutil
+
+    import soarbench.sb3 as sb3
+
+    shutil.copytree(trained, tmp_path / "runs")
+    record = json.loads((tmp_path / "runs" / "seed_0_run.json").read_text())
+    assert record["settings"]["training_scenario_digests"] == [s.digest() for s in load_suite("paper-t2").scenarios]
+    trained_again = []
+
+    def train_seed(seed, settings, out, report=None):
+        trained_again.append((seed, settings.timesteps))
+        return sb3.SeedRun(seed, "model_0.zip", "v", settings.timesteps, 1, None, "budget", 0.0, "seed_0_episodes.csv")
+
+    monkeypatch.setattr(sb3, "train_seed", train_seed)
+    options = {"algo": "SAC", "suite": "paper-t2", "seeds": 1, "fidelity": "pointmass", "resume": True}
+    (kept,) = sb3.train_sb3(timesteps=200, out=tmp_path / "runs", **options)
+    assert trained_again == [] and kept == sb3.SeedRun(**record["run"])
+    assert json.loads((tmp_path / "runs" / "manifest.json").read_text())["seeds"] == [record["run"]]
+    sb3.train_sb3(timesteps=300, out=tmp_path / "runs", **options)  # another budget: another training
+    (tmp_path / "runs" / "model_0.zip").write_bytes(b"replaced")  # not the model the record names
+    sb3.train_sb3(timesteps=200, out=tmp_path / "runs", **options)
+    assert trained_again == [(0, 300), (0, 200)]
