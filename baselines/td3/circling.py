@@ -1,4 +1,4 @@
-"""Which way a trained TD3 actor circles: the side that strategy symmetry feeds it.
+"""Which way a trained actor (TD3's, or SAC's / PPO's) circles: the side that strategy symmetry feeds it.
 
 Strategy symmetry [P, Sec. 4.1] feeds the agent the tau of "the side it learnt best" and mirrors its roll
 on the other side. The paper's agent learnt the clockwise side (tau < 0); a retrained seed may learn the
@@ -62,7 +62,7 @@ def circling_side(manifest: dict[str, Any], where: str | Path) -> str:
 def record_circling_side(path: str | Path) -> dict[str, Any]:
     """Measure the actor at ``path`` and write ``circling_side`` into its manifest (weights untouched)."""
     manifest_path = manifest_path_for(path)
-    actor = ActorPolicy.load(manifest_path)
+    actor = ActorPolicy.load(manifest_path, kind=None)  # TD3's, SAC's or PPO's
     fidelity = str((actor.manifest.get("training") or {}).get("fidelity", "sixdof"))
     measured = measure_circling_side(actor, fidelity)
     manifest = json.loads(manifest_path.read_text())

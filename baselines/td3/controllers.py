@@ -20,9 +20,10 @@ POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 DEFAULT_ACTOR = POLICY_DIR / "td3" / "chosen.json"
 
 
-def shipped_seeds() -> tuple[int, ...]:
-    """The seeds of the shipped TD3 actors (``seed_<N>.json`` beside ``chosen.json``), ascending."""
-    found = (path.stem.removeprefix("seed_") for path in DEFAULT_ACTOR.parent.glob("seed_*.json"))
+def shipped_seeds(folder: Path = DEFAULT_ACTOR.parent) -> tuple[int, ...]:
+    """The seeds of the shipped actors in ``folder`` (``seed_<N>.json`` beside ``chosen.json``; default
+    TD3's), ascending."""
+    found = (path.stem.removeprefix("seed_") for path in folder.glob("seed_*.json"))
     return tuple(sorted(int(stem) for stem in found if stem.isdigit()))
 
 
@@ -37,28 +38,31 @@ class TD3Controller:
     """
 
     name = "td3"
+    actor_kind = "td3-actor"  # the manifest kind it flies (baselines.td3.policy.ACTOR_KINDS)
+    policy_dir = DEFAULT_ACTOR.parent  # chosen.json and seed_<N>.json
 
     def __init__(self, policy: str | Path | None = None) -> None:
-        self.actor = ActorPolicy.load(policy if policy is not None else DEFAULT_ACTOR)
+        self.actor = ActorPolicy.load(policy if policy is not None else self.policy_dir / "chosen.json",
+                                      kind=self.actor_kind)
         self.version = self.actor.sha256[:12]
         # the plant its manifest says it was trained on; manifests without one are the paper's 6-DOF
         training = self.actor.manifest.get("training") or {}
         self.trained_fidelities = (str(training.get("fidelity", "sixdof")),)
         # the scenarios it learnt on, and those it was selected on (a chosen agent): its records there are in-sample
         chosen = self.actor.manifest.get("chosen") or {}
-        self.training_scenario_digests = tuple(d for d in (training.get("scenario_digest"),
-                                                           *(chosen.get("selection_scenario_digests") or ()))
-                                               if isinstance(d, str))
+        digests = (training.get("scenario_digest"), *(training.get("training_scenario_digests") or ()),
+                   *(chosen.get("selection_scenario_digests") or ()))
+        self.training_scenario_digests = tuple(dict.fromkeys(d for d in digests if isinstance(d, str)))
 
     @classmethod
     def population(cls) -> tuple[int, ...]:
         """The training seeds shipped beside the chosen actor: each flies as ``<name>@<seed>``."""
-        return shipped_seeds()
+        return shipped_seeds(cls.policy_dir)
 
     @classmethod
     def for_seed(cls, seed: int) -> TD3Controller:
         """The agent of training seed ``seed`` (``td3@3``: ``baselines/policies/td3/seed_3.json``)."""
-        controller = cls(policy=DEFAULT_ACTOR.with_name(f"seed_{int(seed)}.json"))
+        controller = cls(policy=cls.policy_dir / f"seed_{int(seed)}.json")
         controller.name = f"{cls.name}@{int(seed)}"
         return controller
 

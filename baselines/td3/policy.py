@@ -42,7 +42,11 @@ from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 FORMAT = "soarbench-policy"
 FORMAT_VERSION = 1
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
-OUTPUT_ACTIVATIONS = ("tanh", "none")
+# "clip": clamp to [-1, 1] (nn.Hardtanh), what SB3's predict does to PPO's unsquashed Gaussian mean
+OUTPUT_ACTIVATIONS = ("tanh", "clip", "none")
+BOUNDED_OUTPUTS = ("tanh", "clip")
+# the actors ActorPolicy flies: the deterministic policy of an SB3 algorithm as a plain MLP
+ACTOR_KINDS = ("td3-actor", "sac-actor", "ppo-actor")
 # a weights file name in a manifest: a plain file name next to the manifest, never a path elsewhere
 _WEIGHTS_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*\.safetensors$")
 _MAX_HIDDEN = 4096  # refuse absurd manifests before allocating anything
@@ -59,8 +63,11 @@ class PolicyFileError(ValueError):
 class MLPSpec:
     """Architecture of an MLP: ``input_dim -> hidden... -> output_dim``.
 
-    ``activation`` follows each hidden layer; ``output_activation`` ("tanh" or "none") the last one.
-    SB3's TD3 actor is ``MLPSpec(2, (64, 64), 2, "relu", "tanh")`` (``create_mlp`` with squash_output).
+    ``activation`` follows each hidden layer; ``output_activation`` ("tanh", "clip" to [-1, 1], or "none")
+    the last one. SB3's TD3 actor is ``MLPSpec(2, (64, 64), 2, "relu", "tanh")`` (``create_mlp`` with
+    squash_output); SAC's deterministic actor (tanh of the Gaussian's mean) ``MLPSpec(2, (256, 256), 2,
+    "relu", "tanh")``; PPO's (its mean action, clipped to the action box) ``MLPSpec(2, (64, 64), 2, "tanh",
+    "clip")``.
     """
 
     input_dim: int
@@ -117,7 +124,7 @@ class MLPSpec:
 
 
 class MLP(nn.Module):
-    """``Linear, act, Linear, act, ..., Linear[, tanh]`` in one ``layers`` Sequential."""
+    """``Linear, act, Linear, act, ..., Linear[, tanh | clip]`` in one ``layers`` Sequential."""
 
     def __init__(self, spec: MLPSpec) -> None:
         super().__init__()
@@ -129,6 +136,8 @@ class MLP(nn.Module):
                 layers.append(ACTIVATIONS[spec.activation]())
             elif spec.output_activation == "tanh":
                 layers.append(nn.Tanh())
+            elif spec.output_activation == "clip":
+                layers.append(nn.Hardtanh(-1.0, 1.0))
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -347,25 +356,37 @@ def _check_spec(manifest: Mapping[str, Any], where: Path) -> float:
 
 
 class ActorPolicy:
-    """A TD3 actor loaded from file, as a function of the observation [tau, w].
+    """A deterministic actor loaded from file (TD3's, or SAC's / PPO's, :data:`ACTOR_KINDS`), as a function
+    of the observation [tau, w].
 
     ``policy_map(tau, w)`` is the policy the paper draws in its Fig. 7: commands in rad for any arrays
     of tau (the agent's input, k-scaled, m/s) and w (m/s).
     """
 
     def __init__(self, network: LoadedNetwork) -> None:
+        kind = network.manifest.get("kind")
         if network.spec.input_dim != 2 or network.spec.output_dim != 2:
-            raise PolicyFileError(f"{network.path}: a TD3 actor maps 2 observations to 2 actions, "
+            raise PolicyFileError(f"{network.path}: a {kind} maps 2 observations to 2 actions, "
                                   f"got {network.spec.input_dim} -> {network.spec.output_dim}")
-        if network.spec.output_activation != "tanh":
-            raise PolicyFileError(f"{network.path}: a TD3 actor ends in tanh (actions in [-1, 1])")
+        needed = ("tanh",) if kind == "td3-actor" else BOUNDED_OUTPUTS
+        if network.spec.output_activation not in needed:
+            raise PolicyFileError(f"{network.path}: a {kind} ends in {' or '.join(needed)} (actions in [-1, 1]),"
+                                  f" got {network.spec.output_activation!r}")
         self.network = network
         self.torque_scale = _check_spec(network.manifest, network.path)
         self.sha256 = network.sha256
 
     @classmethod
-    def load(cls, path: str | Path) -> ActorPolicy:
-        return cls(load_network(path, kind="td3-actor"))
+    def load(cls, path: str | Path, kind: str | None = "td3-actor") -> ActorPolicy:
+        """The actor at ``path``; its manifest's ``kind`` must be ``kind`` (one of :data:`ACTOR_KINDS`; None:
+        any of them)."""
+        if kind is not None and kind not in ACTOR_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(ACTOR_KINDS)}, got {kind!r}")
+        network = load_network(path, kind=kind)
+        if network.manifest.get("kind") not in ACTOR_KINDS:
+            raise PolicyFileError(f"{network.path}: holds a {network.manifest.get('kind')!r} network, expected an"
+                                  f" actor ({', '.join(ACTOR_KINDS)})")
+        return cls(network)
 
     @property
     def manifest(self) -> dict[str, Any]:

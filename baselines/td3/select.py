@@ -10,6 +10,7 @@ flights are the selection flights: the report's Table 2 marks them in-sample.
 
 ``python -m baselines.td3.select FOLDER`` applies the rule to the ``seed_<N>.json`` actors of a training
 folder and writes ``chosen.*`` (the same bytes as the winner's, so the same version) with the per-seed means.
+The same rule picks the shipped SAC and PPO agents (their actors' manifests say which controller flies them).
 """
 
 from __future__ import annotations
@@ -24,9 +25,23 @@ RULE = ("best mean scored energy gain over the four starts of paper-t2 (Table 2,
         " four, and the mean]")
 
 
+def controller_class(kind: str) -> Any:
+    """The controller class that flies an actor manifest of ``kind`` (td3-actor, sac-actor, ppo-actor)."""
+    from baselines.td3.controllers import TD3Controller
+    from baselines.td3.sb3_agents import PPOAgent, SACAgent
+
+    classes = {cls.actor_kind: cls for cls in (TD3Controller, SACAgent, PPOAgent)}
+    if kind not in classes:
+        raise ValueError(f"no controller flies a {kind!r} manifest (known: {', '.join(classes)})")
+    return classes[kind]
+
+
+def _kind(path: Path) -> str:
+    return str(json.loads(Path(path).read_text()).get("kind", "td3-actor"))
+
+
 def selection_means(actor_paths: dict[int, Path], fidelity: str = "sixdof") -> dict[int, dict[str, Any]]:
     """Seed -> {"mean": J/kg, "flights": {scenario: J/kg}} over the selection suite's starts."""
-    from baselines.td3.controllers import TD3Controller
     from soarbench.harness.runner import EpisodeTask, run_episode
     from soarbench.report.analysis import energy_gain
     from soarbench.scenarios import load_suite
@@ -34,10 +49,12 @@ def selection_means(actor_paths: dict[int, Path], fidelity: str = "sixdof") -> d
     suite = load_suite(SELECTION_SUITE)
     means: dict[int, dict[str, Any]] = {}
     for seed, path in sorted(actor_paths.items()):
-        controller = TD3Controller(policy=path)
+        cls = controller_class(_kind(path))
+        controller = cls(policy=path)
         flights = {}
         for scenario in suite.scenarios:
-            record = run_episode(EpisodeTask(suite.name, scenario, f"td3@{seed}", 0, fidelity), controller=controller)
+            record = run_episode(EpisodeTask(suite.name, scenario, f"{cls.name}@{seed}", 0, fidelity),
+                                 controller=controller)
             flights[scenario.name] = float(energy_gain(record))
         means[seed] = {"mean": sum(flights.values()) / len(flights), "flights": flights}
     return means
@@ -54,7 +71,7 @@ def write_chosen(folder: str | Path, seed: int, means: dict[int, dict[str, Any]]
     source = folder / f"seed_{seed}.json"
     manifest = json.loads(source.read_text())
     (folder / "chosen.safetensors").write_bytes((folder / manifest["weights"]).read_bytes())
-    manifest["weights"], manifest["name"] = "chosen.safetensors", "td3-chosen"
+    manifest["weights"], manifest["name"] = "chosen.safetensors", f"{controller_class(manifest['kind']).name}-chosen"
     from soarbench.scenarios import load_suite
 
     manifest["chosen"] = {"from": source.name, "seed": seed, "rule": RULE, "selection_suite": SELECTION_SUITE,

@@ -332,7 +332,7 @@ def _mirrored_actor(tmp_path, source=DEFAULT_ACTOR):
 
 
 def test_the_learnt_side_is_measured_and_shipped_with_each_actor():
-    """Seeds 1 and 3 circle counter-clockwise on the training flight; symmetry must feed them +|tau|."""
+    """Seeds 2 and 3 circle counter-clockwise on the training flight; symmetry must feed them +|tau|."""
     from baselines.td3.circling import measure_circling_side
 
     for seed in range(5):
@@ -340,7 +340,7 @@ def test_the_learnt_side_is_measured_and_shipped_with_each_actor():
         actor = ActorPolicy.load(path)
         assert actor.manifest["circling_side"] == measure_circling_side(actor)["side"], seed
     assert [ActorPolicy.load(DEFAULT_ACTOR.with_name(f"seed_{s}.json")).manifest["circling_side"]
-            for s in range(5)] == ["clockwise", "counter-clockwise", "clockwise", "counter-clockwise", "clockwise"]
+            for s in range(5)] == ["clockwise", "clockwise", "counter-clockwise", "counter-clockwise", "clockwise"]
 
 
 def test_a_mirrored_copy_under_symmetry_flies_the_originals_symmetric_flight_to_the_bit(tmp_path):
