@@ -37,9 +37,9 @@ ArduPlane runs the filter at 50 Hz (``update_soaring`` in its scheduler table) w
 SOAR_Q1, SOAR_Q2, SOAR_R; soarbench decides at 1 Hz, so each 1 s reading is fused as 50 sub-updates
 spread along the step's chord with ArduPilot's per-update noises unchanged (``updates_per_step``).
 That is ArduSoar as it would run on its autopilot fed by a 1 Hz vario; one large update linearises
-the bell far from the truth where fifty small ones re-linearise as they go. On model v1 it mattered
-(one update per second with the same R gained 12 % less on the paper's training flight); on model v2
-the difference is within a flight's scatter (+4 % 6-DOF, -4 % 3-DOF).
+the bell far from the truth where fifty small ones re-linearise as they go. On model v2, one update
+per second with the same R differs by less than a flight's scatter on the paper's training flight
+(+4 % 6-DOF, -4 % 3-DOF).
 Note that a single circle flown at a fixed place cannot identify the bell: on a circle ln w is a
 constant plus one sinusoid, three numbers for four unknowns (``tests/baselines`` shows two thermals
 reading the same); the glider's circle must move, as it does when it follows the estimate.
@@ -48,8 +48,8 @@ reading the same); the glider's circle must move, as it does when it follows the
 low-passed with a 3 s time constant (ArduPilot uses its AHRS wind estimate). The filter settles
 within ~10 s of the start, before the EKF has committed to a centre (model v2, the paper's training
 flight in a 2 m/s north wind: with 10 s it costs 13 % of the energy (6-DOF) / 4 % (3-DOF), without
-the estimate 62 % / all of it; v1, with 10 s: 40 %); in still air it scatters by 0.13 m/s rms,
-0.33 m/s at most (6-DOF, circling at 9.6 m/s; 3-DOF 0.05 / 0.15 m/s; v1: 0.07 m/s). The thermal
+the estimate 62 % / all of it); in still air it scatters by 0.13 m/s rms, 0.33 m/s at most (6-DOF,
+circling at 9.6 m/s; 3-DOF 0.05 / 0.15 m/s). The thermal
 drifts with the wind (soarbench's convention; ArduPilot scales the drift by climb / W), and so does
 the circled target: the orbit is flown in the frame of the air mass.
 
@@ -94,27 +94,26 @@ ArduPilot parameters mirrored (defaults from ArduPilot master ``libraries/AP_Soa
 | INITIAL_RADIUS_COVARIANCE | 400 m^2 | ``initial_radius_std`` 20 m | as ArduPilot |
 | INITIAL_POSITION_COVARIANCE | 400 m^2 | ``initial_position_std`` 20 m | as ArduPilot |
 | INITIAL_STRENGTH_COVARIANCE | 0.0049 m^2/s^2 | ``initial_strength_std`` 2 m/s [C] | (2) |
-| EKF radius floor | 40 m | ``min_radius`` 40 m | as ArduPilot (20 m: +7 % / -2 %; v1 -4 %) |
+| EKF radius floor | 40 m | ``min_radius`` 40 m | as ArduPilot (20 m: +7 % / -2 %) |
 | trigger filter | 1/4.06 Hz low-pass (0.65 s) | none [C] | the 1 s vario mean filters as much |
 
 Percentages: energy on the paper's training flight against the defaults, 6-DOF / 3-DOF, model v2.
 (1) the speed :meth:`~baselines.centring_rule.AirspeedHold.target_speed` gives at ROLL_LIMIT,
 max(V_ms, 1.1 V_s) / sqrt(cos 45 deg), so that the orbit law can bank to 45 deg within the stall
-margin at once (model v1: the minimum-sink speed there, 9.2 m/s; on v2 that speed is 0.4 % above the
-banked stall, and the stall-margin limit allowed 27 deg of bank on average where the orbit asked
-for 41 deg (6-DOF): the glider circled 40-60 m from the core, 2091 J/kg). (2) ArduPilot's 0.07 m/s ties W to the trigger
-reading, apt for its 1-3 m/s thermals; soarbench's are 2-8 m/s and entered at their edge (ArduPilot's
-value: +4 % / -1 %; v1: -6 %, 6-DOF; kept for the reason, not the gain). (3) Starting at (50, 50)
+margin at once. The minimum-sink speed at 45 deg lies 0.4 % above the banked stall: thermalling
+at it, the stall-margin limit allows 27 deg of bank on average where the orbit asks for 41 deg
+(6-DOF), and the glider circles 40-60 m from the core (2091 J/kg). (2) ArduPilot's 0.07 m/s ties W
+to the trigger reading, apt for its 1-3 m/s thermals; soarbench's are 2-8 m/s and entered at their
+edge (ArduPilot's value: +4 % / -1 %; kept for the reason, not the gain). (3) Starting at (50, 50)
 heading away from the core, the netto (0.95 m/s at most) never clears 0.7 m/s + the expected sink of
-the thermalling turn and ArduSoar glides away (-648 J/kg). Model v1: turn sink 0.43 m/s, and
-``vspeed=0.4`` caught that thermal (4800 J/kg). Model v2: the turn (30 deg at 9.6 m/s) sinks
+the thermalling turn and ArduSoar glides away (-648 J/kg): the turn (30 deg at 9.6 m/s) sinks
 1.02 m/s, so no ``vspeed`` >= 0 catches it (0.4 glides away as well; on the training flight 0.4:
 +5 % / -1 %).
 
-Model v2 (EasyGlider, LADAC polar): ardusoar gains 4784 J/kg (6-DOF) / 5218 (3-DOF) on the paper's
-training flight, its EKF ending on the true centre (v1: 5578 / 5593); with ``measurement="updraft"``
-4977 / 5245. What changed from v1 [C]: the airspeeds (cruise and thermalling) follow
-``AirspeedHold.target_speed``, minimum sink within the stall margin, instead of the minimum sink.
+On model v2 (EasyGlider, LADAC polar) ardusoar gains 4784 J/kg (6-DOF) / 5218 (3-DOF) on the paper's
+training flight, its EKF ending on the true centre; with ``measurement="updraft"`` 4977 / 5245. Both
+airspeeds (cruise and thermalling) follow ``AirspeedHold.target_speed``, minimum sink within the
+stall margin [C].
 
 Tags: [P] the source paper (Aerospace 10(10):895, 2023), [C] a choice of this controller.
 """
@@ -277,7 +276,7 @@ class ArduSoarEKF:
     * ``measurement``: "vario" (netto from the TE vario, default) or "updraft" (the true updraft);
     * ``radius_fraction``: circle at least this fraction of R_est (0: ArduPilot's bank-defined
       radius; 0.5, the "R/2" circle, gains 17 % (6-DOF) / 22 % (3-DOF) less on the paper's training
-      flight, model v2; v1: 25 %);
+      flight, model v2);
     * ``lead`` = 0.5 s: the orbit law acts on the position predicted this far into the 1 s hold;
     * ``k_orbit`` = 2 (course turned 45 deg inwards at half a radius outside the circle) and
       ``k_course`` = 0.4 rad of bank per rad of course error: the 1 Hz loop stays below its deadbeat

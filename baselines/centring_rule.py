@@ -11,10 +11,11 @@ total-energy variometer and the feel of the wings:
    tau = k (w_L - w_R): tau > 0 -> turn left, tau <= 0 -> turn right (ties go right, the paper's
    preferred direction) [P: tau; C: the rule]. "Fly straight into the lift, turn when it stops
    improving, turn towards the lifted wing" is the standard entry technique taught with Reichmann's
-   rule (below). [C] The lift is judged at the peak, where the glider passed closest to the core:
-   model v1 judged the reading after it, which on model v2 (sink 0.69 m/s at the search speed, v1
-   0.34) can already show sink at a thermal's edge: from (50, 50) heading away from the training
-   thermal the vario reads +0.28 then -0.04 m/s, and the v1 rule glided away (-647 J/kg).
+   rule (below). [C] The lift is judged at the peak, where the glider passed closest to the core,
+   not at the reading after it: at the search speed the glider sinks 0.69 m/s, so that later reading
+   can already show sink at a thermal's edge (from (50, 50) heading away from the training thermal
+   the vario reads +0.28 then -0.04 m/s, and a rule that judges the second reading glides away:
+   -647 J/kg).
 2. **Centre** (Reichmann's rule; H. Reichmann, *Cross-Country Soaring* (Streckensegelflug),
    1975/1978, Thomson Publications; English edition by the Soaring Society of America):
    as the climb *improves*, flatten the turn; as it *deteriorates*, steepen it; while it stays the
@@ -30,8 +31,7 @@ total-energy variometer and the feel of the wings:
    with v the TE vario (``Observation.energy_rate``, a 1 s average) [C: the continuous form; Reichmann
    gives three discrete bank levels]. Note the sign: the climb *improving* makes the turn *shallower*.
    The opposite sign (tighten when it improves) pins the circle where it first turned: on the
-   paper's training flight it gains -51 J/kg against this rule's 5072 (6-DOF, model v2; v1: 438
-   against 5960).
+   paper's training flight it gains -51 J/kg against this rule's 5072 (6-DOF).
 3. **Leave** [C]: if the orbit-averaged TE vario stays below ``exit_vario`` for ``exit_after`` s the
    thermal is given up: back to the wings-level search.
 
@@ -44,27 +44,25 @@ with the edition and the glider):
 | ``phi_flat`` | 15 deg | flatten to 15-20 deg as the climb improves |
 | ``phi_steep`` | 45 deg | steepen to 45-50 deg as it deteriorates; soarbench's ROLL_LIMIT is 45 deg |
 | ``gain`` | 25 deg per m/s/s | 1 m/s per s of climb change swings the bank across its range (1) |
-| ``enter_vario`` | 0.0 m/s | the vario shows a climb: 0.69 m/s of lift over still air's -0.69 m/s (v2) |
+| ``enter_vario`` | 0.0 m/s | the vario shows a climb: 0.69 m/s of lift over still air's -0.69 m/s |
 | ``exit_vario``, ``exit_after`` | 0.0 m/s, 20 s | not climbing for about two circles: leave |
 
 (1) 1 m/s per s is what the paper's 8 m/s, R = 50 m thermal gives 35 m from its core at 9 m/s.
 
 The pitch command (:class:`AirspeedHold`) holds :meth:`AirspeedHold.target_speed`, minimum sink
-within the stall margin: wings level while searching (model v2: 8.07 m/s) and, while circling, one
+within the stall margin: wings level while searching (8.07 m/s) and, while circling, one
 speed: that of the steepest bank, max(V_ms, 1.1 V_s) / sqrt(cos phi_steep) = 9.60 m/s, as pilots
 circle at a constant speed chosen for the bank they will use [C]. The bank can then steepen at once
 within the stall margin (:meth:`AirspeedHold.safe_bank`). With the speed following the bank instead,
 the glider gains 65 % (6-DOF) / 61 % (3-DOF) less on the paper's training flight and loses energy
-from the start (50, 50) (model v2: the bank waits inside the stall margin for the speed to build;
-model v1, where V_ms / sqrt(cos 45 deg) = 9.2 m/s was the speed: 4 % and 37 % less, 3-DOF).
+from the start (50, 50) (the bank waits inside the stall margin for the speed to build). Flying
+the minimum-sink speed itself, V_ms / sqrt(cos phi), would sit at the stall: the minimum sink lies
+0.4 % above the slowest steady glide, and the stall-margin bank limit would then hold the bank below
+the turn it is flying for.
 
-Model v2 (EasyGlider, LADAC polar): pilot-centring gains 5072 J/kg (6-DOF) / 4928 (3-DOF) on the
-paper's training flight and 3787 / 2926 from (50, 50) heading away (v1: 5960 / 4988 on the training
-flight). What changed from v1 [C]: the speeds (the v1 rule "fly V_ms / sqrt(cos phi)" sat at the
-stall on v2, where the minimum sink lies 0.4 % above the slowest steady glide; the stall-margin bank
-limit then held the bank below the turn it was flying for) and the entry at the peak reading (1.).
-Only the public interface is used: the observation, the scenario's airframe, the env's action limits
-and soarbench's own glide polar.
+On model v2 (EasyGlider, LADAC polar) pilot-centring gains 5072 J/kg (6-DOF) / 4928 (3-DOF) on the
+paper's training flight and 3787 / 2926 from (50, 50) heading away. Only the public interface is
+used: the observation, the scenario's airframe, the env's action limits and soarbench's own glide polar.
 """
 
 from __future__ import annotations
@@ -104,7 +102,7 @@ class LevelPolar:
     +0.03 m/s (6-DOF, 45 deg) (model v2).
 
     The sweep runs from the fast end of the pitch range to the slowest steady glide, ``stall_speed``
-    (model v2: 7.34 m/s, 0.4 % below the minimum sink at 7.37 m/s; v1: 14 % below). Slower than
+    (model v2: 7.34 m/s, 0.4 % below the minimum sink at 7.37 m/s). Slower than
     that, at the same C_L, there is no steady glide: ``np.interp`` holds the end value, which
     underestimates the sink of a glider past its stall, so a stalled glider's netto reads low. The
     controllers fly at least ``stall_margin`` (1.1) times it in every bank
@@ -175,9 +173,8 @@ class AirspeedHold:
         V_t(phi) = max(V_ms, stall_margin V_s) / sqrt(cos phi)
 
     [C: both speeds scale as 1/sqrt(cos phi) at the same C_L, so the margin holds in every bank]. On
-    model v1 the minimum sink lay 14 % above the stall and the rule was V_ms / sqrt(cos phi); on
-    model v2 (EasyGlider, LADAC polar) it lies 0.4 % above the slowest steady glide, so the margin
-    sets the speed: 1.1 x 7.34 = 8.07 m/s wings level (sink 0.69 m/s against 0.61 at 7.37 m/s),
+    model v2 (EasyGlider, LADAC polar) the minimum sink lies 0.4 % above the slowest steady glide, so
+    the margin sets the speed: 1.1 x 7.34 = 8.07 m/s wings level (sink 0.69 m/s against 0.61 at 7.37 m/s),
     9.60 m/s at 45 deg. theta_turn is the steady-turn pitch of :meth:`LevelPolar.turn_pitch` (the
     feed-forward: -3.8 deg at 9.6 m/s and 45 deg of bank); the PI term corrects for what the
     point-mass relation leaves out (the 6-DOF plant's trim differs by a fraction of a degree) and for

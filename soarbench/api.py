@@ -6,7 +6,7 @@ the raw and the scored energy gain, survival, regret and the normalised score S 
 :mod:`soarbench.report.analysis`), ``soarbench.evaluate`` flies one controller over a suite in this process
 (a training script's evaluation, no store), ``soarbench.optimal_references`` stores the optimal-control
 references of the ``optimal`` plug-in, looked up through the entry-point group ``soarbench.references``
-(the core imports nothing of ``optimal/``, DESIGN's layout rule).
+(the core imports nothing of ``optimal/``: ``tests/test_design_rules.py`` checks it).
 
 Bad input raises :class:`InputError` (a ``ValueError``) in one line naming the parameter and what is allowed,
 before anything is flown or any store is created; an unknown or unbuildable controller raises
@@ -202,7 +202,7 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     ``suites``: built-in names, suite files or :class:`Suite` objects (a comma-separated string or a list).
     ``controllers``: registry names, ``module:attr`` or ``sb3:ALGO:PATH`` specs (``"all"``: every registered
     one not marked expensive; ``name@all``: every training seed), each built once in an isolated worker
-    before the store is opened (a non-privileged controller flies in its own process, DESIGN).
+    before the store is opened (a non-privileged controller flies in its own process).
     ``jobs``: worker processes in [1, 1024]; ``executor``: "local", "ray" or "ray://host:port";
     ``fidelity``: "sixdof" or "pointmass"; ``time_budget``: CPU s per decision in (0, 3600] (reset: 5x);
     ``memory_limit``: GiB of address space of each controller's process in (0, 1024]; ``build_timeout``: wall s

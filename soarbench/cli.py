@@ -400,7 +400,7 @@ def export(
     console.print(f"wrote {out}", highlight=False)
 
 
-# ------------------------------------------------------------------ report and IGC export (issue 6)
+# ------------------------------------------------------------------ report and IGC export
 
 
 def _report_records(path: str, with_trajectories: bool, suite: str | None = None,

@@ -86,7 +86,7 @@ class PublicScenario:
     """What a non-privileged controller is told of its scenario in ``reset``: nothing that identifies it.
 
     The horizon (s), the episode limits (m, m/s), the start state and the glider's own airframe; no name,
-    digest, seed, tags or air (DESIGN.md, "The controller boundary"): the paper's agent knows nothing of
+    digest, seed, tags or air (``docs/decisions/0008-controller-containment.md``): the paper's agent knows nothing of
     the realisation [P], so the ``seed`` passed with it is always 0 [C]. ``start`` and ``airframe`` are
     built on first use (they import the model), so a controller that never reads them never pays for it.
     """

@@ -8,10 +8,10 @@
 About pickle: SB3's .zip holds the network weights (``policy.pth``, loaded by ``torch.load(...,
 weights_only=True)``) and a JSON ``data`` entry in which every value JSON cannot hold (the spaces,
 the learning-rate schedule, the policy class, ...) is a cloudpickle blob. ``Algorithm.load`` would
-unpickle those blobs, and unpickling runs whatever code the file's author put there (SB3 issue
-tracker; ../shared/STYLE.md). :func:`load_model` still uses the algorithm class's ``load``, but hands
-it a replacement (``custom_objects``) for *every* pickled entry, so no blob is ever unpickled: the
-spaces are the environment's, the policy class is the algorithm's ``MlpPolicy``, the schedules are
+unpickle those blobs, and unpickling runs whatever code the file's author put there (Python's
+``pickle`` documentation: never unpickle untrusted data). :func:`load_model` uses the algorithm class's
+``load``, but hands it a replacement (``custom_objects``) for *every* pickled entry, so no blob is ever
+unpickled: the spaces are the environment's, the policy class is the algorithm's ``MlpPolicy``, the schedules are
 constants (only used to train), and ``policy_kwargs`` is rebuilt from its JSON-readable fields.
 A model with another policy class or extractor therefore fails to load (a clear error) instead
 of running code. Treat a .zip from elsewhere as untrusted anyway: torch's loader is the remaining

@@ -89,7 +89,7 @@ the built-in suite, anything else as a file path; ``load_suite(path, sub_suite=.
 sub-suite of a user's file, :meth:`Suite.with_tag` the scenarios with a tag. Scenarios of identical
 physics (e.g. ``t2-start-sw``, ``t3-x0-m50`` and ``t4-wmax-8`` of the paper suite) share one digest.
 
-Tags: [P] stated by the source paper, [I] inferred from it, [C] a choice of soarbench (``SPEC.md``).
+Tags: [P] stated by the source paper, [I] inferred from it, [C] a choice of soarbench (``docs/spec.md``).
 """
 
 from __future__ import annotations

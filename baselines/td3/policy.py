@@ -1,6 +1,6 @@
 """Policies as files: small MLPs stored as safetensors weights plus a JSON manifest.
 
-Why not SB3's ``model.save`` zip: loading it runs ``pickle`` (arbitrary code from a file; STYLE.md).
+Why not SB3's ``model.save`` zip: loading it runs ``pickle`` (arbitrary code from a file).
 A soarbench policy is two files side by side:
 
 * ``NAME.safetensors`` — the tensors only (``safetensors.torch``), float32, names ``layers.<i>.weight``

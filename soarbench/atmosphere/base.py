@@ -67,7 +67,7 @@ class AirComponent:
     EAST_FIELDS: ClassVar[frozenset[str]] = frozenset({"y", "drift_east", "east"})
 
     def mirrored(self) -> AirComponent:
-        """The mirror image under y -> -y (left/right mirror checks, SPEC 2).
+        """The mirror image under y -> -y (left/right mirror checks, ``docs/spec.md`` section 2).
 
         The default negates the fields in ``EAST_FIELDS``; a component with other east-pointing
         quantities (turbulence's lateral gust) overrides this.

@@ -34,7 +34,7 @@ pi / (2 sqrt 2) = 1.11 is the integral of the first-order span filter; the formu
 sometimes quoted). For b = 1.8 m, L_w = 100 m, sigma_w = 1.5 m/s: sigma_p = 0.208 rad/s and
 sigma_p b = 0.375 m/s (0.338 without the factor).
 
-Tags: [P] paper, [I] inferred, [C] soarbench's choice (see ``SPEC.md``).
+Tags: [P] paper, [I] inferred, [C] soarbench's choice (see ``docs/spec.md``).
 """
 
 from __future__ import annotations
@@ -299,12 +299,11 @@ class DrydenTurbulence(AirComponent):
       reason, 2 pi would be too fine for the point mass's integrator, and the share above it);
     * n_modes = 32 per field by default: ~10 bins per decade, which keeps the Welch band errors
       within 16 % (24 modes: up to 22 %). The price is 64 cosines per wind evaluation and three
-      evaluations (centre and both tips, now at different points) per derivative, against the former
-      time-only gusts' 96 cosines shared by the three points. Measured in one run (process CPU time,
-      2-core machine shared with other jobs, seed 0, moderate): 6-DOF env step 1.11 ms (former
-      gusts 0.64, bell thermal 0.36), batched 6-DOF (256) 1,500 sim s/s (former 3,760, thermal
-      15,600); point mass env step 0.645 ms (former 0.59), batched 4,860 sim s/s (former 5,920). The
-      ``benchmarks/sim_speed.py`` targets are set in a thermal and do not change;
+      evaluations (centre and both tips, at different points) per derivative. Measured in one run
+      (process CPU time, 2-core machine shared with other jobs, seed 0, moderate): 6-DOF env step
+      1.11 ms (bell thermal: 0.36), batched 6-DOF (256) 1,500 sim s/s (thermal: 15,600); point mass
+      env step 0.645 ms, batched 4,860 sim s/s. The ``benchmarks/sim_speed.py`` targets are set in a
+      thermal;
     * moderate W20 = 15 m/s as in the paper [P] (MIL-F-8785C: 30 kt = 15.4 m/s); light and severe
       are MIL's 15 kt and 45 kt.
 

@@ -6,7 +6,7 @@ thermal are left out) [C]. To make a thermal drift with a mean wind, use
 :func:`soarbench.atmosphere.wind.drifting`.
 
 Tags: [P] stated by the source paper (Aerospace 10(10):895, 2023), [I] inferred from it, [C] a choice
-of soarbench; see ``SPEC.md``.
+of soarbench; see ``docs/spec.md``.
 """
 
 from __future__ import annotations

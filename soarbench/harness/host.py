@@ -1,4 +1,4 @@
-"""The controller host: a non-privileged controller in its own interpreter (DESIGN.md, "The controller boundary").
+"""The controller host: a non-privileged controller in its own interpreter (``docs/decisions/0008-*``).
 
 The episode worker starts ``python -I <this file> <memory limit in bytes>`` (:class:`HostedController`);
 the host builds the controller from its spec, with the public controller API (:mod:`soarbench.controllers`)

@@ -4,7 +4,7 @@ No autoreset, one explicit seed per episode. The runner drives :class:`soarbench
 the controller's commands in rad, records the trajectory at 1 s (every state, the commands flown,
 tau, w, energy, reward) and computes the metrics from it afterwards.
 
-Where the controller runs (issue 31; DESIGN.md, "The controller boundary"): a non-privileged one is
+Where the controller runs (``docs/decisions/0008-controller-containment.md``): a non-privileged one is
 built and flown in its own controller host process (:mod:`soarbench.harness.host`), which gets the
 observation's numbers and a :class:`soarbench.controllers.PublicScenario` (no name, digest, seed or
 air; seed 0) and can reach nothing of this process: the simulator, metrics, record, store and the

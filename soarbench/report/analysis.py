@@ -14,8 +14,8 @@ Conventions [C]:
   ``wings-level`` record (E_ref) and the ``optimal-interface`` record (E_opt) flown on the same
   scenario digest, seed and fidelity; S is *not defined* where E_opt - E_ref < ``MIN_SCORE_SPAN``
   (98.1 J/kg, the energy of 10 m of height): below it the two references are too close for the ratio
-  to mean anything (v1's floor of 1e-6 J/kg let one S reach 6.8 on a 50 J/kg span);
-* **an early end cannot be gamed** (issue 13): E is the *scored* energy gain. A flight that ends at a
+  to mean anything (with a floor of 1e-6 J/kg, one S reaches 6.8 on a 50 J/kg span);
+* **an early end cannot be gamed**: E is the *scored* energy gain. A flight that ends at a
   limit before the horizon (status ``terminated``) is charged the airframe's still-air minimum-sink
   loss, g w_min, for every second it did not fly, and never scores above the floor: the lowest energy
   gain any flight that survives the horizon can end with, g h_min + V_min^2/2 - E0 (-804 J/kg for the

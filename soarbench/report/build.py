@@ -396,7 +396,8 @@ def _summary_row(context: _Context, suite: str, fidelity: str, cid: an.Controlle
     records = context.records
     group = [records[i] for i in indices]
     flown = [r for r in group if an.is_flown(r)]
-    # the sixdof key stays what it was before fidelity joined the groups: same numbers as before
+    # a 6-DOF group's key leaves the fidelity out: its resampling stream, and so its numbers, do not depend
+    # on whether the store holds other fidelities
     key = (suite, *cid) if fidelity == SIXDOF else (suite, fidelity, *cid)
     energy = st.bootstrap_mean([an.energy_gain(r) for r in flown], st.keyed_rng("energy", *key),
                                n_resamples=context.n_resamples)
@@ -754,7 +755,7 @@ def _scenario_figure(context: _Context, suite: str, digest: str, records: Sequen
             return fg.timeseries_figure(title, traces)
     if paper_figures:
         caption += f" As the paper's {paper_figures}."
-    # the sixdof identity stays what it was before fidelity joined it: the same file names as before
+    # a 6-DOF figure's identity leaves the fidelity out: its file name does not depend on other fidelities
     identity = (suite, digest, first.scenario_name) if first.fidelity == SIXDOF else (
         suite, digest, first.fidelity, first.scenario_name)
     return context.figure("trajectories", identity, where, caption, build)
