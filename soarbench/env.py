@@ -354,7 +354,7 @@ class ThermalSoaringEnv(gym.Env):
         episode_seed = int(seed) if seed is not None else draw_seed(self.np_random)
         self._flight = Flight(scenario, self.fidelity, episode_seed, self.torque_scale)
         reading = self._flight.reset()
-        self._track = [self._position()]
+        self._track = [_where(reading)]
         if self.render_mode == "human":
             self.render()
         return reading.paper_observation, _info(reading)
@@ -362,7 +362,7 @@ class ThermalSoaringEnv(gym.Env):
     def step(self, action: Any):
         reading = self._flight.step(action_to_command(checked_action(action, (2,))))
         if reading.end_reason != "non_finite_state":
-            self._track.append(self._position())
+            self._track.append(_where(reading))
         if self.render_mode == "human":
             self.render()
         return reading.paper_observation, reading.reward, reading.terminated, reading.truncated, _info(reading)
@@ -398,6 +398,11 @@ class ThermalSoaringEnv(gym.Env):
     def _position(self) -> tuple[float, float, float, float]:
         names, state = self._flight.plant.state_names, self._flight.state
         return tuple(float(state[names.index(name)]) for name in ("t", "x", "y", "h"))  # type: ignore[return-value]
+
+
+def _where(reading: FlightObservation) -> tuple[float, float, float, float]:
+    """(t, x, y, h) of a reading, the track's row (the plant state's own floats)."""
+    return reading.time, reading.x, reading.y, reading.altitude
 
 
 def _info(reading: FlightObservation) -> dict[str, Any]:

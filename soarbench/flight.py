@@ -48,6 +48,48 @@ COMMAND_HIGH = np.array([PITCH_MAX, ROLL_LIMIT])  # upper bounds, rad
 _READING = {name: i for i, name in enumerate(READING_NAMES)}
 
 
+class _Calls:
+    """One glider's ``Plant.native_step`` and ``native_readings`` through CasADi function buffers.
+
+    The same compiled code as calling the Functions (so the same numbers to the bit), without converting
+    numpy arrays to and from CasADi matrices at each call, which costs a single glider's step about as
+    much as the physics. The buffers point into this object's arrays: fill ``state`` and ``command``,
+    call, read ``next_state`` or ``readings``.
+    """
+
+    def __init__(self, plant: Plant, air_params: np.ndarray) -> None:
+        self.state = np.zeros(plant.n_state)
+        self.command = np.zeros(2)
+        self.air = np.array(air_params, dtype=float)
+        self.next_state = np.zeros(plant.n_state)
+        self.readings = np.zeros(len(READING_NAMES))
+        self._step_buffer, self.step = plant.native_step.buffer()
+        for i, array in enumerate((self.state, self.command, self.air)):
+            self._step_buffer.set_arg(i, memoryview(array))
+        self._step_buffer.set_res(0, memoryview(self.next_state))
+        self._read_buffer, self.read = plant.native_readings.buffer()
+        for i, array in enumerate((self.state, self.air)):
+            self._read_buffer.set_arg(i, memoryview(array))
+        self._read_buffer.set_res(0, memoryview(self.readings))
+
+
+def _end_reason(scenario: Scenario, plant: Plant, state: list[float], readings: list[float]) -> str | None:
+    """:func:`end_reasons` of one glider, on its state and readings as Python floats (the same tests, in
+    the same order, on the same float64 values: the same answer, without the arrays)."""
+    if not (all(map(math.isfinite, state)) and all(map(math.isfinite, readings))):
+        return "non_finite_state"
+    if state[plant.index("h")] < scenario.min_altitude:
+        return "altitude_below_minimum"
+    airspeed = readings[_READING["airspeed"]]
+    if airspeed < scenario.min_airspeed:
+        return "airspeed_below_minimum"
+    if airspeed > scenario.max_airspeed:
+        return "airspeed_above_maximum"
+    if plant.fidelity is Fidelity.POINTMASS and abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH:
+        return "flight_path_beyond_point_mass"
+    return None
+
+
 def observation(readings: np.ndarray, torque_scale: float = TORQUE_SCALE) -> np.ndarray:
     """[tau, w] from readings (columns = gliders): tau = k (w_L - w_R), w the updraft at the glider [P].
 
@@ -197,13 +239,17 @@ class Flight:
         if not self._started:
             raise RuntimeError("Flight.step() before reset()")
         flown = clip_command(command)
-        self._state = np.asarray(self.plant.native_step(self._state, flown, self.air_params), dtype=float).ravel()
+        calls = self._calls()
+        calls.state[:] = self._state
+        calls.command[:] = flown
+        calls.step()
+        self._state = calls.next_state.copy()
         self._steps += 1
         readings = self._read()
         energy = float(readings[_READING["energy"]])
         reward = energy - self._energy
         self._energy = energy
-        reason = end_reasons(self.scenario, self.plant, self._state[:, None], readings[:, None])[0]
+        reason = _end_reason(self.scenario, self.plant, self._state.tolist(), readings.tolist())
         terminated = reason is not None
         truncated = not terminated and self._steps >= self.scenario.steps
         if truncated:
@@ -213,25 +259,43 @@ class Flight:
         return self._observe(readings, (float(flown[0]), float(flown[1])), float(reward), reason,
                              terminated, truncated)
 
+    def _calls(self) -> _Calls:
+        """The plant's buffered calls for this glider, made on first use (not copied with the flight)."""
+        calls = self.__dict__.get("_buffered")
+        if calls is None:
+            calls = self._buffered = _Calls(self.plant, self.air_params)
+        return calls
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_buffered", None)  # CasADi buffers point into memory: a copy makes its own
+        return state
+
     def _read(self) -> np.ndarray:
-        return np.asarray(self.plant.native_readings(self._state, self.air_params), dtype=float).ravel()
+        calls = self._calls()
+        calls.state[:] = self._state
+        calls.read()
+        return calls.readings.copy()
 
     def _observe(self, readings: np.ndarray, command: tuple[float, float], reward: float, reason: str | None,
                  terminated: bool, truncated: bool) -> FlightObservation:
         state: dict[str, Any] = dict(zip(self.plant.state_names, self._state.tolist(), strict=True))
+        values = readings.tolist()
         if reason == "non_finite_state":
             tau = updraft = 0.0
-        else:
-            tau, updraft = (float(v) for v in observation(readings[:, None], self.torque_scale)[:, 0])
+        else:  # observation()'s float64 arithmetic and float32 rounding, on one glider's floats
+            tau = float(np.float32(self.torque_scale * (values[_READING["updraft_left"]]
+                                                        - values[_READING["updraft_right"]])))
+            updraft = float(np.float32(values[_READING["updraft"]]))
         return FlightObservation(
             time=state["t"], tau=tau, updraft=updraft,
-            updraft_left=float(readings[_READING["updraft_left"]]),
-            updraft_right=float(readings[_READING["updraft_right"]]),
-            airspeed=float(readings[_READING["airspeed"]]),
+            updraft_left=values[_READING["updraft_left"]],
+            updraft_right=values[_READING["updraft_right"]],
+            airspeed=values[_READING["airspeed"]],
             altitude=state["h"], x=state["x"], y=state["y"], roll=state["roll"], pitch=state["pitch"],
             heading=state["yaw"] if "yaw" in state else state["heading"],
-            climb_rate=float(readings[_READING["climb_rate"]]),
-            energy=float(readings[_READING["energy"]]),
+            climb_rate=values[_READING["climb_rate"]],
+            energy=values[_READING["energy"]],
             reward=reward, command=command, state=state,
             terminated=terminated, truncated=truncated, end_reason=reason,
         )

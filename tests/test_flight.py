@@ -116,3 +116,55 @@ def test_runner_records_the_commands_the_plant_flew(fidelity):
         state = np.asarray(plant.native_step(state, command, air), dtype=float).ravel()
         recorded = np.array([trajectory[name][k] for name in plant.state_names])
         assert state.tobytes() == recorded.tobytes(), f"step {k}"
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_one_gliders_end_reason_is_end_reasons(fidelity):
+    # Flight.step decides its glider's end on Python floats; end_reasons decides on arrays: the same answer
+    from soarbench.flight import _end_reason, end_reasons
+    from soarbench.model import pointmass
+    from soarbench.model.plant import READING_NAMES
+
+    scenario = training_scenario()
+    plant = Flight(scenario, fidelity).plant
+    base = Flight(scenario, fidelity).start_state()
+    readings = np.asarray(plant.native_readings(base, scenario.air.parameter_vector()), dtype=float).ravel()
+    airspeed = READING_NAMES.index("airspeed")
+    cases = [(base, readings)]
+    for name, value in (("h", 19.999), ("h", 20.0), ("h", math.nan), ("x", math.inf)):
+        state = base.copy()
+        state[plant.index(name)] = value
+        cases.append((state, readings))
+    for value in (4.999, 5.0, 30.0, 30.001, math.nan):
+        changed = readings.copy()
+        changed[airspeed] = value
+        cases.append((base, changed))
+    if fidelity == "pointmass":
+        for value in (pointmass.MAX_FLIGHT_PATH, -pointmass.MAX_FLIGHT_PATH - 1e-9):
+            state = base.copy()
+            state[plant.index("flight_path")] = value
+            cases.append((state, readings))
+    low = base.copy()
+    low[plant.index("h")] = 10.0
+    slow = readings.copy()
+    slow[airspeed] = 1.0
+    cases.append((low, slow))  # two limits at once: the first in end_reasons' order
+    for state, values in cases:
+        expected = end_reasons(scenario, plant, state[:, None], values[:, None])[0]
+        assert _end_reason(scenario, plant, state.tolist(), values.tolist()) == expected
+    assert {end_reasons(scenario, plant, s[:, None], v[:, None])[0] for s, v in cases} >= {
+        None, "altitude_below_minimum", "non_finite_state", "airspeed_below_minimum", "airspeed_above_maximum"}
+
+
+def test_a_copied_flight_flies_on_as_the_original():
+    # the plant's call buffers point into the flight's own arrays: a copy makes its own and flies the same
+    import copy
+    import pickle
+
+    flight = Flight(_turbulent_thermal(), "sixdof", seed=3)
+    flight.reset()
+    flight.step((0.02, 0.3))
+    copies = [copy.deepcopy(flight), pickle.loads(pickle.dumps(flight))]
+    expected = [flight.step((0.05, -0.2)) for _ in range(3)]
+    for other in copies:
+        assert [other.step((0.05, -0.2)) for _ in range(3)] == expected
