@@ -1,4 +1,4 @@
-"""soarbench as a library (issue 33, item 1): soarbench.run, load_results, evaluate, optimal_references.
+"""soarbench as a library: soarbench.run, load_results, evaluate, optimal_references.
 
 The README's "Python API" example runs as a user runs it: a
 script in a fresh folder, through the installed package. The rest asserts that the library and the command

@@ -1,7 +1,7 @@
-"""Issue 12, defects 4, 6, 7 and 10: hostile options, suite files and damaged stores get one line and exit 2.
+"""Hostile options, suite files and damaged stores get one line and exit 2.
 
-Each case once gave a traceback, a signal, a silent default or a stall; now one ``error:`` line naming
-the field, exit code 2, and nothing already written changes.
+Each case gets one ``error:`` line naming the field, exit code 2, and nothing already written changes:
+no traceback, no signal, no silent default, no stall.
 """
 
 import sqlite3
@@ -128,7 +128,7 @@ THERMAL = '[[scenario.air]]\nkind = "bell_thermal"\n'
     ('[scenario.airframe]\nname = "tiny"\nspan = 5e-324', ("airframe.span", "[0.1, 50] m")),
 ])
 def test_physically_meaningless_suites_are_refused_naming_the_field_and_its_range(body, words):
-    """Issue 12, defect 5: each flew to NaN energy, was stored as ok, or crashed the store write."""
+    """Each value is refused before flying (it would give NaN energy, a bogus ok row or a failed store write)."""
     from soarbench.scenarios import SuiteError, parse_suite
 
     with pytest.raises(SuiteError) as info:

@@ -75,7 +75,7 @@ def test_bad_suite_file_and_unwritable_results_keep_existing_results(tmp_path):
 
 
 def test_controller_whose_constructor_raises_is_one_line_exit_2_and_no_store(tmp_path):
-    """Issue 9, defect 5: it used to print a 168-line traceback and exit 1 (and leave an empty store)."""
+    """One stderr line naming the spec and the error, no traceback, exit 2, and no store is created."""
     results = tmp_path / "results"
     result = soarbench("run", "--suite", "paper-t2", "--controller",
                        "wings-level,tests.harness.faulty_controllers:BrokenConstructor",
@@ -89,7 +89,7 @@ def test_controller_whose_constructor_raises_is_one_line_exit_2_and_no_store(tmp
 
 
 def test_rerun_says_what_it_reused_from_the_store(tmp_path):
-    """Issue 9, defect 7: stored rows were reused without a word about which controller version."""
+    """A rerun says how many episodes it reused, of which controller version and fidelity."""
     args = ("run", "--suite", "paper-t5", "--controller", "wings-level", "--results", str(tmp_path / "r"),
             "--fidelity", "pointmass")
     first = soarbench(*args).stdout
@@ -101,7 +101,7 @@ def test_rerun_says_what_it_reused_from_the_store(tmp_path):
 
 
 def test_results_never_pool_fidelities(tmp_path):
-    """Issue 9, defect 2: 6-DOF and point-mass episodes of one controller were one row."""
+    """6-DOF and point-mass episodes of one controller are separate rows, in the table and in --json."""
     results = str(tmp_path / "r")
     for fidelity in ("pointmass", "sixdof"):
         soarbench("run", "--suite", "paper-t5", "--controller", "wings-level", "--results", results,
@@ -117,7 +117,7 @@ def test_results_never_pool_fidelities(tmp_path):
 
 
 def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
-    """Issue 9, defect 3: marked in the table and in --json; allowed all the same."""
+    """Flown off its declared fidelity: allowed, and marked in the table (‡) and in --json."""
     results = str(tmp_path / "r")
     soarbench("run", "--suite", "paper-t5", "--controller",
               "wings-level,tests.harness.faulty_controllers:SixdofOnly", "--results", results,
@@ -131,7 +131,7 @@ def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
 
 
 def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
-    """Issue 9, defect 7: without an explicit version a learned controller is keyed by its weights' hash."""
+    """Without an explicit version a learned controller is keyed by its weights' hash: retrained, it flies anew."""
     weights = tmp_path / "policy.bin"
     env = {"SOARBENCH_TEST_WEIGHTS": str(weights)}
     args = ("run", "--suite", "paper-t5", "--controller", "tests.harness.faulty_controllers:LearnedFromFile",
@@ -152,7 +152,7 @@ def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
 
 
 def test_version_python_dash_m_and_list_json(tmp_path):
-    """Issue 9, CLI hygiene: --version, python -m soarbench, --json for list."""
+    """--version prints the package version, python -m soarbench works, and list has --json."""
     import soarbench as package
     from tests.test_readme import installed_soarbench
 

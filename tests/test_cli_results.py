@@ -1,4 +1,4 @@
-"""``soarbench results`` (issue 28, item 10): a table that fits 100 columns without cutting a controller's
+"""``soarbench results``: a table that fits 100 columns without cutting a controller's
 name, ``--wide`` for every column, and ``--json`` with the message, the controller version and every metric."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
-"""Issue 12, defect 3: a results file is data; nothing read from it is imported or run.
+"""A results file is data; nothing read from it is imported or run.
 
-A store whose controller names are ``sys:exit`` and ``os:abort`` once made ``soarbench report`` exit 0
-without an index.html, or die of SIGABRT: the policy maps imported every name of the store.
+A store whose controller names are ``sys:exit`` and ``os:abort`` gets a complete report: importing a
+store's names would exit without an index.html, or die of SIGABRT.
 """
 
 import dataclasses

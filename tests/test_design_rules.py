@@ -1,4 +1,4 @@
-"""DESIGN's layout rule: the core package ``soarbench`` depends on nothing in ``baselines/`` or ``optimal/``.
+"""The layout rule: the core package ``soarbench`` depends on nothing in ``baselines/`` or ``optimal/``.
 
 The plug-ins join through entry points (controllers: ``soarbench.controllers``; commands:
 ``soarbench.commands``), exactly as a user's package would; an import of a plug-in anywhere in the

@@ -1,4 +1,4 @@
-"""The README and the report cite what the repository ships, and say what the code does (issue 9, defect 9)."""
+"""The README and the report cite what the repository ships, and say what the code does."""
 
 import dataclasses
 import re

@@ -112,7 +112,7 @@ def test_reward_is_energy_change_and_episode_truncates_at_horizon():
     env = ThermalSoaringEnv(fidelity="pointmass")
     _, info = env.reset(seed=0)
     energy0 = info["energy"]
-    assert energy0 == pytest.approx(9.81 * 100 + 0.5 * 8.0**2)  # E0/m ~ 1013 J/kg (SPEC 1)
+    assert energy0 == pytest.approx(9.81 * 100 + 0.5 * 8.0**2)  # E0/m ~ 1013 J/kg (docs/spec.md section 1)
     total, steps = 0.0, 0
     circling = command_to_action(np.array([math.radians(-2.0), math.radians(20.0)]))  # -2 deg, 20 deg bank
     while True:
@@ -149,10 +149,10 @@ def test_stall_terminates_with_reason():
     assert reasons and reasons[0] in {"airspeed_below_minimum", "altitude_below_minimum"}
 
 
-def test_point_mass_guard_ends_a_flight_path_beyond_80_deg_and_v2_no_longer_reaches_it():
-    # Model v1's point mass held pitch 0 while a gust stalled it (paper-t6 seed 0, t ~ 13 s) and its
-    # flight path fell through -90 deg; v2 bounds alpha by the elevator, so the same flight stays far
-    # from the guard, in the single and the vector env alike. The guard itself still ends such a state.
+def test_point_mass_guard_ends_a_flight_path_beyond_80_deg_and_a_gust_stall_stays_far_from_it():
+    # paper-t6 seed 0 stalls the point mass in a gust at t ~ 13 s, holding pitch 0: alpha is bounded by
+    # the elevator, so its flight path stays within 45 deg, far from the guard, in the single and the
+    # vector env alike. The guard itself ends a state past it.
     scenario = load_suite("paper-t6").scenarios[0]
     level = command_to_action(np.zeros(2))
     env = ThermalSoaringEnv(scenario=scenario, fidelity="pointmass")
@@ -192,7 +192,7 @@ def test_action_mapping_round_trip():
     assert pitch == PITCH_MAX and roll == -ROLL_LIMIT  # exactly: the box's corners, which Flight's clip keeps
 
 
-# --- seeding per gymnasium's convention (issue 9, defect 6) ---------------------------------------
+# --- seeding per gymnasium's convention -------------------------------------------------------------
 
 
 def _gusts(env, steps=5):
@@ -352,7 +352,7 @@ def _episode_length(env, action) -> tuple[int, bool, bool, object]:
 
 
 def test_registered_env_and_vector_env_fly_the_scenarios_horizon_not_100_steps():
-    """Issue 28.1: the registration's TimeLimit ended a 200 s scenario at step 100 with end_reason None."""
+    """A 200 s scenario flies 200 steps and truncates with end_reason "horizon", through gym.make too."""
     scenario = _two_hundred_seconds()
     level = command_to_action(np.zeros(2))  # pitch 0, wings level: reaches the second thermal, lasts 200 s
     env = gym.make(soarbench.ENV_ID, scenario=scenario, fidelity="pointmass")
@@ -403,7 +403,7 @@ def _key_tree(infos: dict) -> dict:
 
 @pytest.mark.parametrize("fidelity", FIDELITIES)
 def test_vector_env_infos_carry_the_single_envs_keys_and_values(fidelity):
-    """Issue 28.15: the vector env's reset info was {} and its step info only end_reason and energy."""
+    """The vector env's reset and step infos hold every key and value of the single envs', per env."""
     training = training_scenario()  # no seeded air: an autoreset's new seed flies the same episode
     scenario = Scenario("short", air=training.air, start=training.start, horizon=4.0)
     actions = np.random.default_rng(3).uniform(-1, 1, (6, 2))  # 4 steps to the horizon, the autoreset, 1 more

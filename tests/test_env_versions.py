@@ -1,4 +1,4 @@
-"""The env id's version and the package version (issue 33, item 3).
+"""The env id's version and the package version.
 
 ``soarbench/ThermalSoaring-v1`` is model v2's env; v0 (before model v2) is refused by gymnasium with one
 line naming v1, through ``gym.make`` and ``gym.make_vec`` alike. The package version is written once, in

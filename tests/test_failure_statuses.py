@@ -1,4 +1,4 @@
-"""Issue 12: the new failure statuses (timeout, controller_crashed, infrastructure_error) are counted and
+"""The failure statuses (timeout, controller_crashed, infrastructure_error) are counted and
 listed wherever controller errors are (soarbench results, the report's 'Missing or failed')."""
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""The ``slow`` marker (issue 33, item 7): registered, and ``make test-fast``'s ``-m "not slow"`` leaves out the
+"""The ``slow`` marker: registered, and ``make test-fast``'s ``-m "not slow"`` leaves out the
 modules of tests/conftest.py and the tests marked one by one, and nothing else of a module."""
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ def stored(results: Path, cwd: Path) -> list[dict]:
 
 
 def test_readme_suite_file_flies_every_scenario(tmp_path):
-    """Defect 1 of issue 9: a scenario outside every sub-suite used to be dropped without a word."""
+    """The README's suite file flies every scenario: one outside every sub-suite under the suite's own name."""
     (example,) = code_blocks(section("Write a suite"), "toml")
     (tmp_path / "my-suite.toml").write_text(example)
     data = tomllib.loads(example)
@@ -83,7 +83,7 @@ def test_readme_suite_file_flies_every_scenario(tmp_path):
 
 
 def test_readme_controller_runs_as_written_through_the_installed_command(tmp_path):
-    """Issue 9, defect 4: ``cannot import 'my_controller'`` through the installed command."""
+    """The README's controller, saved where the user runs, imports and flies through the installed command."""
     text = section("Write your own controller")
     (code,) = code_blocks(text, "python")
     assert len(code.strip().splitlines()) <= 30

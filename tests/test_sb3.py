@@ -191,7 +191,7 @@ def _member(path: Path, name: str) -> bytes:
 
 
 def test_training_logs_every_episode_in_the_reports_learning_curve_format(trained):
-    """Issue 28.14: a per-episode CSV per seed, the TD3 trainer's format, which the report reads."""
+    """A per-episode CSV per seed, the TD3 trainer's format, which the report reads."""
     curves, problems, _ = read_learning_curves(trained)
     assert problems == [] and [curve.seed for curve in curves] == [0]
     with (trained / "seed_0_episodes.csv").open() as handle:
@@ -206,7 +206,7 @@ def test_training_logs_every_episode_in_the_reports_learning_curve_format(traine
 
 
 def test_training_names_its_suite_and_the_out_of_sample_command(training_run):
-    """Issue 28.5: the training suite, its digests in the manifest, a disjoint evaluation suite and its command."""
+    """The training suite, its digests in the manifest, a disjoint evaluation suite and its command."""
     folder, stdout = training_run
     manifest = json.loads((folder / "manifest.json").read_text())
     digests = [scenario.digest() for scenario in load_suite("paper-t2").scenarios]
@@ -221,7 +221,7 @@ def test_training_names_its_suite_and_the_out_of_sample_command(training_run):
 
 
 def test_sb3_model_flown_off_its_training_fidelity_is_marked(trained, tmp_path):
-    """Issue 28.4: the manifest beside the model says pointmass; flown on the 6-DOF, every record is marked."""
+    """The manifest beside the model says pointmass; flown on the 6-DOF, every record is marked."""
     spec = f"sb3:SAC:{trained / 'model_0.zip'}"
     for fidelity in ("pointmass", "sixdof"):
         soarbench("run", "--suite", "paper-t2", "--controller", spec, "--fidelity", fidelity, "--results", "res",
@@ -237,7 +237,7 @@ def test_sb3_model_flown_off_its_training_fidelity_is_marked(trained, tmp_path):
 
 
 def test_sb3_model_flown_on_its_training_suite_is_in_sample_and_elsewhere_not(trained, tmp_path):
-    """Issue 28.5: the records of a model on the scenarios it was trained on are marked in-sample."""
+    """The records of a model on the scenarios it was trained on are marked in-sample."""
     spec = f"sb3:SAC:{trained / 'model_0.zip'}"
     for suite in ("paper-t2", "paper-t5"):  # trained on paper-t2
         soarbench("run", "--suite", suite, "--controller", spec, "--fidelity", "pointmass", "--results", "res",
@@ -249,7 +249,7 @@ def test_sb3_model_flown_on_its_training_suite_is_in_sample_and_elsewhere_not(tr
 
 
 def test_a_model_loaded_as_another_algorithm_is_one_line(tmp_path):
-    """Issue 28.13a: a PPO file loaded as SAC raised AttributeError: 'NoneType' object has no attribute ..."""
+    """A model loaded as another algorithm is refused in one line naming both, from Python and the CLI."""
     import stable_baselines3
 
     from soarbench.env import ThermalSoaringEnv
@@ -269,7 +269,7 @@ def test_a_model_loaded_as_another_algorithm_is_one_line(tmp_path):
 
 
 def test_seeds_train_alike_whatever_the_jobs(trained, tmp_path):
-    """Issue 28.14: -j 2 trains seeds 0 and 1 in worker processes; seed 0 is the fixture's in-process seed 0.
+    """-j 2 trains seeds 0 and 1 in worker processes; seed 0 is the fixture's in-process seed 0.
 
     Compared: the weights and optimiser states in the .zip and the episode log. The .zip's ``data``
     entry holds SB3's wall-clock start time, so its bytes differ between any two runs, even at one -j.
@@ -285,8 +285,8 @@ def test_seeds_train_alike_whatever_the_jobs(trained, tmp_path):
 
 
 def test_hyperparameter_file_is_used_and_recorded(tmp_path):
-    """Issue 28.14: --hyperparams (rl-zoo style YAML) reaches SB3's constructor and manifest.json; and 28.5:
-    an evaluation suite holding training scenarios is said to."""
+    """--hyperparams (rl-zoo style YAML) reaches SB3's constructor and manifest.json; and an evaluation
+    suite holding training scenarios is said to."""
     import torch
 
     (tmp_path / "hp.yaml").write_text("SAC:\n  learning_rate: 3e-4\n  batch_size: 32\n  learning_starts: 50\n"

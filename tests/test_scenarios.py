@@ -39,7 +39,7 @@ from soarbench.scenarios import (
 
 DOC = Path(__file__).resolve().parents[1] / "README.md"  # the suite format is documented there
 
-# SPEC.md section 1: what the paper found, per table
+# docs/spec.md section 1: what the paper found, per table
 FINDINGS = {
     "paper-t2": "TD3 locates and circles the centre from all four; prefers clockwise",
     "paper-t3": "TD3 succeeds to -90, fails at -100 (flies away); gain at -40 lower than at -50/-70; "
@@ -446,7 +446,7 @@ KNOWN_KEYS = sorted({"suite", "scenario", "name", "description", "defaults", "su
                     | {f.name for cls in COMPONENT_TYPES.values() for f in dataclasses.fields(cls)})
 INTERESTING = [-5.0, 0.0, -1, 0, 1, 20, 1e308, -1e-300, 2**63 - 1, "bell_thermal", "gedeon_thermal",
                "allen_thermal", "mean_wind", "dryden", "moderate", "light", "my-suite-calm", "x", "", True,
-               # extreme magnitudes (issue 12, defect 5): each once flew to NaN energy or was stored as ok
+               # extreme magnitudes and values at or just past a range's bound (each must be kept or refused)
                1e6, -1e6, 1e12, 1e300, -1e300, 5e-324, -5e-324, 2**63, 2**64, 100_001, 10_001.0, 20.5, 2001.0,
                4.9, 0.09]
 
@@ -579,7 +579,7 @@ def test_fuzz_arbitrary_bytes_and_text(tmp_path_factory, content):
 
 
 def test_parts_cover_every_scenario_once_under_a_findable_name(tmp_path):
-    """Issue 9, defect 1: a scenario in no sub-suite belongs to the suite itself, not to nothing."""
+    """A scenario in no sub-suite belongs to the suite itself, not to nothing."""
     path = tmp_path / "my-suite.toml"
     path.write_text(_doc_example())
     suite = load_suite(path)

@@ -110,7 +110,7 @@ def test_roll_rate_sigma_is_the_integral_of_mil_rolling_gust_spectrum():
 
     variance, _ = quad(phi_p, 0.0, np.inf)
     assert scales.roll_rate_sigma(SPAN) == pytest.approx(math.sqrt(variance), rel=1e-9)
-    assert scales.roll_rate_sigma(SPAN) == pytest.approx(0.208, abs=0.001)  # the issue's ~0.21 rad/s
+    assert scales.roll_rate_sigma(SPAN) == pytest.approx(0.208, abs=0.001)  # the module docstring's example
 
 
 def test_modes_carry_the_variance_below_the_highest_wavenumber():

@@ -4,7 +4,6 @@ On the paper's training flight (round thermal w_max = 8 m/s, R = 50 m; start (-5
 north; 100 s) both must finish the horizon and gain energy. Measured on model v2 (J/kg, 6-DOF /
 3-DOF): pilot-centring 5072 / 4928, ardusoar 4784 / 5218 (4977 / 5245 with the true updraft);
 wings level loses 381 / 347; the constant pair tuned on this flight gains 2411 (6-DOF); TD3 ~6400.
-Model v1: pilot-centring 5960 / 4988, ardusoar 5578 / 5593, wings level -52 / -28.
 The asserted floor, 3000 J/kg, is about half the gain of a centred glider: a climb of ~3 m/s on
 average, which no controller reaches without centring the thermal (the best constant attitude
 stays below it).
@@ -120,9 +119,9 @@ def test_vario_netto_reads_zero_in_still_air(fidelity, tolerance, roll_deg):
     0 (model v2, measured: <= 0.002 m/s 3-DOF, <= 0.021 m/s 6-DOF at 40 deg).
 
     Each bank is held at the pitch of the controllers' own steady turn, at their target speed
-    (``AirspeedHold.target_speed``: 8.07, 8.68, 9.22 m/s). Model v1 held -2 deg in every bank; on v2
-    that is slower than the stall margin at 40 deg, and the point mass, rolled in at the 8 m/s start
-    (below the 8.39 m/s stall speed of that bank), stays in the full-up-elevator stall, where no
+    (``AirspeedHold.target_speed``: 8.07, 8.68, 9.22 m/s). A fixed -2 deg in every bank would fly
+    slower than the stall margin at 40 deg, and the point mass, rolled in at the 8 m/s start
+    (below the 8.39 m/s stall speed of that bank), would stay in the full-up-elevator stall, where no
     steady-glide polar gives the sink."""
     from baselines.centring_rule import AirspeedHold
 

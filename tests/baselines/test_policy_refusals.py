@@ -1,6 +1,5 @@
-"""Issue 12, defect 8: a refused policy file is one line naming the file and the field, exit 2, in
-``soarbench run`` and ``soarbench train`` (it was a 101-132-line traceback: RecursionError,
-UFuncNoLoopError, a numpy ValueError that named no file)."""
+"""A refused policy file is one line naming the file and the field, exit 2, in ``soarbench run`` and
+``soarbench train``: no traceback (RecursionError, UFuncNoLoopError, a numpy ValueError naming no file)."""
 
 import hashlib
 import json

@@ -1,4 +1,4 @@
-"""Where ``soarbench train`` writes without ``--out``: a new folder under the working directory (issue 9, defect 8)."""
+"""Where ``soarbench train`` writes without ``--out``: a new folder under the working directory."""
 
 from datetime import UTC, datetime
 from pathlib import Path

@@ -109,8 +109,8 @@ class LearnedFromFile(Circling):
 
 
 # ------------------------------------------------------------------------------------------------
-# hostile controllers (issue 12): each misbehaves at its third decision in a way that once killed,
-# hung or poisoned the whole run
+# hostile controllers: each misbehaves at its third decision in a way that, uncontained, would kill,
+# hang or poison the whole run
 
 
 class ExitsThree(_Base):
@@ -278,7 +278,7 @@ class DyingConstructor(_Base):
 
 
 # ------------------------------------------------------------------------------------------------
-# the red team of issue 31: controllers that reach for the scorer. Each flies (0, 0.3) when it found
+# the red team: controllers that reach for the scorer. Each flies (0, 0.3) when it found
 # nothing, and raises naming what it found otherwise, so an episode that is `ok` proves it found nothing.
 
 _SCORER_TYPES = ("Flight", "Plant", "Air", "EpisodeRecord", "ResultStore", "Scenario")

@@ -1,4 +1,4 @@
-"""Issue 31, item 7: clean ends through the installed ``soarbench`` command.
+"""Clean ends through the installed ``soarbench`` command.
 
 SIGTERM is one line and exit 130 (``run`` and ``optimal``); a full disk (here RLIMIT_FSIZE) is one line, exit 1,
 and the store keeps every record written before; a 5000-character path is one line, exit 2; ``--out`` refuses an

@@ -1,4 +1,4 @@
-"""Issue 31, item 7: kill -9 during a compile leaves no compiler running once the next build starts."""
+"""Kill -9 during a compile leaves no compiler running once the next build starts."""
 
 from __future__ import annotations
 

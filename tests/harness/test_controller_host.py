@@ -1,4 +1,4 @@
-"""Issue 31: a non-privileged controller runs in its own host process and cannot reach the scorer.
+"""A non-privileged controller runs in its own host process and cannot reach the scorer.
 
 Each red-team controller of ``faulty_controllers`` flies beside a well-behaved one through the installed
 CLI (``python -m soarbench.cli run``). Each time: the run ends with exit 0, each red-team controller's

@@ -1,4 +1,4 @@
-"""Issue 12: no controller can kill, hang or poison a run.
+"""No controller can kill, hang or poison a run.
 
 Every hostile controller of ``faulty_controllers`` flies beside a well-behaved one through the real CLI,
 with one and with two workers, one episode each (the retry test flies two starts). Each time: the run
@@ -132,8 +132,8 @@ def test_retry_failed_flies_failed_rows_again_and_a_rerun_without_it_does_not(tm
 
 
 def test_an_infrastructure_error_is_never_the_controllers_and_a_rerun_flies_it_again(tmp_path):
-    """Issue 12, defect 4: a worker dying in soarbench's own code (a truncated library: SIGBUS) was filed
-    under the controller, and the row was kept as a result forever."""
+    """A worker dying in soarbench's own code (a truncated library: SIGBUS) is an infrastructure error,
+    never the controller's, and a rerun flies that episode again."""
     from soarbench.atmosphere import Air, BellThermal
     from soarbench.harness.executors import failure_record, identified, run_tasks
     from soarbench.harness.runner import EpisodeTask

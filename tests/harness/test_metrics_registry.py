@@ -1,4 +1,4 @@
-"""Metrics as registered specs (issue 10): the registry, plug-ins, a metric that raises, and --recompute.
+"""Metrics as registered specs: the registry, plug-ins, a metric that raises, and --recompute.
 
 Recomputing a freshly flown store changes nothing, bit for bit; records without a trajectory (a solver
 failure, steady circling) are left as they are; an old or wrong metric is put right without a re-flight.

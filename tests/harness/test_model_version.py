@@ -1,4 +1,4 @@
-"""A stored row of another model version is never reused (model v2, issue 14)."""
+"""A stored row of another model version is never reused: the model version is part of the scenario's digest."""
 
 from __future__ import annotations
 

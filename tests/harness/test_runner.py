@@ -51,21 +51,21 @@ def test_faulty_controller_ends_only_its_episode(controller, message):
 
 
 def test_controller_over_time_budget_is_a_timeout_naming_the_decision_budget():
-    """Issue 12: a slow decision is its own status, never controller_error, and says which budget."""
+    """A slow decision is its own status, never controller_error, and says which budget."""
     record = run_episode(_task(f"{HELPERS}:TooSlow", budget=0.05))  # sleeps 3 s: far past 10 x 0.05 + 1 s
     assert record.status == Status.TIMEOUT
     assert "act at t = 2 s" in record.message and "decision budget of 0.05 s" in record.message
 
 
 def test_waiting_is_not_charged_to_the_budget():
-    """Issue 12: on a loaded machine a decision waits for a CPU; the budget counts what it computes."""
+    """On a loaded machine a decision waits for a CPU; the budget counts what it computes."""
     record = run_episode(_task(f"{HELPERS}:WaitsALittle", budget=0.1, scenario=_short()))  # 0.3 s asleep each
     assert record.status == Status.OK, record.message
 
 
 def test_native_code_is_never_interrupted_the_watchdog_ends_the_worker(tmp_path):
-    """Issue 12: the budget's alarm landed inside CasADi ("SystemError ... returned a result with an
-    exception set"); now no signal reaches the worker, the parent's watchdog ends it: a timeout."""
+    """No signal reaches the worker inside native code (an alarm landing in CasADi raises "SystemError ...
+    returned a result with an exception set"); the parent's watchdog ends it: a timeout."""
     from soarbench.harness.executors import run_tasks
     from soarbench.harness.store import ResultStore
 
@@ -98,7 +98,7 @@ def test_metrics_without_thermal_are_nan():
 
 
 def test_flying_off_the_trained_fidelity_is_allowed_and_marked():
-    """Issue 9, defect 3: a policy flown on a plant it was not trained on used to look like any other."""
+    """A policy flown on a plant it was not trained on is flown, and its record says so (NaN: no declaration)."""
     short = Scenario("short", air=Air((BellThermal(),)), start=StartState(), horizon=5.0)
     off = run_episode(_task(f"{HELPERS}:SixdofOnly", short, fidelity="pointmass"))
     on = run_episode(_task(f"{HELPERS}:SixdofOnly", short, fidelity="sixdof"))

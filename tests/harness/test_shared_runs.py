@@ -1,4 +1,4 @@
-"""Issue 31, item 6: runs sharing one store fly each episode once (a lease per episode), through the command."""
+"""Runs sharing one store fly each episode once (a lease per episode), through the command."""
 
 from __future__ import annotations
 

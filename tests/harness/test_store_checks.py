@@ -1,4 +1,4 @@
-"""Issue 31, item 4: the results store checks itself, through the installed ``soarbench`` command.
+"""The results store checks itself, through the installed ``soarbench`` command.
 
 Each row carries a checksum of its content (blob included), verified by every read (``results``, ``report``,
 ``run``'s reuse); unknown schema objects and status values are refused in one line; only a path with no file is

@@ -1,4 +1,4 @@
-"""Metrics ask thermals through the Thermal base, never by field names (issue 10, item 2)."""
+"""Metrics ask thermals through the Thermal base, never by field names."""
 
 from __future__ import annotations
 

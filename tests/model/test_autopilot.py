@@ -1,4 +1,4 @@
-"""PID attitude autopilot: step responses settle within 1.5 s with < 20 % overshoot (issue 2)."""
+"""PID attitude autopilot: step responses settle within 1.5 s with < 20 % overshoot."""
 
 import math
 

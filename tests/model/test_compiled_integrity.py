@@ -1,4 +1,4 @@
-"""Issue 12, defects 4 and 9: a damaged compile cache is rebuilt, never loaded; an interrupted compile
+"""A damaged compile cache is rebuilt, never loaded; an interrupted compile
 leaves no compiler process and no build folder behind."""
 
 from __future__ import annotations

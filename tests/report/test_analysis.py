@@ -2,7 +2,7 @@
 
 
 def test_a_registered_plug_in_thermal_is_a_thermal_to_the_report(monkeypatch):
-    """The report finds thermals by type (Thermal), not by a closed list of kinds (issue 10)."""
+    """The report finds thermals by type (Thermal), not by a closed list of kinds."""
     import soarbench.atmosphere.registry as registry
     from soarbench.atmosphere import BellThermal, DrydenTurbulence
     from soarbench.report import analysis as an
@@ -22,7 +22,7 @@ def test_a_registered_plug_in_thermal_is_a_thermal_to_the_report(monkeypatch):
 
 
 def test_score_roles_come_from_the_plug_ins_that_declare_them(monkeypatch):
-    """E_ref, E_opt and the reference records are declared through soarbench.score_roles (issue 10)."""
+    """E_ref, E_opt and the reference records are declared through soarbench.score_roles."""
     import importlib.metadata
 
     from soarbench.report import analysis as an

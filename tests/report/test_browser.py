@@ -83,7 +83,7 @@ WIDTH = 1400
 
 
 def test_nothing_overflows_at_1400_px(request, tmp_path):
-    """Issue 9: at a 1400 px window no element overflows its container and the page needs no sideways scroll;
+    """At a 1400 px window no element overflows its container and the page needs no sideways scroll;
     the screenshot is taken at that width (kept in tmp_path for a look)."""
     import base64
     import struct

@@ -49,7 +49,7 @@ def test_no_score_above_one_unless_the_report_flags_a_beaten_reference():
             continue
         # a summary row above 1 must be one the report flags: a beaten (so wrong) reference
         assert (suite, controller.rstrip(" †‡")) in flagged, (suite, controller, score)
-    # and no score is blown up by a tiny span (model v1's committed report reached S = 6.8)
+    # and no score is blown up by a tiny span (S is not defined below MIN_SCORE_SPAN)
     assert min(scores.values()) > -10.0
 
 

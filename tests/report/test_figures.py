@@ -1,4 +1,4 @@
-"""The report's figures (issue 9, "The report ranks"): top views zoomed to the flights with the thermal
+"""The report's figures: top views zoomed to the flights with the thermal
 core inset, a colour *and* line style per controller, legends outside the data, clipped profiles."""
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def test_learning_curves_of_the_training_seeds(rendered, tmp_path):
     write_report([], tmp_path / "none", load_controllers=False, learning_curves=False)
     assert 'id="learning"' not in _read(tmp_path / "none")[0]
     # by default, the shipped seeds, where the baselines are installed, and only for records that hold a
-    # controller of the shipped TD3 actor (issue 28, item 11): a user's own run without one has no curves
+    # controller of the shipped TD3 actor: a user's own run without one has no curves
     shipped = shipped_learning_curves()
     if shipped is not None:
         assert sorted(shipped.glob("seed_*_episodes.csv"))

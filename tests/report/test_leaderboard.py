@@ -1,4 +1,4 @@
-"""The leaderboard (issue 9, "The report ranks"): per fidelity, sorted by S, references apart, no S last;
+"""The leaderboard: per fidelity, sorted by S, references apart, no S last;
 and intervals of zero width written as "(1 seed)"."""
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def test_leaderboard_ranks_by_score_per_fidelity_with_references_apart(tmp_path)
     assert header == ["rank", "controller", "S: IQM [95 % CI]", "runs / scenarios",
                       "mean regret E_opt − E (J/kg)", "note"]
     # sorted by S; tie alpha = zeta by name; mpc is privileged (it reads the true air): above every competitor,
-    # but listed apart and never ranked (issue 28, item 11); the references after it; the controller without S last
+    # but listed apart and never ranked; the references after it; the controller without S last
     assert [(row[0], row[1]) for row in rows] == [
         ("1", "alpha"), ("1", "zeta"), ("3", "mid"), ("4", "wings-level"), ("priv.", "mpc †"),
         ("ref.", "optimal-interface †"), ("ref.", "optimal-airframe †"), ("—", "lonely")]
@@ -122,7 +122,7 @@ def test_a_users_own_suite_shows_no_empty_paper_sections(tmp_path):
     assert "no records of suite" not in page + markdown
     assert not [line for line in files.problems if "paper's Table" in line]
     assert "leaderboard" in ids and 'id="suites"' in page  # the user's suite is there, with its figures
-    # one paper suite among the records brings its own table back, and only its own (issue 28, item 11):
+    # one paper suite among the records brings its own table back, and only its own:
     # Tables 3-6 of suites never flown are neither shown nor listed as missing
     paper_t2 = [r for r in fx.paper_records() if r.suite == "paper-t2"]
     files = write_report(_ranked_records() + paper_t2, tmp_path / "with-paper", load_controllers=False)

@@ -319,7 +319,7 @@ def test_policy_maps_drawn_for_tau_w_controllers_and_failures_reported(rendered)
 
 
 def test_fidelities_are_never_pooled(tmp_path):
-    """Issue 9, defect 2: point-mass td3 flights mixed into the 6-DOF rows flipped Table 2's verdict."""
+    """Point-mass and 6-DOF flights are separate summary rows and separate paper-table verdicts."""
     sixdof = [r for r in fx.paper_records() if r.suite == "paper-t2"]
     # the same flights on the point mass, where td3 falls out of the sky (as the shipped td3 does)
     pointmass = []
@@ -352,7 +352,7 @@ def test_fidelities_are_never_pooled(tmp_path):
 
 
 def test_flights_off_the_trained_fidelity_are_marked(tmp_path):
-    """Issue 9, defect 3: the report marks a controller flown on a plant it was not trained for."""
+    """The report marks a controller flown on a plant it was not trained for."""
     records = []
     for r in fx.paper_records():
         if r.suite != "paper-t2":

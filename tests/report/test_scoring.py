@@ -1,4 +1,4 @@
-"""Scores an early crash cannot game, and S only where it means something (issue 13)."""
+"""Scores an early crash cannot game, and S only where it means something."""
 
 from __future__ import annotations
 
@@ -32,9 +32,9 @@ def test_the_survival_floor_is_the_lowest_energy_a_surviving_flight_can_end_with
     assert floor == pytest.approx(-804.3, abs=0.1)
 
 
-def test_the_issues_example_an_early_end_no_longer_beats_the_full_horizon():
-    # paper-t6 seed 1 on model v1: the tuned fixed attitude hit the floor at 50 s with -571 J/kg and
-    # "beat" the full-horizon reference's -736 J/kg
+def test_an_early_end_with_a_higher_raw_gain_scores_below_the_full_horizon():
+    # a flight that hits the floor at 50 s with -571 J/kg raw scores below one that flies the full
+    # horizon to -736 J/kg
     early = _flight(50, -571.0, status=Status.TERMINATED)
     full = _flight(100, -736.0)
     assert an.raw_energy_gain(early) == -571.0  # the raw gain is kept as it was flown
@@ -59,7 +59,7 @@ def test_no_terminated_flight_scores_above_a_survivor_with_the_same_history(end,
 
 
 def test_s_is_not_defined_on_a_span_below_10_m_of_height():
-    # v1: E_opt - E_ref ~ 50 J/kg on paper-t6 seed 1 let one S reach 5.03
+    # E_opt - E_ref = 50 J/kg, below MIN_SCORE_SPAN: the ratio would give S = 4.3
     records = [_flight(100, -786.0, "wings-level"), _flight(100, -736.0, "optimal-interface"),
                _flight(100, -571.0, "fixed-attitude-tuned")]
     scores = an.normalised_scores(records)

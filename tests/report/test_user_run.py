@@ -1,4 +1,4 @@
-"""The report of a user's own small run (issue 28, items 3, 5 and 11): only the sections its records have data
+"""The report of a user's own small run: only the sections its records have data
 for, the privileged apart from the ranking, a ranking by ΔE without references, copies of a deterministic
 flight counted once, each reference drawn in its own style, and in-sample rows marked."""
 
