@@ -1,6 +1,8 @@
 """Chaos: ``soarbench run`` killed with -9 at random points, beside a CPU hog, over a damaged compile cache.
 
-Run: ``.venv/bin/python benchmarks/chaos.py [--kills 8] [--hogs 2] [--jobs 2] [--seed 0]``.
+Run: ``.venv/bin/python benchmarks/chaos.py [--quick] [--kills 8] [--hogs 2] [--jobs 2] [--seed 0]``.
+``--quick`` (about a minute instead of several): paper-t2 with fixed-attitude and wings-level, 3 kills, 1 hog.
+The counts and the machine go to ``benchmarks/results/chaos.json`` (``_machine.py``).
 
 1. An undisturbed run of the suite (``--suite``, default the paper suite) with cheap, well-behaved
    controllers into a fresh store: the reference. It uses a private copy of the compile cache, so
@@ -28,6 +30,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import Recording  # noqa: E402
 
 from soarbench.harness.records import FAILED_STATUSES
 from soarbench.harness.runner import TIMING_METRICS
@@ -79,7 +84,17 @@ def main() -> None:
     parser.add_argument("--kills", type=int, default=8)
     parser.add_argument("--hogs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="paper-t2, two controllers, 3 kills, 1 hog")
+    parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/chaos.json)")
     args = parser.parse_args()
+    if args.quick:
+        args.suite, args.controller, args.kills, args.hogs = "paper-t2", "fixed-attitude,wings-level", 3, 1
+    with Recording("chaos", quick=args.quick, out=args.out) as recording:
+        recording.figures.update(_chaos(args))
+    recording.save()
+
+
+def _chaos(args: argparse.Namespace) -> dict:
     rng = random.Random(args.seed)
     work = Path(tempfile.mkdtemp(prefix="soarbench-chaos-"))
     cache = work / "cache"
@@ -130,12 +145,18 @@ def main() -> None:
     differing = sum(1 for key in set(expected) & set(got) if expected[key] != got[key])
     blamed = sum(1 for key in set(expected) & set(got)
                  if got[key][0] in FAILED_STATUSES and expected[key][0] not in FAILED_STATUSES)
-    print(f"rows lost: {lost}, duplicated: {_duplicates(disturbed)}, differing from the undisturbed run:"
+    duplicated = _duplicates(disturbed)
+    print(f"rows lost: {lost}, duplicated: {duplicated}, differing from the undisturbed run:"
           f" {differing}, failures blamed on a controller that did not fail: {blamed}"
           f" (of {len(expected)} rows; {kills} kill -9, {args.hogs} CPU hogs, damaged compile cache)")
     leftovers = subprocess.run(["pgrep", "-f", str(disturbed)], capture_output=True, text=True).stdout.split()
     print(f"processes of the disturbed run still alive: {len(leftovers)}")
     shutil.rmtree(work, ignore_errors=True)
+    return {"suite": args.suite, "controllers": args.controller, "jobs": args.jobs, "rows": len(expected),
+            "undisturbed_run_s": undisturbed_s, "kills": kills, "cpu_hogs": args.hogs,
+            "damaged_libraries": len(damaged), "final_exit_status": final.returncode, "rows_lost": lost,
+            "rows_duplicated": duplicated, "rows_differing": differing,
+            "failures_blamed_wrongly": blamed, "processes_left": len(leftovers)}
 
 
 if __name__ == "__main__":

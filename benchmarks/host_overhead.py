@@ -1,31 +1,34 @@
 """Cost of the controller host (issue 31): the paper suite's wall time, hosted against in-worker, in one run.
 
-Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3] [--out FILE.json]``.
+Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3] [--out FILE.json]``
+(about a minute; no ``--quick``).
 For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x seed) is
 flown twice into fresh stores: with the controller in its host process (``run_tasks``' default) and with
 it in the episode worker beside the simulator (``hosted=False``, the path before the host, not isolated).
 Both include worker start-up, the controller's build (and the host's start-up and imports), decisions,
 recording, metrics and the SQLite writes. The ratios, the host's start-up (bare, and with the controller
-built) and the per-decision round trip, with the machine's description, are printed and written to JSON.
+built) and the per-decision round trip, with the machine's description (``_machine.py``), are printed and
+written to ``benchmarks/results/host_overhead.json``.
 The two stores' metrics are compared: the host must fly the same numbers.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from soarbench.harness.executors import controller_versions, run_tasks
-from soarbench.harness.host import HostedController
-from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask
-from soarbench.harness.store import ResultStore
-from soarbench.scenarios import load_suite
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import Recording  # noqa: E402
+
+from soarbench.harness.executors import controller_versions, run_tasks  # noqa: E402
+from soarbench.harness.host import HostedController  # noqa: E402
+from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask  # noqa: E402
+from soarbench.harness.store import ResultStore  # noqa: E402
+from soarbench.scenarios import load_suite  # noqa: E402
 
 
 def _fly(tasks: list[EpisodeTask], jobs: int, hosted: bool, versions: dict[str, str]) -> tuple[float, dict]:
@@ -68,14 +71,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--controllers", default="pilot-centring,td3")
     parser.add_argument("--fidelity", default="sixdof")
-    parser.add_argument("--out", default="benchmarks/host_overhead.json")
+    parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/host_overhead.json)")
     args = parser.parse_args()
+    with Recording("host_overhead", out=args.out) as recording:
+        recording.figures.update(_measure(args))
+    recording.save()
+
+
+def _measure(args: argparse.Namespace) -> dict:
     suite = load_suite("paper")
-    machine = {"platform": platform.platform(), "python": platform.python_version(),
-               "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-               "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-               "load_average_at_start": os.getloadavg() if hasattr(os, "getloadavg") else None}
-    results: dict = {"machine": machine, "suite": suite.name, "fidelity": args.fidelity, "runs": []}
+    results: dict = {"suite": suite.name, "fidelity": args.fidelity, "runs": []}
     bare_start = time.perf_counter()
     HostedController("tests.harness.faulty_controllers:Circling", BUILD_WALL_LIMIT_S).close()
     results["bare_host_start_s"] = time.perf_counter() - bare_start
@@ -94,8 +99,7 @@ def main() -> None:
             results["runs"].append(row)
             print(f"  -j {jobs}: {len(tasks)} episodes, in the worker {beside:6.2f} s, hosted {hosted:6.2f} s:"
                   f" x{hosted / beside:.3f}; same numbers: {same}", flush=True)
-    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
-    print(f"-> {args.out}")
+    return results
 
 
 if __name__ == "__main__":
