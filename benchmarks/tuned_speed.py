@@ -13,8 +13,8 @@ that both figures come from one session on one machine and their ratio is fair; 
 stores' energy gains per episode. ``--changed FILE ...`` with it flies, instead of the whole checkout,
 REV's source with this checkout's versions of those files laid over it: the change alone, when other
 work in the checkout is not committed yet. Writes ``benchmarks/results/tuned_speed.json`` (``_machine.py``).
-About 2-3 minutes of two cores per run on the paper suite; there is no ``--quick``: ``--suite paper-t2``
-is the short run.
+About 2-3 minutes of two cores per run on the paper suite (most of it paper-t6's 20 turbulent seeds);
+``--quick`` flies the paper-t2 sub-suite instead (4 calm scenarios, seconds).
 """
 
 from __future__ import annotations
@@ -80,13 +80,16 @@ def main() -> None:
     parser.add_argument("--baseline", help="git revision flown first, for the ratio")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--suite", default="paper")
+    parser.add_argument("--quick", action="store_true", help="the paper-t2 sub-suite instead of --suite")
     parser.add_argument("--controller", default="fixed-attitude-tuned")
     parser.add_argument("--changed", nargs="+", default=[], help="with --baseline: the files of the change")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     if args.changed and not args.baseline:
         parser.error("--changed needs --baseline")
-    with Recording("tuned_speed", out=args.out) as recording, tempfile.TemporaryDirectory() as tmp:
+    if args.quick:
+        args.suite = "paper-t2"
+    with Recording("tuned_speed", quick=args.quick, out=args.out) as recording, tempfile.TemporaryDirectory() as tmp:
         runs = {}
         if args.baseline:
             source = _export(args.baseline, Path(tmp) / "baseline")
