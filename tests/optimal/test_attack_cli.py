@@ -23,7 +23,8 @@ def test_attack_finds_a_planted_weak_reference_and_exits_1(tmp_path):
                     "--shipped", str(tmp_path / "references.json"), cwd=tmp_path)
     assert run.returncode == 1, run.stderr
     assert "REFERENCE BEATEN" in run.stdout and "bell-short" in run.stdout
-    assert "1 of 1 references beaten (budget 200 flights per family, search seed 1)" in run.stdout  # not the solver's seed 0
+    # the attack's default seed is 1, not the solver's own search seed 0
+    assert "1 of 1 references beaten (budget 200 flights per family, search seed 1)" in run.stdout
     assert f"{shipped:.1f}" in run.stdout
     assert not (tmp_path / "results").exists()  # an attack stores nothing
 
