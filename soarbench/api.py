@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # pandas, the store and the scenarios load on first call (imp
 
     from soarbench.controllers import Controller
     from soarbench.harness.records import EpisodeRecord
+    from soarbench.harness.runner import EpisodeTask
     from soarbench.harness.store import ResultStore
     from soarbench.scenarios import Suite
 
@@ -193,6 +194,40 @@ def _first_messages(path: Path, flown: Sequence[Any], versions: Mapping[str, str
     return sorted(first.items())
 
 
+def _controller_specs(controllers: Any) -> list[str]:
+    """The specs named, ``all`` replaced by every everyday controller where it stands and ``name@all`` by
+    every training seed of a registered population; refused when none is left."""
+    from soarbench.controllers import everyday_controllers, expand_population
+
+    specs = [str(name) for name in _names(controllers, "controllers")]
+    if "all" in specs:  # every everyday controller, in the place where "all" stands (with others beside it)
+        at = specs.index("all")
+        specs = specs[:at] + everyday_controllers() + [s for s in specs[at + 1:] if s != "all"]
+    specs = expand_population(specs)  # name@all: every training seed of a registered population
+    if not specs:
+        raise _refuse("controllers", "--controller", "must name at least one controller (soarbench list controllers)")
+    return specs
+
+
+def _plan_tasks(flown_suites: Sequence[Suite], specs: Sequence[str], ids: Mapping[str, str], fidelity: str,
+                time_budget_s: float, build_limit_s: float) -> tuple[list[EpisodeTask], list[str]]:
+    """(every episode to fly, suite by suite, scenario by scenario, seed by seed, controller by controller;
+    the "suite/scenario" names whose seeds fly once because their air is not seeded)."""
+    from soarbench.harness.runner import EpisodeTask
+
+    tasks: list[EpisodeTask] = []
+    once: list[str] = []
+    for suite in flown_suites:
+        for scenario, seeds in suite.entries:
+            if len(seeds) > 1 and not scenario.seeded:
+                # no seeded air: every seed flies the same flight, so copies would only fake a spread
+                once.append(f"{suite.name}/{scenario.name}")
+                seeds = seeds[:1]
+            tasks += [EpisodeTask(suite.name, scenario, name, seed, fidelity, time_budget_s, ids[name],
+                                  build_limit_s=build_limit_s) for seed in seeds for name in specs]
+    return tasks, once
+
+
 def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLike[str] = "results", jobs: int = 1,
         executor: str = "local", fidelity: str = "sixdof", time_budget: float = 1.0, retry_failed: bool = False,
         progress: Callable[[int, int], None] | None = None, *, memory_limit: float = 4.0,
@@ -213,11 +248,10 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     ``progress(done, total)``: called before the first episode (done 0) and after each one stored.
     ``on_note(line)``: each note as soon as it is known (they are in the result's ``notes`` too).
     """
-    from soarbench.controllers import everyday_controllers, expand_population
     from soarbench.harness.executors import describe_controllers, episode_pool, pending_tasks, run_tasks
     from soarbench.harness.host import containment_note
     from soarbench.harness.records import ALWAYS_RETRIED, FAILED_STATUSES
-    from soarbench.harness.runner import EpisodeTask, check_build_timeout
+    from soarbench.harness.runner import check_build_timeout
 
     time_budget_s, memory_limit_bytes = _check_run_options(jobs, executor, fidelity, time_budget, memory_limit)
     try:
@@ -226,13 +260,7 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
         raise InputError(str(error).replace("--build-timeout", "build_timeout", 1), str(error)) from None
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
     flown_suites = load_suites(suites)
-    specs = [str(name) for name in _names(controllers, "controllers")]
-    if "all" in specs:  # every everyday controller, in the place where "all" stands (with others beside it)
-        at = specs.index("all")
-        specs = specs[:at] + everyday_controllers() + [s for s in specs[at + 1:] if s != "all"]
-    specs = expand_population(specs)  # name@all: every training seed of a registered population
-    if not specs:
-        raise _refuse("controllers", "--controller", "must name at least one controller (soarbench list controllers)")
+    specs = _controller_specs(controllers)
     # every controller is built once (in an isolated worker) before the store is opened: one that cannot
     # be built (unknown, unimportable, its constructor raises, hangs past the episodes' build limit or kills
     # its process) raises ControllerLoadError, and no store is created
@@ -246,23 +274,19 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
             on_note(line)
 
     for spec in specs:
-        if infos[spec].note:
-            note(infos[spec].note)
-    if executor == "local" and not all(info.privileged for info in infos.values()) and (line := containment_note()):
+        version_note = infos[spec].note
+        if version_note:
+            note(version_note)
+    hosted_here = executor == "local" and not all(info.privileged for info in infos.values())
+    line = containment_note() if hosted_here else None
+    if line:
         note(line)  # a hosted controller flies on this machine, which cannot keep it off the filesystem
     by_id: dict[str, str] = {}  # two specs of one controller (same declared name and version) fly once
     for spec in specs:
         by_id.setdefault(infos[spec].id, spec)
     specs = list(by_id.values())
-    tasks, once = [], []
-    for suite in flown_suites:
-        for scenario, seeds in suite.entries:
-            if len(seeds) > 1 and not scenario.seeded:
-                # no seeded air: every seed flies the same flight, so copies would only fake a spread
-                once.append(f"{suite.name}/{scenario.name}")
-                seeds = seeds[:1]
-            tasks += [EpisodeTask(suite.name, scenario, name, seed, fidelity, time_budget_s, infos[name].id,
-                                  build_limit_s=build_limit_s) for seed in seeds for name in specs]
+    tasks, once = _plan_tasks(flown_suites, specs, {spec: infos[spec].id for spec in specs}, fidelity,
+                              time_budget_s, build_limit_s)
     if once:
         note(f"{len(once)} scenario{'s' if len(once) != 1 else ''} without seeded air (turbulence) fly once"
              f" per controller whatever their seeds say, seed {'their first' if len(once) != 1 else 'its first'}"

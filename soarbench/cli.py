@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
@@ -20,6 +21,9 @@ from rich.table import Table
 
 from soarbench.cli_support import COMMANDS_GROUP, command_group, console, fail, training_output
 from soarbench.cli_support import open_store as _open_store
+
+if TYPE_CHECKING:
+    from soarbench.harness.records import EpisodeRecord
 
 app = typer.Typer(no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]},
                   help="soarbench: autonomous thermal-soaring benchmark.")
@@ -297,8 +301,6 @@ def results(
                                         " and store them (nothing is flown again)"),
 ) -> None:
     """Summarise a results store: a row per suite x controller x fidelity, or JSON lines with --json."""
-    import json
-
     store = _open_store(path, create=False)
     with store:
         try:
@@ -308,41 +310,52 @@ def results(
         except ValueError as error:  # a damaged row (undecodable metrics_json, ...): one line
             fail(str(error))
     if as_json:
-        from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
-        from soarbench.report.build import in_sample, training_digests
+        _print_results_json(records)
+    else:
+        _print_results_table(records, wide)
 
-        scores = normalised_scores(records)
-        regret = regrets(records)
-        trained = training_digests(records)
-        for i, r in enumerate(records):
-            print(json.dumps({
-                "suite": r.suite, "controller": r.controller, "controller_version": r.controller_version,
-                "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
-                "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),  # raw, at the flight's end
-                # the scored gain (an early end charged, soarbench.report.analysis) and what it stands on
-                "scored_energy_gain_J_per_kg": _finite_or_none(energy_gain(r)), "survived": survived(r),
-                **{name: _json_number(r.metrics.get(name, math.nan))
-                   for name in ("captured", "altitude_gain_m", "decision_time_ms")},
-                "score_S": scores.scores.get(i), "regret_J_per_kg": regret.get(i),
-                "status": r.status, "end_reason": r.end_reason, "message": r.message,
-                # true: flown on a fidelity the controller does not declare it was trained for; null: it declares none
-                "off_training_fidelity": (None if not math.isfinite(r.metrics.get("off_training_fidelity", math.nan))
-                                          else r.off_training_fidelity),
-                # true: a trained controller flown on its training scenario; null: no training scenario known
-                "in_sample": in_sample(r, trained),
-                "metrics": {name: _json_number(value) for name, value in sorted(r.metrics.items())},
-            }, sort_keys=True))
-        for line in scores.beats:
-            print(f"warning: {line}", file=sys.stderr)
-        return
-    # the report's own summary (soarbench.report.build.summary): one definition of every column
+
+def _print_results_json(records: list[EpisodeRecord]) -> None:
+    """One JSON line per episode: its keys, the raw and the scored gain, S, regret, every stored metric."""
+    import json
+
+    from soarbench.report.analysis import energy_gain, normalised_scores, regrets, survived
+    from soarbench.report.build import in_sample, training_digests
+
+    scores = normalised_scores(records)
+    regret = regrets(records)
+    trained = training_digests(records)
+    for i, r in enumerate(records):
+        print(json.dumps({
+            "suite": r.suite, "controller": r.controller, "controller_version": r.controller_version,
+            "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
+            "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),  # raw, at the flight's end
+            # the scored gain (an early end charged, soarbench.report.analysis) and what it stands on
+            "scored_energy_gain_J_per_kg": _finite_or_none(energy_gain(r)), "survived": survived(r),
+            **{name: _json_number(r.metrics.get(name, math.nan))
+               for name in ("captured", "altitude_gain_m", "decision_time_ms")},
+            "score_S": scores.scores.get(i), "regret_J_per_kg": regret.get(i),
+            "status": r.status, "end_reason": r.end_reason, "message": r.message,
+            # true: flown on a fidelity the controller does not declare it was trained for; null: it declares none
+            "off_training_fidelity": (None if not math.isfinite(r.metrics.get("off_training_fidelity", math.nan))
+                                      else r.off_training_fidelity),
+            # true: a trained controller flown on its training scenario; null: no training scenario known
+            "in_sample": in_sample(r, trained),
+            "metrics": {name: _json_number(value) for name, value in sorted(r.metrics.items())},
+        }, sort_keys=True))
+    for line in scores.beats:
+        print(f"warning: {line}", file=sys.stderr)
+
+
+def _print_results_table(records: list[EpisodeRecord], wide: bool) -> None:
+    """The report's summary table (brief, or ``wide``: every column) and its legend."""
     import os
 
     from rich import box
 
     from soarbench.report.build import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
 
-    result = summary(records)
+    result = summary(records)  # the report's own summary: one definition of every column
     out = console
     if not wide and not console.is_terminal:  # piped: COLUMNS wide, else 100
         columns = os.environ.get("COLUMNS", "")
@@ -528,14 +541,14 @@ def train_sb3(
                                    " checked disjoint from the training suite by scenario digest"),
 ) -> None:
     """Train SB3 agents over a suite; write model_<seed>.zip, seed_<seed>_episodes.csv and manifest.json."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TimeRemainingColumn
 
     from soarbench.sb3 import train_sb3_command
 
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                TimeRemainingColumn(), "{task.fields[note]}")
     with Progress(*columns, console=console) as progress:
-        bars: dict[int, int] = {}
+        bars: dict[int, TaskID] = {}
 
         def update(event) -> None:
             if event.seed not in bars:
@@ -631,7 +644,7 @@ def main() -> None:
     usage_error = typer.BadParameter.__mro__[1]
     try:
         code = app(standalone_mode=False)
-    except usage_error as error:
+    except usage_error as error:  # type: ignore[misc]  # click's UsageError (an Exception), typed as a bare type
         message = " ".join(error.format_message().split())
         if not message:  # bare `soarbench`: the help was printed
             sys.exit(0)

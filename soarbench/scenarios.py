@@ -102,7 +102,7 @@ import math
 import numbers
 import re
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -197,7 +197,9 @@ class Scenario:
     def with_seed(self, seed: int) -> Scenario:
         """The same scenario with every seeded component (turbulence) drawn from ``seed``."""
         components = tuple(
-            dataclasses.replace(c, seed=seed) if _has_field(c, "seed") else c for c in self.air.components
+            # every air component is a dataclass (AirComponent's contract), which the type does not say
+            dataclasses.replace(c, seed=seed) if _has_field(c, "seed") else c  # type: ignore[type-var]
+            for c in self.air.components
         )
         return dataclasses.replace(self, air=Air(components), seed=seed)
 
@@ -338,7 +340,7 @@ def _number(value: object, where: _Where, name: str, unit: str, *, low: float | 
         ranges.check_number(name, value, unit, low=low, high=high, low_open=low_open, show=_show)
     except ValueError as error:
         raise where.error(str(error)) from None
-    return value if keep_int else float(value)  # type: ignore[return-value]
+    return value if keep_int else float(value)  # type: ignore[arg-type,return-value]  # check_number: a real
 
 
 def _physical(value: object, where: _Where, name: str, bounds: ranges.Range, keep_int: bool = False) -> float:
@@ -424,10 +426,30 @@ def _component(data: object, where: _Where, path: str, *, from_file: bool) -> tu
     ``drifting`` allowed); otherwise :meth:`Scenario.to_dict`'s (values as given, ``seed`` allowed).
     """
     table = _table(data, where, path)
+    cls = _component_class(table, where, path)
+    kind = table["kind"]
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    _check_keys(table, _component_keys(table, fields, where, path, from_file=from_file), where, path)
+    values, wants_drift = _component_values(table, fields, where, path, from_file=from_file)
+    try:  # the component's own checks come first: their messages give the allowed range
+        component = cls(**values)
+    except (ValueError, TypeError) as exc:
+        raise where.error(_rewrite_component_message(str(exc), kind, path)) from None
+    for key, value in values.items():  # a net for float fields a component does not check itself
+        optional = value is None and "None" in str(fields[key].type)
+        if _field_kind(fields[key].type) == "float" and not optional and not _is_number(value):
+            raise where.error(f"{path}.{key} must be a finite number, got {_show(value)}")
+        if from_file and _is_number(value) and _field_kind(fields[key].type) in ("float", "int", ""):
+            _physical(value, where, f"{path}.{key}", ranges.air_range(key), keep_int=True)  # physical range
+    return component, wants_drift
+
+
+def _component_class(table: Mapping[str, Any], where: _Where, path: str) -> type[AirComponent]:
+    """The class of the table's ``kind``: a built-in kind or a plug-in of the entry-point group soarbench.air."""
     if "kind" not in table:
         raise where.error(f"{path}.kind is missing; known kinds: {', '.join(component_kinds())}")
     kind = table["kind"]
-    try:  # the built-in kinds and the plug-ins of the entry-point group soarbench.air
+    try:
         cls = component_class(kind) if isinstance(kind, str) else None
     except KeyError:
         cls = None
@@ -435,8 +457,13 @@ def _component(data: object, where: _Where, path: str, *, from_file: bool) -> tu
         raise where.error(f"{path}.kind: {exc}") from None
     if cls is None:
         raise where.error(f"{path}.kind must be one of {', '.join(component_kinds())}, got {_show(kind)}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    can_drift = {"drift_north", "drift_east"} <= set(fields)
+    return cls
+
+
+def _component_keys(table: Mapping[str, Any], fields: dict[str, dataclasses.Field[Any]], where: _Where, path: str,
+                    *, from_file: bool) -> list[str]:
+    """The keys a component's table may hold: ``kind`` and its fields; in a suite file not ``seed`` (refused
+    with its reason when present) and, for a component that can drift, ``drifting``."""
     allowed = ["kind", *fields]
     if from_file:
         if "seed" in fields:
@@ -444,9 +471,15 @@ def _component(data: object, where: _Where, path: str, *, from_file: bool) -> tu
             if "seed" in table:
                 raise where.error(f"{path}.seed is not allowed in a suite file: a component's seed comes "
                                   "from the scenario's `seeds` or `n_seeds`")
-        if can_drift:
+        if {"drift_north", "drift_east"} <= set(fields):
             allowed.append("drifting")
-    _check_keys(table, allowed, where, path)
+    return allowed
+
+
+def _component_values(table: Mapping[str, Any], fields: dict[str, dataclasses.Field[Any]], where: _Where, path: str,
+                      *, from_file: bool) -> tuple[dict[str, Any], bool]:
+    """(the constructor's arguments from the table, each of the type its field declares; whether the table
+    asks to drift with the wind)."""
     wants_drift = False
     values: dict[str, Any] = {}
     for key, value in table.items():
@@ -467,17 +500,7 @@ def _component(data: object, where: _Where, path: str, *, from_file: bool) -> tu
         values[key] = value
     if wants_drift and ({"drift_north", "drift_east"} & set(values)):
         raise where.error(f"{path}.drifting: give drifting = true or drift_north/drift_east, not both")
-    try:  # the component's own checks come first: their messages give the allowed range
-        component = cls(**values)
-    except (ValueError, TypeError) as exc:
-        raise where.error(_rewrite_component_message(str(exc), kind, path)) from None
-    for key, value in values.items():  # a net for float fields a component does not check itself
-        optional = value is None and "None" in str(fields[key].type)
-        if _field_kind(fields[key].type) == "float" and not optional and not _is_number(value):
-            raise where.error(f"{path}.{key} must be a finite number, got {_show(value)}")
-        if from_file and _is_number(value) and _field_kind(fields[key].type) in ("float", "int", ""):
-            _physical(value, where, f"{path}.{key}", ranges.air_range(key), keep_int=True)  # physical range
-    return component, wants_drift
+    return values, wants_drift
 
 
 def _air(data: object, where: _Where, *, from_file: bool) -> Air:
@@ -752,47 +775,68 @@ MAX_HORIZON = 86_400.0  # s: one day
 
 
 def _parse_fields(table: Mapping[str, Any], where: _Where) -> dict[str, Any]:
-    """Check and convert one scenario table (or the defaults) key by key; returns converted values."""
+    """Check and convert one scenario table (or the defaults) key by key; returns converted values.
+
+    ``n_seeds = N`` arrives as ``seeds = (0, ..., N - 1)``; a key without a parser (refused by the
+    caller's key check) is left out."""
     out: dict[str, Any] = {}
     for key, value in table.items():
-        if key == "name":
-            out[key] = _name(value, where, key)
-        elif key == "description":
-            out[key] = _string(value, where, key)
-        elif key == "sub_suite":
-            out[key] = _name(value, where, key)
-        elif key == "tags":
-            if not isinstance(value, list):
-                raise where.error(f"tags must be a list of names, got {_show(value)}")
-            for i, tag in enumerate(value):
-                _name(tag, where, f"tags[{i}]")
-            out[key] = tuple(dict.fromkeys(value))
-        elif key in ("x", "y", "h", "airspeed"):
-            out[key] = _physical(value, where, key, ranges.SCENARIO[key])
-        elif key == "heading_deg":
-            out[key] = _number(value, where, key, "deg", low=-360.0, high=360.0)
-        elif key in ("roll_deg", "pitch_deg"):
-            out[key] = _number(value, where, key, "deg", low=-89.0, high=89.0)
-        elif key == "horizon":
-            seconds = _number(value, where, key, "s", low=1.0, high=MAX_HORIZON)
-            if seconds != int(seconds):
-                raise where.error(f"horizon must be a whole number of seconds, got {_show(value)}")
-            out[key] = seconds
-        elif key in ("min_altitude", "min_airspeed", "max_airspeed"):
-            out[key] = _physical(value, where, key, ranges.SCENARIO[key])
-        elif key == "seeds":
-            out[key] = _seed_list(value, where, key)
-        elif key == "n_seeds":
-            if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_SEEDS:
-                raise where.error(f"n_seeds must be an integer in [1, {MAX_SEEDS}], got {_show(value)}")
-            out["seeds"] = tuple(range(value))
-        elif key == "air":
-            out[key] = _air(value, where, from_file=True)
-        elif key == "airframe":
-            out[key] = _airframe(value, where, from_file=True)
+        parser = _FIELD_PARSERS.get(key)
+        if parser is not None:
+            out["seeds" if key == "n_seeds" else key] = parser(value, where, key)
     if "seeds" in table and "n_seeds" in table:
         raise where.error("seeds: give seeds or n_seeds, not both")
     return out
+
+
+def _tags(value: object, where: _Where, key: str) -> tuple[str, ...]:
+    if not isinstance(value, list):
+        raise where.error(f"tags must be a list of names, got {_show(value)}")
+    for i, tag in enumerate(value):
+        _name(tag, where, f"tags[{i}]")
+    return tuple(dict.fromkeys(value))
+
+
+def _horizon(value: object, where: _Where, key: str) -> float:
+    seconds = _number(value, where, key, "s", low=1.0, high=MAX_HORIZON)
+    if seconds != int(seconds):
+        raise where.error(f"horizon must be a whole number of seconds, got {_show(value)}")
+    return seconds
+
+
+def _n_seeds(value: object, where: _Where, key: str) -> tuple[int, ...]:
+    if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_SEEDS:
+        raise where.error(f"n_seeds must be an integer in [1, {MAX_SEEDS}], got {_show(value)}")
+    return tuple(range(value))
+
+
+def _in_physical_range(value: object, where: _Where, key: str) -> float:
+    return _physical(value, where, key, ranges.SCENARIO[key])
+
+
+def _heading(value: object, where: _Where, key: str) -> float:
+    return _number(value, where, key, "deg", low=-360.0, high=360.0)
+
+
+def _attitude(value: object, where: _Where, key: str) -> float:
+    return _number(value, where, key, "deg", low=-89.0, high=89.0)
+
+
+def _file_air(value: object, where: _Where, key: str) -> Air:
+    return _air(value, where, from_file=True)
+
+
+def _file_airframe(value: object, where: _Where, key: str) -> Airframe:
+    return _airframe(value, where, from_file=True)
+
+
+# how each key of a scenario table (or the defaults) is checked and converted
+_FIELD_PARSERS: dict[str, Callable[[Any, _Where, str], Any]] = {
+    "name": _name, "description": _string, "sub_suite": _name, "tags": _tags,
+    **dict.fromkeys(("x", "y", "h", "airspeed", "min_altitude", "min_airspeed", "max_airspeed"), _in_physical_range),
+    "heading_deg": _heading, "roll_deg": _attitude, "pitch_deg": _attitude, "horizon": _horizon,
+    "seeds": _seed_list, "n_seeds": _n_seeds, "air": _file_air, "airframe": _file_airframe,
+}
 
 
 def _scenario_entry(defaults: Mapping[str, Any], own: dict[str, Any], where: _Where,
@@ -905,20 +949,7 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
         SuiteError: one line, for any problem (syntax, unknown key, bad value, duplicate name).
     """
     where = _Where(source, "")
-    if isinstance(text, bytes):
-        try:
-            text = text.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise where.error(f"not UTF-8 text (byte {exc.start})") from None
-    if len(text) > MAX_SUITE_BYTES:
-        raise where.error(f"the suite file is {len(text):,} characters, over the limit of {MAX_SUITE_BYTES:,}")
-    _check_toml_depth(text, where)
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise where.error(f"TOML syntax error: {exc}") from None
-    except RecursionError:
-        raise where.error("TOML syntax error: values nested too deeply") from None
+    document = _toml_document(text, where)
     _check_keys(document, _TOP_KEYS, where)
     if "suite" not in document:
         raise where.error('[suite] table is missing (it needs at least name = "...")')
@@ -944,7 +975,37 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
         _check_keys(table, _DEFAULT_KEYS, defaults_where)
         defaults = _parse_fields(table, defaults_where)
 
-    scenarios = document.get("scenario")
+    entries, members = _scenario_entries(document.get("scenario"), defaults, declared, where)
+    for sub, names in members.items():
+        if not names:
+            raise where.error(f"suite.sub_suites.{sub} has no scenario (set sub_suite = {sub!r} on some)")
+    sub_suites = tuple(SubSuite(sub, declared[sub], tuple(names)) for sub, names in members.items())
+    return Suite(name=name, description=description, entries=tuple(entries), sub_suites=sub_suites,
+                 source=source)
+
+
+def _toml_document(text: str | bytes, where: _Where) -> dict[str, Any]:
+    """The TOML document of a suite file's text: UTF-8, at most MAX_SUITE_BYTES characters, nested at most
+    MAX_TOML_DEPTH deep, valid TOML; else a SuiteError."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise where.error(f"not UTF-8 text (byte {exc.start})") from None
+    if len(text) > MAX_SUITE_BYTES:
+        raise where.error(f"the suite file is {len(text):,} characters, over the limit of {MAX_SUITE_BYTES:,}")
+    _check_toml_depth(text, where)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise where.error(f"TOML syntax error: {exc}") from None
+    except RecursionError:
+        raise where.error("TOML syntax error: values nested too deeply") from None
+
+
+def _scenario_entries(scenarios: object, defaults: Mapping[str, Any], declared: Mapping[str, str],
+                      where: _Where) -> tuple[list[SuiteEntry], dict[str, list[str]]]:
+    """(the entries of the ``[[scenario]]`` tables, in file order; each declared sub-suite's scenario names)."""
     if scenarios is None or scenarios == []:
         raise where.error("needs at least one [[scenario]] table")
     if not isinstance(scenarios, list):
@@ -952,8 +1013,8 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
     entries: list[SuiteEntry] = []
     members: dict[str, list[str]] = {sub: [] for sub in declared}
     seen: dict[str, int] = {}
-    for index, table in enumerate(scenarios, start=1):
-        table = _table(table, where, f"scenario #{index}")  # e.g. scenario = [1, 2]
+    for index, item in enumerate(scenarios, start=1):
+        table = _table(item, where, f"scenario #{index}")  # e.g. scenario = [1, 2]
         scope = where.within(f"scenario #{index}")
         if "name" not in table:
             raise scope.error("name is missing")
@@ -969,12 +1030,7 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
         entries.append(entry)
         if sub_suite:
             members[sub_suite].append(scenario_name)
-    for sub, names in members.items():
-        if not names:
-            raise where.error(f"suite.sub_suites.{sub} has no scenario (set sub_suite = {sub!r} on some)")
-    sub_suites = tuple(SubSuite(sub, declared[sub], tuple(names)) for sub, names in members.items())
-    return Suite(name=name, description=description, entries=tuple(entries), sub_suites=sub_suites,
-                 source=source)
+    return entries, members
 
 
 # --------------------------------------------------------------------------------------------------

@@ -235,6 +235,20 @@ def load_network(path: str | Path, kind: str | None = None) -> LoadedNetwork:
         are not finite.
     """
     manifest_path = manifest_path_for(path)
+    manifest = _read_manifest(manifest_path, kind)
+    spec = MLPSpec.from_dict(manifest.get("architecture"), str(manifest_path))
+    weights_path = manifest_path.with_name(manifest["weights"])
+    tensors, actual_hash = _read_weights(weights_path, manifest["weights_sha256"], manifest.get("weights_bytes"))
+    _check_tensors(weights_path, spec, tensors)
+    module = build_mlp(spec)
+    module.load_state_dict(tensors, strict=True)
+    return LoadedNetwork(module, spec, manifest, actual_hash, manifest_path)
+
+
+def _read_manifest(manifest_path: Path, kind: str | None) -> dict[str, Any]:
+    """The manifest at ``manifest_path`` as a dict, refused (:class:`PolicyFileError`) unless it is a
+    bounded JSON object of this format and version (and ``kind``, if given), naming a plain sibling
+    weights file and a SHA-256 of 64 lowercase hex digits."""
     if not manifest_path.is_file():
         raise PolicyFileError(f"{manifest_path}: no policy manifest here")
     if manifest_path.stat().st_size > _MAX_MANIFEST_BYTES:
@@ -257,15 +271,19 @@ def load_network(path: str | Path, kind: str | None = None) -> LoadedNetwork:
     if not isinstance(name, str) or not _WEIGHTS_NAME.match(name):
         raise PolicyFileError(f"{manifest_path}: 'weights' must be a plain .safetensors file name next to "
                               f"the manifest, got {name!r}")
-    expected_hash, expected_size = manifest.get("weights_sha256"), manifest.get("weights_bytes")
+    expected_hash = manifest.get("weights_sha256")
     if not (isinstance(expected_hash, str) and re.fullmatch(r"[0-9a-f]{64}", expected_hash)):
         raise PolicyFileError(f"{manifest_path}: 'weights_sha256' must be 64 lowercase hex digits")
-    spec = MLPSpec.from_dict(manifest.get("architecture"), str(manifest_path))
+    return manifest
 
-    weights_path = manifest_path.with_name(name)
+
+def _read_weights(weights_path: Path, expected_hash: str, expected_size: object) -> tuple[dict[str, torch.Tensor], str]:
+    """(the tensors of ``weights_path``, its SHA-256), read once, so the bytes hashed are the bytes parsed;
+    refused unless the file is not an archive, not shorter than ``expected_size`` (when an int), has the
+    SHA-256 ``expected_hash`` and parses as safetensors."""
     if not weights_path.is_file():
         raise PolicyFileError(f"{weights_path}: weights file missing")
-    data = weights_path.read_bytes()  # read once: the bytes hashed are the bytes parsed
+    data = weights_path.read_bytes()
     archive = _sniff_archive(data)
     if archive is not None:
         raise PolicyFileError(f"{weights_path}: is {archive}, not safetensors; refusing to load it")
@@ -280,7 +298,11 @@ def load_network(path: str | Path, kind: str | None = None) -> LoadedNetwork:
     except (safetensors.SafetensorError, ValueError, RuntimeError, OverflowError) as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise PolicyFileError(f"{weights_path}: not a valid safetensors file ({first})") from None
+    return tensors, actual_hash
 
+
+def _check_tensors(weights_path: Path, spec: MLPSpec, tensors: dict[str, torch.Tensor]) -> None:
+    """Refuse ``tensors`` unless their names and shapes are those of ``spec`` and each is finite float32."""
     expected = spec.tensor_shapes()
     found = {k: list(v.shape) for k, v in tensors.items()}
     if found != expected:
@@ -294,9 +316,6 @@ def load_network(path: str | Path, kind: str | None = None) -> LoadedNetwork:
             raise PolicyFileError(f"{weights_path}: tensor {key} is {tensor.dtype}, expected float32")
         if not bool(torch.isfinite(tensor).all()):
             raise PolicyFileError(f"{weights_path}: tensor {key} holds NaN or inf")
-    module = build_mlp(spec)
-    module.load_state_dict(tensors, strict=True)
-    return LoadedNetwork(module, spec, manifest, actual_hash, manifest_path)
 
 
 # --------------------------------------------------------------------------------------------------

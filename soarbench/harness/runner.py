@@ -38,7 +38,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -446,16 +446,27 @@ def run_episode(task: EpisodeTask, controller: Controller | None = None,
         pilot.close(reusable)
 
 
-def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
-    names: tuple[str, ...] = ()
-    columns: dict[str, list[float]] = {}
-    decision_times: list[float] = []
-    status, end_reason, message = Status.OK, None, None
-    clipped_note: str | None = None  # the first command clipped far outside the box, told once
-    flight = None
+@dataclass
+class _Trace:
+    """What an episode has flown so far: the trajectory's columns at 1 s (every state, the commands flown,
+    tau, w, energy, reward), the decision times (s) and the first command clipped far outside the box."""
 
-    def record(reading: FlightObservation) -> None:
-        for name in names:
+    flight: Flight | None = None
+    names: tuple[str, ...] = ()
+    columns: dict[str, list[float]] = field(default_factory=dict)
+    decision_times: list[float] = field(default_factory=list)
+    clipped_note: str | None = None  # told once
+
+    def start(self, flight: Flight) -> None:
+        self.flight = flight
+        self.names = flight.plant.state_names
+        self.columns.update({name: [] for name in self.names})
+        for extra in ("pitch_cmd", "roll_cmd", "tau", "w", "energy", "reward"):
+            self.columns[extra] = []
+
+    def record(self, reading: FlightObservation) -> None:
+        columns = self.columns
+        for name in self.names:
             columns[name].append(reading.state[name])
         columns["pitch_cmd"].append(reading.command[0])
         columns["roll_cmd"].append(reading.command[1])
@@ -464,32 +475,12 @@ def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
         columns["energy"].append(reading.energy)
         columns["reward"].append(reading.reward)
 
+
+def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
+    trace = _Trace()
+    status, end_reason, message = Status.OK, None, None
     try:
-        flight = Flight(task.scenario, task.fidelity, seed=task.seed)
-        reading = flight.reset()
-        names = flight.plant.state_names
-        columns.update({name: [] for name in names})
-        for extra in ("pitch_cmd", "roll_cmd", "tau", "w", "energy", "reward"):
-            columns[extra] = []
-        record(reading)  # t = 0: no command yet (nan), reward 0
-        pilot.reset(flight.scenario, task.seed)
-        previous_energy = reading.energy
-        while True:
-            observation = _observation(reading, previous_energy, flight.scenario if pilot.privileged else None)
-            command, elapsed = pilot.act(observation)
-            decision_times.append(elapsed)
-            if clipped_note is None and np.max(np.abs(command - clip_command(command))) > CLIP_WARNING_RAD:
-                clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by"
-                                f" more than {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of radians?)")
-            previous_energy = reading.energy
-            reading = flight.step(command)  # clipped to the plant's box; the record holds what was flown
-            record(reading)
-            if reading.terminated:
-                status, end_reason = Status.TERMINATED, reading.end_reason
-                break
-            if reading.truncated:
-                end_reason = "horizon"
-                break
+        status, end_reason = _fly_to_the_end(task, pilot, trace)
     except ControllerTimeout as fault:
         status, message = Status.TIMEOUT, str(fault)
     except ControllerCrash as fault:
@@ -504,31 +495,67 @@ def _fly(task: EpisodeTask, pilot: _Local | _Hosted) -> EpisodeRecord:
             message = "; ".join(filter(None, [leftover, message]))
             if status in (Status.OK, Status.TERMINATED):
                 status = Status.CONTROLLER_ERROR
-    message = "; ".join(filter(None, [message, clipped_note])) or None
+    message = "; ".join(filter(None, [message, trace.clipped_note])) or None
+    metrics, versions, failures = _episode_metrics(task, pilot, trace)
+    message = "; ".join(filter(None, [message, failures])) or None
+    return EpisodeRecord(
+        suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
+        scenario=task.scenario.to_dict(), controller=pilot.record_id,
+        controller_version=pilot.version, privileged=pilot.privileged, seed=task.seed,
+        fidelity=task.fidelity, status=status, end_reason=end_reason, message=message,
+        metrics=metrics, trajectory=trace.columns, soarbench_version=soarbench.__version__,
+        git_commit=git_commit(), metrics_version=versions,
+    )
+
+
+def _fly_to_the_end(task: EpisodeTask, pilot: _Local | _Hosted, trace: _Trace) -> tuple[str, str | None]:
+    """Fly ``task`` with ``pilot`` into ``trace`` until a limit or the horizon: (status, end reason).
+
+    Raises what the pilot raises (:class:`ControllerFault` and its kinds) and what the simulator raises."""
+    flight = Flight(task.scenario, task.fidelity, seed=task.seed)
+    reading = flight.reset()
+    trace.start(flight)
+    trace.record(reading)  # t = 0: no command yet (nan), reward 0
+    pilot.reset(flight.scenario, task.seed)
+    previous_energy = reading.energy
+    while True:
+        observation = _observation(reading, previous_energy, flight.scenario if pilot.privileged else None)
+        command, elapsed = pilot.act(observation)
+        trace.decision_times.append(elapsed)
+        if trace.clipped_note is None and np.max(np.abs(command - clip_command(command))) > CLIP_WARNING_RAD:
+            trace.clipped_note = (f"act at t = {observation.time:g} s returned {command.tolist()} rad, clipped by"
+                                  f" more than {CLIP_WARNING_RAD:g} rad to the command box (degrees instead of"
+                                  " radians?)")
+        previous_energy = reading.energy
+        reading = flight.step(command)  # clipped to the plant's box; the record holds what was flown
+        trace.record(reading)
+        if reading.terminated:
+            return Status.TERMINATED, reading.end_reason
+        if reading.truncated:
+            return Status.OK, "horizon"
+
+
+def _episode_metrics(task: EpisodeTask, pilot: _Local | _Hosted,
+                     trace: _Trace) -> tuple[dict[str, float], dict[str, int], str | None]:
+    """(the metrics of what ``trace`` flew, their versions, the note of the metrics that raised, or None)."""
     versions: dict[str, int] = {}
-    if flight is not None and names:
+    failures = None
+    if trace.flight is not None and trace.names:
         # every registered metric (a plug-in's included); one that raises is NaN and said in the message
-        computed = evaluate_metrics(flight.scenario.air, columns, task.scenario.to_dict())
-        metrics, versions = {**computed.values, **decision_time_metrics(decision_times)}, computed.versions
+        computed = evaluate_metrics(trace.flight.scenario.air, trace.columns, task.scenario.to_dict())
+        metrics, versions = {**computed.values, **decision_time_metrics(trace.decision_times)}, computed.versions
         if computed.failures:
-            message = "; ".join(filter(None, [message, failure_note(computed.failures)]))
+            failures = failure_note(computed.failures)
     else:
         metrics = {}
     # flying a plant the controller was not trained for is allowed, and marked in every record
     metrics[OFF_TRAINING_FIDELITY] = off_training_fidelity(pilot.trained, task.fidelity)
     metrics[IN_SAMPLE] = in_sample(pilot.training, task.scenario.digest())  # flown on a training scenario?
     metrics[TIME_BUDGET] = float(task.time_budget_s)
-    return EpisodeRecord(
-        suite=task.suite, scenario_name=task.scenario.name, scenario_digest=task.scenario.digest(),
-        scenario=task.scenario.to_dict(), controller=pilot.record_id,
-        controller_version=pilot.version, privileged=pilot.privileged, seed=task.seed,
-        fidelity=task.fidelity, status=status, end_reason=end_reason, message=message,
-        metrics=metrics, trajectory=columns, soarbench_version=soarbench.__version__,
-        git_commit=git_commit(), metrics_version=versions,
-    )
+    return metrics, versions, failures
 
 
-def _record_id(spec: str, controller: Controller) -> str:
+def _record_id(spec: str, controller: Any) -> str:
     """The declared id of ``controller`` built from ``spec`` (:func:`soarbench.controllers.controller_id`);
     the spec where the declaration is refused (``soarbench run`` refuses it before anything flies)."""
     from soarbench.controllers import ControllerLoadError, controller_id

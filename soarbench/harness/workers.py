@@ -309,62 +309,82 @@ class WorkerPool:
 
         try:
             while True:
-                for position, worker in enumerate(workers):
-                    if queue and (worker is None or worker.item is None):
-                        if worker is None:  # replaced after a failure: a fresh one, only when there is work
-                            worker = workers[position] = _Worker(_context(), self.work)
-                        worker.give(*queue.popleft())
+                self._hand_out(workers, queue)
                 busy = [w for w in workers if w is not None and w.item is not None]
                 if not busy:
                     break
-                now = time.monotonic()
-                deadlines = [w.shared[_DEADLINE] + grace_s for w in busy if w.shared[_DEADLINE] > 0.0]
-                timeout = min([_POLL_S, *(max(0.0, d - now) for d in deadlines)])
-                wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=timeout)
+                _wait_for(busy, grace_s)
                 for position, worker in enumerate(workers):
-                    if worker is None or worker.item is None:
-                        continue
-                    index, item = worker.item
-                    failure: WorkerFailure | None = None
-                    reply: WorkerReply | None = None
-                    broken = False
-                    if worker.conn.poll():
-                        try:
-                            reply = worker.conn.recv()
-                        except (EOFError, OSError):
-                            broken = True  # the worker died: its end of the pipe closed
-                    if reply is None and (broken or not worker.process.is_alive()):
-                        phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
-                        # a worker killed before its own exit is no different for the item: it died
-                        code = worker.kill(wait_s=2.0)
-                        failure = WorkerFailure("crashed", phase, at_time, exit_text(code))
-                    elif reply is None and worker.shared[_DEADLINE] > 0.0 \
-                            and time.monotonic() > worker.shared[_DEADLINE] + grace_s:
-                        phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
-                        worker.kill()
-                        failure = WorkerFailure("timeout", phase, at_time, "killed by the watchdog")
-                    elif reply is None:
-                        continue
-                    if failure is not None:
-                        workers[position] = None
-                        fail(item, failure)
-                        continue
-                    assert reply is not None
-                    worker.item = None
-                    if reply.replace:
-                        worker.kill()
-                        workers[position] = None
-                    elif queue:  # the next item first: the worker flies it while this process stores the result
-                        worker.give(*queue.popleft())
-                    if reply.raised is not None:
-                        fail(item, WorkerFailure("raised", reply.phase, reply.at_time, reply.raised))
-                    elif reply.leftover is not None:
-                        fail(item, WorkerFailure("leftover", "act", 0.0, reply.leftover, reply.result))
-                    else:
-                        keep(reply.result)
+                    if worker is not None and worker.item is not None:
+                        _collect(workers, position, worker, queue, keep, fail, grace_s)
         except BaseException:
             self.close()  # interrupted or a failed keep: no worker flies on for results nobody stores
             raise
+
+    def _hand_out(self, workers: list[_Worker | None], queue: collections.deque[tuple[int, Any]]) -> None:
+        """Give the next queued item to every idle worker (a fresh one where a failed one was dropped)."""
+        for position, worker in enumerate(workers):
+            if queue and (worker is None or worker.item is None):
+                if worker is None:  # replaced after a failure: a fresh one, only when there is work
+                    worker = workers[position] = _Worker(_context(), self.work)
+                worker.give(*queue.popleft())
+
+
+def _wait_for(busy: list[_Worker], grace_s: float) -> None:
+    """Wait until one of ``busy`` replies or dies, its deadline (plus ``grace_s``) passes, or _POLL_S."""
+    now = time.monotonic()
+    deadlines = [w.shared[_DEADLINE] + grace_s for w in busy if w.shared[_DEADLINE] > 0.0]
+    timeout = min([_POLL_S, *(max(0.0, d - now) for d in deadlines)])
+    wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=timeout)
+
+
+def _collect(workers: list[_Worker | None], position: int, worker: _Worker,
+             queue: collections.deque[tuple[int, Any]], keep: Callable[[Any], None],
+             fail: Callable[[Any, WorkerFailure], None], grace_s: float) -> None:
+    """Take what the busy ``worker`` (at ``position``) has to give, if anything: its reply (kept, or failed
+    through ``fail``), or its death or overrun (the worker dropped, the item failed)."""
+    assert worker.item is not None  # busy
+    _, item = worker.item
+    reply: WorkerReply | None = None
+    broken = False
+    if worker.conn.poll():
+        try:
+            reply = worker.conn.recv()
+        except (EOFError, OSError):
+            broken = True  # the worker died: its end of the pipe closed
+    if reply is None:
+        failure = _failure_of(worker, broken, grace_s)
+        if failure is not None:
+            workers[position] = None
+            fail(item, failure)
+        return
+    worker.item = None
+    if reply.replace:
+        worker.kill()
+        workers[position] = None
+    elif queue:  # the next item first: the worker flies it while this process stores the result
+        worker.give(*queue.popleft())
+    if reply.raised is not None:
+        fail(item, WorkerFailure("raised", reply.phase, reply.at_time, reply.raised))
+    elif reply.leftover is not None:
+        fail(item, WorkerFailure("leftover", "act", 0.0, reply.leftover, reply.result))
+    else:
+        keep(reply.result)
+
+
+def _failure_of(worker: _Worker, broken: bool, grace_s: float) -> WorkerFailure | None:
+    """How a worker that has not replied failed (killed now): it died (``broken``: its pipe closed), or it
+    is past its deadline plus ``grace_s``; None while it is still within its time."""
+    if broken or not worker.process.is_alive():
+        phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
+        # a worker killed before its own exit is no different for the item: it died
+        code = worker.kill(wait_s=2.0)
+        return WorkerFailure("crashed", phase, at_time, exit_text(code))
+    if worker.shared[_DEADLINE] > 0.0 and time.monotonic() > worker.shared[_DEADLINE] + grace_s:
+        phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
+        worker.kill()
+        return WorkerFailure("timeout", phase, at_time, "killed by the watchdog")
+    return None
 
 
 def run_isolated(items: Sequence[Any], work: Callable[[Any], Any], keep: Callable[[Any], None], jobs: int,
