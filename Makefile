@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test test-fast bench paper lint clean
+.PHONY: venv test test-fast bench paper lint typecheck clean
 
 venv: $(STAMP)
 
@@ -52,6 +52,11 @@ paper: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check soarbench baselines optimal tests benchmarks docs
+
+# mypy on the soarbench package, which ships py.typed ([tool.mypy] in pyproject.toml: what it checks, and
+# why some modules leave some codes out)
+typecheck: $(STAMP)
+	$(VENV)/bin/mypy
 
 clean:
 	rm -rf $(VENV) .soarbench-cache

@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from soarbench.scenarios import Suite
 
 COMMANDS_GROUP = "soarbench.commands"
 
@@ -45,11 +48,11 @@ def command_group(app: typer.Typer, name: str, help: str) -> typer.Typer:
     return group
 
 
-def load_suites(names: str) -> list:
+def load_suites(names: str) -> list[Suite]:
     """The suites of ``--suite`` (comma separated names or files), each split into its parts; bad ones: :func:`fail`."""
     from soarbench.scenarios import SuiteError, load_suite
 
-    suites = []
+    suites: list[Suite] = []
     for name in [n.strip() for n in names.split(",") if n.strip()]:
         try:
             suite = load_suite(name)

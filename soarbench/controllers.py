@@ -473,7 +473,7 @@ class PolicyController:
             raise ValueError(f"policy must be callable (observation -> action), got {type(policy).__name__}")
         self.policy, self.name, self.version = policy, str(name), str(version)
 
-    def reset(self, scenario: Scenario, seed: int) -> None:
+    def reset(self, scenario: PublicScenario | Scenario, seed: int) -> None:
         """Nothing to reset: the policy is a function of the observation."""
 
     def act(self, observation: Observation) -> tuple[float, float]:
@@ -518,9 +518,11 @@ def from_sb3(path: str | os.PathLike[str], algo: str = "SAC", name: str | None =
     ``version`` defaults to :func:`file_version` of the .zip. The file is loaded without unpickling
     any of its entries (:func:`soarbench.sb3.load_model`).
     """
+    from pathlib import Path
+
     from soarbench.sb3 import from_sb3 as load
 
-    return load(path, algo=algo, name=name, version=version, deterministic=deterministic)
+    return load(Path(path), algo=algo, name=name, version=version, deterministic=deterministic)
 
 
 def _sb3_factory(spec: str) -> Callable[[], Controller]:

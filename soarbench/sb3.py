@@ -376,7 +376,7 @@ def _literal_call(text: str, label: str) -> Any:
     nested ``dict(...)`` calls only; an activation's dotted name is kept as text. Nothing is evaluated."""
     import ast
 
-    def read(node: ast.AST, key: str) -> Any:
+    def read(node: ast.AST, key: str | None) -> Any:
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" \
                 and not node.args and all(k.arg is not None for k in node.keywords):
             return {k.arg: read(k.value, k.arg) for k in node.keywords}

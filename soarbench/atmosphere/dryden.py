@@ -353,7 +353,8 @@ class DrydenTurbulence(AirComponent):
         """W20 (m/s) in use: ``w20`` if given, else the intensity's."""
         if self.w20 is not None:
             return float(self.w20)
-        return TurbulenceIntensity(self.intensity).w20
+        # not None here: __post_init__ sets the level whenever w20 is None
+        return TurbulenceIntensity(self.intensity).w20  # type: ignore[arg-type]
 
     @property
     def scales(self) -> DrydenScales:

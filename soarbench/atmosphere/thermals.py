@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -36,7 +35,10 @@ def _centre_offset(x0: Symbolic, y0: Symbolic, drift_north: Symbolic, drift_east
 class _RadialThermal(Thermal):
     """Shared fields and checks of the thermals whose updraft is w_max * f((r/R)^2)."""
 
-    _profile: ClassVar[Callable[[Symbolic], Symbolic]]  # f of (r/R)^2, set by each subclass
+    @staticmethod
+    def _profile(ratio_squared: Symbolic) -> Symbolic:
+        """f of (r/R)^2: each subclass defines its own."""
+        raise NotImplementedError
 
     w_max: float = 8.0
     radius: float = 50.0
@@ -89,7 +91,9 @@ class BellThermal(_RadialThermal):
     """
 
     kind: ClassVar[str] = "bell_thermal"
-    _profile = staticmethod(lambda ratio_squared: ca.exp(-ratio_squared))
+    @staticmethod
+    def _profile(ratio_squared: Symbolic) -> Symbolic:
+        return ca.exp(-ratio_squared)
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,9 @@ class GedeonThermal(_RadialThermal):
     """
 
     kind: ClassVar[str] = "gedeon_thermal"
-    _profile = staticmethod(lambda ratio_squared: ca.exp(-ratio_squared) * (1 - ratio_squared))
+    @staticmethod
+    def _profile(ratio_squared: Symbolic) -> Symbolic:
+        return ca.exp(-ratio_squared) * (1 - ratio_squared)
 
 
 # Allen (2006), Table 1: r1/r2 -> (k1, k2, k3, k4) of the shape

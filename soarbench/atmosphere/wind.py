@@ -66,8 +66,10 @@ def drifting(thermal: ThermalT, mean_wind: MeanWind) -> ThermalT:
     Raises:
         TypeError: ``thermal`` has no drift fields.
     """
-    names = {f.name for f in dataclasses.fields(thermal)} if dataclasses.is_dataclass(thermal) else set()
+    names: set[str] = {f.name for f in dataclasses.fields(thermal)} if dataclasses.is_dataclass(thermal) else set()
     if not {"drift_north", "drift_east"} <= names:
         raise TypeError(f"{type(thermal).__name__} has no drift_north/drift_east fields to drift with "
                         "the wind")
-    return dataclasses.replace(thermal, drift_north=float(mean_wind.north), drift_east=float(mean_wind.east))
+    # a dataclass (checked above), which the type variable does not say
+    return dataclasses.replace(thermal,  # type: ignore[type-var]
+                               drift_north=float(mean_wind.north), drift_east=float(mean_wind.east))

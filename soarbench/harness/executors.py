@@ -116,6 +116,7 @@ def describe_controllers(specs: Iterable[str], build_limit_s: float | None = Non
     for name, info, error in described:
         if error is not None:
             raise ControllerLoadError(error)
+        assert info is not None  # no error: a description
         infos[name] = _INFO[name] = info
     claimed: dict[str, str] = {}
     for name, info in infos.items():
@@ -164,11 +165,11 @@ def _describe_controller(name: str,
         return name, ControllerInfo(info["version"], identity, False, info["note"]), None
     try:
         controller = make_controller(name)
-        info = ControllerInfo(controller_version(controller), controller_id(name, controller),
-                              is_privileged(controller), version_note(name, controller))
+        described = ControllerInfo(controller_version(controller), controller_id(name, controller),
+                                   is_privileged(controller), version_note(name, controller))
     except ControllerLoadError as error:
         return name, None, str(error)
-    return name, info, None
+    return name, described, None
 
 
 def _describe_in_worker(item: tuple[str, float]) -> tuple[str, ControllerInfo | None, str | None]:
@@ -255,17 +256,16 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
     ``pool``: workers started early (:func:`episode_pool`, before a progress bar's thread exists, so
     they are forked), used by the local executor and closed at the end.
     ``memory_limit_bytes``: each controller host's address space (default 4 GiB, RLIMIT_AS).
-    ``hosted`` False (local executor only): the controllers run in the workers beside the simulator, as
-    before the controller host existed; NOT isolated, for ``benchmarks/host_overhead.py``'s baseline.
+    ``hosted`` False (local executor only): the controllers run in the workers beside the simulator,
+    NOT isolated, for ``benchmarks/host_overhead.py``'s baseline.
     The ``inline`` executor flies every controller in this process, NOT isolated either (tests that patch
     soarbench here, debugging).
     """
     if versions is None:
         versions = controller_versions(t.controller for t in tasks)
     hidden = (str(store.path),)
-    tasks = [dataclasses.replace(t, hidden_paths=hidden, **({} if memory_limit_bytes is None else
-                                                            {"memory_limit_bytes": int(memory_limit_bytes)}))
-             for t in identified(tasks)]
+    limits: dict[str, Any] = {} if memory_limit_bytes is None else {"memory_limit_bytes": int(memory_limit_bytes)}
+    tasks = [dataclasses.replace(t, hidden_paths=hidden, **limits) for t in identified(tasks)]
     retry = tuple(retry)
     stored = store.statuses()
     # one controller's episodes one after the other: a worker's controller host serves them all (each

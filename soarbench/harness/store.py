@@ -71,7 +71,7 @@ import stat
 import tempfile
 import time
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
@@ -654,7 +654,7 @@ class ResultStore:
                     continue
                 name = _lease_name(key)
                 lease = conn.execute("SELECT pid, host, claimed_at FROM leases WHERE key = ?", (name,)).fetchone()
-                if lease is not None and not self._stale(*lease, now):
+                if lease is not None and not self._stale(lease[0], lease[1], lease[2], now):
                     continue
                 conn.execute("INSERT OR REPLACE INTO leases (key, pid, host, claimed_at) VALUES (?, ?, ?, ?)",
                              (name, os.getpid(), self._host, now))
@@ -953,7 +953,7 @@ def _decode_metrics(data: Any) -> tuple[dict[str, float], dict[str, int]]:
             {str(name): int(version) for name, version in versions.items()})
 
 
-def _encode_trajectory(trajectory: dict[str, Sequence[float]], where: str) -> tuple[str, int, str, bytes]:
+def _encode_trajectory(trajectory: Mapping[str, Sequence[float]], where: str) -> tuple[str, int, str, bytes]:
     if not isinstance(trajectory, dict):
         raise ValueError(f"{where}: trajectory must be a dict of columns, got {type(trajectory).__name__}")
     columns = list(trajectory)

@@ -32,6 +32,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -49,6 +50,10 @@ from soarbench.model.airframe import GRAVITY
 # REFERENCE_CONTROLLER, OPTIMAL_CONTROLLER and REFERENCE_NAMES (module attributes, resolved on first use).
 SCORE_ROLES_GROUP = "soarbench.score_roles"
 _ROLE_ATTRIBUTES = {"REFERENCE_CONTROLLER": "E_ref", "OPTIMAL_CONTROLLER": "E_opt", "REFERENCE_NAMES": "references"}
+if TYPE_CHECKING:  # what __getattr__ resolves them to (score_roles: E_ref and E_opt are names)
+    REFERENCE_CONTROLLER: str
+    OPTIMAL_CONTROLLER: str
+    REFERENCE_NAMES: tuple[str, ...]
 
 
 @functools.cache
@@ -301,7 +306,7 @@ def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[Pai
 
 def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
     """S = (E - E_ref) / (E_opt - E_ref) for every flown record (module docstring)."""
-    reference, optimal = score_roles()["E_ref"], score_roles()["E_opt"]
+    reference, optimal = cast(str, score_roles()["E_ref"]), cast(str, score_roles()["E_opt"])
     e_ref = _reference_energies(records, reference)
     e_opt = _reference_energies(records, optimal)
     scores: dict[int, float] = {}
@@ -415,7 +420,7 @@ def start_of(scenario: dict) -> tuple[float, float]:
 def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
     """Regret E_opt - E (J/kg) of every flown record with a flown ``optimal-interface`` record on the
     same scenario digest, seed and fidelity; keyed by the record's position in ``records``."""
-    e_opt = _reference_energies(records, score_roles()["E_opt"])
+    e_opt = _reference_energies(records, cast(str, score_roles()["E_opt"]))
     out: dict[int, float] = {}
     for index, record in enumerate(records):
         energy = energy_gain(record)

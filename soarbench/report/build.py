@@ -17,9 +17,10 @@ import importlib.metadata
 import math
 import re
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence, Sized
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from soarbench.report import figures as fg
 from soarbench.report import paper
 from soarbench.report import stats as st
 from soarbench.report.document import (
+    Block,
     Bullets,
     Cell,
     FigureRef,
@@ -40,6 +42,9 @@ from soarbench.report.document import (
     render_html,
     render_markdown,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_TITLE = "soarbench comparison report"
 PRIVILEGED_MARK = "†"
@@ -87,7 +92,7 @@ def _fmt_estimate(estimate: st.Estimate | None, digits: int = 1, *, one_seed: bo
     return f"{_fmt(estimate.point, digits)} [{_fmt(estimate.low, digits)}, {_fmt(estimate.high, digits)}]"
 
 
-def _one_seed(strata: Iterable[Sequence[float]]) -> bool:
+def _one_seed(strata: Iterable[Sized]) -> bool:
     """True when no stratum (scenario) holds more than one run: the bootstrap has no seeds to resample."""
     return all(len(stratum) <= 1 for stratum in strata)
 
@@ -148,7 +153,7 @@ def _sorted_records(records: Iterable[EpisodeRecord]) -> list[EpisodeRecord]:
 class _Job:
     name: str
     label: str
-    build: Callable[[], object]
+    build: Callable[[], Figure]
 
 
 @dataclass
@@ -176,7 +181,7 @@ class _Context:
         return text
 
     def figure(self, prefix: str, identity: Sequence[object], label: str, caption: str,
-               build: Callable[[], object]) -> FigureRef:
+               build: Callable[[], Figure]) -> FigureRef:
         name = _figure_name(prefix, *identity)
         self.jobs.append(_Job(name, label, build))
         return FigureRef(f"{FIGURES_DIR}/{name}", caption)
@@ -271,7 +276,7 @@ def _leaderboard_rows(context: _Context, fidelity: str, entries: list[_Entry], b
     privileged = [e for e in entries if e.cid in context.privileged and not an.is_reference(e.cid[0])]
     references = [e for e in entries if an.is_reference(e.cid[0])]
     unscored = [e for e in entries if e.estimate is None and e not in privileged and e not in references]
-    ranked.sort(key=lambda e: (-e.estimate.point, context.labels[e.cid], e.cid))
+    ranked.sort(key=lambda e: (-e.estimate.point, context.labels[e.cid], e.cid))  # type: ignore[union-attr]
     what = "ΔE" if by_energy else "S"
 
     def row(rank: str, entry: _Entry, note: str) -> tuple[Cell, ...]:
@@ -290,8 +295,9 @@ def _leaderboard_rows(context: _Context, fidelity: str, entries: list[_Entry], b
 
     rows, previous, rank = [], None, 0
     for position, entry in enumerate(ranked, start=1):
-        if entry.estimate.point != previous:  # competition ranking: equal values share a rank
-            rank, previous = position, entry.estimate.point
+        # ranked holds only entries with an estimate; competition ranking: equal values share a rank
+        if entry.estimate.point != previous:  # type: ignore[union-attr]
+            rank, previous = position, entry.estimate.point  # type: ignore[union-attr]
         rows.append(row(str(rank), entry, ""))
     rows += [row("priv.", e, f"privileged ({PRIVILEGED_MARK}, reads the true air): a ceiling, not ranked")
              for e in privileged]
@@ -745,13 +751,13 @@ def _scenario_figure(context: _Context, suite: str, digest: str, records: Sequen
                    f" energy gain against time; the lowest seed of each controller ({seed_text}).{references}"
                    f" Dotted grey: {an.REFERENCE_CONTROLLER}.")
 
-        def build() -> object:
+        def build() -> Figure:
             return fg.scenario_figure(title, first.scenario, traces)
     else:
         caption = (f"{where}: altitude, airspeed and energy gain against time; the lowest seed of each"
                    f" controller ({seed_text}).{references}")
 
-        def build() -> object:
+        def build() -> Figure:
             return fg.timeseries_figure(title, traces)
     if paper_figures:
         caption += f" As the paper's {paper_figures}."
@@ -981,7 +987,7 @@ def _policy_section(context: _Context, load_controllers: bool | Iterable[str]) -
                                     f" {', '.join(versions)}")
         section.blocks.append(context.figure(
             "policy", (name,), f"policy map {name}", caption,
-            lambda n=name, a=theta, b=phi: fg.policy_map_figure(n, tau, w, a, b)))
+            functools.partial(fg.policy_map_figure, name, tau, w, theta, phi)))
     if not_maps:
         section.blocks.append(Paragraph(", ".join(not_maps),
                                         lead="Not a function of [τ, w] (no policy_map):"))
@@ -1064,7 +1070,7 @@ def _provenance_section(context: _Context, n_resamples: int) -> Section:
         seeds = {r.seed for r in records if (r.suite, r.scenario_name, r.scenario_digest, r.fidelity) == key}
         scenarios.append((cell(record.suite), cell(record.scenario_name), cell(record.scenario_digest),
                           cell(record.fidelity), cell(_seed_ranges(seeds))))
-    blocks = [
+    blocks: list[Block] = [
         Bullets((
             f"soarbench rendering this report: {soarbench.__version__}",
             "soarbench versions in the records: " + (", ".join(versions) or "none recorded"),
@@ -1166,7 +1172,9 @@ def _selection_digests(folder: Path | None) -> frozenset[str]:
     from soarbench.scenarios import SuiteError, load_suite
 
     try:
-        chosen = json.loads((folder / "chosen.json").read_text(encoding="utf-8")).get("chosen") or {}
+        # no folder: None / ... raises TypeError, caught below (no selection known)
+        chosen = json.loads((folder / "chosen.json").read_text(  # type: ignore[operator]
+            encoding="utf-8")).get("chosen") or {}
         suite = load_suite(str(chosen["selection_suite"]))
     except (OSError, ValueError, KeyError, TypeError, AttributeError, SuiteError):
         return frozenset()

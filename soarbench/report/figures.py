@@ -41,7 +41,7 @@ from soarbench.report import analysis as an
 
 DPI = 100
 # Fixed drawing parameters: the bytes of a PNG must not depend on a user's matplotlibrc.
-RC: dict[str, Any] = {
+RC: dict[Any, Any] = {  # rcParams; matplotlib types their keys as a Literal of every name
     "font.family": "DejaVu Sans",  # ships with matplotlib: the same glyphs on every machine
     "font.size": 9.0,
     "axes.titlesize": 10.0,
@@ -373,7 +373,7 @@ def scenario_figure(title: str, scenario: dict, traces: Sequence[Trace]) -> Figu
         core_n, core_e, radius = cores[0]
         size = 0.36
         corner = _inset_corner(top, traces, size)
-        inset = top.inset_axes([corner[0], corner[1], size, size])
+        inset = top.inset_axes((corner[0], corner[1], size, size))
         half = 2.5 * radius
         _updraft_panel(inset, scenario, core_n - half, core_n + half, core_e - half, core_e + half, start_h)
         angle = np.linspace(0.0, 2.0 * math.pi, 121)
