@@ -31,8 +31,8 @@ def optimal(
     jobs: int = typer.Option(1, "-j", "--jobs", help="worker processes"),
     executor: str = typer.Option("local", help="local, ray, or ray://host:port"),
     starts: int = typer.Option(2, "--starts", help="simple flights per solve (both turn directions from 2; 0:"
-                               " none, IPOPT polishes the global search's best only); a solved neighbour's optimum"
-                               " is one start more"),
+                               " none, IPOPT polishes the global search's best only, and the airframe reference"
+                               " takes one); a solved neighbour's optimum is one start more"),
     search_budget: int = typer.Option(3000, "--search-budget", help="flights per global search before IPOPT"
                                       " (the orbit law about each thermal, 10 s command segments; differential"
                                       " evolution through the batched plant; its best is IPOPT's first start);"

@@ -29,6 +29,7 @@ say which starts were tried. Turn direction: "R" = right = clockwise seen from a
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass
 
@@ -47,6 +48,7 @@ from soarbench.scenarios import Scenario
 # flight any of them knows, so wherever the NLP converges it is at least as good as they are.
 GUESS_CONTROLLERS = ("pilot-centring", "td3", "optimised-td3")
 COURSE_GAIN = 1.2
+log = logging.getLogger(__name__)
 FIELD_GAIN = 2.0
 
 
@@ -180,19 +182,26 @@ def candidate_guesses(plant: Plant, scenario: Scenario, bank_limit: float = ROLL
                 guesses.append(centring_guess(plant, scenario, thermal, direction, float(radius),
                                               bank_limit=bank_limit))
     if plant.fidelity is Fidelity.SIXDOF:
-        guesses.extend(controller_guess(plant, scenario, name) for name in GUESS_CONTROLLERS)
+        flown = (controller_guess(plant, scenario, name) for name in GUESS_CONTROLLERS)
+        guesses.extend(guess for guess in flown if guess is not None)
     # feasible flights first, then by energy gained
     return sorted(guesses, key=lambda g: (not g.feasible, -g.energy_gain))
 
 
-def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess:
+def controller_guess(plant: Plant, scenario: Scenario, name: str) -> Guess | None:
     """The flight of registered controller ``name`` through the harness, re-flown through ``plant``.
 
-    An episode that ends early is continued with its last command, so the guess spans the horizon.
+    An episode that ends early is continued with its last command, so the guess spans the horizon. None
+    (with a warning) where the controller flew no command at all (it failed to build or crashed): the
+    reference then starts from the other flights; a controller's failure never stops a solve.
     """
     from soarbench.harness.runner import EpisodeTask, run_episode
 
     record = run_episode(EpisodeTask("guess", scenario, name, scenario.seed, plant.fidelity.value, 60.0))
+    if "pitch_cmd" not in record.trajectory:
+        log.warning("%s flew no command on %s (%s: %s); its flight is not a start", name, scenario.name,
+                    record.status, record.message)
+        return None
     pitch, roll = record.trajectory["pitch_cmd"][1:], record.trajectory["roll_cmd"][1:]
     flown = list(zip(pitch, roll, strict=True)) or [(PITCH_MAX, 0.0)]
     flown += [flown[-1]] * (scenario.steps - len(flown))

@@ -452,8 +452,8 @@ def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceRe
     """The records of an airframe solve (``result``; solved here when None)."""
     from optimal.airframe import airframe_optimal
 
-    if result is None:
-        result = airframe_optimal(flight, task.starts, openmp=_parallel_nodes(flight, task.openmp))
+    if result is None:  # no global search here: --starts 0 (the interface's quick way) is one start
+        result = airframe_optimal(flight, max(task.starts, 1), openmp=_parallel_nodes(flight, task.openmp))
     solver = _solver_metrics(result)
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)

@@ -540,3 +540,33 @@ def _failure(flight):
                            energy_gain_J_per_kg=None, nlp_energy_gain=None, discrepancy=None, commands=(),
                            command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0, trajectory=None,
                            solve_time_s=0.0, iterations=0, starts=(), clairvoyant=False, model_version="test")
+
+
+def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
+    import optimal.airframe as airframe
+    from optimal.references import ReferenceTask, _airframe_records
+
+    asked = []
+
+    def solver(flight, starts, openmp=False):
+        asked.append(starts)
+        raise KeyboardInterrupt  # stop before any NLP is built
+
+    monkeypatch.setattr(airframe, "airframe_optimal", solver)
+    task = ReferenceTask(SHORT, AIRFRAME, 0, (("s", 0, SHORT.name),), starts=0)
+    with pytest.raises(KeyboardInterrupt):
+        _airframe_records(task, SHORT)
+    assert asked == [1]  # the airframe NLP has no global search to polish: one simple flight
+
+
+def test_a_controller_that_flies_nothing_is_no_start(monkeypatch):
+    import soarbench.harness.runner as runner
+    from optimal.guesses import controller_guess
+
+    def crashed(task, **_):
+        record = run_episode(EpisodeTask("guess", dataclasses.replace(SHORT, horizon=2.0), "wings-level", 0,
+                                         "sixdof", 60.0))
+        return dataclasses.replace(record, status=Status.CONTROLLER_ERROR, trajectory={}, message="it broke")
+
+    monkeypatch.setattr(runner, "run_episode", crashed)
+    assert controller_guess(make_plant("sixdof", SHORT.air, SHORT.airframe), SHORT, "pilot-centring") is None
