@@ -86,7 +86,7 @@ class PublicScenario:
     """What a non-privileged controller is told of its scenario in ``reset``: nothing that identifies it.
 
     The horizon (s), the episode limits (m, m/s), the start state and the glider's own airframe; no name,
-    digest, seed, tags or air (DESIGN.md, "The controller boundary"): the paper's agent knows nothing of
+    digest, seed, tags or air (``docs/decisions/0008-controller-containment.md``): the paper's agent knows nothing of
     the realisation [P], so the ``seed`` passed with it is always 0 [C]. ``start`` and ``airframe`` are
     built on first use (they import the model), so a controller that never reads them never pays for it.
     """
@@ -473,7 +473,7 @@ class PolicyController:
             raise ValueError(f"policy must be callable (observation -> action), got {type(policy).__name__}")
         self.policy, self.name, self.version = policy, str(name), str(version)
 
-    def reset(self, scenario: Scenario, seed: int) -> None:
+    def reset(self, scenario: PublicScenario | Scenario, seed: int) -> None:
         """Nothing to reset: the policy is a function of the observation."""
 
     def act(self, observation: Observation) -> tuple[float, float]:
@@ -518,9 +518,11 @@ def from_sb3(path: str | os.PathLike[str], algo: str = "SAC", name: str | None =
     ``version`` defaults to :func:`file_version` of the .zip. The file is loaded without unpickling
     any of its entries (:func:`soarbench.sb3.load_model`).
     """
+    from pathlib import Path
+
     from soarbench.sb3 import from_sb3 as load
 
-    return load(path, algo=algo, name=name, version=version, deterministic=deterministic)
+    return load(Path(path), algo=algo, name=name, version=version, deterministic=deterministic)
 
 
 def _sb3_factory(spec: str) -> Callable[[], Controller]:

@@ -14,8 +14,8 @@ Conventions [C]:
   ``wings-level`` record (E_ref) and the ``optimal-interface`` record (E_opt) flown on the same
   scenario digest, seed and fidelity; S is *not defined* where E_opt - E_ref < ``MIN_SCORE_SPAN``
   (98.1 J/kg, the energy of 10 m of height): below it the two references are too close for the ratio
-  to mean anything (v1's floor of 1e-6 J/kg let one S reach 6.8 on a 50 J/kg span);
-* **an early end cannot be gamed** (issue 13): E is the *scored* energy gain. A flight that ends at a
+  to mean anything (with a floor of 1e-6 J/kg, one S reaches 6.8 on a 50 J/kg span);
+* **an early end cannot be gamed**: E is the *scored* energy gain. A flight that ends at a
   limit before the horizon (status ``terminated``) is charged the airframe's still-air minimum-sink
   loss, g w_min, for every second it did not fly, and never scores above the floor: the lowest energy
   gain any flight that survives the horizon can end with, g h_min + V_min^2/2 - E0 (-804 J/kg for the
@@ -32,6 +32,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -49,6 +50,10 @@ from soarbench.model.airframe import GRAVITY
 # REFERENCE_CONTROLLER, OPTIMAL_CONTROLLER and REFERENCE_NAMES (module attributes, resolved on first use).
 SCORE_ROLES_GROUP = "soarbench.score_roles"
 _ROLE_ATTRIBUTES = {"REFERENCE_CONTROLLER": "E_ref", "OPTIMAL_CONTROLLER": "E_opt", "REFERENCE_NAMES": "references"}
+if TYPE_CHECKING:  # what __getattr__ resolves them to (score_roles: E_ref and E_opt are names)
+    REFERENCE_CONTROLLER: str
+    OPTIMAL_CONTROLLER: str
+    REFERENCE_NAMES: tuple[str, ...]
 
 
 @functools.cache
@@ -301,7 +306,7 @@ def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[Pai
 
 def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
     """S = (E - E_ref) / (E_opt - E_ref) for every flown record (module docstring)."""
-    reference, optimal = score_roles()["E_ref"], score_roles()["E_opt"]
+    reference, optimal = cast(str, score_roles()["E_ref"]), cast(str, score_roles()["E_opt"])
     e_ref = _reference_energies(records, reference)
     e_opt = _reference_energies(records, optimal)
     scores: dict[int, float] = {}
@@ -415,7 +420,7 @@ def start_of(scenario: dict) -> tuple[float, float]:
 def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
     """Regret E_opt - E (J/kg) of every flown record with a flown ``optimal-interface`` record on the
     same scenario digest, seed and fidelity; keyed by the record's position in ``records``."""
-    e_opt = _reference_energies(records, score_roles()["E_opt"])
+    e_opt = _reference_energies(records, cast(str, score_roles()["E_opt"]))
     out: dict[int, float] = {}
     for index, record in enumerate(records):
         energy = energy_gain(record)
