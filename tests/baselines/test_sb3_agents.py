@@ -74,3 +74,25 @@ def test_a_training_run_exports_seed_files_that_fly_and_declare_their_training(t
     before = (tmp_path / "sac" / "seed_0.safetensors").stat().st_mtime_ns
     export_run(tmp_path / "run", tmp_path / "sac")  # converted already from this model file: skipped
     assert (tmp_path / "sac" / "seed_0.safetensors").stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("name", ["sac", "ppo"])
+def test_every_shipped_seed_flies_by_name_and_the_unsuffixed_name_is_the_selected_one(name):
+    from soarbench.controllers import available_controllers, expand_population, make_controller
+
+    cls = {"sac": SACAgent, "ppo": PPOAgent}[name]
+    assert available_controllers()[name] == f"baselines.td3.sb3_agents:{cls.__name__}"
+    assert expand_population([f"{name}@all"]) == [f"{name}@{seed}" for seed in range(5)]
+    agents = [make_controller(f"{name}@{seed}") for seed in range(5)]
+    assert [a.name for a in agents] == [f"{name}@{seed}" for seed in range(5)] and len({a.version for a in agents}) == 5
+    for seed, agent in enumerate(agents):
+        manifest = agent.actor.manifest
+        assert manifest["kind"] == cls.actor_kind and manifest["training"]["seed"] == seed
+        assert manifest["training"]["scenario_digest"] == training_scenario().digest()
+        assert training_scenario().digest() in agent.training_scenario_digests
+    summary = json.loads((cls.policy_dir / "summary.json").read_text())
+    means = summary["selection"]["means_J_per_kg"]
+    assert summary["chosen_seed"] == int(min(means, key=lambda s: (-means[s], int(s))))  # the best mean
+    chosen = make_controller(name)
+    assert chosen.version == agents[summary["chosen_seed"]].version
+    assert len(chosen.training_scenario_digests) == 4  # the training flight is one of Table 2's four starts
