@@ -53,6 +53,25 @@ class AirComponent:
         """
         raise NotImplementedError
 
+    def wind_span(self, params: Symbolic, position: Symbolic, offset: Symbolic, t: Symbolic,
+                  max_offset: float) -> tuple[Symbolic, Symbolic, Symbolic, Symbolic | None]:
+        """Wind at ``position`` (centre), ``position - offset`` (left) and ``position + offset`` (right).
+
+        The fourth value is right - left computed without rounding the two tips' winds first, or None
+        where the component has nothing better than their difference (the :class:`Air` then takes the
+        difference of its sums, as it would of ``wind`` at the two points). ``max_offset`` (m) bounds
+        ``|offset|`` (half the wing span); a component may use it to choose its arithmetic. The default
+        evaluates :meth:`wind` at the three points.
+        """
+        return (self.wind(params, position, t), self.wind(params, position - offset, t),
+                self.wind(params, position + offset, t), None)
+
+    def wind_and_gradient(self, params: Symbolic, position: Symbolic,
+                          t: Symbolic) -> tuple[Symbolic, Symbolic, Symbolic] | None:
+        """(wind, d wind / d position (3 x 3, 1/s), d wind / dt (3, m/s^2)) in closed form, or None (the
+        default): the :class:`Air` then differentiates :meth:`wind`'s expression."""
+        return None
+
     def validate(self) -> None:
         """Raise ``ValueError`` naming the field and the allowed range for any bad parameter."""
         for name, value in zip(self.parameter_names(), self.parameters(), strict=True):
@@ -145,6 +164,58 @@ class Air:
             total = total + component.wind(params[offset : offset + n], position, t)
             offset += n
         return total
+
+    def _parts(self, params: Symbolic) -> list[tuple[AirComponent, Symbolic]]:
+        parts, offset = [], 0
+        for component in self.components:
+            n = len(component.parameters())
+            parts.append((component, params[offset : offset + n]))
+            offset += n
+        return parts
+
+    def wind_span(self, params: Symbolic, position: Symbolic, offset: Symbolic, t: Symbolic,
+                  max_offset: float) -> tuple[Symbolic, Symbolic, Symbolic, Symbolic]:
+        """(centre, left, right, right - left): the wind at ``position`` and ``position -+ offset`` (the wing
+        tips; ``max_offset`` bounds ``|offset|``, m) and the span difference, each the components' sum.
+
+        The difference is that of the components' tip sums, plus the closed-form differences of the
+        components that have one (:meth:`AirComponent.wind_span`): for an air without such a component,
+        the same operations as ``wind(right) - wind(left)``.
+        """
+        zeros: Any = ca.DM.zeros(3, 1) if not isinstance(params, (ca.SX, ca.MX)) else type(params).zeros(3, 1)
+        centre, left, right, plain_left, plain_right, exact = zeros, zeros, zeros, zeros, zeros, None
+        for component, part in self._parts(params):
+            at_centre, at_left, at_right, difference = component.wind_span(part, position, offset, t, max_offset)
+            centre, left, right = centre + at_centre, left + at_left, right + at_right
+            if difference is None:
+                plain_left, plain_right = plain_left + at_left, plain_right + at_right
+            else:
+                exact = difference if exact is None else exact + difference
+        difference = plain_right - plain_left
+        return centre, left, right, difference if exact is None else difference + exact
+
+    def wind_and_gradient(self, params: Symbolic, position: Symbolic,
+                          t: Symbolic) -> tuple[Symbolic, Symbolic, Symbolic]:
+        """(wind, d wind / d position (3 x 3), d wind / dt (3)) at ``position`` (symbolic) and ``t``.
+
+        Components with a closed-form gradient (:meth:`AirComponent.wind_and_gradient`) give theirs; the
+        others' sum is differentiated as an expression (for an air of those only: ``wind`` and its jacobians).
+        """
+        closed = [(component, part, component.wind_and_gradient(part, position, t))
+                  for component, part in self._parts(params)]
+        if all(given is None for *_, given in closed):
+            wind = self.wind(params, position, t)
+            return wind, ca.jacobian(wind, position), ca.jacobian(wind, t)
+        zeros = ca.DM.zeros(3, 1) if not isinstance(params, (ca.SX, ca.MX)) else type(params).zeros(3, 1)
+        plain = zeros
+        for component, part, given in closed:
+            if given is None:
+                plain = plain + component.wind(part, position, t)
+        wind, jacobian, rate = plain, ca.jacobian(plain, position), ca.jacobian(plain, t)
+        for *_, given in closed:
+            if given is not None:
+                wind, jacobian, rate = wind + given[0], jacobian + given[1], rate + given[2]
+        return wind, jacobian, rate
 
     def wind_function(self) -> ca.Function:
         """``wind(position[3], t, air[n]) -> wind[3]`` as a named CasADi Function (for tests, plots)."""

@@ -29,13 +29,19 @@ def neu_to_ned(vector: Any) -> Any:
     return ca.vertcat(vector[0], vector[1], -vector[2])
 
 
+def wing_tip_offset(rotation: Any, span: float) -> Any:
+    """The right wing tip's offset from the centre (north, east, up; m): body y = +b/2; ``rotation`` maps
+    body to NED."""
+    half_span_ned = rotation @ ca.vertcat(0, span / 2, 0)
+    return ca.vertcat(half_span_ned[0], half_span_ned[1], -half_span_ned[2])
+
+
 def wing_tip_positions(position_neu: Any, rotation: Any, span: float) -> tuple[Any, Any]:
     """World positions (x, y, h) of the left and right wing tips.
 
     The tips lie at body y = -b/2 (left) and +b/2 (right); ``rotation`` maps body to NED.
     """
-    half_span_ned = rotation @ ca.vertcat(0, span / 2, 0)
-    offset_neu = ca.vertcat(half_span_ned[0], half_span_ned[1], -half_span_ned[2])
+    offset_neu = wing_tip_offset(rotation, span)
     return position_neu - offset_neu, position_neu + offset_neu
 
 

@@ -272,6 +272,12 @@ class _CapturedWind:
         self.winds.append(symbol)
         return symbol
 
+    def wind_span(self, params: Any, position: Any, offset: Any, t: Any, max_offset: float) -> tuple[Any, ...]:
+        # captured centre, left, right: the order of the points realisation_step calls the wind at
+        centre = self.wind(params, position, t)
+        left, right = self.wind(params, position - offset, t), self.wind(params, position + offset, t)
+        return centre, left, right, right - left
+
 
 def realisation_wind(air: Air, gradient: bool = False) -> ca.Function:
     """``wind(point = (x, y, h, t)) -> W`` (north, east, up; m/s) of this one ``air``, its numbers constants,

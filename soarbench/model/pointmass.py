@@ -163,7 +163,8 @@ def dynamics(airframe: Airframe, response: PointMassResponse, air: Air,
     low, high = elevator_alpha_range(airframe)
     alpha = elevator_limited_alpha(angle_of_attack(pitch, flight_path, roll), low, high)
     rates, translational = air_relative_dynamics(airframe, air, air_params, position, airspeed,
-                                                 flight_path, heading, t, alpha, roll)
+                                                 flight_path, heading, t, alpha, roll,
+                                                 wind=air.wind_and_gradient(air_params, position, t))
     state_dot = ca.vertcat(
         rates,
         (command[1] - roll) / response.roll_time_constant,

@@ -31,7 +31,7 @@ from soarbench.model.airframe import (
     lift_coefficient,
     pitching_moment_coefficient,
 )
-from soarbench.model.frames import body_to_ned, neu_to_ned, specific_energy, wing_tip_positions
+from soarbench.model.frames import body_to_ned, neu_to_ned, specific_energy, wing_tip_offset
 
 STATE_NAMES = (
     "x", "y", "h", "u_body", "v_body", "w_body", "roll", "pitch", "yaw", "p", "q", "r",
@@ -74,15 +74,14 @@ def air_relative(airframe: Airframe, air: Air, state: Any, air_params: Any) -> d
     roll, pitch, yaw = state[6], state[7], state[8]
     t = state[14]
     rotation = body_to_ned(roll, pitch, yaw)
-    wind_centre = air.wind(air_params, position, t)
-    left_tip, right_tip = wing_tip_positions(position, rotation, airframe.span)
-    wind_left = air.wind(air_params, left_tip, t)
-    wind_right = air.wind(air_params, right_tip, t)
+    # the centre, both tips and the span difference in one call (turbulence shares its trigonometry)
+    wind_centre, wind_left, wind_right, wind_difference = air.wind_span(
+        air_params, position, wing_tip_offset(rotation, airframe.span), t, airframe.span / 2)
     v_air = velocity_body - rotation.T @ neu_to_ned(wind_centre)
     airspeed = ca.sqrt(ca.sumsqr(v_air))
     alpha = ca.atan2(v_air[2], v_air[0])
     beta = ca.asin(v_air[1] / airspeed)
-    wind_z_difference = (rotation.T @ (neu_to_ned(wind_right) - neu_to_ned(wind_left)))[2]
+    wind_z_difference = (rotation.T @ neu_to_ned(wind_difference))[2]
     return {
         "rotation": rotation, "v_air": v_air, "airspeed": airspeed, "alpha": alpha, "beta": beta,
         "wind_centre": wind_centre, "wind_left": wind_left, "wind_right": wind_right,
