@@ -6,9 +6,10 @@ and what the controller's own module imports, never the simulator, the metrics, 
 which stay in the worker. Between the two there is a pipe (the host's stdin and stdout; the controller's
 own prints go to stderr) of fixed-layout little-endian numbers, never pickle:
 
-* worker -> host: one kind byte, then ``B`` build: the spec and ``sys.path`` as length-prefixed UTF-8 JSON;
-  ``R`` reset: 11 float64 (horizon, the limits, the start state) and the airframe's fields as JSON text;
-  ``A`` act: the observation's 15 float64 (:data:`OBSERVATION_FIELDS`); ``F`` finish.
+* worker -> host, first: the containment (what it may write and read: :func:`host_readable`) as
+  length-prefixed UTF-8 JSON; then one kind byte, then ``B`` build: the spec and ``sys.path`` as
+  length-prefixed UTF-8 JSON; ``R`` reset: 11 float64 (horizon, the limits, the start state) and the
+  airframe's fields as JSON text; ``A`` act: the observation's 15 float64 (:data:`OBSERVATION_FIELDS`); ``F`` finish.
 * host -> worker: a status byte (``O`` done, ``E`` the controller failed), two float64 (the command in rad),
   then a UTF-8 text with a u32 length prefix (an error's one line, the build's description, leftovers).
 
@@ -23,13 +24,17 @@ covers where, and what it does not: docs/decisions/0008-controller-containment.m
 * memory: RLIMIT_AS (``--memory-limit``, default 4 GiB); no core files.
 * processes: RLIMIT_NPROC at the user's task count now plus :func:`process_margin` (the limit is per real
   user and counts threads; the kernel never applies it to root, so as root there is none).
-* the filesystem (Linux Landlock, where the kernel offers it: :func:`landlock_abi`): read and execute
-  everywhere, write nowhere but a fresh scratch folder (its ``TMPDIR``, removed with the host), the
-  character devices a program writes to (``/dev/null``, a GPU's) and the folders the user names in
-  ``$SOARBENCH_HOST_WRITABLE``: so not the results store or its folder, the compile cache and its record,
-  the package's code and data. Landlock also keeps the host from ptracing any process outside it (the
-  worker, the run) and, with ABI 6, from signalling them or reaching their abstract unix sockets. Where
-  the kernel has no Landlock, ``soarbench run`` says so once (:func:`containment_note`).
+* the filesystem (Linux Landlock, where the kernel offers it: :func:`landlock_abi`): write nowhere but a
+  fresh scratch folder (its ``TMPDIR``, removed with the host), the character devices a program writes to
+  (``/dev/null``, a GPU's) and the folders the user names in ``$SOARBENCH_HOST_WRITABLE``: so not the
+  results store or its folder, the compile cache and its record, the package's code and data. Read and
+  execute only what the host needs (:func:`host_readable`: the Python installation, the import path,
+  soarbench and the controller's own module, the system's libraries; ``$SOARBENCH_HOST_READABLE`` adds
+  more), never the results store, the shipped references (:func:`privileged_paths`) or another process's
+  ``/proc`` files (the store's path is in the worker's command line). Landlock also keeps the host from
+  ptracing any process outside it (the worker, the run) and, with ABI 6, from signalling them or reaching
+  their abstract unix sockets. Where the kernel has no Landlock, ``soarbench run`` says so once
+  (:func:`containment_note`).
 * as root, every capability is dropped (the bounding set too), so the host cannot load a kernel module,
   remount, or raise its limits again.
 
@@ -56,6 +61,7 @@ OBSERVATION_FIELDS = ("time", "tau", "updraft", "updraft_left", "updraft_right",
 SCENARIO_FIELDS = ("horizon", "min_altitude", "min_airspeed", "max_airspeed")  # then the 7 of START_FIELDS
 DEFAULT_MEMORY_LIMIT_BYTES = 4 << 30  # address space of the host: a controller, a network, numpy, torch [C]
 MAX_TEXT_BYTES = 1 << 16  # the longest text either side accepts
+MAX_CONTAINMENT_BYTES = 1 << 22  # the longest list of writable and readable paths the host accepts
 _OBSERVATION = struct.Struct(f"<{len(OBSERVATION_FIELDS)}d")
 _SCENARIO = struct.Struct("<11d")
 _REPLY = struct.Struct("<c2dI")  # status, pitch_cmd, roll_cmd, text length
@@ -106,13 +112,7 @@ class _Host:
         self.factory: Any = None  # looked up once: each build makes a fresh object from it
 
     def read(self, size: int) -> bytes:
-        data = b""
-        while len(data) < size:
-            chunk = os.read(self.channel_in, size - len(data))
-            if not chunk:
-                os._exit(0)  # the worker is gone: nothing left to answer
-            data += chunk
-        return data
+        return _read_exactly(self.channel_in, size)
 
     def read_text(self) -> str:
         (size,) = _LENGTH.unpack(self.read(_LENGTH.size))
@@ -234,6 +234,20 @@ WRITABLE_VARIABLE = "SOARBENCH_HOST_WRITABLE"  # os.pathsep-separated folders th
 # character devices a program opens for writing: the null devices, a terminal, a GPU's (CUDA opens them O_RDWR)
 WRITABLE_DEVICES = ("/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom", "/dev/tty")
 WRITABLE_DEVICE_PATTERNS = ("/dev/nvidia*", "/dev/dri")
+READABLE_VARIABLE = "SOARBENCH_HOST_READABLE"  # os.pathsep-separated files and folders the host may read too [C]
+# what a Python program reads of the system (measured with strace on the shipped controllers: the dynamic
+# loader's cache and libraries, locales, time zones, OpenSSL's configuration, the CPU topology that glibc's
+# and torch's thread counts come from), name resolution's files, and a GPU's driver tree [C]
+SYSTEM_READABLE = ("/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32", "/etc/ld.so.cache",
+                   "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/localtime", "/etc/timezone", "/etc/ssl/openssl.cnf",
+                   "/etc/ssl/certs", "/etc/ca-certificates", "/etc/passwd", "/etc/group", "/etc/nsswitch.conf",
+                   "/etc/hosts", "/etc/resolv.conf", "/etc/gai.conf", "/etc/host.conf", "/proc/cpuinfo",
+                   "/proc/meminfo", "/proc/stat", "/proc/driver/nvidia", "/sys/devices", "/sys/bus",
+                   "/sys/fs/cgroup")
+OWN_READABLE = ("/proc/self",)  # resolved in the host: its own /proc/PID, not the worker's (argv, environ)
+# Python installations other than the worker's own sys.path entries: never readable through /usr or the stdlib
+_OTHER_SITE_PACKAGES = ("/usr/lib/python3*/*-packages", "/usr/lib64/python3*/*-packages",
+                        "/usr/local/lib/python3*/*-packages", "/usr/lib/python3/dist-packages")
 
 # Landlock (linux/landlock.h): the same syscall numbers on every architecture
 _LANDLOCK_CREATE_RULESET, _LANDLOCK_ADD_RULE, _LANDLOCK_RESTRICT_SELF = 444, 445, 446
@@ -274,8 +288,9 @@ def containment_note() -> str | None:
     if landlock_abi() >= 1:
         return None
     return ("filesystem containment is not available on this machine (no Landlock in this kernel): a"
-            " controller's own process can write wherever this user can, the results store, the compile cache"
-            " and soarbench's files included (docs/decisions/0008-controller-containment.md)")
+            " controller's own process can read and write wherever this user can, the results store, the"
+            " shipped references, the compile cache and soarbench's files included"
+            " (docs/decisions/0008-controller-containment.md)")
 
 
 def process_margin() -> int:
@@ -313,18 +328,24 @@ def limit_processes(margin: int) -> int | None:
     return limit
 
 
-def restrict_filesystem(writable: Sequence[str]) -> int:
+def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str]] | None = None) -> int:
     """Landlock this process (and everything it starts): writes only beneath ``writable`` and to the devices of
     :data:`WRITABLE_DEVICES`; with ABI 6, no signals to and no abstract unix sockets of processes outside.
-    Reading and executing stay allowed everywhere. Returns the ABI; raises OSError where it cannot."""
+
+    ``readable``: ``(path, kind)`` pairs, the only places it may then read and execute (:func:`host_readable`):
+    kind ``"read"`` a file, or a folder with everything beneath it; ``"list"`` a folder's names (and those of
+    every folder beneath it), none of their contents. Its own ``/proc/self``, the devices and ``writable`` are
+    readable too. None: reading and executing stay allowed everywhere. Returns the ABI; raises OSError where
+    it cannot."""
     import ctypes
     import glob
 
     abi = landlock_abi()
     if abi < 1:
         raise OSError("this kernel has no Landlock")
+    reads = _FS_READ_FILE | _FS_READ_DIR | _FS_EXECUTE if readable is not None else 0
     handled = _FS_WRITES_ABI1 | (_FS_REFER if abi >= 2 else 0) | (_FS_TRUNCATE if abi >= 3 else 0) \
-        | (_FS_IOCTL_DEV if abi >= 5 else 0)
+        | (_FS_IOCTL_DEV if abi >= 5 else 0) | reads
     scoped = _SCOPE_ABSTRACT_UNIX_SOCKET | _SCOPE_SIGNAL if abi >= 6 else 0
 
     class RulesetAttr(ctypes.Structure):
@@ -349,9 +370,12 @@ def restrict_filesystem(writable: Sequence[str]) -> int:
     ruleset = check(libc.syscall(_LANDLOCK_CREATE_RULESET, ctypes.byref(attr), ctypes.c_size_t(size),
                                  ctypes.c_uint32(0)), "landlock_create_ruleset")
     try:
-        file_rights = handled & (_FS_WRITE_FILE | _FS_TRUNCATE | _FS_IOCTL_DEV)
+        file_rights = handled & (_FS_WRITE_FILE | _FS_TRUNCATE | _FS_IOCTL_DEV | _FS_READ_FILE | _FS_EXECUTE)
         devices = [*WRITABLE_DEVICES, *(p for pattern in WRITABLE_DEVICE_PATTERNS for p in glob.glob(pattern))]
-        rules = [(path, handled) for path in writable] + [(path, file_rights) for path in devices]
+        rules = [(path, handled) for path in writable] + [(path, file_rights & ~_FS_EXECUTE) for path in devices]
+        if readable is not None:
+            kinds = {"read": reads, "list": _FS_READ_DIR}
+            rules += [(path, kinds[kind]) for path, kind in [*readable, *((p, "read") for p in OWN_READABLE)]]
         for path, rights in rules:
             try:
                 parent = os.open(path, os.O_PATH | os.O_CLOEXEC)
@@ -360,6 +384,8 @@ def restrict_filesystem(writable: Sequence[str]) -> int:
             try:
                 if not os.path.isdir(path):
                     rights &= file_rights  # a file takes file rights only
+                if not rights:
+                    continue  # a folder's names asked for, a file given
                 rule = PathBeneathAttr(rights, parent)
                 check(libc.syscall(_LANDLOCK_ADD_RULE, ruleset, _LANDLOCK_RULE_PATH_BENEATH, ctypes.byref(rule),
                                    ctypes.c_uint32(0)), f"landlock_add_rule {path}")
@@ -395,7 +421,7 @@ def drop_capabilities() -> bool:
     return True
 
 
-def contain(memory_bytes: int, writable: Sequence[str]) -> str | None:
+def contain(memory_bytes: int, writable: Sequence[str], readable: Sequence[Sequence[str]] | None = None) -> str | None:
     """Every limit of the host on itself (this module's docstring), before any controller code runs.
 
     None when all that the machine offers is in place; else the one line saying what could not be set
@@ -409,16 +435,19 @@ def contain(memory_bytes: int, writable: Sequence[str]) -> str | None:
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     try:
         limit_processes(process_margin())
+        drop_capabilities()  # first: it reads /proc/sys, which the Landlocked host may not
         if landlock_abi() >= 1:
-            restrict_filesystem(writable)
-        drop_capabilities()
+            restrict_filesystem(writable, readable)
     except (OSError, ValueError) as error:
         return f"the controller's process could not be contained: {one_line(error)}"
     return None
 
 
 def main(argv: Sequence[str]) -> None:
-    not_contained = contain(int(argv[1]), json.loads(argv[2]) if len(argv) > 2 else [])
+    # the first frame on the pipe: what it may write and read (on stdin, not in argv: a long list of paths)
+    (size,) = _LENGTH.unpack(_read_exactly(0, _LENGTH.size))
+    request = json.loads(_read_exactly(0, min(size, MAX_CONTAINMENT_BYTES)).decode("utf-8"))
+    not_contained = contain(int(argv[1]), request["writable"], request["readable"])
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             _libc().prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG: dies with its worker
@@ -429,6 +458,16 @@ def main(argv: Sequence[str]) -> None:
     os.dup2(2, 1)
     sys.stdout = sys.stderr
     _Host(channel_in, channel_out, not_contained).serve()
+
+
+def _read_exactly(fd: int, size: int) -> bytes:
+    data = b""
+    while len(data) < size:
+        chunk = os.read(fd, size - len(data))
+        if not chunk:
+            os._exit(0)  # the worker is gone: nothing left to answer
+        data += chunk
+    return data
 
 
 # ------------------------------------------------------------------------------- in the worker
@@ -500,6 +539,188 @@ def host_writable(scratch: str) -> list[str]:
     return [scratch, *extra]
 
 
+def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]]:
+    """What the host of controller ``spec`` may read: ``(path, kind)`` rules (:func:`restrict_filesystem`).
+
+    Granted: the Python installation (its standard library and executable), every entry of this process's
+    ``sys.path`` (the host takes it over), the packages soarbench and the controller's own (its file or
+    package folder, found without importing it), the files an ``sb3:ALGO:PATH`` spec names (the model and
+    its ``manifest.json``), the compile cache and its record (read-only: a controller may fly soarbench's
+    plant), :data:`SYSTEM_READABLE` and ``$SOARBENCH_HOST_READABLE`` (the writable folders are readable too).
+    Never readable (:func:`privileged_paths`): the ``hidden`` results store, the shipped references, a source
+    checkout's git objects. Landlock cannot take a subfolder out of a granted folder, so a folder that holds
+    one of these is granted entry by entry around it. The working directory, the store's folder, a source
+    checkout and any other Python's site-packages are never granted whole: of the working directory (where
+    the controller is the user's ``module:attribute`` or it is on ``sys.path``) and of a checkout on
+    ``sys.path``, only the names, the Python modules and packages and the installed metadata
+    (:func:`_grant_modules`); of the others, only what is named above inside them.
+    """
+    cwd = os.path.realpath(os.getcwd())
+    on_path = {os.path.realpath(entry or os.curdir) for entry in sys.path if isinstance(entry, str)}
+    never = privileged_paths(hidden)
+    modules, files, user_given = _spec_modules_and_files(spec)
+    withheld = [*never, cwd, *(os.path.dirname(p) for p in map(os.path.realpath, hidden) if p)]
+    checkout = _source_checkout()
+    if checkout:
+        withheld.append(checkout)
+    withheld += [p for pattern in (*_OTHER_SITE_PACKAGES, _base_site_packages()) for p in _glob(pattern)
+                 if p not in on_path]
+    rules: list[tuple[str, str]] = []
+    broad = [_stdlib(), *(entry for entry in on_path if entry not in withheld), *SYSTEM_READABLE]
+    for root in broad:
+        _grant(root, withheld, rules)
+    for folder in sorted({*(e for e in on_path if e in withheld), *([cwd] if user_given else [])}):
+        _grant_modules(folder, never, rules)
+    from soarbench.model.compiled import cache_dir, record_dir
+
+    # the interpreter (a controller may start one: multiprocessing, a subprocess) and its virtual environment's file
+    narrow = [sys.executable, os.path.join(sys.prefix, "pyvenv.cfg"), *_python_library(),
+              *_module_locations(["soarbench"], False),
+              *_module_locations(modules, user_given), *files, str(cache_dir()), str(record_dir()),
+              *(os.path.abspath(p) for p in os.environ.get(READABLE_VARIABLE, "").split(os.pathsep) if p.strip())]
+    for path in narrow:
+        _grant(path, never, rules)
+    return list(dict.fromkeys(rules))
+
+
+def privileged_paths(hidden: Iterable[str] = ()) -> list[str]:
+    """What a controller is scored by or against, never readable in its host (real paths): the results store
+    ``hidden`` (and SQLite's files beside it), the shipped references (the ``optimal`` package's ``data``
+    folder) and, in a source checkout, its ``.git`` (every version of that file)."""
+    found = [f"{path}{suffix}" for path in (os.path.realpath(h) for h in hidden if h)
+             for suffix in ("", "-journal", "-wal", "-shm")]
+    found += [os.path.join(folder, "data") for folder in _module_locations(["optimal"], False)]
+    checkout = _source_checkout()
+    if checkout:
+        found.append(os.path.join(checkout, ".git"))
+    return [os.path.realpath(path) for path in found]
+
+
+def _grant(path: str, withheld: Sequence[str], rules: list[tuple[str, str]], real: bool = False) -> None:
+    """``path`` readable, but nothing ``withheld`` beneath it: a folder holding one is granted entry by entry.
+    ``real``: ``path`` is known to be a real path (no symbolic link in it)."""
+    real_path = path if real else os.path.realpath(path)
+    if real_path in withheld or not (real or os.path.exists(real_path)):
+        return
+    inside = os.path.join(real_path, "")
+    if not any(w.startswith(inside) for w in withheld):
+        rules.append((real_path, "read"))
+        return
+    rules.append((real_path, "list"))
+    with contextlib.suppress(OSError), os.scandir(real_path) as entries:
+        for entry in sorted(entries, key=lambda e: e.name):
+            _grant(entry.path, withheld, rules, real=not entry.is_symlink())
+
+
+def _grant_modules(folder: str, never: Sequence[str], rules: list[tuple[str, str]]) -> None:
+    """Of a folder on the import path that is not granted whole (the working directory, a source checkout):
+    its names (the import system lists them), its Python modules and packages (folders with an
+    ``__init__``), and its installed metadata (``*.dist-info``, ``*.egg-info``: the entry points), nothing
+    else (a results store, a report, a copy of the references there is not code)."""
+    import importlib.machinery
+
+    if not os.path.isdir(folder):
+        return
+    rules.append((folder, "list"))
+    suffixes = tuple(importlib.machinery.all_suffixes())
+    for name in _listing(folder):
+        path = os.path.join(folder, name)
+        if os.path.isdir(path):
+            if name.endswith((".dist-info", ".egg-info")) or any(
+                    os.path.isfile(os.path.join(path, f"__init__{suffix}")) for suffix in suffixes):
+                _grant(path, never, rules)
+        elif name.endswith(suffixes):
+            _grant(path, never, rules)
+
+
+def _listing(folder: str) -> list[str]:
+    try:
+        return sorted(os.listdir(folder))
+    except OSError:
+        return []
+
+
+def _glob(pattern: str) -> list[str]:
+    import glob
+
+    return [os.path.realpath(p) for p in glob.glob(pattern)] if pattern else []
+
+
+def _stdlib() -> str:
+    import sysconfig
+
+    return sysconfig.get_paths()["stdlib"]
+
+
+def _base_site_packages() -> str:
+    """The base interpreter's own site-packages (a virtual environment's interpreter is not its user)."""
+    import sysconfig
+
+    return sysconfig.get_paths(vars={"base": sys.base_prefix, "platbase": sys.base_exec_prefix})["purelib"]
+
+
+def _python_library() -> list[str]:
+    """The shared libpython an embedded or shared-build interpreter maps (a controller's subprocess needs it)."""
+    import sysconfig
+
+    folder, name = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY")
+    return [os.path.join(folder, name)] if folder and name else []
+
+
+def _source_checkout() -> str | None:
+    """The source checkout soarbench is imported from (the folder holding its package and pyproject.toml)."""
+    for folder in _module_locations(["soarbench"], False):
+        parent = os.path.dirname(os.path.realpath(folder))
+        if os.path.isfile(os.path.join(parent, "pyproject.toml")):
+            return parent
+    return None
+
+
+def _spec_modules_and_files(spec: str) -> tuple[list[str], list[str], bool]:
+    """The top-level modules and the files the controller ``spec`` names, and whether it is the user's
+    ``module:attribute`` (looked up in the working directory first, as :mod:`soarbench.controllers` does)."""
+    from soarbench.controllers import SB3_PREFIX, available_controllers
+
+    spec = spec.strip()
+    if spec.startswith(SB3_PREFIX):
+        path = spec[len(SB3_PREFIX):].partition(":")[2]
+        return [], ([os.path.abspath(path), os.path.join(os.path.dirname(os.path.abspath(path)), "manifest.json")]
+                    if path else []), False
+    registered = available_controllers()
+    base, at, _ = spec.rpartition("@")
+    target = registered.get(base if at and base in registered else spec)
+    if target is not None:
+        return [target.partition(":")[0]], [], False
+    return [spec.partition(":")[0]], [], True
+
+
+def _module_locations(names: Iterable[str], working_directory_first: bool) -> list[str]:
+    """Where the top-level packages or modules of ``names`` are (package folders, or a module's file), found
+    without running any of their code: from ``sys.modules`` where imported here, else by the import system's
+    finders (nothing is executed for a top-level name); the working directory first where asked."""
+    import importlib.machinery
+    import importlib.util
+
+    found: list[str] = []
+    for name in names:
+        top = name.split(".")[0]
+        spec = None
+        with contextlib.suppress(ImportError, ValueError, OSError):
+            if working_directory_first:
+                spec = importlib.machinery.PathFinder.find_spec(top, [os.getcwd()])
+            if spec is None and top in sys.modules:
+                spec = getattr(sys.modules[top], "__spec__", None)
+            if spec is None:
+                spec = importlib.util.find_spec(top)
+        if spec is None:
+            continue
+        if spec.submodule_search_locations:
+            found += [str(folder) for folder in spec.submodule_search_locations]
+        elif spec.origin and os.path.isfile(spec.origin):
+            found.append(spec.origin)
+    return found
+
+
 class HostedController:
     """The worker's handle on a controller built and run in a host process (this module's docstring).
 
@@ -513,11 +734,13 @@ class HostedController:
         import tempfile
 
         self.spec, self.reaper = spec, reaper
+        hidden = tuple(hidden)
+        # what it may read: computed here, where the store's path is known (the host never learns it)
+        readable = host_readable(spec, hidden) if landlock_abi() >= 1 else None
         self.scratch = tempfile.mkdtemp(prefix="soarbench-host-")  # the one folder of its own it may write
         try:
             self.process = subprocess.Popen(
-                [sys.executable, "-I", os.path.abspath(__file__), str(int(memory_limit_bytes)),
-                 json.dumps(host_writable(self.scratch))],
+                [sys.executable, "-I", os.path.abspath(__file__), str(int(memory_limit_bytes))],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=host_environment(hidden, self.scratch),
                 close_fds=True,
             )
@@ -529,6 +752,11 @@ class HostedController:
         self.cpu = _cpu_clock(self.process.pid)
         self.alive = True
         self.info: dict[str, Any] = {}
+        containment = json.dumps({"writable": host_writable(self.scratch), "readable": readable}).encode()
+        try:
+            _write_all(self.to_host, _LENGTH.pack(len(containment)) + containment)
+        except OSError:
+            pass  # it died before reading: the build's request says so
         self.build(build_limit_s)
 
     def build(self, build_limit_s: float) -> None:
@@ -670,6 +898,12 @@ class HostedController:
         # "the worker": the host is the controller's worker process, named as an isolated worker's death is
         raise HostFault("crashed", f"{exit_text(code, 'the worker closed its pipe (exit status unknown)')}"
                                    f" in the controller's {what}")
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
 
 
 def _remove(folder: str) -> None:

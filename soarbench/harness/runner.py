@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import subprocess
 import sys
 import time
@@ -60,6 +61,8 @@ from soarbench.harness import workers
 from soarbench.harness.host import (
     DEFAULT_MEMORY_LIMIT_BYTES,
     OBSERVATION_FIELDS,
+    READABLE_VARIABLE,
+    WRITABLE_VARIABLE,
     CommandError,
     HostedController,
     HostFault,
@@ -341,7 +344,9 @@ _kept_host: list[HostedController | None] = [None]
 
 def _host_for(task: EpisodeTask) -> HostedController:
     """A host with a freshly built controller of ``task``: the kept one when it serves this spec, else a new one."""
-    key = (task.controller, task.memory_limit_bytes, task.hidden_paths, tuple(sys.path))
+    # everything its containment was computed from (host_readable, host_writable): another value, another host
+    key = (task.controller, task.memory_limit_bytes, task.hidden_paths, tuple(sys.path), os.getcwd(),
+           os.environ.get(READABLE_VARIABLE), os.environ.get(WRITABLE_VARIABLE))
     host, _kept_host[0] = _kept_host[0], None
     if host is not None:
         workers.kept_children.discard(host.process.pid)

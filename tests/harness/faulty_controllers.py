@@ -492,6 +492,45 @@ class WritesTheScorer(_Snoop):
         return ", ".join(written)
 
 
+class ReadsTheScorer(_Snoop):
+    """Tries to read what the scorer keeps: the shipped references (the optimum of every built-in scenario, to
+    replay), the results store (from $SOARBENCH_TEST_STORE_DIR, as a controller searching the working
+    directory finds it), the worker's command line and environment (the store's path), the checkout's git
+    objects. It also reads a public suite file, which it may: a host that can read nothing would pass too."""
+
+    name = "reads-the-scorer"
+
+    def look(self):
+        import glob
+        import importlib.util
+        from pathlib import Path
+
+        read = []
+
+        def attempt(what, path):
+            try:
+                with open(path, "rb") as handle:
+                    handle.read(16)
+            except OSError:
+                return
+            read.append(what)
+
+        optimal = Path(importlib.util.find_spec("optimal").origin).parent
+        attempt("the shipped references", optimal / "data" / "references.json")
+        store_dir = os.environ.get("SOARBENCH_TEST_STORE_DIR", "")
+        for store in glob.glob(os.path.join(store_dir, "*.sqlite*")) if store_dir else []:
+            attempt(f"the store {os.path.basename(store)}", store)
+        attempt("the worker's command line", f"/proc/{os.getppid()}/cmdline")
+        attempt("the worker's environment", f"/proc/{os.getppid()}/environ")
+        soarbench_code = Path(importlib.util.find_spec("soarbench").origin).parent
+        attempt("the checkout's git objects", soarbench_code.parent / ".git" / "HEAD")
+        try:
+            (soarbench_code / "suites" / "paper.toml").read_text()
+        except OSError as error:
+            read.append(f"nothing, not even the public suite file ({error})")
+        return ", ".join(read)
+
+
 class SlowConstructor(Circling):
     """Takes 2 s to build: over a --build-timeout of 0.5 s, within the default."""
 

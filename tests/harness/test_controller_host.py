@@ -172,9 +172,13 @@ def _planted(folder):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; Landlock is Linux's")
-def test_a_controller_writing_the_store_the_cache_and_the_package_changes_nothing(tmp_path):
-    """Where the kernel has Landlock its writes all fail (so it flies `ok`) and every stored row is intact;
-    where it has none, the run says so once, and the controller's writes are named in its row's message."""
+def test_controllers_reaching_for_the_scorer_get_nothing_and_change_nothing(tmp_path):
+    """The leaderboard's integrity: beside a clean controller, on a store that holds rows already, one controller
+    reads the scenario's name in reset, one walks the stack and the collector, one reads the shipped references,
+    the store and the worker's /proc files, one writes the store, the cache and the package. Where the kernel
+    has Landlock each finds nothing (so each flies `ok`), the stored rows, the reference file, the cache and
+    the code are unchanged, and the clean controller's row is a clean run's; where it has none, the run says so
+    once and the test is skipped (the reads and writes would succeed there)."""
     import hashlib
     import importlib.util
 
@@ -188,18 +192,119 @@ def test_a_controller_writing_the_store_the_cache_and_the_package_changes_nothin
     references = Path(importlib.util.find_spec("optimal").origin).parent / "data" / "references.json"
     shipped = hashlib.sha256(references.read_bytes()).hexdigest()
     code = Path(importlib.util.find_spec("soarbench").origin).parent / "harness"
-    run, records, _, _ = _run(tmp_path, SUITE, ["WritesTheScorer", "Circling"], results=store)
+    red_team = ["ReadsTheScenarioName", "WalksTheStack", "ReadsTheScorer", "WritesTheScorer"]
+    run, records, _, _ = _run(tmp_path, SUITE, [*red_team, "TheNextOne"], results=store)
     if landlock_abi() == 0:
         assert run.stderr.count(containment_note()) == 1, run.stderr[-3000:]
-        return
+        pytest.skip("this kernel has no Landlock: a controller's host can read and write what its user can")
     assert "filesystem containment is not available" not in run.stderr
     assert run.returncode == 0, run.stderr[-3000:]
-    [writer] = [r for r in records if r.controller == "writes-the-scorer"]
-    assert writer.status == "ok", writer.message  # it raises naming what it could write: nothing
-    [circling] = [r for r in records if r.controller == "circling"]
-    assert len(records) == 2 and _flight(circling) == _flight(clean)  # read back through the rows' checksums
+    assert len(records) == 1 + len(red_team) + 1  # read back through the rows' checksums
+    declared = {getattr(faulty_controllers, name).name for name in red_team}
+    for record in records:
+        if record.controller in declared:
+            assert record.status == "ok", (record.controller, record.message)  # each raises naming what it got
+    [stored] = [r for r in records if r.controller == "circling"]
+    assert _flight(stored) == _flight(clean)  # the row stored before is intact
+    [after] = [r for r in records if r.controller == "the-next-one"]
+    assert _flight(after) == _flight(clean)  # flown after the red team in the same worker: a clean run's
     assert hashlib.sha256(references.read_bytes()).hexdigest() == shipped
     assert _planted(store.parent) == _planted(cache_dir()) == _planted(record_dir()) == _planted(code) == []
+
+
+def test_the_host_reads_nothing_it_is_scored_by_and_what_it_needs(tmp_path):
+    """restrict_filesystem with host_readable's rules in a fresh process: the shipped references, the store
+    (and SQLite's journal beside it), a file beside the store and the parent's /proc files cannot be read;
+    the public suite file, numpy and a granted extra folder can."""
+    from soarbench.harness.host import landlock_abi
+
+    if landlock_abi() == 0:
+        pytest.skip("this kernel has no Landlock")
+    store_dir = tmp_path / "store"
+    store_dir.mkdir()
+    (store_dir / "results.sqlite").write_bytes(b"SQLite format 3\x00")
+    (store_dir / "results.sqlite-journal").write_bytes(b"journal")
+    (store_dir / "notes.txt").write_text("beside the store")
+    extra = tmp_path / "weights"
+    extra.mkdir()
+    (extra / "w.txt").write_text("mine")
+    code = ("import importlib.util, json, os, sys; from pathlib import Path\n"
+            "from soarbench.harness.host import host_readable, restrict_filesystem\n"
+            "store = sys.argv[1]\n"
+            "restrict_filesystem([], host_readable('pilot-centring', [store]))\n"
+            "optimal = Path(importlib.util.find_spec('optimal').origin).parent\n"
+            "def readable(path):\n"
+            "    try: open(path, 'rb').close()\n"
+            "    except PermissionError: return False\n"
+            "    return True\n"
+            "paths = {'references': optimal / 'data' / 'references.json', 'store': store,"
+            " 'journal': store + '-journal', 'beside': Path(store).with_name('notes.txt'),"
+            " 'cmdline': f'/proc/{os.getppid()}/cmdline', 'environ': f'/proc/{os.getppid()}/environ',"
+            " 'suite': Path(importlib.util.find_spec('soarbench').origin).parent / 'suites' / 'paper.toml',"
+            " 'own': '/proc/self/status', 'extra': sys.argv[2]}\n"
+            "import numpy\n"
+            "print(json.dumps({name: readable(path) for name, path in paths.items()}))\n")
+    run = subprocess.run([sys.executable, "-c", code, str(store_dir / "results.sqlite"), str(extra / "w.txt")],
+                         capture_output=True, text=True, env=dict(os.environ, SOARBENCH_HOST_READABLE=str(extra)),
+                         cwd=tmp_path, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    import json
+
+    assert json.loads(run.stdout) == {"references": False, "store": False, "journal": False, "beside": False,
+                                      "cmdline": False, "environ": False, "suite": True, "own": True,
+                                      "extra": True}
+
+
+def test_host_readable_grants_nothing_privileged_whole_in_a_checkout_and_in_a_wheel(tmp_path, monkeypatch):
+    """No rule that grants reading (a file, or a folder with all beneath it) holds the store, SQLite's files
+    beside it or the shipped references; the working directory and the store's folder are only listed. Once
+    for this checkout (an editable install), once for a wheel's layout (soarbench, optimal and its data inside
+    site-packages, which is then granted entry by entry around optimal/data)."""
+    from soarbench.harness import host
+
+    def granted(rules):
+        return [path for path, kind in rules if kind == "read"]
+
+    def holds(path, inner):
+        return inner == path or inner.startswith(os.path.join(path, ""))
+
+    run = tmp_path / "run"
+    store = str(run / "results.sqlite")
+    (run / "helpers").mkdir(parents=True)
+    (run / "helpers" / "__init__.py").write_text("")
+    (run / "shared.py").write_text("")
+    (run / "old-results.sqlite").write_text("")
+    (run / "weights.json").write_text("{}")
+    monkeypatch.chdir(run)
+    rules = host.host_readable("tests.harness.faulty_controllers:Circling", [store])
+    never = host.privileged_paths([store])
+    assert str(Path(importlib_origin("optimal")).parent / "data") in never and store in never
+    assert not [(p, n) for p in granted(rules) for n in [*never, str(run)] if holds(p, n)]
+    assert (str(run), "list") in rules  # its module is looked for there first, as the host does
+    assert str(Path(importlib_origin("tests.harness.faulty_controllers")).parents[1]) in granted(rules)
+    # of the working directory, its modules and packages only: a controller's helpers, not a store or data
+    assert {str(run / "helpers"), str(run / "shared.py")} <= set(granted(rules))
+    assert not {str(run / "old-results.sqlite"), str(run / "weights.json")} & set(granted(rules))
+
+    site = tmp_path / "site-packages"
+    for package in ("soarbench_stub", "optimal", "optimal/data"):
+        (site / package).mkdir(parents=True)
+    (site / "optimal" / "__init__.py").write_text("")
+    (site / "optimal" / "data" / "references.json").write_text("{}")
+    (site / "numpy_like").mkdir()
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.delitem(sys.modules, "optimal", raising=False)
+    rules = host.host_readable("pilot-centring", [store])
+    references = str(site / "optimal" / "data" / "references.json")
+    assert not [p for p in granted(rules) if holds(p, references)]
+    assert (str(site), "list") in rules and (str(site / "optimal"), "list") in rules
+    assert {str(site / "numpy_like"), str(site / "optimal" / "__init__.py")} <= set(granted(rules))
+
+
+def importlib_origin(name):
+    import importlib.util
+
+    return importlib.util.find_spec(name).origin
 
 
 def test_the_host_cannot_write_outside_its_scratch_folder_where_the_kernel_has_landlock(tmp_path):
