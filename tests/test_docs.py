@@ -56,3 +56,21 @@ def test_the_readme_lists_every_observation_field_and_the_clipping():
     for field in dataclasses.fields(soarbench.Observation):
         assert f"`{field.name}`" in section, field.name
     assert "clipped" in section
+
+
+# the pages the README points to for what it leaves out (one topic each)
+GUIDE_PAGES = ("model", "running", "results", "controllers", "suite-format", "extending", "optimal")
+
+
+def test_the_readme_is_a_guide_and_points_to_every_guide_page():
+    assert len(README.splitlines()) <= 450  # a guide: field tables and long explanations live in docs/
+    for page in GUIDE_PAGES:
+        assert f"(docs/{page}.md)" in README, page
+
+
+def test_every_relative_link_of_the_guide_pages_is_in_the_repository():
+    for page in GUIDE_PAGES:
+        path = REPO / "docs" / f"{page}.md"
+        for target in re.findall(r"\]\(([^)#\s]+)\)", path.read_text(encoding="utf-8")):
+            if "://" not in target:
+                assert (path.parent / target).resolve().exists(), (page, target)

@@ -37,7 +37,7 @@ from soarbench.scenarios import (
     scenario_from_dict,
 )
 
-DOC = Path(__file__).resolve().parents[1] / "README.md"  # the suite format is documented there
+DOC = Path(__file__).resolve().parents[1] / "README.md"  # its first TOML block: the example suite of "Write a suite"
 
 # docs/spec.md section 1: what the paper found, per table
 FINDINGS = {
@@ -484,7 +484,7 @@ def _assert_suite_or_one_line_error(path: Path, content: str | bytes) -> None:
 
 
 def _assert_physical(entry) -> None:
-    """A loaded scenario lies within the physical ranges the README states (soarbench.ranges)."""
+    """A loaded scenario lies within the physical ranges a suite file is checked against (soarbench.ranges)."""
     scenario = entry.scenario
     start = scenario.start
     assert abs(start.x) <= 1e5 and abs(start.y) <= 1e5 and 0 < start.h <= 1e4 and 0 < start.airspeed <= 100

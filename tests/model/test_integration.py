@@ -1,4 +1,4 @@
-"""The fixed RK4 sub-step count is converged (the README quotes these tolerances)."""
+"""The fixed RK4 sub-step count is converged (docs/performance.md records the convergence study)."""
 
 import numpy as np
 import pytest
