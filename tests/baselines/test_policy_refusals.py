@@ -90,7 +90,8 @@ def test_run_refuses_a_damaged_policy_in_one_line_naming_the_file(tmp_path, dama
          "tests.harness.faulty_controllers:td3_from_test_policy", "--results", str(tmp_path / "r"),
          "--fidelity", "pointmass"],
         capture_output=True, text=True, cwd=REPO, timeout=600,
-        env=dict(os.environ, SOARBENCH_TEST_POLICY=str(manifest)))
+        # the controller reads a policy outside its module's folder: the host may read it only when told so
+        env=dict(os.environ, SOARBENCH_TEST_POLICY=str(manifest), SOARBENCH_HOST_READABLE=str(tmp_path)))
     _one_line(result, "actor.", field)
     assert not (tmp_path / "r").exists()
 
