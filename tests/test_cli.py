@@ -132,8 +132,10 @@ def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
 
 def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
     """Without an explicit version a learned controller is keyed by its weights' hash: retrained, it flies anew."""
-    weights = tmp_path / "policy.bin"
-    env = {"SOARBENCH_TEST_WEIGHTS": str(weights)}
+    (tmp_path / "weights").mkdir()
+    weights = tmp_path / "weights" / "policy.bin"
+    # the controller reads weights outside its module's folder: the host may read them only when told so
+    env = {"SOARBENCH_TEST_WEIGHTS": str(weights), "SOARBENCH_HOST_READABLE": str(weights.parent)}
     args = ("run", "--suite", "paper-t5", "--controller", "tests.harness.faulty_controllers:LearnedFromFile",
             "--results", str(tmp_path / "r"), "--fidelity", "pointmass")
     from soarbench.controllers import file_version
