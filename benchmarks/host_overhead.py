@@ -1,21 +1,38 @@
 """Cost of the controller host (issue 31): the paper suite's wall time, hosted against in-worker, in one run.
 
-Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3] [--out FILE.json]``
-(about a minute; no ``--quick``).
+Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3] [--repeats 3] [--out FILE]``
+(about ten minutes on 2 busy cores; no ``--quick``).
 For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x seed) is
-flown twice into fresh stores: with the controller in its host process (``run_tasks``' default) and with
-it in the episode worker beside the simulator (``hosted=False``, the path before the host, not isolated).
+flown ``--repeats`` times each way into fresh stores, the two ways alternating (so a change of the
+machine's load meets both): with the controller in its host process (``run_tasks``' default) and with it
+in the episode worker beside the simulator (``hosted=False``, the path before the host, not isolated).
 Both include worker start-up, the controller's build (and the host's start-up and imports), decisions,
-recording, metrics and the SQLite writes. The ratios, the host's start-up (bare, and with the controller
-built) and the per-decision round trip, with the machine's description (``_machine.py``), are printed and
-written to ``benchmarks/results/host_overhead.json``.
-The two stores' metrics are compared: the host must fly the same numbers.
+recording, metrics and the SQLite writes; a warm-up flight first writes the byte-code caches a host may
+not write. Kept: the medians of the wall time, of the CPU time (this process and every process it
+started, the hosts included: it is their subreaper and reaps them) and of the decisions' wall time in
+flight (the records' ``decision_time_ms`` x steps: the pipe's round trip where hosted), and whether
+every flight flew the same numbers (the host must).
+
+Where the time goes, per controller (``costs``): the host's start-up with the controller built
+(``host_start_s``) against building it in a process that has soarbench's harness imported, as a forked
+worker has (``in_worker_build_s``); one decision's round trip back to back (``round_trip_ms``) against the
+same ``act`` called here (``in_process_act_ms``); and the host's import time per top-level package
+(``python -X importtime``, self times summed: ``imports_s``). ``explained_overhead_s`` = the start-up's
+difference plus the in-flight decisions' difference per worker, beside the measured ``overhead_s``
+(median hosted minus median in-worker). On a machine with more runnable processes than cores each round
+trip also waits for the scheduler to run the host, then the worker: the in-flight decision times show it.
+Written through ``_machine.py`` to ``benchmarks/results/host_overhead.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import ctypes
+import os
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -24,81 +41,187 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import Recording  # noqa: E402
 
+from soarbench.harness import host as host_module  # noqa: E402
 from soarbench.harness.executors import controller_versions, run_tasks  # noqa: E402
-from soarbench.harness.host import HostedController  # noqa: E402
+from soarbench.harness.host import OBSERVATION_FIELDS, HostedController  # noqa: E402
 from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask  # noqa: E402
 from soarbench.harness.store import ResultStore  # noqa: E402
 from soarbench.scenarios import load_suite  # noqa: E402
 
+OBSERVATION = [0.0, 0.0, 0.5, 0.5, 0.5, 8.0, 100.0, -50.0, -50.0, 0.0, 0.0, 0.0, -0.5, -0.5, 1013.0]
+IN_WORKER_BUILD = ("import sys, time\nimport soarbench.harness.runner\n"  # what a forked worker has imported
+                   "from soarbench.controllers import make_controller\n"
+                   "start = time.perf_counter(); make_controller(sys.argv[1]); print(time.perf_counter() - start)")
 
-def _fly(tasks: list[EpisodeTask], jobs: int, hosted: bool, versions: dict[str, str]) -> tuple[float, dict]:
+
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of every descendant reaped so far."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _reap_strays(wait_s: float = 5.0) -> None:
+    """Reap the orphans this subreaper inherited (a worker's kept host, ended with it), so their CPU counts."""
+    until = time.monotonic() + wait_s
+    while time.monotonic() < until:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            time.sleep(0.02)
+
+
+def _fly(tasks: list[EpisodeTask], jobs: int, hosted: bool, versions: dict[str, str]) -> dict:
+    """One flight of ``tasks`` into a fresh store: wall and CPU seconds, the decisions' wall seconds (the
+    records' ``decision_time_ms``: the in-flight round trip where hosted), the numbers and the decisions."""
     with tempfile.TemporaryDirectory() as tmp, ResultStore(Path(tmp) / "r.sqlite") as store:
-        start = time.perf_counter()
+        cpu, start = _cpu_s(), time.perf_counter()
         run_tasks(tasks, store, jobs=jobs, versions=versions, hosted=hosted)
         wall = time.perf_counter() - start
-        gains = {(r.scenario_name, r.seed): (r.status, r.metrics.get("energy_gain_J_per_kg"))
-                 for r in store.records()}
-    return wall, gains
+        _reap_strays()
+        cpu = _cpu_s() - cpu
+        records = store.records()
+    steps = {r.key: round(r.metrics.get("duration_s", 0.0)) for r in records}  # one act per 1 s step
+    return {"wall": wall, "cpu": cpu, "decisions": sum(steps.values()),
+            "decision_wall": sum(r.metrics.get("decision_time_ms", 0.0) / 1e3 * steps[r.key] for r in records),
+            "numbers": {(r.scenario_name, r.seed): (r.status, r.metrics.get("energy_gain_J_per_kg"))
+                        for r in records}}
 
 
-def _start_up(spec: str, repeats: int = 3) -> dict[str, float]:
-    """Seconds to start a host and build ``spec`` in it; then to build a fresh object in the warm host; and
-    the median round trip of one decision (the observation out, the command back)."""
-    first, again, trips = [], [], []
-    observation = [0.0, 0.0, 0.5, 0.5, 0.5, 8.0, 100.0, -50.0, -50.0, 0.0, 0.0, 0.0, -0.5, -0.5, 1013.0]
+def _public_reset(host: HostedController) -> None:
+    from soarbench.controllers import PublicScenario
+    from soarbench.env import training_scenario
+
+    public = PublicScenario.of(training_scenario())
+    host.reset((public.horizon, public.min_altitude, public.min_airspeed, public.max_airspeed,
+                *public.start_values), dict(public.airframe_values), 60.0, 600.0)
+
+
+def _where_the_time_goes(spec: str, repeats: int = 3, acts: int = 2000) -> dict[str, float]:
+    """Start-up and per-decision costs of ``spec`` in a host and in a worker (this module's docstring)."""
+    from soarbench.controllers import Observation, PublicScenario, make_controller
+    from soarbench.env import training_scenario
+
+    starts, rebuilds, trips = [], [], []
     for _ in range(repeats):
         start = time.perf_counter()
         host = HostedController(spec, BUILD_WALL_LIMIT_S)
-        first.append(time.perf_counter() - start)
+        starts.append(time.perf_counter() - start)
         start = time.perf_counter()
         host.build(BUILD_WALL_LIMIT_S)
-        again.append(time.perf_counter() - start)
-        from soarbench.controllers import PublicScenario
-        from soarbench.env import training_scenario
-
-        public = PublicScenario.of(training_scenario())
-        host.reset((public.horizon, public.min_altitude, public.min_airspeed, public.max_airspeed,
-                    *public.start_values), dict(public.airframe_values), 60.0, 600.0)
-        for _ in range(200):
-            _, elapsed = host.act(observation, 60.0, 600.0, 0.0)
-            trips.append(elapsed)
+        rebuilds.append(time.perf_counter() - start)
+        _public_reset(host)
+        start = time.perf_counter()
+        for _ in range(acts):
+            host.act(OBSERVATION, 60.0, 600.0, 1.0)
+        trips.append((time.perf_counter() - start) / acts)
         host.close()
-    return {"start_and_build_s": statistics.median(first), "build_in_warm_host_s": statistics.median(again),
-            "decision_round_trip_ms": 1e3 * statistics.median(trips)}
+    builds = [float(subprocess.run([sys.executable, "-c", IN_WORKER_BUILD, spec], capture_output=True, text=True,
+                                   check=True).stdout.split()[-1]) for _ in range(repeats)]
+    controller = make_controller(spec)
+    controller.reset(PublicScenario.of(training_scenario()), 0)
+    observation = Observation(**dict(zip(OBSERVATION_FIELDS, OBSERVATION, strict=True)))
+    local = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(acts):
+            controller.act(observation)
+        local.append((time.perf_counter() - start) / acts)
+    return {"host_start_s": statistics.median(starts), "in_worker_build_s": statistics.median(builds),
+            "build_in_warm_host_s": statistics.median(rebuilds),
+            "round_trip_ms": 1e3 * statistics.median(trips), "in_process_act_ms": 1e3 * statistics.median(local)}
+
+
+def _host_imports(spec: str, top: int = 6) -> dict[str, float]:
+    """Seconds the host spends importing each top-level package while it builds ``spec`` (self times summed
+    over the package's modules, ``python -X importtime``), the ``top`` largest and the rest."""
+    log = tempfile.NamedTemporaryFile("w+", suffix=".txt", delete=False)
+    plain = subprocess.Popen
+
+    def with_importtime(args, *rest, **options):  # the host's command line, with -X importtime after python
+        options["stderr"] = log
+        return plain([args[0], "-X", "importtime", *args[1:]], *rest, **options)
+
+    host_module.subprocess.Popen = with_importtime  # type: ignore[assignment]
+    try:
+        HostedController(spec, BUILD_WALL_LIMIT_S).close()
+    finally:
+        host_module.subprocess.Popen = plain  # type: ignore[assignment]
+    totals: collections.Counter[str] = collections.Counter()
+    for line in Path(log.name).read_text().splitlines():
+        if line.startswith("import time:") and "|" in line:
+            fields = line.split("|")
+            if fields[0].split(":")[1].strip().isdigit():
+                totals[fields[2].strip().split(".")[0]] += int(fields[0].split(":")[1]) / 1e6
+    Path(log.name).unlink()
+    largest = dict(totals.most_common(top))
+    return {**largest, "other": sum(totals.values()) - sum(largest.values())}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--controllers", default="pilot-centring,td3")
     parser.add_argument("--fidelity", default="sixdof")
+    parser.add_argument("--repeats", type=int, default=3, help="flights of the suite each way (medians kept)")
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/host_overhead.json)")
     args = parser.parse_args()
     with Recording("host_overhead", out=args.out) as recording:
         recording.figures.update(_measure(args))
+    recording.notes.append("medians of the repeated flights; both ways alternate, the first way swapped each"
+                           " repeat; the load averages say how busy the machine was")
     recording.save()
 
 
 def _measure(args: argparse.Namespace) -> dict:
+    if sys.platform.startswith("linux"):  # the hosts a killed worker leaves become this process's to reap
+        ctypes.CDLL(None).prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
     suite = load_suite("paper")
-    results: dict = {"suite": suite.name, "fidelity": args.fidelity, "runs": []}
-    bare_start = time.perf_counter()
-    HostedController("tests.harness.faulty_controllers:Circling", BUILD_WALL_LIMIT_S).close()
-    results["bare_host_start_s"] = time.perf_counter() - bare_start
+    results: dict = {"suite": suite.name, "fidelity": args.fidelity, "repeats": args.repeats, "costs": {},
+                     "imports_s": {}}
+    bare = []
+    for _ in range(3):
+        start = time.perf_counter()
+        HostedController("tests.harness.faulty_controllers:Circling", BUILD_WALL_LIMIT_S).close()
+        bare.append(time.perf_counter() - start)
+    results["bare_host_start_s"] = statistics.median(bare)
+    runs = []
     for spec in args.controllers.split(","):
         tasks = [EpisodeTask(suite.name, scenario, spec, seed, args.fidelity)
                  for scenario, seeds in suite.entries for seed in seeds]
         versions = controller_versions([spec])
-        results[f"host_{spec}"] = _start_up(spec)
-        print(f"{spec}: {results[f'host_{spec}']}", flush=True)
+        _fly(tasks[:1], 1, False, versions)  # warm-up: byte code and compiled libraries written outside a host
+        costs = _where_the_time_goes(spec)
+        results["costs"][spec] = costs
+        results["imports_s"][spec] = _host_imports(spec)
         for jobs in (1, 2):
-            beside, beside_gains = _fly(tasks, jobs, False, versions)
-            hosted, hosted_gains = _fly(tasks, jobs, True, versions)
-            same = beside_gains == hosted_gains
-            row = {"controller": spec, "jobs": jobs, "episodes": len(tasks), "in_worker_s": beside,
-                   "hosted_s": hosted, "ratio": hosted / beside, "same_numbers": same}
-            results["runs"].append(row)
-            print(f"  -j {jobs}: {len(tasks)} episodes, in the worker {beside:6.2f} s, hosted {hosted:6.2f} s:"
-                  f" x{hosted / beside:.3f}; same numbers: {same}", flush=True)
+            flights: dict[bool, list[dict]] = {False: [], True: []}
+            for repeat in range(args.repeats):
+                for hosted in ((False, True) if repeat % 2 == 0 else (True, False)):
+                    flights[hosted].append(_fly(tasks, jobs, hosted, versions))
+
+            def median(hosted: bool, key: str, flights: dict[bool, list[dict]] = flights) -> float:
+                return statistics.median(flight[key] for flight in flights[hosted])
+
+            beside, hosted = median(False, "wall"), median(True, "wall")
+            decisions = (median(True, "decision_wall") - median(False, "decision_wall")) / jobs
+            explained = costs["host_start_s"] - costs["in_worker_build_s"] + decisions
+            row = {"controller": spec, "jobs": jobs, "episodes": len(tasks), "decisions": flights[True][0]["decisions"],
+                   "in_worker_s": beside, "hosted_s": hosted, "ratio": hosted / beside, "overhead_s": hosted - beside,
+                   "in_worker_cpu_s": median(False, "cpu"), "hosted_cpu_s": median(True, "cpu"),
+                   "cpu_ratio": median(True, "cpu") / median(False, "cpu"),
+                   "decisions_in_worker_s": median(False, "decision_wall"),
+                   "decisions_hosted_s": median(True, "decision_wall"), "explained_overhead_s": explained,
+                   "in_worker_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[False]),
+                   "hosted_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[True]),
+                   "same_numbers": all(f["numbers"] == flights[False][0]["numbers"]
+                                       for f in flights[False] + flights[True])}
+            runs.append(row)
+            print(f"{spec} -j {jobs}: in the worker {beside:6.2f} s, hosted {hosted:6.2f} s: x{hosted / beside:.3f}"
+                  f" (explained {explained:.2f} s; CPU x{row['cpu_ratio']:.3f}); same numbers: {row['same_numbers']}",
+                  flush=True)
+        print(f"{spec}: {costs}", flush=True)
+    results["runs"] = runs
     return results
 
 
