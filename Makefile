@@ -27,7 +27,7 @@ test-fast: $(STAMP)
 
 # The main job: the paper suite with every registered non-expensive controller, its optimal-control
 # references (shipped with soarbench: each re-flown through the simulator and checked; nothing is solved, and
-# what is not shipped yet is listed), the comparison report. README "Quick start" has the measured times.
+# what is not shipped yet is listed), the comparison report. docs/performance.md has the measured times.
 bench: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all --results results -j 2
 	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results --shipped-only
