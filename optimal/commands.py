@@ -118,7 +118,7 @@ def optimal(
     if openmp is None:
         openmp = parallel_nodes_by_default(jobs, executor)
     if verify:
-        _verify(entries, names, starts, shipped_file, openmp)
+        _verify(entries, names, starts, shipped_file, openmp, search_budget)
         return
     store = open_store(results, create=True)
     total = len(plan(entries, names, starts, search_budget))
@@ -243,7 +243,7 @@ def parallel_nodes_by_default(jobs: int, executor: str, cores: int | None = None
     return jobs == 1 and executor == "local" and cores > 1
 
 
-def _verify(entries, names, starts, shipped_file, openmp) -> None:
+def _verify(entries, names, starts, shipped_file, openmp, search_budget) -> None:
     """``--verify``: a table of fresh solve vs shipped energy per shipped reference; exit 1 on a disagreement."""
     from rich.table import Table
 
@@ -262,7 +262,8 @@ def _verify(entries, names, starts, shipped_file, openmp) -> None:
         table.add_row(v.reference, v.scenario_name, "any" if v.seed is None else str(v.seed), show(v.shipped),
                       show(v.solved), v.verdict)
 
-    done = verify_shipped(entries, names, starts, shipped_file, on_task=report, openmp=openmp, progress=PROGRESS_EVERY)
+    done = verify_shipped(entries, names, starts, shipped_file, on_task=report, openmp=openmp, progress=PROGRESS_EVERY,
+                          search_budget=search_budget)
     if not done:
         fail("--verify: no shipped reference of these scenarios (nothing to compare); run soarbench optimal")
     console.print(table)

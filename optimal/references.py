@@ -284,9 +284,10 @@ def _thermal_label(result: SearchResult) -> str:
 
 
 def search_note(found: Sequence[SearchResult]) -> str:
-    """One line of evidence: each search's family, budget, seed, best flight and cost."""
+    """One line of evidence: each search's family, budget, seed, best flight and flights flown (no seconds:
+    a stored note is the same for the same solve, so an export writes the same bytes)."""
     parts = [f"{r.family}{_thermal_label(r)} {r.energy_gain_J_per_kg:+.1f} J/kg"
-             f"{'' if r.survived else ' ended at a limit'} in {r.flights} flights ({r.wall_s:.0f} s)" for r in found]
+             f"{'' if r.survived else ' ended at a limit'} in {r.flights} flights" for r in found]
     return (f"global search (differential evolution, seed {SEARCH_SEED}, {SEARCH_BUDGET} flights per run): "
             + ("; ".join(parts) if parts else "none"))
 
@@ -1041,7 +1042,8 @@ class Verification:
 def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Sequence[str],
                    starts: int = 2, shipped: str | Path = SHIPPED_FILE,
                    on_task: Callable[[Verification], None] | None = None,
-                   openmp: bool = False, progress: int = 0) -> list[Verification]:
+                   openmp: bool = False, progress: int = 0,
+                   search_budget: int = SEARCH_BUDGET) -> list[Verification]:
     """Solve every shipped reference of ``entries`` again from scratch and compare it with the file.
 
     A fresh solve agrees when it is within the file's stored relative tolerance of the shipped energy.
@@ -1076,9 +1078,10 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
                                         warm_commands=warm.commands if warm is not None and warm.ok else ())
             with _reported(shown, progress):
                 if warm is not None and warm.ok:
-                    result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp)
+                    result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp,
+                                                search_budget=search_budget)
                 else:
-                    result, _ = solve_interface(flight, starts, openmp=openmp)
+                    result, _ = solve_interface(flight, starts, openmp=openmp, search_budget=search_budget)
         if result is None:
             with _reported(dataclasses.replace(task, openmp=_parallel_nodes(flight, openmp)), progress):
                 result = airframe_optimal(flight, starts, openmp=_parallel_nodes(flight, openmp))

@@ -125,7 +125,7 @@ def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
     for flight in (calm, gusty.with_seed(0)):
         with pytest.raises(KeyboardInterrupt):
             if reference == INTERFACE:
-                references.solve_interface(flight, 1, openmp=True)
+                references.solve_interface(flight, 1, openmp=True, search_budget=0)  # the NLP's choice only
             else:
                 task = ReferenceTask(flight, AIRFRAME, 0, (("s", 0, flight.name),), openmp=True)
                 references._airframe_records(task, flight)

@@ -77,14 +77,14 @@ def test_a_solve_prints_its_estimate_then_ipopt_progress_and_no_openmp_warning(t
 
 def test_where_the_nodes_really_run_serially_one_line_says_so(tmp_path):
     """Without compiling (CasADi's virtual machine, built without OpenMP) the nodes do run one after another."""
-    result = solve_eight_seconds(tmp_path, "--openmp", SOARBENCH_NO_COMPILE="1")
+    result = solve_eight_seconds(tmp_path, "--openmp", "--search-budget", "200", SOARBENCH_NO_COMPILE="1")
     assert result.returncode == 0, result.stderr
     assert "WITH_OPENMP" not in result.stderr + result.stdout
     notes = [line for line in result.stderr.splitlines() if "not in parallel" in line]
     assert len(notes) == 1 and "virtual machine" in notes[0], result.stderr
-    # the global search runs first (the default budget): the estimate counts it, each search says what it found,
+    # the global search runs first: the estimate counts it, each search says what it found,
     # and its best flight is IPOPT's first start, one more than --starts 1
-    assert re.search(r"\(2 starts x .*; first 2 global searches of 3000 flights, ", result.stdout)
+    assert re.search(r"\(2 starts x .*; first 2 global searches of 200 flights, ", result.stdout)
     assert re.search(r"global search orbit about thermal 0: \+\d+\.\d J/kg, \d+ flights", result.stdout)
     assert re.search(r"start 1/2 \(search-(orbit|segments)\)", result.stdout)
 

@@ -354,7 +354,7 @@ def solved_family(tmp_path_factory):
     start each; a warm start is one more)."""
     with ResultStore(tmp_path_factory.mktemp("family") / "r.sqlite") as store:
         summary = run_references([("m", SHORT, [0]), ("m", SHORT.mirrored(), [0]), ("w", STRONGER, [0])],
-                                 store, [INTERFACE], starts=1)
+                                 store, [INTERFACE], starts=1, search_budget=200)
         records = {r.scenario_name: r for r in store.records(with_trajectories=True)}
     return summary, records
 

@@ -18,12 +18,13 @@ from soarbench.scenarios import list_suites, load_suite
 from tests.optimal.test_references import SHORT
 
 SUITE = [("tiny", SHORT, [0, 1])]
+SEARCH = 200  # flights per global search before IPOPT: enough to test the pipeline, quick
 
 
 def _solve_and_export(folder, shipped=None):
     with ResultStore(folder / "r.sqlite") as store:
         # one interface start (the pilot-centring flight) keeps this quick; the airframe NLP needs both
-        summary = run_references(SUITE, store, [INTERFACE], starts=1, shipped=shipped)
+        summary = run_references(SUITE, store, [INTERFACE], starts=1, shipped=shipped, search_budget=SEARCH)
         airframe = run_references(SUITE, store, [AIRFRAME], starts=2, shipped=shipped)
         summary = dataclasses.replace(summary, solved=summary.solved + airframe.solved,
                                       shipped=summary.shipped + airframe.shipped,
@@ -169,7 +170,7 @@ def test_verify_agrees_with_a_file_written_from_the_same_solves(solved):
     from optimal.references import verify_shipped
 
     _, _, path = solved
-    (outcome,) = verify_shipped(SUITE, [INTERFACE], starts=1, shipped=path)
+    (outcome,) = verify_shipped(SUITE, [INTERFACE], starts=1, shipped=path, search_budget=SEARCH)
     assert outcome.agrees and outcome.verdict.startswith("agrees"), outcome.verdict
     assert outcome.solved == pytest.approx(outcome.shipped, rel=1e-9)  # the same solve, the same machine
 
