@@ -157,6 +157,12 @@ def test_general_suite_tags_and_coverage():
                     winds[0].north, winds[0].east):
                 drifting += 1
     assert drifting >= 2
+    # where turbulence blows in a mean wind with a drifting thermal, the frozen field moves with the air too
+    for s in suite.scenarios:
+        winds = [c for c in s.air.components if isinstance(c, MeanWind)]
+        for c in s.air.components:
+            if winds and isinstance(c, DrydenTurbulence):
+                assert (c.drift_north, c.drift_east) == (winds[0].north, winds[0].east), s.name
     assert len({(s.start.x, s.start.y) for s in suite.scenarios}) >= 10
     assert len({s.start.heading for s in suite.scenarios}) >= 3
     # deterministic: a second load gives equal scenarios
