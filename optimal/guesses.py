@@ -42,13 +42,14 @@ from soarbench.model.frames import body_to_ned
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
 from soarbench.scenarios import Scenario
 
+log = logging.getLogger(__name__)
+
 # Course-loop gain (rad of bank per rad of course error) and vector-field gain k [C]: a firm but
 # not saturating response for a glider at ~8 m/s; the guesses only need to reach and hold the orbit.
 # Registered controllers whose own flights join the pool [C]: the reference then starts from the best
 # flight any of them knows, so wherever the NLP converges it is at least as good as they are.
 GUESS_CONTROLLERS = ("pilot-centring", "td3", "optimised-td3")
 COURSE_GAIN = 1.2
-log = logging.getLogger(__name__)
 FIELD_GAIN = 2.0
 
 

@@ -279,17 +279,21 @@ def global_search(flight: Scenario, budget: int = SEARCH_BUDGET) -> list[SearchR
     return found
 
 
-def _thermal_label(result: SearchResult) -> str:
-    return f" (thermal {result.settings['thermal']})" if result.family == "orbit" else ""
+def _found(result: SearchResult) -> str:
+    """'orbit (thermal 0) +879.6 J/kg in 2983 flights': what one search found, for the stored note."""
+    thermal = f" (thermal {result.settings['thermal']})" if result.family == "orbit" else ""
+    ended = "" if result.survived else " ended at a limit"
+    return f"{result.family}{thermal} {result.energy_gain_J_per_kg:+.1f} J/kg{ended} in {result.flights} flights"
 
 
 def search_note(found: Sequence[SearchResult]) -> str:
     """One line of evidence: each search's family, budget, seed, best flight and flights flown (no seconds:
     a stored note is the same for the same solve, so an export writes the same bytes)."""
-    parts = [f"{r.family}{_thermal_label(r)} {r.energy_gain_J_per_kg:+.1f} J/kg"
-             f"{'' if r.survived else ' ended at a limit'} in {r.flights} flights" for r in found]
-    return (f"global search (differential evolution, seed {SEARCH_SEED}, {SEARCH_BUDGET} flights per run): "
-            + ("; ".join(parts) if parts else "none"))
+    if not found:
+        return "global search: none (--search-budget 0)"
+    budgets = ", ".join(sorted({str(r.settings["budget"]) for r in found}))
+    return (f"global search (differential evolution, seed {SEARCH_SEED}, {budgets} flights per run): "
+            + "; ".join(_found(r) for r in found))
 
 
 def search_result(flight: Scenario, best: SearchResult, outcomes: Sequence, note: str) -> ReferenceResult:
