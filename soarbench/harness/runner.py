@@ -127,24 +127,23 @@ MAX_MEMORY_LIMIT_GIB = 1024.0
 
 def check_memory_limit(value: object) -> int:
     """``value`` GiB as the controller host's address-space limit in bytes, or ValueError naming --memory-limit."""
-    try:
-        gib = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        gib = math.nan
-    if isinstance(value, bool) or not (math.isfinite(gib) and 0.0 < gib <= MAX_MEMORY_LIMIT_GIB):
-        raise ValueError(f"--memory-limit must be a number of GiB in (0, {MAX_MEMORY_LIMIT_GIB:g}], got {value!r}")
-    return int(gib * (1 << 30))
+    return int(_positive_at_most("--memory-limit", value, MAX_MEMORY_LIMIT_GIB, "GiB") * (1 << 30))
 
 
 def check_build_timeout(value: object) -> float:
     """``value`` as the wall seconds a controller's construction may take, or ValueError naming --build-timeout."""
+    return _positive_at_most("--build-timeout", value, MAX_BUILD_LIMIT_S, "seconds")
+
+
+def _positive_at_most(option: str, value: object, most: float, unit: str) -> float:
+    """``value`` as a float in (0, ``most``] (a bool is refused), or ValueError naming ``option`` and the range."""
     try:
-        seconds = float(value)  # type: ignore[arg-type]
+        number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError, OverflowError):
-        seconds = math.nan
-    if isinstance(value, bool) or not (math.isfinite(seconds) and 0.0 < seconds <= MAX_BUILD_LIMIT_S):
-        raise ValueError(f"--build-timeout must be a number of seconds in (0, {MAX_BUILD_LIMIT_S:g}], got {value!r}")
-    return seconds
+        number = math.nan
+    if isinstance(value, bool) or not (math.isfinite(number) and 0.0 < number <= most):
+        raise ValueError(f"{option} must be a number of {unit} in (0, {most:g}], got {value!r}")
+    return number
 
 
 @dataclass(frozen=True)
