@@ -50,7 +50,7 @@ from optimal.interface import interface_optimal
 from optimal.references import INTERFACE, mirror_result, plan, shipped_key
 from optimal.shipped import load_entries, result_of
 from soarbench.model.plant import Fidelity, make_plant
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 def timed(function, *args, **kwargs):
@@ -189,7 +189,7 @@ def airframe_parallel(scenario, rounds: int = 1) -> None:
 def warm_start() -> None:
     """paper-t4 w_max = 7: two cold starts against the warm start from w_max = 8's shipped optimum.
 
-    ``soarbench optimal`` flies both (a warm start is one start more: :func:`optimal.guesses.with_cold_starts`),
+    ``soarbench optimal`` flies both (a warm start is one start more: :func:`optimal.references.solve_interface`),
     so its solve costs their sum and gains the better of the two; the warm start alone is timed here to
     show what it would save where it is enough."""
     from optimal.references import _flown_guess

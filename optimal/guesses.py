@@ -302,23 +302,9 @@ def point_mass_path(plant: Plant, scenario: Scenario, commands: np.ndarray,
     return path, controls
 
 
-def with_cold_starts(first: Guess, pool: list[Guess], count: int) -> list[Guess]:
-    """``first`` (a known optimum flown here), then the ``count`` starts a cold multi-start takes from
-    ``pool`` (:func:`pick_starts`). A solved neighbour's optimum (a warm start) is one start more; through
-    turbulence the flight's own mean-air optimum takes the place of one (``count`` = starts - 1).
-
-    A warm start continues from a neighbouring optimum, often in a fraction of the iterations
-    (paper-t4 w_max = 7 from w_max = 8's optimum: 37 iterations, the same 5638.4 J/kg that two cold
-    starts reached in 272). But it may continue the neighbour's poorer optimum: paper-t4 solved up from
-    w_max = 2 with the warm start alone ended 0.2-0.9 % below the cold optima at w_max = 3-8, and with
-    one cold start beside it still 0.2-0.8 % below at w_max = 3-4 (README). With the whole cold
-    multi-start beside it, a warm start can only raise a reference above the one solved without it.
-    """
-    return [first, *pick_starts(pool, count)]
-
-
 def pick_starts(guesses: list[Guess], count: int) -> list[Guess]:
-    """The ``count`` best guesses, alternating turn directions so that both are always tried."""
+    """The first ``count`` of ``guesses`` (best first, as :func:`candidate_guesses` sorts them), alternating
+    turn directions so that both are always tried."""
     by_direction: dict[int, list[Guess]] = {}
     for guess in guesses:
         by_direction.setdefault(guess.direction, []).append(guess)

@@ -27,8 +27,8 @@ Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its
 mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
 flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
 that one is solved, its optimum is flown here as one start more, before the cold multi-start's
-simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.with_cold_starts`),
-so it can only raise the reference above the one solved without it. A flight waits for the solve it
+simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.pick_starts`), so it
+can only raise the reference above the one solved without it. A flight waits for the solve it
 starts from, so the result does not depend on how many jobs run or on a run being resumed.
 """
 
@@ -137,7 +137,7 @@ class ReferenceTask:
     mirror_commands: tuple[tuple[float, float], ...] = ()
     mirror_energy: float = math.nan
     # interface only: the optimal commands of the nearest solved scenario of the run (:func:`neighbours`),
-    # flown here as a warm start (:func:`optimal.guesses.with_cold_starts`), and that scenario's name
+    # flown here as a warm start (one start more: :func:`solve_interface`), and that scenario's name
     warm_commands: tuple[tuple[float, float], ...] = ()
     warm_name: str = ""
     # evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same numbers, ~0.57x
@@ -318,7 +318,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
 
     First :func:`global_search` (``search_budget`` flights per run; 0: none); its best surviving flight is
     IPOPT's first start (the polish), then ``warm_commands`` (the optimum of ``warm_name``) flown here, if
-    given, then ``starts`` simple flights (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no
+    given, then ``starts`` simple flights (:func:`optimal.guesses.pick_starts`). Through turbulence (no
     neighbour: :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
     air (:func:`mean_air_optimum`), designed as a start for that flight. Where no IPOPT start ends above the
     search's flight, that flight is the reference. ``openmp``: the nodes in parallel
@@ -344,6 +344,8 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
             chosen.append(_flown_guess(flight, calm, "mean-air-optimum"))
             known = True
             starts -= 1  # in place of one simple flight
+    # a warm start only adds to the cold multi-start: solved up from w_max = 2 with warm starts alone,
+    # paper-t4 followed a poorer optimum (0.2-0.9 % below the cold optima at w_max = 3-8)
     cold = pick_starts(candidate_guesses(plant, flight), max(starts, 0 if chosen else 1))
     result = interface_optimal(flight, [*chosen, *cold], openmp=parallel)
     note = search_note(found)

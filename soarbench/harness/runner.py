@@ -113,13 +113,7 @@ def wall_limit(budget_s: float) -> float:
 
 def check_time_budget(value: object) -> float:
     """``value`` as a per-decision budget in s, or ValueError naming --time-budget and the range."""
-    try:
-        budget = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        budget = math.nan
-    if not (math.isfinite(budget) and 0.0 < budget <= MAX_TIME_BUDGET_S):
-        raise ValueError(f"--time-budget must be a number of seconds in (0, {MAX_TIME_BUDGET_S:g}], got {value!r}")
-    return budget
+    return _positive_at_most("--time-budget", value, MAX_TIME_BUDGET_S, "seconds")
 
 
 MAX_MEMORY_LIMIT_GIB = 1024.0

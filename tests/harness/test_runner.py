@@ -9,7 +9,13 @@ from soarbench.atmosphere import Air, BellThermal
 from soarbench.env import training_scenario
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.records import Status
-from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.harness.runner import (
+    EpisodeTask,
+    check_build_timeout,
+    check_memory_limit,
+    check_time_budget,
+    run_episode,
+)
 from soarbench.scenarios import Scenario, StartState
 
 HELPERS = "tests.harness.faulty_controllers"
@@ -136,3 +142,13 @@ def test_a_controller_whose_constructor_hangs_or_dies_is_one_error_not_a_run_tha
     isolated = controller_versions(["wings-level", "pilot-centring"], build_limit_s=60.0)
     assert isolated == {name: controller_version(make_controller(name)) for name in ("wings-level", "pilot-centring")}
     assert isolated == controller_versions(["pilot-centring", "wings-level"])  # built here: the same versions
+
+
+@pytest.mark.parametrize("check, option", [(check_time_budget, "--time-budget"), (check_memory_limit, "--memory-limit"),
+                                           (check_build_timeout, "--build-timeout")])
+def test_limits_refuse_booleans_zero_and_non_numbers_naming_the_option(check, option):
+    # True would pass float() as 1.0: a limit is a number, never a switch
+    for bad in (True, False, 0, -1.0, math.nan, math.inf, "fast", None, 1e9):
+        with pytest.raises(ValueError, match=f"^{option} must be a number of "):
+            check(bad)
+    assert check(0.5) > 0

@@ -24,7 +24,8 @@ from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.harness.store import ResultStore
 from soarbench.model.plant import READING_NAMES, Fidelity, make_plant
-from soarbench.scenarios import Scenario, StartState, load_suite
+from soarbench.scenarios import Scenario, StartState
+from soarbench.suites import load_suite
 
 # A short round-thermal flight: 30 s from 40 m off the centre of a 4 m/s, R = 50 m bell thermal.
 SHORT = Scenario("short-round", air=Air((BellThermal(w_max=4.0, radius=50.0),)),
@@ -408,20 +409,15 @@ def _guess(label: str, gain: float, feasible: bool = True, direction: int = 1):
     return Guess(label, direction, np.zeros((2, 3)), np.zeros((14, 4)), np.array([0.0, 0.0, 0.0, gain]), feasible)
 
 
-def test_a_warm_start_is_one_start_more_beside_the_whole_cold_multi_start():
-    from optimal.guesses import pick_starts, with_cold_starts
+def test_cold_starts_alternate_turn_directions_in_the_order_given():
+    from optimal.guesses import pick_starts
 
-    pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("crash", 900.0, False)]
-    # even a warm start better than every simple flight has the cold multi-start beside it: a sweep
-    # solved from warm starts alone followed a poorer optimum (paper-t4), so a warm start only adds
-    warm = _guess("warm-neighbour", 600.0)
-    for count in (1, 2, 3):
-        chosen = with_cold_starts(warm, pool, count)
-        assert chosen[0] is warm and chosen[1:] == pick_starts(pool, count)
-    assert [g.label for g in with_cold_starts(warm, pool, 2)] == ["warm-neighbour", "circling-R", "circling-L"]
-    # a weaker or infeasible warm start is tried too: IPOPT may climb from it
-    infeasible = _guess("warm-neighbour", 300.0, feasible=False)
-    assert [g.label for g in with_cold_starts(infeasible, pool, 1)] == ["warm-neighbour", "circling-R"]
+    pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("steep-R", 450.0),
+            _guess("steep-L", 300.0, direction=-1)]
+    assert [g.label for g in pick_starts(pool, 1)] == ["circling-R"]
+    # the second start turns the other way even where a same-direction flight gains more
+    assert [g.label for g in pick_starts(pool, 2)] == ["circling-R", "circling-L"]
+    assert [g.label for g in pick_starts(pool, 4)] == ["circling-R", "circling-L", "steep-R", "steep-L"]
 
 
 def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
