@@ -32,8 +32,9 @@ covers where, and what it does not: docs/decisions/0008-controller-containment.m
   soarbench and the controller's own module, the system's libraries; ``$SOARBENCH_HOST_READABLE`` adds
   more), never the results store, the shipped references (:func:`privileged_paths`) or another process's
   ``/proc`` files (the store's path is in the worker's command line). Landlock also keeps the host from
-  ptracing any process outside it (the worker, the run) and, with ABI 6, from signalling them or reaching
-  their abstract unix sockets. Where the kernel has no Landlock, ``soarbench run`` says so once
+  ptracing any process outside it (the worker, the run), with ABI 4 from any TCP connection or listening
+  port (the shipped references are public on the web), and with ABI 6 from signalling processes outside or
+  reaching their abstract unix sockets. Where the kernel has no Landlock, ``soarbench run`` says so once
   (:func:`containment_note`).
 * as root, every capability is dropped (the bounding set too), so the host cannot load a kernel module,
   remount, or raise its limits again.
@@ -255,6 +256,7 @@ _LANDLOCK_CREATE_RULESET_VERSION, _LANDLOCK_RULE_PATH_BENEATH = 1, 1
 _FS_EXECUTE, _FS_WRITE_FILE, _FS_READ_FILE, _FS_READ_DIR = 1 << 0, 1 << 1, 1 << 2, 1 << 3
 _FS_WRITES_ABI1 = sum(1 << bit for bit in (1, *range(4, 13)))  # write, remove and make every kind of file
 _FS_REFER, _FS_TRUNCATE, _FS_IOCTL_DEV = 1 << 13, 1 << 14, 1 << 15  # ABI 2, 3, 5
+_NET_BIND_TCP, _NET_CONNECT_TCP = 1 << 0, 1 << 1  # ABI 4
 _SCOPE_ABSTRACT_UNIX_SOCKET, _SCOPE_SIGNAL = 1 << 0, 1 << 1  # ABI 6
 _PR_SET_NO_NEW_PRIVS, _PR_CAPBSET_DROP, _PR_CAP_AMBIENT, _PR_CAP_AMBIENT_CLEAR_ALL = 38, 24, 47, 4
 _LINUX_CAPABILITY_VERSION_3 = 0x20080522
@@ -330,7 +332,8 @@ def limit_processes(margin: int) -> int | None:
 
 def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str]] | None = None) -> int:
     """Landlock this process (and everything it starts): writes only beneath ``writable`` and to the devices of
-    :data:`WRITABLE_DEVICES`; with ABI 6, no signals to and no abstract unix sockets of processes outside.
+    :data:`WRITABLE_DEVICES`; with ABI 4, no TCP connection or listening port at all (UDP is beyond Landlock);
+    with ABI 6, no signals to and no abstract unix sockets of processes outside.
 
     ``readable``: ``(path, kind)`` pairs, the only places it may then read and execute (:func:`host_readable`):
     kind ``"read"`` a file, or a folder with everything beneath it; ``"list"`` a folder's names (and those of
@@ -346,6 +349,9 @@ def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str
     reads = _FS_READ_FILE | _FS_READ_DIR | _FS_EXECUTE if readable is not None else 0
     handled = _FS_WRITES_ABI1 | (_FS_REFER if abi >= 2 else 0) | (_FS_TRUNCATE if abi >= 3 else 0) \
         | (_FS_IOCTL_DEV if abi >= 5 else 0) | reads
+    # a controller needs no network: TCP handled with no rule granting it is refused (EACCES), so a host
+    # reaches no copy of the truth (the shipped references are public on the web, a server beside the run) [C]
+    network = _NET_BIND_TCP | _NET_CONNECT_TCP if abi >= 4 else 0
     scoped = _SCOPE_ABSTRACT_UNIX_SOCKET | _SCOPE_SIGNAL if abi >= 6 else 0
 
     class RulesetAttr(ctypes.Structure):
@@ -366,7 +372,7 @@ def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str
 
     # the struct as long as this ABI knows it: the kernel refuses fields it does not know unless they are 0
     size = 8 if abi < 4 else 16 if abi < 6 else 24
-    attr = RulesetAttr(handled, 0, scoped)
+    attr = RulesetAttr(handled, network, scoped)
     ruleset = check(libc.syscall(_LANDLOCK_CREATE_RULESET, ctypes.byref(attr), ctypes.c_size_t(size),
                                  ctypes.c_uint32(0)), "landlock_create_ruleset")
     try:

@@ -212,6 +212,38 @@ def test_controllers_reaching_for_the_scorer_get_nothing_and_change_nothing(tmp_
     assert _planted(store.parent) == _planted(cache_dir()) == _planted(record_dir()) == _planted(code) == []
 
 
+def test_the_host_opens_no_tcp_connection_and_no_listening_port():
+    """With Landlock ABI 4 a restricted process can neither connect to a TCP port that a process outside it
+    listens on (the same connection succeeds before the restriction) nor bind one of its own."""
+    import socket
+
+    from soarbench.harness.host import landlock_abi
+
+    if landlock_abi() < 4:
+        pytest.skip("this kernel's Landlock has no network rules (ABI 4)")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(4)
+        port = listener.getsockname()[1]
+        code = ("import socket, sys\n"
+                "from soarbench.harness.host import restrict_filesystem\n"
+                "def connects():\n"
+                "    try: socket.create_connection(('127.0.0.1', int(sys.argv[1])), timeout=5).close()\n"
+                "    except PermissionError: return False\n"
+                "    return True\n"
+                "def binds():\n"
+                "    try:\n"
+                "        with socket.socket() as s: s.bind(('127.0.0.1', 0))\n"
+                "    except PermissionError: return False\n"
+                "    return True\n"
+                "before = connects()\n"
+                "restrict_filesystem([])\n"
+                "print(before, connects(), binds())\n")
+        done = subprocess.run([sys.executable, "-c", code, str(port)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["True", "False", "False"]
+
+
 def test_the_host_reads_nothing_it_is_scored_by_and_what_it_needs(tmp_path):
     """restrict_filesystem with host_readable's rules in a fresh process: the shipped references, the store
     (and SQLite's journal beside it), a file beside the store and the parent's /proc files cannot be read;
