@@ -46,7 +46,7 @@ from soarbench.harness.executors import controller_versions, run_tasks  # noqa: 
 from soarbench.harness.host import OBSERVATION_FIELDS, HostedController  # noqa: E402
 from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask  # noqa: E402
 from soarbench.harness.store import ResultStore  # noqa: E402
-from soarbench.scenarios import load_suite  # noqa: E402
+from soarbench.suites import load_suite  # noqa: E402
 
 OBSERVATION = [0.0, 0.0, 0.5, 0.5, 0.5, 8.0, 100.0, -50.0, -50.0, 0.0, 0.0, 0.0, -0.5, -0.5, 1013.0]
 IN_WORKER_BUILD = ("import sys, time\nimport soarbench.harness.runner\n"  # what a forked worker has imported

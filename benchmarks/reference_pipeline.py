@@ -23,7 +23,8 @@ from pathlib import Path
 
 from optimal.references import SEARCH_BUDGET, solve_interface
 from soarbench.atmosphere import Air, BellThermal
-from soarbench.scenarios import Scenario, StartState, load_suite
+from soarbench.scenarios import Scenario, StartState
+from soarbench.suites import load_suite
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _machine import Recording  # noqa: E402  (benchmarks/ is not a package)

@@ -23,7 +23,7 @@ from _machine import Recording  # noqa: E402
 from optimal.interface import fly_commands
 from optimal.search import BatchFlyer
 from soarbench.flight import COMMAND_HIGH, COMMAND_LOW
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 def timed(work) -> tuple[float, float, object]:

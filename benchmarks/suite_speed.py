@@ -20,7 +20,7 @@ from _machine import Recording  # noqa: E402
 from soarbench.harness.executors import run_tasks
 from soarbench.harness.runner import EpisodeTask
 from soarbench.harness.store import ResultStore
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 def main() -> None:

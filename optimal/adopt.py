@@ -35,7 +35,7 @@ def adopt(findings: Sequence[Mapping[str, Any]], suites: Sequence[str], command:
 
     ``suites``: the attack's ``--suite`` names or files, where each finding's scenario is looked up by digest.
     """
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     scenarios = {s.digest(): s for name in suites for s in load_suite(name).scenarios}
     entries = load_entries(shipped)

@@ -98,7 +98,7 @@ def targets(suite_names: Sequence[str], max_seeds: int, shipped: str | Path = SH
     those. Each entry's commands are flown again first (:func:`optimal.shipped.result_of`). Raises
     ``ValueError`` (one line) for an unknown suite or scenario name or a refused entry."""
     from optimal.interface import is_clairvoyant
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     entries = load_entries(shipped)
     found: list[Target] = []
@@ -179,7 +179,7 @@ def table_lines(outcomes: Sequence[Finding]) -> list[str]:
 
 def _other_versions(args: argparse.Namespace) -> str:
     """Why nothing matched, where the file holds interface entries of these scenarios for other versions."""
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     digests = {sc.digest() for name in args.suite for s in name.split(",") if s.strip()
                for sc in load_suite(s).scenarios if not args.scenario or sc.name in args.scenario}
@@ -232,7 +232,7 @@ def _families(text: str) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m optimal.attack``: attack the shipped interface references (module docstring); returns 0."""
-    from soarbench.scenarios import SuiteError
+    from soarbench.suites import SuiteError
 
     parser = _Parser(prog="python -m optimal.attack", description=__doc__.splitlines()[0])
     parser.add_argument("--suite", action="append", required=True,

@@ -429,7 +429,7 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     from soarbench.harness.store import ResultStore
-    from soarbench.scenarios import SuiteError, load_suite
+    from soarbench.suites import SuiteError, load_suite
 
     parser = argparse.ArgumentParser(prog="python -m optimal.shipped", description=main.__doc__)
     parser.add_argument("stores", nargs="+", help="results stores (folders or .sqlite files)")

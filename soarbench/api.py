@@ -10,7 +10,7 @@ references of the ``optimal`` plug-in, looked up through the entry-point group `
 
 Bad input raises :class:`InputError` (a ``ValueError``) in one line naming the parameter and what is allowed,
 before anything is flown or any store is created; an unknown or unbuildable controller raises
-:class:`soarbench.controllers.ControllerLoadError` and a bad suite :class:`soarbench.scenarios.SuiteError`
+:class:`soarbench.controllers.ControllerLoadError` and a bad suite :class:`soarbench.suites.SuiteError`
 (both ``ValueError``, one line). Same seed, same numbers: every task is fixed before anything flies.
 """
 
@@ -33,7 +33,7 @@ if TYPE_CHECKING:  # pandas, the store and the scenarios load on first call (imp
     from soarbench.harness.records import EpisodeRecord
     from soarbench.harness.runner import EpisodeTask
     from soarbench.harness.store import ResultStore
-    from soarbench.scenarios import Suite
+    from soarbench.suites import Suite
 
 MAX_JOBS = 1024  # worker processes of one run
 REFERENCES_GROUP = "soarbench.references"  # entry point "run_references": optimal.references.run_references
@@ -117,7 +117,7 @@ def _names(value: Any, parameter: str) -> list[Any]:
 def load_suites(suites: Any, parameter: str = "suites", option: str = "--suite") -> list[Suite]:
     """The suites named (built-in names, suite files or :class:`Suite` objects), each split into its parts
     (:meth:`Suite.parts`: the paper suite is flown and stored as paper-t2 ... paper-t6)."""
-    from soarbench.scenarios import Suite, load_suite
+    from soarbench.suites import Suite, load_suite
 
     out: list[Suite] = []
     for item in _names(suites, parameter):

@@ -139,7 +139,7 @@ def run(
     from soarbench.api import InputError
     from soarbench.api import run as run_suites
     from soarbench.controllers import ControllerLoadError
-    from soarbench.scenarios import SuiteError
+    from soarbench.suites import SuiteError
 
     columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     progress = Progress(*columns, console=console, transient=False)
@@ -175,7 +175,7 @@ def list_(what: str = typer.Argument(..., help="suites or controllers"),
     import json
 
     if what == "suites":
-        from soarbench.scenarios import list_suites
+        from soarbench.suites import list_suites
 
         names = list_suites()
         if as_json:
@@ -492,7 +492,7 @@ def export_igc_command(
     parts = episode.split("/")
     if len(parts) < 4 or not all(parts):
         fail(f"--episode must be SUITE/SCENARIO/CONTROLLER/SEED, got {episode!r}")
-    # suite and scenario names hold no "/" (soarbench.scenarios' name rule); a controller may
+    # suite and scenario names hold no "/" (soarbench.scenario_checks' name rule); a controller may
     # (sb3:ALGO:dir/model.zip, a declared name): it is everything between the scenario and the seed
     suite, scenario, controller, seed_text = parts[0], parts[1], "/".join(parts[2:-1]), parts[-1]
     try:

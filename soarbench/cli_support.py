@@ -21,7 +21,7 @@ import typer
 from rich.console import Console
 
 if TYPE_CHECKING:
-    from soarbench.scenarios import Suite
+    from soarbench.suites import Suite
 
 COMMANDS_GROUP = "soarbench.commands"
 
@@ -50,7 +50,7 @@ def command_group(app: typer.Typer, name: str, help: str) -> typer.Typer:
 
 def load_suites(names: str) -> list[Suite]:
     """The suites of ``--suite`` (comma separated names or files), each split into its parts; bad ones: :func:`fail`."""
-    from soarbench.scenarios import SuiteError, load_suite
+    from soarbench.suites import SuiteError, load_suite
 
     suites: list[Suite] = []
     for name in [n.strip() for n in names.split(",") if n.strip()]:

@@ -24,7 +24,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from soarbench.atmosphere import Air, AirComponent, BellThermal, DrydenTurbulence, GedeonThermal, MeanWind
 from soarbench.flight import TORQUE_SCALE, Flight, FlightObservation, end_reasons, observation
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant
-from soarbench.scenarios import Scenario, StartState, Suite, load_suite
+from soarbench.scenarios import Scenario, StartState
+from soarbench.suites import Suite, load_suite
 
 # The command box (PITCH_MIN, PITCH_MAX, ROLL_LIMIT) is the plant's (soarbench.model.plant); the flight
 # loop, its observation [tau, w] (TORQUE_SCALE) and end reasons are soarbench.flight's. This module maps

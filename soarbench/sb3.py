@@ -297,7 +297,7 @@ class TrainingSettings:
     """What every seed of one ``soarbench train sb3`` shares (picklable: sent to worker processes)."""
 
     algo: str
-    suite: Any  # a soarbench.scenarios.Suite
+    suite: Any  # a soarbench.suites.Suite
     timesteps: int
     fidelity: str
     stop_rule: bool
@@ -532,7 +532,7 @@ def train_sb3(algo: str = "SAC", suite: str = "paper-t2", seeds: int = 5, timest
             (:func:`soarbench.harness.executors.process_pool`); a seed's model and returns do not depend on it.
     """
     from soarbench.model.plant import check_fidelity
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     # every option is checked before torch and SB3 are imported (~3 s): a bad one fails at once
     name = algorithm_name(algo)
@@ -593,7 +593,7 @@ def train_sb3_command(algo: str, suite: str, seeds: int, timesteps: int, out: st
                       hyperparams: str | None = None, eval_suite: str = EVALUATION_SUITE) -> str:
     """``soarbench train sb3``: train, then a plain-text summary: the models, the suite trained on and
     the command that evaluates them out of sample on ``eval_suite`` (checked disjoint by digest)."""
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     out_dir = Path(out) if out else Path("runs") / f"sb3-{str(algo).lower()}"
     evaluation = load_suite(eval_suite)  # a bad --eval-suite fails before training

@@ -10,7 +10,7 @@ import pytest
 from soarbench.controllers import available_controllers, everyday_controllers
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 EXPECTED = {"wings-level", "fixed-attitude", "fixed-attitude-tuned", "fixed-attitude-trained", "pilot-centring",
             "ardusoar", "td3", "optimised-td3", "td3-symmetry", "td3-correction"}

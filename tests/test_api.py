@@ -24,7 +24,7 @@ from soarbench.controllers import ControllerLoadError
 from soarbench.harness.records import Status
 from soarbench.harness.store import ResultStore
 from soarbench.report import analysis
-from soarbench.scenarios import SuiteError
+from soarbench.suites import SuiteError
 from tests.report import fixtures
 from tests.test_readme import code_blocks, section
 

@@ -129,7 +129,7 @@ THERMAL = '[[scenario.air]]\nkind = "bell_thermal"\n'
 ])
 def test_physically_meaningless_suites_are_refused_naming_the_field_and_its_range(body, words):
     """Each value is refused before flying (it would give NaN energy, a bogus ok row or a failed store write)."""
-    from soarbench.scenarios import SuiteError, parse_suite
+    from soarbench.suites import SuiteError, parse_suite
 
     with pytest.raises(SuiteError) as info:
         parse_suite(SUITE_HEAD + body + "\n", source="s.toml")

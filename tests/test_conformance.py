@@ -28,7 +28,8 @@ from soarbench.atmosphere import thermals_of
 from soarbench.env import ThermalSoaringEnv
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
-from soarbench.scenarios import Scenario, list_suites, load_suite
+from soarbench.scenarios import Scenario
+from soarbench.suites import list_suites, load_suite
 
 FIDELITIES = ("sixdof", "pointmass")
 ROLLOUT_STEPS = 10

@@ -21,7 +21,8 @@ from soarbench.env import (
 )
 from soarbench.model.plant import PITCH_MAX, ROLL_LIMIT
 from soarbench.model.pointmass import MAX_FLIGHT_PATH
-from soarbench.scenarios import Scenario, StartState, load_suite
+from soarbench.scenarios import Scenario, StartState
+from soarbench.suites import load_suite
 
 FIDELITIES = ["sixdof", "pointmass"]
 

@@ -28,7 +28,7 @@ from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.harness.store import ResultStore
 from soarbench.report.build import read_learning_curves
 from soarbench.sb3 import load_model, plateau_reached
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 from tests.test_readme import code_blocks, section, soarbench
 
 BUDGET = ("--seeds", "1", "--timesteps", "200", "--fidelity", "pointmass")

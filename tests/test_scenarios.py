@@ -25,17 +25,8 @@ from soarbench.atmosphere import (
     MeanWind,
 )
 from soarbench.model.airframe import DEFAULT_AIRFRAME
-from soarbench.scenarios import (
-    Scenario,
-    StartState,
-    Suite,
-    SuiteEntry,
-    SuiteError,
-    list_suites,
-    load_suite,
-    parse_suite,
-    scenario_from_dict,
-)
+from soarbench.scenarios import Scenario, StartState, scenario_from_dict
+from soarbench.suites import Suite, SuiteEntry, SuiteError, list_suites, load_suite, parse_suite
 
 DOC = Path(__file__).resolve().parents[1] / "README.md"  # its first TOML block: the example suite of "Write a suite"
 
@@ -272,7 +263,7 @@ def test_documented_example_loads_by_path(tmp_path):
 def test_module_docstring_example_is_a_valid_suite():
     import textwrap
 
-    import soarbench.scenarios as module
+    import soarbench.suite_file as module
 
     example = module.__doc__.split("cannot pass silently::\n", 1)[1].split("\nNumbers:", 1)[0]
     suite = parse_suite(textwrap.dedent(example), "docstring.toml")

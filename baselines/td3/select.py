@@ -29,7 +29,7 @@ def selection_means(actor_paths: dict[int, Path], fidelity: str = "sixdof") -> d
     from baselines.td3.controllers import TD3Controller
     from soarbench.harness.runner import EpisodeTask, run_episode
     from soarbench.report.analysis import energy_gain
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     suite = load_suite(SELECTION_SUITE)
     means: dict[int, dict[str, Any]] = {}
@@ -55,7 +55,7 @@ def write_chosen(folder: str | Path, seed: int, means: dict[int, dict[str, Any]]
     manifest = json.loads(source.read_text())
     (folder / "chosen.safetensors").write_bytes((folder / manifest["weights"]).read_bytes())
     manifest["weights"], manifest["name"] = "chosen.safetensors", "td3-chosen"
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     manifest["chosen"] = {"from": source.name, "seed": seed, "rule": RULE, "selection_suite": SELECTION_SUITE,
                           "selection_scenario_digests": [s.digest() for s in load_suite(SELECTION_SUITE).scenarios],

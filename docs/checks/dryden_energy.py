@@ -26,7 +26,7 @@ import numpy as np
 from soarbench.atmosphere import Air
 from soarbench.env import ThermalSoaringEnv, end_reasons
 from soarbench.model.plant import READING_NAMES
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 ALPHA = READING_NAMES.index("alpha")
 PITCH = READING_NAMES.index("pitch")

@@ -1169,7 +1169,7 @@ def _selection_digests(folder: Path | None) -> frozenset[str]:
     """The scenarios the shipped ``chosen`` TD3 agent was selected on (its manifest's ``selection_suite``)."""
     import json
 
-    from soarbench.scenarios import SuiteError, load_suite
+    from soarbench.suites import SuiteError, load_suite
 
     try:
         # no folder: None / ... raises TypeError, caught below (no selection known)

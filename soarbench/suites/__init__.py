@@ -3,8 +3,10 @@
 Every ``*.toml`` file of this package is a built-in suite named by its stem (``paper``: the source
 paper's Tables 2-6; ``general``: soarbench's own benchmark), and each sub-suite it declares is a
 built-in name too (``paper-t2``, ...): :func:`list_suites`. :func:`load_suite` takes a built-in name or
-the path of a user's suite file. The file format and the parser are :mod:`soarbench.scenarios`
-(:func:`~soarbench.scenarios.parse_suite`), which re-exports ``load_suite`` and ``list_suites``.
+the path of a user's suite file. The file format and its parser are :mod:`soarbench.suite_file`
+(:func:`parse_suite`), the containers :mod:`soarbench.suite` (:class:`Suite`, :class:`SuiteEntry`,
+:class:`SubSuite`) and the error :class:`SuiteError` :mod:`soarbench.scenario_checks`; this package
+re-exports them, so ``from soarbench.suites import ...`` reaches everything about suites.
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from soarbench.scenarios import MAX_SUITE_BYTES, Suite, SuiteError, parse_suite
+from soarbench.scenario_checks import SuiteError
+from soarbench.suite import SubSuite, Suite, SuiteEntry
+from soarbench.suite_file import MAX_SUITE_BYTES, parse_suite
 
-__all__ = ["list_suites", "load_suite"]
+__all__ = ["SubSuite", "Suite", "SuiteEntry", "SuiteError", "list_suites", "load_suite", "parse_suite"]
 
 
 def _builtin_directory() -> Any:

@@ -35,7 +35,8 @@ from soarbench.atmosphere import (
 from soarbench.harness.metrics import compute_metrics
 from soarbench.harness.runner import TIMING_METRICS
 from soarbench.harness.store import ResultStore
-from soarbench.scenarios import Scenario, SuiteError, parse_suite
+from soarbench.scenarios import Scenario
+from soarbench.suites import SuiteError, parse_suite
 from tests.plugin_site import install_plugin
 from tests.test_readme import code_blocks, installed_soarbench, section
 

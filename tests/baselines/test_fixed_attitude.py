@@ -29,7 +29,7 @@ from soarbench.controllers import is_privileged
 from soarbench.env import ThermalSoaringVectorEnv, action_to_command, command_to_action, training_scenario
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 def t2_scenario():

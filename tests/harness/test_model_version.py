@@ -7,7 +7,7 @@ from soarbench.harness.executors import pending_tasks, run_tasks
 from soarbench.harness.runner import EpisodeTask
 from soarbench.harness.store import ResultStore
 from soarbench.model.airframe import MODEL_VERSION
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 def test_the_digest_carries_the_model_version(monkeypatch):

@@ -11,7 +11,7 @@ from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, Thermal, th
 from soarbench.harness.metrics import thermal_geometry
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 from optimal.shipped import load_entries, result_of
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 from tests.optimal.test_search import SUITE, planted_file
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 from tests.optimal.test_search import SUITE, planted_file
 
 

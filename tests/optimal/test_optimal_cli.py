@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from soarbench.harness.store import ResultStore
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 SOARBENCH = str(Path(sys.executable).with_name("soarbench"))  # the installed command, beside this python
 

@@ -15,7 +15,7 @@ from optimal.shipped import load_entries
 from soarbench.controllers import everyday_controllers
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 ENTRIES = load_entries()
 TASKS = plan([(s, sc, [0]) for s in ("paper-t2", "paper-t4") for sc in load_suite(s).scenarios], [INTERFACE])

@@ -20,7 +20,7 @@ from optimal.shipped import write_entries
 from soarbench.flight import Flight
 from soarbench.model.airframe import MODEL_VERSION
 from soarbench.model.plant import make_plant
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 

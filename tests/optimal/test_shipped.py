@@ -14,7 +14,7 @@ from optimal.references import AIRFRAME, INTERFACE, run_references
 from optimal.shipped import SHIPPED_FILE, export_entries, load_entries, write_entries
 from soarbench.harness.records import Status
 from soarbench.harness.store import ResultStore
-from soarbench.scenarios import list_suites, load_suite
+from soarbench.suites import list_suites, load_suite
 from tests.optimal.test_references import SHORT
 
 SUITE = [("tiny", SHORT, [0, 1])]

@@ -18,7 +18,7 @@ import optimal.shipped as shipped
 from optimal.references import reference_version
 from soarbench.harness.store import ResultStore
 from soarbench.model.airframe import MODEL_VERSION
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 from tests.harness.test_store_checks import TINY_SUITE
 from tests.test_readme import installed_soarbench
 

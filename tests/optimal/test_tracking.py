@@ -19,7 +19,8 @@ from optimal.shipped import load_entries
 from soarbench.atmosphere import Air, BellThermal
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import Fidelity, make_plant
-from soarbench.scenarios import Scenario, StartState, load_suite
+from soarbench.scenarios import Scenario, StartState
+from soarbench.suites import load_suite
 
 
 @pytest.fixture(scope="module")

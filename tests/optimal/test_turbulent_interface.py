@@ -72,7 +72,7 @@ def test_a_shipped_entry_keeps_which_iterate_its_reference_is():
 
 def test_every_shipped_turbulent_reference_re_flies_and_one_moved_command_is_refused():
     from optimal.shipped import RefusedReference, load_entries, result_of
-    from soarbench.scenarios import load_suite
+    from soarbench.suites import load_suite
 
     scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}
     turbulent = [e for e in load_entries().values() if e["seed"] is not None and e["status"] == "ok"

@@ -12,7 +12,7 @@ import pytest
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.report.analysis import BEATS_REFERENCE_TOLERANCE, REFERENCE_NAMES
-from soarbench.scenarios import load_suite
+from soarbench.suites import load_suite
 
 REPORT = Path(__file__).resolve().parents[2] / "reports" / "paper" / "report.md"
 
