@@ -24,7 +24,10 @@ the PID integrators, so every variable and continuity residual is O(1); the obje
 Honesty: the NLP is solved from several starts (real flights of simple controllers in the same plant,
 both turn directions, :mod:`optimal.guesses`); every converged command sequence is re-simulated
 through ``Plant.step`` from x_0 and the re-simulated energy is what is reported, with its gap to the
-NLP's. The result is a local optimum: another controller that beats it shows the reference is wrong.
+NLP's. Every iterate is flown too (:class:`_BestFlight`, milliseconds against ~1 s per iteration): where
+IPOPT stops at its iteration cap, or converges below a flight it passed, the best iterate's flight is the
+start's result, labelled as such. The result is a local optimum: another controller that beats it shows
+the reference is wrong.
 
 Through turbulence the flight is chaotic (``COMMAND_MARGIN``), so a KKT point certifies nothing that
 its flight does not: there the reference is the best *flight* among IPOPT's iterates [C]. Every
@@ -357,7 +360,7 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
         report(f"{what}from a flight of {guess.energy_gain:+.1f} J/kg")
         t0 = time.perf_counter()
         start, rough_iterations = nlp.pack(guess.states, guess.commands), 0
-        flights = None if realisation is None else _BestFlight(nlp, plant, scenario, x0)
+        flights = _BestFlight(nlp, plant, scenario, x0)
         if rough is not None:  # through turbulence: limited-memory iterations first, from wherever they stop
             start = np.asarray(flights.solve(rough, "limited-memory", f"{what}limited-memory ", x0=start,
                                              p=parameters, **bounds)["x"]).ravel()
@@ -365,39 +368,38 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             check_not_interrupted(rough_status, f"interface reference of {scenario.name}, start {guess.label}")
             rough_iterations = int(rough.solver.stats().get("iter_count", 0))
         arguments = dict(x0=start, p=parameters, **bounds)
-        solution = (nlp.iterations.solve(nlp.solver, what, **arguments) if flights is None
-                    else flights.solve(nlp, hessian, what, **arguments))
+        solution = flights.solve(nlp, hessian, what, **arguments)
         elapsed = time.perf_counter() - t0
         stats = nlp.solver.stats()
         status = str(stats.get("return_status", "unknown"))
         check_not_interrupted(status, f"interface reference of {scenario.name}, start {guess.label}")
         iterations = rough_iterations + int(stats.get("iter_count", -1))
         last_status = status
-        if flights is not None:  # through turbulence: the best flight among the iterates (module docstring)
-            if flights.best is None:
-                outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
-                continue
+        candidate = None
+        if realisation is None and status in CONVERGED:  # a KKT point, re-simulated (module docstring)
+            states, commands = nlp.unpack(np.asarray(solution["x"]).ravel(), x0)
+            commands = in_box(commands)  # flown as any flight flies them
+            nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
+            sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
+            candidate = (sim_gain, status, iterations, nlp_gain, commands, inside, trajectory, "")
+        # the best flight among the iterates: through turbulence the reference, in smooth air where IPOPT
+        # stopped short (paper-t5 from the search's orbit: its iteration cap, iterates above the search's
+        # flight) or converged below an iterate it passed
+        if flights.best is not None and (candidate is None or not candidate[5] or flights.best[0] > candidate[0]):
             sim_gain, commands, trajectory, nlp_gain, phase, k = flights.best
-            outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations,
-                                         elapsed))
             where = (f"best flown iterate: {phase} iteration {k} of start {guess.label}, IPOPT then ended with"
                      f" {status}; a flight of these commands, a lower bound of the ceiling, not a KKT point")
-            if best is None or sim_gain > best[0]:
-                best = (sim_gain, status, iterations, nlp_gain, commands, True, trajectory, where)
-            continue
-        if status not in CONVERGED:
+            candidate = (sim_gain, status, iterations, nlp_gain, commands, True, trajectory, where)
+        if candidate is None:
             outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, None, None, iterations, elapsed))
             continue
-        states, commands = nlp.unpack(np.asarray(solution["x"]).ravel(), x0)
-        commands = in_box(commands)  # flown as any flight flies them
-        nlp_gain = float(np.asarray(plant.readings(states[:, -1], air)).ravel()[_ENERGY]) - energy0
-        sim_gain, inside, trajectory = fly_commands(plant, scenario, commands)
-        outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, nlp_gain, sim_gain, iterations, elapsed))
-        candidate = (sim_gain, status, iterations, nlp_gain, commands, inside, trajectory, "")
-        if best is None or sim_gain > best[0]:
+        outcomes.append(StartOutcome(guess.label, guess.energy_gain, status, candidate[3], candidate[0], iterations,
+                                     elapsed))
+        if best is None or candidate[0] > best[0]:
             best = candidate
 
-    called = "" if realisation is None else "; the realisation's winds called; the best flown iterate"
+    called = "; the best flight of a KKT point and the iterates" if realisation is None else \
+        "; the realisation's winds called; the best flown iterate"
     if rough is not None:
         called += f"; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations"
     version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian{called}")
@@ -412,7 +414,7 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     sim_gain, status, iterations, nlp_gain, commands, inside, trajectory, where = best
     discrepancy = abs(sim_gain - nlp_gain)
     # a flown iterate's energy is its flight's own, whatever the NLP's value at that iterate
-    honest = inside and (realisation is not None or discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9))
+    honest = inside and (bool(where) or discrepancy <= MAX_RELATIVE_DISCREPANCY * max(abs(sim_gain), 1e-9))
     return ReferenceResult(
         status="ok" if honest else "resimulation_mismatch", ipopt_status=status,
         energy_gain_J_per_kg=sim_gain if honest else None, nlp_energy_gain=nlp_gain,

@@ -349,7 +349,8 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     cold = pick_starts(candidate_guesses(plant, flight), max(starts, 0 if chosen else 1))
     result = interface_optimal(flight, [*chosen, *cold], openmp=parallel)
     note = search_note(found)
-    if best_search is not None and (not result.ok or result.energy_gain_J_per_kg < best_search.energy_gain_J_per_kg):
+    # a tie is the search's flight itself (IPOPT's iterate 0 is its start): stored as the search's
+    if best_search is not None and (not result.ok or result.energy_gain_J_per_kg <= best_search.energy_gain_J_per_kg):
         return search_result(flight, best_search, result.starts, note), known
     return dataclasses.replace(result, notes=(*result.notes, note)), known
 

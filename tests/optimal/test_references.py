@@ -62,6 +62,21 @@ def paper_airframe():
 
 
 @pytest.mark.xdist_group("short-references")
+def test_an_ipopt_start_stopped_at_its_cap_gives_its_best_flown_iterate():
+    """Three iterations from one simple flight: IPOPT stops short of a KKT point, and the start's result is
+    the best flight among its iterates, at least the start's own flight, labelled as an iterate and flown
+    again to its energy by the harness."""
+    result = interface_optimal(SHORT, starts=1, max_iter=3)
+    assert result.ok and result.ipopt_status == "Maximum_Iterations_Exceeded", result.starts
+    [start] = result.starts
+    assert result.energy_gain_J_per_kg >= start.guess_energy_gain - 1e-6
+    assert any(n.startswith("best flown iterate") and "not a KKT point" in n for n in result.notes)
+    record = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+                         controller=ReplayCommands(result.commands))
+    assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, rel=1e-7)
+
+
+@pytest.mark.xdist_group("short-references")
 def test_interface_reference_resimulates_to_the_nlp_value(short_interface):
     result = short_interface
     assert result.ok, result.starts
