@@ -27,8 +27,8 @@ Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its
 mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
 flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
 that one is solved, its optimum is flown here as one start more, before the cold multi-start's
-simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.with_cold_starts`),
-so it can only raise the reference above the one solved without it. A flight waits for the solve it
+simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.pick_starts`), so it
+can only raise the reference above the one solved without it. A flight waits for the solve it
 starts from, so the result does not depend on how many jobs run or on a run being resumed.
 """
 
@@ -137,7 +137,7 @@ class ReferenceTask:
     mirror_commands: tuple[tuple[float, float], ...] = ()
     mirror_energy: float = math.nan
     # interface only: the optimal commands of the nearest solved scenario of the run (:func:`neighbours`),
-    # flown here as a warm start (:func:`optimal.guesses.with_cold_starts`), and that scenario's name
+    # flown here as a warm start (one start more: :func:`solve_interface`), and that scenario's name
     warm_commands: tuple[tuple[float, float], ...] = ()
     warm_name: str = ""
     # evaluate the NLP's nodes in parallel (OpenMP threads in the compiled NLP; the same numbers, ~0.57x
@@ -279,17 +279,21 @@ def global_search(flight: Scenario, budget: int = SEARCH_BUDGET) -> list[SearchR
     return found
 
 
-def _thermal_label(result: SearchResult) -> str:
-    return f" (thermal {result.settings['thermal']})" if result.family == "orbit" else ""
+def _found(result: SearchResult) -> str:
+    """'orbit (thermal 0) +879.6 J/kg in 2983 flights': what one search found, for the stored note."""
+    thermal = f" (thermal {result.settings['thermal']})" if result.family == "orbit" else ""
+    ended = "" if result.survived else " ended at a limit"
+    return f"{result.family}{thermal} {result.energy_gain_J_per_kg:+.1f} J/kg{ended} in {result.flights} flights"
 
 
 def search_note(found: Sequence[SearchResult]) -> str:
     """One line of evidence: each search's family, budget, seed, best flight and flights flown (no seconds:
     a stored note is the same for the same solve, so an export writes the same bytes)."""
-    parts = [f"{r.family}{_thermal_label(r)} {r.energy_gain_J_per_kg:+.1f} J/kg"
-             f"{'' if r.survived else ' ended at a limit'} in {r.flights} flights" for r in found]
-    return (f"global search (differential evolution, seed {SEARCH_SEED}, {SEARCH_BUDGET} flights per run): "
-            + ("; ".join(parts) if parts else "none"))
+    if not found:
+        return "global search: none (--search-budget 0)"
+    budgets = ", ".join(sorted({str(r.settings["budget"]) for r in found}))
+    return (f"global search (differential evolution, seed {SEARCH_SEED}, {budgets} flights per run): "
+            + "; ".join(_found(r) for r in found))
 
 
 def search_result(flight: Scenario, best: SearchResult, outcomes: Sequence, note: str) -> ReferenceResult:
@@ -314,7 +318,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
 
     First :func:`global_search` (``search_budget`` flights per run; 0: none); its best surviving flight is
     IPOPT's first start (the polish), then ``warm_commands`` (the optimum of ``warm_name``) flown here, if
-    given, then ``starts`` simple flights (:func:`optimal.guesses.with_cold_starts`). Through turbulence (no
+    given, then ``starts`` simple flights (:func:`optimal.guesses.pick_starts`). Through turbulence (no
     neighbour: :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
     air (:func:`mean_air_optimum`), designed as a start for that flight. Where no IPOPT start ends above the
     search's flight, that flight is the reference. ``openmp``: the nodes in parallel
@@ -340,10 +344,13 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
             chosen.append(_flown_guess(flight, calm, "mean-air-optimum"))
             known = True
             starts -= 1  # in place of one simple flight
+    # a warm start only adds to the cold multi-start: solved up from w_max = 2 with warm starts alone,
+    # paper-t4 followed a poorer optimum (0.2-0.9 % below the cold optima at w_max = 3-8)
     cold = pick_starts(candidate_guesses(plant, flight), max(starts, 0 if chosen else 1))
     result = interface_optimal(flight, [*chosen, *cold], openmp=parallel)
     note = search_note(found)
-    if best_search is not None and (not result.ok or result.energy_gain_J_per_kg < best_search.energy_gain_J_per_kg):
+    # a tie is the search's flight itself (IPOPT's iterate 0 is its start): stored as the search's
+    if best_search is not None and (not result.ok or result.energy_gain_J_per_kg <= best_search.energy_gain_J_per_kg):
         return search_result(flight, best_search, result.starts, note), known
     return dataclasses.replace(result, notes=(*result.notes, note)), known
 
