@@ -36,15 +36,18 @@ bench: $(STAMP)
 
 # The committed reference report of the paper suite (reports/paper/) and the shipped references
 # (optimal/data/references.json), from results stores of their own, every reference solved afresh
-# (hours on 2 cores: run it in the background; every step resumes where it stopped).
+# (hours on 2 cores: run it in the background; every step resumes where it stopped). Every training seed of
+# each trained agent flies too (POPULATIONS), so each finding is stated over all of them. The references are the
+# global search polished by IPOPT (--starts 0); --improve then re-solves any that a stored flight beats.
+POPULATIONS := td3@all,td3-symmetry@all,td3-correction@all,optimised-td3@all,sac@all,ppo@all
 paper: $(STAMP)
-	$(VENV)/bin/soarbench run --suite paper --controller all --results results/paper -j 2
-	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2 --shipped none
+	$(VENV)/bin/soarbench run --suite paper --controller all,$(POPULATIONS) --results results/paper -j 2
+	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2 --shipped none --starts 0
 	$(VENV)/bin/soarbench run --suite paper-t2 --controller optimal-mpc --results results/paper -j 2
 	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper --improve --shipped none
 	$(VENV)/bin/soarbench report results/paper --out reports/paper --title "soarbench: the paper suite"
-	$(VENV)/bin/soarbench run --suite general --controller all --results results/general -j 2
-	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general -j 2 --shipped none
+	$(VENV)/bin/soarbench run --suite general --controller all,$(POPULATIONS) --results results/general -j 2
+	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general -j 2 --shipped none --starts 0
 	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general --improve --shipped none
 	$(VENV)/bin/python -m optimal.shipped --suites paper,general results/paper results/general
 	# last: searches the solver did not use, against what was just shipped (exit 1 names a beaten reference)
