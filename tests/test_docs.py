@@ -6,7 +6,7 @@ from pathlib import Path
 
 import soarbench
 import soarbench.controllers
-from soarbench.report import build, paper
+from soarbench.report import paper, paper_sections
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text(encoding="utf-8")
@@ -31,7 +31,7 @@ def test_every_relative_link_of_the_readme_is_in_the_repository():
 def test_the_report_cites_the_shipped_spec():
     spec = (REPO / "docs" / "spec.md").read_text(encoding="utf-8")
     assert "## 1. The reference experiment" in spec and "## 2. Beyond the paper" in spec
-    for module in (build, paper):
+    for module in (paper_sections, paper):
         text = Path(module.__file__).read_text(encoding="utf-8")
         assert "docs/spec.md section 1" in text and "SPEC.md section" not in text
 
