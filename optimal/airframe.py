@@ -44,7 +44,14 @@ import numpy as np
 
 from optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
 from optimal.guesses import Guess, candidate_guesses, mean_air, pick_starts, tracking_guess
-from optimal.interface import ENERGY_SCALE, TURBULENT_LIMITED_MEMORY_ITERATIONS, is_clairvoyant, realisation_digest
+from optimal.interface import (
+    AIRSPEED_MARGIN,
+    ALTITUDE_MARGIN,
+    ENERGY_SCALE,
+    TURBULENT_LIMITED_MEMORY_ITERATIONS,
+    is_clairvoyant,
+    realisation_digest,
+)
 from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
 from optimal.result import (
     CONVERGED,
@@ -55,6 +62,7 @@ from optimal.result import (
     check_not_interrupted,
     model_version,
 )
+from soarbench.flight import inside_limits, limit_bounds
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import specific_energy
 from soarbench.model.plant import (
@@ -94,8 +102,6 @@ DEFAULT_GRIDS = (0.5, 0.25, 0.125)  # s, control intervals tried in turn
 TURBULENT_GRIDS = DEFAULT_GRIDS[:1]
 GUESS_BANK_LIMIT = math.radians(35.0)  # bank of the 3-DOF plant flights that seed the NLP [C]
 GRID_TOLERANCE = 0.005  # relative change of the optimum between two grids [spec]
-ALTITUDE_MARGIN = 0.01  # m, as in the interface reference
-AIRSPEED_MARGIN = 0.01  # m/s
 
 
 def _rates_function(scenario: Scenario) -> ca.Function:
@@ -290,9 +296,9 @@ def _bounds(scenario: Scenario, grid: _GridNLP, limits: EnvelopeLimits) -> dict[
     n = grid.steps
     lbz = np.full((6, n), -np.inf)
     ubz = np.full((6, n), np.inf)
-    lbz[2] = (scenario.min_altitude + ALTITUDE_MARGIN) / _STATE_SCALE[2]
-    lbz[3] = (scenario.min_airspeed + AIRSPEED_MARGIN) / _STATE_SCALE[3]
-    ubz[3] = (scenario.max_airspeed - AIRSPEED_MARGIN) / _STATE_SCALE[3]
+    h_low, v_low, v_high = limit_bounds(scenario, ALTITUDE_MARGIN, AIRSPEED_MARGIN)
+    lbz[2] = h_low / _STATE_SCALE[2]
+    lbz[3], ubz[3] = v_low / _STATE_SCALE[3], v_high / _STATE_SCALE[3]
     lbz[4], ubz[4] = -1.2, 1.2  # |gamma| < 69 deg: keeps cos(gamma) in the heading rate away from 0
     lbu = np.tile([[limits.alpha_min], [-limits.bank_limit]], (1, n))
     ubu = np.tile([[limits.alpha_max], [limits.bank_limit]], (1, n))
@@ -428,8 +434,8 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     """
     states = flown_path(scenario, controls, interval)
     energy = _energy(states)
-    inside = bool(np.all(np.isfinite(states)) and np.all(states[2, 1:] >= scenario.min_altitude)
-                  and np.all((states[3, 1:] >= scenario.min_airspeed) & (states[3, 1:] <= scenario.max_airspeed)))
+    finite = bool(np.all(np.isfinite(states)))
+    inside = bool(np.all(inside_limits(scenario, states[2, 1:], states[3, 1:], finite)))
     times = np.arange(controls.shape[1] + 1) * interval
     trajectory = Trajectory.from_arrays(t=times, x=states[0], y=states[1], h=states[2], airspeed=states[3],
                                         energy=energy)

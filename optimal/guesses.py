@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere import Air, DrydenTurbulence, thermals_of
+from soarbench.flight import inside_limits
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import body_to_ned
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
@@ -125,9 +126,8 @@ def rolled_guess(plant: Plant, scenario: Scenario, label: str, direction: int,
     readings = np.asarray(plant.batch_readings(n)(states, np.tile(air[:, None], (1, n))), dtype=float)
     energy = readings[READING_NAMES.index("energy")]
     airspeed = readings[READING_NAMES.index("airspeed")]
-    h = states[plant.index("h")]
-    feasible = bool(np.all(np.isfinite(states)) and np.all(h[1:] >= scenario.min_altitude)
-                    and np.all((airspeed[1:] >= scenario.min_airspeed) & (airspeed[1:] <= scenario.max_airspeed)))
+    finite = np.all(np.isfinite(states)) & np.isfinite(airspeed[1:])  # airspeed is a reading, not a state
+    feasible = bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed[1:], finite)))
     return Guess(label, direction, commands, states, energy, feasible)
 
 

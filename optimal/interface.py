@@ -59,10 +59,11 @@ from optimal.result import (
     model_version,
 )
 from soarbench.atmosphere import Air, DrydenTurbulence
-from soarbench.flight import COMMAND_HIGH, COMMAND_LOW
+from soarbench.flight import COMMAND_HIGH, COMMAND_LOW, inside_limits, limit_bounds
 from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant, realisation_step
 from soarbench.scenarios import Scenario
 
+# the NLP keeps this far inside the episode's limits (soarbench.flight.limit_bounds)
 ALTITUDE_MARGIN = 0.01  # m
 AIRSPEED_MARGIN = 0.01  # m/s
 ENERGY_SCALE = 100.0  # J/kg per unit of the NLP objective
@@ -208,7 +209,8 @@ class _IntervalNLP:
         lbz = np.full((nf, n), -np.inf)
         ubz = np.full((nf, n), np.inf)
         ih = self.free.index(self.plant.index("h"))
-        lbz[ih, :] = (scenario.min_altitude + ALTITUDE_MARGIN) / self.scale[ih]
+        h_low, v_low, v_high = limit_bounds(scenario, ALTITUDE_MARGIN, AIRSPEED_MARGIN)
+        lbz[ih, :] = h_low / self.scale[ih]
         for name, (low, high) in _SAFEGUARD.items():
             i = self.free.index(self.plant.index(name))
             lbz[i, :], ubz[i, :] = low / self.scale[i], high / self.scale[i]
@@ -217,8 +219,8 @@ class _IntervalNLP:
         margin = COMMAND_MARGIN if is_clairvoyant(scenario) else 0.0
         lbu = np.tile((COMMAND_LOW + margin)[:, None], (1, n))
         ubu = np.tile((COMMAND_HIGH - margin)[:, None], (1, n))
-        lbg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.min_airspeed + AIRSPEED_MARGIN)])
-        ubg = np.concatenate([np.zeros(nf * n), np.full(n, scenario.max_airspeed - AIRSPEED_MARGIN)])
+        lbg = np.concatenate([np.zeros(nf * n), np.full(n, v_low)])
+        ubg = np.concatenate([np.zeros(nf * n), np.full(n, v_high)])
         return {
             "lbx": np.concatenate([lbz.ravel(order="F"), lbu.ravel(order="F")]),
             "ubx": np.concatenate([ubz.ravel(order="F"), ubu.ravel(order="F")]),
@@ -299,10 +301,11 @@ def fly_commands(plant: Plant, scenario: Scenario, commands: np.ndarray) -> tupl
 
 
 def within_limits(plant: Plant, scenario: Scenario, states: np.ndarray, readings: np.ndarray) -> bool:
-    """Whether the environment would let this flight run to the horizon (nodes 1..N) [P]."""
-    h, v = states[plant.index("h"), 1:], readings[_AIRSPEED, 1:]
-    return bool(np.all(np.isfinite(states)) and np.all(h >= scenario.min_altitude)
-                and np.all(v >= scenario.min_airspeed) and np.all(v <= scenario.max_airspeed))
+    """Whether the environment would let this flight run to the horizon: every state finite, nodes 1..N
+    inside the altitude and airspeed limits (:func:`soarbench.flight.inside_limits`) [P]."""
+    airspeed = readings[_AIRSPEED, 1:]
+    finite = np.all(np.isfinite(states)) & np.isfinite(airspeed)  # airspeed is a reading, not a state
+    return bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed, finite)))
 
 
 def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,

@@ -37,8 +37,8 @@ from soarbench.model.plant import (
 from soarbench.scenarios import Scenario
 
 __all__ = [
-    "PITCH_MAX", "PITCH_MIN", "ROLL_LIMIT", "TORQUE_SCALE", "Flight", "FlightObservation",
-    "clip_command", "end_reasons", "observation",
+    "LIMIT_REASONS", "PITCH_MAX", "PITCH_MIN", "ROLL_LIMIT", "TORQUE_SCALE", "Flight", "FlightObservation",
+    "broken_limits", "clip_command", "end_reasons", "inside_limits", "limit_bounds", "observation",
 ]
 
 TORQUE_SCALE = 100.0  # k in tau = k (w_L - w_R) [P]
@@ -73,20 +73,52 @@ class _Calls:
         self._read_buffer.set_res(0, memoryview(self.readings))
 
 
+# the end reasons of broken_limits' tests, in the order they are tested: the first broken names the end
+LIMIT_REASONS = ("non_finite_state", "altitude_below_minimum", "airspeed_below_minimum", "airspeed_above_maximum",
+                 "flight_path_beyond_point_mass")
+
+
+def broken_limits(scenario: Scenario, altitude: Any, airspeed: Any, finite: Any = True,
+                  flight_path: Any = None) -> tuple[Any, ...]:
+    """Which of the episode's limits a glider or node breaks, one test per :data:`LIMIT_REASONS`, in order.
+
+    The limits: a non-finite state or reading (``finite`` False), h < ``scenario.min_altitude`` (m),
+    airspeed outside [``min_airspeed``, ``max_airspeed``] (m/s) [P], and for the point mass a flight
+    path angle ``flight_path`` (rad) steeper than ``pointmass.MAX_FLIGHT_PATH``, where it stops being
+    a model of the glider [C]; ``flight_path`` None (the 6-DOF) has no such limit. Elementwise: floats
+    give booleans, arrays boolean arrays (broadcast together). A NaN breaks no comparison: ``finite``
+    is what catches it.
+    """
+    steep = False if flight_path is None else abs(flight_path) > pointmass.MAX_FLIGHT_PATH
+    return (np.logical_not(finite), altitude < scenario.min_altitude, airspeed < scenario.min_airspeed,
+            airspeed > scenario.max_airspeed, steep)
+
+
+def inside_limits(scenario: Scenario, altitude: Any, airspeed: Any, finite: Any = True,
+                  flight_path: Any = None) -> np.ndarray:
+    """Whether each glider or node breaks none of :func:`broken_limits` (same arguments; a boolean array)."""
+    return ~np.logical_or.reduce(np.broadcast_arrays(*broken_limits(scenario, altitude, airspeed, finite,
+                                                                    flight_path)))
+
+
+def limit_bounds(scenario: Scenario, altitude_margin: float = 0.0,
+                 airspeed_margin: float = 0.0) -> tuple[float, float, float]:
+    """(lowest altitude in m, lowest and highest airspeed in m/s) that break none of :func:`broken_limits`'
+    scenario limits, each moved ``altitude_margin`` m or ``airspeed_margin`` m/s inside: an optimiser's
+    bounds, kept strictly inside by a positive margin."""
+    return (scenario.min_altitude + altitude_margin, scenario.min_airspeed + airspeed_margin,
+            scenario.max_airspeed - airspeed_margin)
+
+
 def _end_reason(scenario: Scenario, plant: Plant, state: list[float], readings: list[float]) -> str | None:
     """:func:`end_reasons` of one glider, on its state and readings as Python floats (the same tests, in
     the same order, on the same float64 values: the same answer, without the arrays)."""
-    if not (all(map(math.isfinite, state)) and all(map(math.isfinite, readings))):
-        return "non_finite_state"
-    if state[plant.index("h")] < scenario.min_altitude:
-        return "altitude_below_minimum"
-    airspeed = readings[_READING["airspeed"]]
-    if airspeed < scenario.min_airspeed:
-        return "airspeed_below_minimum"
-    if airspeed > scenario.max_airspeed:
-        return "airspeed_above_maximum"
-    if plant.fidelity is Fidelity.POINTMASS and abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH:
-        return "flight_path_beyond_point_mass"
+    finite = all(map(math.isfinite, state)) and all(map(math.isfinite, readings))
+    flight_path = state[plant.index("flight_path")] if plant.fidelity is Fidelity.POINTMASS else None
+    broken = broken_limits(scenario, state[plant.index("h")], readings[_READING["airspeed"]], finite, flight_path)
+    for reason, hit in zip(LIMIT_REASONS, broken, strict=True):  # a loop: half a generator's cost, per step
+        if hit:
+            return reason
     return None
 
 
@@ -102,32 +134,14 @@ def observation(readings: np.ndarray, torque_scale: float = TORQUE_SCALE) -> np.
 def end_reasons(scenario: Scenario, plant: Plant, state: np.ndarray, readings: np.ndarray) -> list[str | None]:
     """Why each glider's episode ended (columns), or None; termination only, truncation is apart.
 
-    In order: a non-finite state or reading, h < ``scenario.min_altitude``, airspeed outside
-    [``min_airspeed``, ``max_airspeed``], and for the point mass a flight path steeper than
-    ``pointmass.MAX_FLIGHT_PATH``, where it stops being a model of the glider [C].
+    The first limit each glider breaks, in :func:`broken_limits`' order (:data:`LIMIT_REASONS`).
     """
-    altitude = state[plant.index("h")]
-    if plant.fidelity is Fidelity.POINTMASS:
-        steep = np.abs(state[plant.index("flight_path")]) > pointmass.MAX_FLIGHT_PATH
-    else:
-        steep = np.zeros(state.shape[1], dtype=bool)
-    airspeed = readings[_READING["airspeed"]]
     finite = np.all(np.isfinite(state), axis=0) & np.all(np.isfinite(readings), axis=0)
-    reasons: list[str | None] = []
-    for i in range(state.shape[1]):
-        if not finite[i]:
-            reasons.append("non_finite_state")
-        elif altitude[i] < scenario.min_altitude:
-            reasons.append("altitude_below_minimum")
-        elif airspeed[i] < scenario.min_airspeed:
-            reasons.append("airspeed_below_minimum")
-        elif airspeed[i] > scenario.max_airspeed:
-            reasons.append("airspeed_above_maximum")
-        elif steep[i]:
-            reasons.append("flight_path_beyond_point_mass")
-        else:
-            reasons.append(None)
-    return reasons
+    flight_path = state[plant.index("flight_path")] if plant.fidelity is Fidelity.POINTMASS else None
+    broken = np.array(np.broadcast_arrays(*broken_limits(scenario, state[plant.index("h")],
+                                                         readings[_READING["airspeed"]], finite, flight_path)))
+    first = np.argmax(broken, axis=0).tolist()  # the first True of each column
+    return [LIMIT_REASONS[k] if ended else None for k, ended in zip(first, broken.any(axis=0).tolist(), strict=True)]
 
 
 def clip_command(command: Sequence[float] | np.ndarray) -> np.ndarray:

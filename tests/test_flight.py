@@ -168,3 +168,51 @@ def test_a_copied_flight_flies_on_as_the_original():
     expected = [flight.step((0.05, -0.2)) for _ in range(3)]
     for other in copies:
         assert [other.step((0.05, -0.2)) for _ in range(3)] == expected
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_the_limits_are_the_flights_on_a_flight_across_each(fidelity):
+    # a dive past max_airspeed, then a climb below min_airspeed, then down through min_altitude, several
+    # limits broken at once on the way: inside_limits and broken_limits' first say what Flight says
+    from soarbench.flight import LIMIT_REASONS, _end_reason, broken_limits, end_reasons, inside_limits
+    from soarbench.model import pointmass
+    from soarbench.model.plant import READING_NAMES
+
+    scenario = Scenario("limits", start=StartState(h=100.0, airspeed=8.0), min_altitude=77.0, min_airspeed=6.5,
+                        max_airspeed=12.0, horizon=60)
+    flight = Flight(scenario, fidelity)
+    flight.reset()
+    steps = [flight.step((PITCH_MIN, 0.0) if k < 12 else (PITCH_MAX, 0.0)) for k in range(30)]
+    plant = flight.plant
+    states = np.array([[s.state[name] for name in plant.state_names] for s in steps]).T
+    air = scenario.air.parameter_vector()
+    readings = np.array([np.asarray(plant.native_readings(states[:, k], air), dtype=float).ravel()
+                         for k in range(states.shape[1])]).T
+    # columns Flight cannot fly to: a NaN altitude, an infinite position, for the point mass a steep path
+    edited = [("h", math.nan), ("x", math.inf)]
+    if fidelity == "pointmass":
+        edited += [("flight_path", pointmass.MAX_FLIGHT_PATH + 1e-9), ("flight_path", -pointmass.MAX_FLIGHT_PATH)]
+    extra = np.repeat(states[:, :1], len(edited), axis=1)
+    for k, (name, value) in enumerate(edited):
+        extra[plant.index(name), k] = value
+    states = np.hstack([states, extra])
+    readings = np.hstack([readings, np.repeat(readings[:, :1], len(edited), axis=1)])
+
+    flown = [s.end_reason for s in steps]
+    flown += [_end_reason(scenario, plant, states[:, k].tolist(), readings[:, k].tolist())
+              for k in range(len(steps), states.shape[1])]
+    airspeed = readings[READING_NAMES.index("airspeed")]
+    finite = np.all(np.isfinite(states), axis=0) & np.all(np.isfinite(readings), axis=0)
+    flight_path = states[plant.index("flight_path")] if fidelity == "pointmass" else None
+    inside = inside_limits(scenario, states[plant.index("h")], airspeed, finite, flight_path)
+    broken = np.array(np.broadcast_arrays(*broken_limits(scenario, states[plant.index("h")], airspeed, finite,
+                                                         flight_path)))
+    first = [LIMIT_REASONS[k] if b.any() else None for k, b in zip(np.argmax(broken, axis=0), broken.T, strict=True)]
+    assert inside.tolist() == [reason is None for reason in flown]
+    assert first == flown == end_reasons(scenario, plant, states, readings)
+    crossed = set(LIMIT_REASONS) - ({"flight_path_beyond_point_mass"} if fidelity == "sixdof" else set())
+    assert set(flown) == {None, *crossed}
+    assert (broken.sum(axis=0) > 1).any()  # a node over two limits: the first in LIMIT_REASONS names it
+    # floats, one glider at a time, as Flight.step gives them
+    assert inside_limits(scenario, 80.0, 8.0).tolist() is True
+    assert [bool(b) for b in broken_limits(scenario, 70.0, 13.0)] == [False, True, False, True, False]
