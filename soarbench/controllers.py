@@ -52,16 +52,17 @@ ENTRY_POINT_GROUP = "soarbench.controllers"
 
 
 @dataclass(frozen=True)
-class Observation:
-    """What the glider knows at a decision (SI units, angles in rad).
+class GliderReading:
+    """What a glider reads at one instant (SI units, angles in rad): the fields a controller's
+    :class:`Observation` and a flight's :class:`soarbench.flight.FlightObservation` share.
 
     ``tau`` and ``updraft`` are the paper's observation [P]; the rest is what a real glider measures
-    (airspeed sensor, GPS, attitude reference, variometer). ``scenario`` is the true scenario, given
-    only to controllers that declare ``privileged = True``.
+    (airspeed sensor, GPS, attitude reference, variometer). Each subclass declares ``energy`` itself
+    (g h + V^2/2, J/kg), :class:`Observation` after its ``energy_rate``: both keep their fields' order.
     """
 
     time: float  # s since the start
-    tau: float  # k (w_L - w_R), k = 100 [P]
+    tau: float  # k (w_L - w_R), m/s, k = 100 [P]
     updraft: float  # w at the glider, m/s [P]
     updraft_left: float  # m/s at the left wing tip
     updraft_right: float  # m/s at the right wing tip
@@ -69,10 +70,19 @@ class Observation:
     altitude: float  # h, m
     x: float  # north, m (GPS)
     y: float  # east, m (GPS)
-    roll: float
-    pitch: float
-    heading: float  # yaw, rad
+    roll: float  # phi, rad
+    pitch: float  # theta, rad
+    heading: float  # psi (yaw), rad
     climb_rate: float  # dh/dt, m/s (variometer)
+
+
+@dataclass(frozen=True)
+class Observation(GliderReading):
+    """What the glider knows at a decision: its :class:`GliderReading`, the total-energy variometer and
+    its energy. ``scenario`` is the true scenario, given only to controllers that declare
+    ``privileged = True``.
+    """
+
     energy_rate: float  # total-energy variometer d(h + V^2/2g)/dt over the last step, m/s
     energy: float  # g h + V^2/2, J/kg
     scenario: Scenario | None = None

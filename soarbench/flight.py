@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from soarbench.controllers import GliderReading
 from soarbench.model import pointmass
 from soarbench.model.plant import (
     PITCH_MAX,
@@ -156,27 +157,13 @@ def clip_command(command: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class FlightObservation:
-    """What one glider reads after a reset or a step (SI units, angles in rad).
-
-    ``tau`` and ``updraft`` are the paper's observation [P] as the environments give it (float32
-    values; 0 after a non-finite state); the rest is what a real glider measures, the plant state,
-    the command flown over the step and how the episode stands.
+class FlightObservation(GliderReading):
+    """What one glider reads after a reset or a step: its :class:`soarbench.controllers.GliderReading`
+    (``tau`` and ``updraft`` float32 values, 0 after a non-finite state; ``tau``'s k the flight's
+    ``torque_scale``), its energy, the plant state, the command flown over the step and how the
+    episode stands.
     """
 
-    time: float  # s since the start
-    tau: float  # k (w_L - w_R), m/s [P]
-    updraft: float  # w at the glider, m/s [P]
-    updraft_left: float  # m/s at the left wing tip
-    updraft_right: float  # m/s at the right wing tip
-    airspeed: float  # m/s
-    altitude: float  # h, m
-    x: float  # north, m
-    y: float  # east, m
-    roll: float  # phi, rad (plant state)
-    pitch: float  # theta, rad (plant state)
-    heading: float  # psi (yaw), rad
-    climb_rate: float  # dh/dt, m/s (variometer)
     energy: float  # g h + V^2/2, J/kg
     reward: float  # energy gain over the step, J/kg [P]; 0 at a reset and after a non-finite state
     command: tuple[float, float]  # (theta_cmd, phi_cmd) flown over the step, rad; (nan, nan) at a reset
