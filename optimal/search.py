@@ -22,8 +22,9 @@ turbulence a 1e-9 rad change moves a 100 s flight by 13-44 J/kg, ``optimal.shipp
 quotient there is noise) and a batched window search (one batch per sweep: every window of L commands
 nudged up or down in pitch or roll).
 
-Every glider is scored as the report scores an episode (:func:`soarbench.report.analysis.energy_gain`):
-the raw energy gain for a flight that reaches the horizon; for one ended at a limit
+Every glider is scored as the report scores an episode
+(:func:`soarbench.report.analysis.scored_energy_gain`): the raw energy gain for a flight that reaches
+the horizon; for one ended at a limit
 (:func:`soarbench.flight.end_reasons`: non-finite, h < min_altitude, airspeed out of its range), the
 raw gain at that step less the still-air minimum-sink charge for the seconds not flown, at most the
 survival floor, so any survivor outranks it and the search still sees which crash was nearer to
@@ -138,11 +139,11 @@ class BatchFlyer:
             metrics={}, trajectory={})
 
     def scored(self, raw: float, end_step: int, survived: bool) -> float:
-        """The report's scored gain (:func:`soarbench.report.analysis.energy_gain`) of one flight."""
+        """The report's scored gain (:func:`soarbench.report.analysis.scored_energy_gain`) of one flight."""
         if survived:
             return raw
         record = dataclasses.replace(self._record, metrics={analysis.ENERGY: raw, "duration_s": float(end_step)})
-        return analysis.energy_gain(record)
+        return analysis.scored_energy_gain(record)
 
     def fly(self, policy: Callable[[int, np.ndarray, np.ndarray], np.ndarray], n: int) -> Batch:
         """Fly ``n`` gliders, ``policy(k, states, readings) -> commands (2, n)`` choosing step k's command."""

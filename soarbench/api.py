@@ -341,7 +341,7 @@ def records_frame(records: Sequence[EpisodeRecord]) -> pd.DataFrame:
     """
     import pandas as pd
 
-    from soarbench.report.analysis import energy_gain, normalised_scores, raw_energy_gain, regrets, survived
+    from soarbench.report.analysis import normalised_scores, raw_energy_gain, regrets, scored_energy_gain, survived
 
     records = list(records)
     scores = normalised_scores(records).scores
@@ -361,7 +361,7 @@ def records_frame(records: Sequence[EpisodeRecord]) -> pd.DataFrame:
             value = record.metrics.get(name, math.nan)
             row[name] = float(value) if isinstance(value, int | float) else math.nan
         row.update({"energy_gain_raw_J_per_kg": raw_energy_gain(record),
-                    "energy_gain_scored_J_per_kg": energy_gain(record), "survived": survived(record),
+                    "energy_gain_scored_J_per_kg": scored_energy_gain(record), "survived": survived(record),
                     "regret_J_per_kg": regret.get(index, math.nan), "S": scores.get(index, math.nan),
                     "soarbench_version": record.soarbench_version, "git_commit": record.git_commit})
         rows.append(row)

@@ -166,7 +166,7 @@ def test_load_results_has_every_metric_and_the_scores_of_soarbench_results(tmp_p
         row = frame.iloc[index]
         assert (row["controller"], row["seed"], row["status"]) == (record.controller, record.seed, record.status)
         assert row["energy_gain_raw_J_per_kg"] == pytest.approx(analysis.raw_energy_gain(record))
-        assert row["energy_gain_scored_J_per_kg"] == pytest.approx(analysis.energy_gain(record))
+        assert row["energy_gain_scored_J_per_kg"] == pytest.approx(analysis.scored_energy_gain(record))
         assert row["survived"] == analysis.survived(record)
         assert row["S"] == pytest.approx(scores[index]) and row["regret_J_per_kg"] == pytest.approx(regret[index])
     by_name = frame.set_index("controller")

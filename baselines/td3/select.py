@@ -5,8 +5,8 @@ then keeps "the first agent", which "had the best result" [P: Sec. 3.2]. soarben
 positions as Table 2's starts (±50, ±50) m [I] and the best result as the highest mean energy gain over
 them [I]: each seed's kept actor flies the four starts of ``paper-t2`` deterministically on the plant it
 was trained on, each flight scored as the report scores it (an early end charged,
-:func:`soarbench.report.analysis.energy_gain`), and the highest mean wins (ties: the lower seed). Those four
-flights are the selection flights: the report's Table 2 marks them in-sample.
+:func:`soarbench.report.analysis.scored_energy_gain`), and the highest mean wins (ties: the lower seed).
+Those four flights are the selection flights: the report's Table 2 marks them in-sample.
 
 ``python -m baselines.td3.select FOLDER`` applies the rule to the ``seed_<N>.json`` actors of a training
 folder and writes ``chosen.*`` (the same bytes as the winner's, so the same version) with the per-seed means.
@@ -25,10 +25,10 @@ RULE = ("best mean scored energy gain over the four starts of paper-t2 (Table 2,
 
 
 def selection_means(actor_paths: dict[int, Path], fidelity: str = "sixdof") -> dict[int, dict[str, Any]]:
-    """Seed -> {"mean": J/kg, "flights": {scenario: J/kg}} over the selection suite's starts."""
+    """Seed -> {"mean": J/kg, "flights": {scenario: J/kg}}: scored energy gains over the selection suite's starts."""
     from baselines.td3.controllers import TD3Controller
     from soarbench.harness.runner import EpisodeTask, run_episode
-    from soarbench.report.analysis import energy_gain
+    from soarbench.report.analysis import scored_energy_gain
     from soarbench.suites import load_suite
 
     suite = load_suite(SELECTION_SUITE)
@@ -38,7 +38,7 @@ def selection_means(actor_paths: dict[int, Path], fidelity: str = "sixdof") -> d
         flights = {}
         for scenario in suite.scenarios:
             record = run_episode(EpisodeTask(suite.name, scenario, f"td3@{seed}", 0, fidelity), controller=controller)
-            flights[scenario.name] = float(energy_gain(record))
+            flights[scenario.name] = float(scored_energy_gain(record))
         means[seed] = {"mean": sum(flights.values()) / len(flights), "flights": flights}
     return means
 

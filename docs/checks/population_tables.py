@@ -52,7 +52,7 @@ def gains_table(records: list, role: str) -> list[str]:
             key = (r.suite, r.scenario_name)
             if key not in order:
                 order.append(key)
-            gains[key][int(seed)].append(an.energy_gain(r))
+            gains[key][int(seed)].append(an.scored_energy_gain(r))
     lines = [f"| suite | scenario | {' | '.join(f'{role}@{s}' for s in seeds)} |", "|" + "---|" * (len(seeds) + 2)]
     for suite, scenario in sorted(order):
         cells = " | ".join(f"{np.mean(gains[(suite, scenario)][s]):.0f}" if gains[(suite, scenario)][s] else "—"

@@ -15,13 +15,13 @@ Conventions [C]:
   scenario digest, seed and fidelity; S is *not defined* where E_opt - E_ref < ``MIN_SCORE_SPAN``
   (98.1 J/kg, the energy of 10 m of height): below it the two references are too close for the ratio
   to mean anything (with a floor of 1e-6 J/kg, one S reaches 6.8 on a 50 J/kg span);
-* **an early end cannot be gamed**: E is the *scored* energy gain. A flight that ends at a
-  limit before the horizon (status ``terminated``) is charged the airframe's still-air minimum-sink
-  loss, g w_min, for every second it did not fly, and never scores above the floor: the lowest energy
-  gain any flight that survives the horizon can end with, g h_min + V_min^2/2 - E0 (-804 J/kg for the
-  paper's start). So no terminated flight scores above a surviving one with the same energy history,
-  and a crash at 50 s scores below a crash at 99 s. The raw gain at the end, ``raw_energy_gain``, is
-  kept as its own column; a terminated flight counts as not surviving.
+* **an early end cannot be gamed**: E is the *scored* energy gain, ``scored_energy_gain``. A flight
+  that ends at a limit before the horizon (status ``terminated``) is charged the airframe's still-air
+  minimum-sink loss, g w_min, for every second it did not fly, and never scores above the floor: the
+  lowest energy gain any flight that survives the horizon can end with, g h_min + V_min^2/2 - E0
+  (-804 J/kg for the paper's start). So no terminated flight scores above a surviving one with the same
+  energy history, and a crash at 50 s scores below a crash at 99 s. The raw gain at the end,
+  ``raw_energy_gain``, is kept as its own column; a terminated flight counts as not surviving.
 """
 
 from __future__ import annotations
@@ -128,7 +128,8 @@ def metric(record: EpisodeRecord, name: str) -> float:
 
 
 def raw_energy_gain(record: EpisodeRecord) -> float:
-    """The energy gain per unit mass at the episode's end (J/kg) [P], as flown; NaN unless flown."""
+    """The raw energy gain per unit mass at the episode's end (J/kg) [P], as flown (the stored metric
+    ``energy_gain_J_per_kg``), not scored; NaN unless flown."""
     return metric(record, ENERGY) if is_flown(record) else math.nan
 
 
@@ -168,7 +169,7 @@ def early_end_charge(record: EpisodeRecord) -> float:
     return _min_sink_loss(airframe) * remaining
 
 
-def energy_gain(record: EpisodeRecord) -> float:
+def scored_energy_gain(record: EpisodeRecord) -> float:
     """The *scored* energy gain per unit mass (J/kg): the raw gain for a flight that survived the horizon;
     for one ended at a limit, the raw gain less the early-end charge, at most the survival floor
     (module docstring). NaN unless flown."""
@@ -296,7 +297,7 @@ def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[Pai
     for record in records:
         if record.controller != name or not is_flown(record):
             continue
-        value = energy_gain(record)
+        value = scored_energy_gain(record)
         # several versions of a reference on one key: the first in the records' order wins, so the
         # choice is deterministic; provenance lists the versions.
         if math.isfinite(value) and pair_key(record) not in energies:
@@ -316,7 +317,7 @@ def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
     for index, record in enumerate(records):
         if not is_flown(record):
             continue
-        energy = energy_gain(record)
+        energy = scored_energy_gain(record)
         if not math.isfinite(energy):
             continue
         group = (record.suite, record.fidelity)
@@ -423,7 +424,7 @@ def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
     e_opt = _reference_energies(records, cast(str, score_roles()["E_opt"]))
     out: dict[int, float] = {}
     for index, record in enumerate(records):
-        energy = energy_gain(record)
+        energy = scored_energy_gain(record)
         if math.isfinite(energy) and pair_key(record) in e_opt:
             out[index] = e_opt[pair_key(record)] - energy
     return out

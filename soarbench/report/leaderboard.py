@@ -34,7 +34,8 @@ PROFILE_RANGE = (-1.0, 1.2)  # the range of S the performance profiles show (wha
 def _why_no_score(context: Context, indices: Sequence[int]) -> str:
     """Why none of these records (one controller, one fidelity) has an S: the reasons, counted."""
     records = context.records
-    flown = [records[i] for i in indices if an.is_flown(records[i]) and math.isfinite(an.energy_gain(records[i]))]
+    flown = [records[i] for i in indices
+             if an.is_flown(records[i]) and math.isfinite(an.scored_energy_gain(records[i]))]
     if not flown:
         return f"no flown episode ({len(indices)} controller errors or solver failures)"
     e_ref = an._reference_energies(records, an.REFERENCE_CONTROLLER)
@@ -87,8 +88,8 @@ def _leaderboard_entry(context: Context, fidelity: str, cid: an.ControllerId, in
     if by_energy:
         strata: dict[str, list[float]] = defaultdict(list)
         for i in indices:
-            if an.is_flown(records[i]) and math.isfinite(an.energy_gain(records[i])):
-                strata[records[i].scenario_digest].append(an.energy_gain(records[i]))
+            if an.is_flown(records[i]) and math.isfinite(an.scored_energy_gain(records[i])):
+                strata[records[i].scenario_digest].append(an.scored_energy_gain(records[i]))
         values = [v for d in sorted(strata) for v in strata[d]]
         estimate = st.bootstrap_mean(values, st.keyed_rng("energy-all", *key), n_resamples=context.n_resamples)
     else:

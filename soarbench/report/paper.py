@@ -9,9 +9,9 @@ Definitions used by every rule [C]:
 
 * a controller *succeeds* on a scenario when more than half of its flown seeds end ``captured``
   (metric ``captured`` = 1: circling inside one thermal radius over the last 30 s without losing
-  height, ``soarbench.harness.metrics``) **and** gain energy (``energy_gain_J_per_kg`` > 0);
-  it *fails* otherwise;
-* it *gains energy* when its mean energy gain over the flown seeds is > 0 J/kg;
+  height, ``soarbench.harness.metrics``) **and** gain energy (scored energy gain > 0,
+  ``soarbench.report.analysis.scored_energy_gain``); it *fails* otherwise;
+* it *gains energy* when its mean scored energy gain over the flown seeds is > 0 J/kg;
 * a scenario's verdict is "no" when any check fails, "n/a" when a check cannot be made (the controller
   is missing from the results, flew no episode, or a trajectory is missing) and none failed, "yes"
   when all pass, and "—" where the paper states nothing for that scenario;
@@ -133,7 +133,7 @@ class Outcome:
     n: int
     n_flown: int
     n_failed: int  # controller errors and solver failures
-    mean_energy: float
+    mean_energy: float  # mean scored energy gain over the flown seeds (finite ones); NaN without any
     n_success: int
     n_captured: int
     cw: int  # captured flown seeds circling clockwise / anticlockwise (seen from above)
@@ -152,10 +152,10 @@ class Outcome:
 
 def outcome(records: Sequence[EpisodeRecord]) -> Outcome:
     flown = [r for r in records if an.is_flown(r)]
-    energies = np.array([an.energy_gain(r) for r in flown], dtype=float)
+    energies = np.array([an.scored_energy_gain(r) for r in flown], dtype=float)
     finite = energies[np.isfinite(energies)]
     captured = [r for r in flown if an.metric(r, "captured") == 1.0]
-    success = [r for r in captured if an.energy_gain(r) > 0.0]
+    success = [r for r in captured if an.scored_energy_gain(r) > 0.0]
     turns = [an.turn_direction(r) for r in captured]
     peaks, finals = [], []
     for r in flown:

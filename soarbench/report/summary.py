@@ -59,7 +59,7 @@ def _summary_row(context: Context, suite: str, fidelity: str, cid: an.Controller
     # a 6-DOF group's key leaves the fidelity out: its resampling stream, and so its numbers, do not depend
     # on whether the store holds other fidelities
     key = (suite, *cid) if fidelity == SIXDOF else (suite, fidelity, *cid)
-    energy = st.bootstrap_mean([an.energy_gain(r) for r in flown], st.keyed_rng("energy", *key),
+    energy = st.bootstrap_mean([an.scored_energy_gain(r) for r in flown], st.keyed_rng("energy", *key),
                                n_resamples=context.n_resamples)
     raw = [v for v in (an.raw_energy_gain(r) for r in flown) if math.isfinite(v)]
     strata = score_strata(context, indices)

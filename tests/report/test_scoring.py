@@ -38,14 +38,15 @@ def test_an_early_end_with_a_higher_raw_gain_scores_below_the_full_horizon():
     early = _flight(50, -571.0, status=Status.TERMINATED)
     full = _flight(100, -736.0)
     assert an.raw_energy_gain(early) == -571.0  # the raw gain is kept as it was flown
-    assert an.energy_gain(early) < an.energy_gain(full) == -736.0
-    assert an.energy_gain(early) == pytest.approx(min(-571.0 - 50 * MIN_SINK_LOSS, an.survival_floor(SCENE.to_dict())))
+    assert an.scored_energy_gain(early) < an.scored_energy_gain(full) == -736.0
+    floor = an.survival_floor(SCENE.to_dict())
+    assert an.scored_energy_gain(early) == pytest.approx(min(-571.0 - 50 * MIN_SINK_LOSS, floor))
     assert not an.survived(early) and an.survived(full)
 
 
 def test_a_later_crash_scores_above_an_earlier_one_with_the_same_raw_gain():
     late, early = (_flight(s, -700.0, status=Status.TERMINATED) for s in (90, 40))
-    assert an.energy_gain(early) < an.energy_gain(late) <= an.survival_floor(SCENE.to_dict())
+    assert an.scored_energy_gain(early) < an.scored_energy_gain(late) <= an.survival_floor(SCENE.to_dict())
 
 
 @settings(max_examples=200, deadline=None)
@@ -55,7 +56,7 @@ def test_no_terminated_flight_scores_above_a_survivor_with_the_same_history(end,
     # it ends at or above the survival floor (h >= h_min, V >= V_min). `later` is how far above.
     terminated = _flight(end, raw, status=Status.TERMINATED)
     survivor = _flight(100, an.survival_floor(SCENE.to_dict()) + later)
-    assert an.energy_gain(terminated) <= an.energy_gain(survivor)
+    assert an.scored_energy_gain(terminated) <= an.scored_energy_gain(survivor)
 
 
 def test_s_is_not_defined_on_a_span_below_10_m_of_height():
