@@ -78,7 +78,13 @@ COMMAND_MARGIN = 1e-6
 # strongly indefinite, and with it IPOPT regularises and crawls: paper-t6 seed 0 from its mean air's
 # optimum lost 773 -> 650 J/kg in 75 exact iterations (~4 s each), and hit the 300-iteration cap; L-BFGS
 # reached a gain of +667 J/kg, nearly feasible, in 320 iterations (~1.5 s each).
-TURBULENT_LIMITED_MEMORY_ITERATIONS = 400
+TURBULENT_LIMITED_MEMORY_ITERATIONS = 400  # the airframe reference's (optimal.airframe)
+# The interface reference through turbulence: at most (limited-memory, exact) iterations per start [C].
+# Model 3's paper-t6 seed 0 from the global search's flight (+685.6 J/kg), the NLP's own gain: +865 after 90
+# limited-memory iterations (60 s), +869.7 after 400 (253 s); then +883.1 after 40 exact iterations (140 s),
+# +884.2 after 60 (263 s), 4-5 s each. Every iterate is flown and the best flight kept, so the caps bound only
+# how long a start climbs: ~4 min a start in place of ~25.
+TURBULENT_INTERFACE_ITERATIONS = (100, 40)
 
 _STATE_SCALE = {
     "x": 100.0, "y": 100.0, "h": 100.0, "u_body": 10.0, "v_body": 1.0, "w_body": 1.0,
@@ -320,7 +326,8 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
             themselves (:class:`optimal.guesses.Guess`, flown in the 6-DOF plant of this scenario).
         hessian: IPOPT's ``hessian_approximation``: ``"exact"`` (default: ~3x fewer iterations on
             these problems) or ``"limited-memory"``.
-        max_iter: IPOPT iteration limit per start.
+        max_iter: IPOPT iteration limit per start; through turbulence at most the exact phase's of
+            :data:`TURBULENT_INTERFACE_ITERATIONS`.
         openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP.
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
 
@@ -342,11 +349,13 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     # one NLP per turbulence realisation (its winds called); one per air structure otherwise
     realisation = scenario.air if is_clairvoyant(scenario) else None
     extra = tuple(sorted((ipopt_options or {}).items()))
+    rough_cap, exact_cap = TURBULENT_INTERFACE_ITERATIONS
+    if realisation is not None:
+        max_iter = min(int(max_iter), exact_cap)
     nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), extra, realisation)
     rough = None
     if realisation is not None and hessian == "exact":
-        rough = _nlp(plant, steps, "limited-memory", bool(openmp), TURBULENT_LIMITED_MEMORY_ITERATIONS, extra,
-                     realisation)
+        rough = _nlp(plant, steps, "limited-memory", bool(openmp), rough_cap, extra, realisation)
     x0 = start_state(plant, scenario)
     air = scenario.air.parameter_vector()
     parameters = np.concatenate([x0, air])
@@ -404,7 +413,7 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     called = "; the best flight of a KKT point and the iterates" if realisation is None else \
         "; the realisation's winds called; the best flown iterate"
     if rough is not None:
-        called += f"; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS} limited-memory iterations"
+        called += f"; first up to {rough_cap} limited-memory iterations, then up to {max_iter} exact"
     version = model_version(plant, f"interface NLP: {steps} nodes, {hessian} Hessian{called}")
     common = dict(kind="interface", scenario_name=scenario.name, scenario_digest=scenario.digest(),
                   command_names=("pitch_cmd", "roll_cmd"), control_interval_s=1.0,

@@ -33,7 +33,7 @@ def _solve(start, monkeypatch, limited_memory: int, exact: int):
     # in CasADi's virtual machine (the same numbers): compiling this NLP would cost ~1 min of a cold cache,
     # more than the two tests' solves take uncompiled (~20 s)
     monkeypatch.setenv("SOARBENCH_NO_COMPILE", "1")
-    monkeypatch.setattr(interface, "TURBULENT_LIMITED_MEMORY_ITERATIONS", limited_memory)
+    monkeypatch.setattr(interface, "TURBULENT_INTERFACE_ITERATIONS", (limited_memory, exact))
     return interface_optimal(GUSTY, start, max_iter=exact)
 
 
