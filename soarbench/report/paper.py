@@ -73,7 +73,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         "TD3 locates and circles the centre from all four; prefers clockwise",
         f"{PAPER_SOURCE}, section 3.3, Table 2, Figure 5 (and section 4.2, Figure 10); via docs/spec.md section 1",
         "Figures 5 and 10",
-        "per start: td3 succeeds (captured and energy gain > 0). Table: every start reproduces, and td3's"
+        "per start: td3 succeeds (captured and scored energy gain > 0). Table: every start reproduces, and td3's"
         " captured flights turn clockwise (net track-angle change over the last 30 s > 0 seen from"
         " above) at more starts than anticlockwise.",
     ),
@@ -87,7 +87,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         "Figures 6a and 11",
         "per start (x0, −50): td3 succeeds for −90 ≤ x0 ≤ −40; td3 fails for x0 ≤ −100 (the paper shows"
         " −100, and says TD3 misses the centre at both far starts of Figure 11 [I]); optimised-td3 succeeds"
-        " at x0 = −100, −500, −780. Table: every start reproduces, and td3's mean energy gain at x0 = −40 is"
+        " at x0 = −100, −500, −780. Table: every start reproduces, and td3's mean scored energy gain at x0 = −40 is"
         " below its gains at both −50 and −70.",
     ),
     "t4": Finding(
@@ -106,7 +106,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         f"{PAPER_SOURCE}, section 4.3, Table 5, Figure 14; via docs/spec.md section 1",
         "Figure 14",
         "at (−50, −50): td3 fails and optimised-td3 succeeds (climbing to the centre and circling: captured"
-        " and energy gain > 0); at (−60, −50): neither td3 nor optimised-td3 gains energy (the paper:"
+        " and scored energy gain > 0); at (−60, −50): neither td3 nor optimised-td3 gains energy (the paper:"
         " \"neither ... can achieve energy gain\"). Table: both starts reproduce.",
     ),
     "t6": Finding(

@@ -36,7 +36,7 @@ def paper_section(context: Context) -> Section:
                   " shows soarbench's numbers per scenario and controller (mean over the seeds) next to that"
                   " finding and a verdict computed by the stated rule."),
         Paragraph("a controller succeeds on a scenario when more than half of its flown seeds are captured"
-                  " and gain energy; it gains energy when its mean energy gain is > 0 J/kg. A verdict is"
+                  " and gain energy; it gains energy when its mean scored energy gain is > 0 J/kg. A verdict is"
                   " \"n/a\" when a controller it needs is missing or flew nothing, and \"—\" where the paper"
                   " states nothing for that scenario.", lead="Rules:"),
     ])
@@ -76,8 +76,8 @@ def paper_section(context: Context) -> Section:
                                     lead="Note:"))
         if rows:
             blocks.append(Table(f"paper-{finding.table}{suffix}", tuple(header), tuple(rows),
-                                caption=f"Table {finding.number} ({finding.suite}, {fidelity_text}): energy gain"
-                                        " (J/kg) and outcome per scenario, mean over seeds."))
+                                caption=f"Table {finding.number} ({finding.suite}, {fidelity_text}): scored energy"
+                                        " gain (J/kg) and outcome per scenario, mean over seeds."))
         else:
             blocks.append(Table(f"paper-{finding.table}{suffix}", ("scenario", "paper expects", "reproduces?"),
                                 ((cell(f"no records of suite {finding.suite}", "na"), cell(finding.finding),
