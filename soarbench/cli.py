@@ -331,7 +331,7 @@ def _print_results_json(records: list[EpisodeRecord]) -> None:
             "privileged": r.privileged, "scenario": r.scenario_name, "seed": r.seed, "fidelity": r.fidelity,
             "energy_gain_J_per_kg": r.metrics.get("energy_gain_J_per_kg"),  # raw, at the flight's end
             # the scored gain (an early end charged, soarbench.report.analysis) and what it stands on
-            "scored_energy_gain_J_per_kg": _finite_or_none(scored_energy_gain(r)), "survived": survived(r),
+            "energy_gain_scored_J_per_kg": _finite_or_none(scored_energy_gain(r)), "survived": survived(r),
             **{name: _json_number(r.metrics.get(name, math.nan))
                for name in ("captured", "altitude_gain_m", "decision_time_ms")},
             "score_S": scores.scores.get(i), "regret_J_per_kg": regret.get(i),

@@ -193,8 +193,8 @@ def test_results_json_carries_the_scored_gain_survival_and_the_flight_facts(tmp_
     assert result.returncode == 0, result.stderr
     row = json.loads(result.stdout.splitlines()[0])
     assert row["survived"] is False and row["captured"] == 0.0 and row["altitude_gain_m"] == -40.0
-    assert row["scored_energy_gain_J_per_kg"] <= survival_floor(scene.to_dict())
-    assert row["energy_gain_J_per_kg"] > row["scored_energy_gain_J_per_kg"]  # the raw gain, uncharged
+    assert row["energy_gain_scored_J_per_kg"] <= survival_floor(scene.to_dict())
+    assert row["energy_gain_J_per_kg"] > row["energy_gain_scored_J_per_kg"]  # the raw gain, uncharged
     assert math.isfinite(row["decision_time_ms"])
 
 
