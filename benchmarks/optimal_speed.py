@@ -192,7 +192,7 @@ def warm_start() -> None:
     ``soarbench optimal`` flies both (a warm start is one start more: :func:`optimal.references.solve_interface`),
     so its solve costs their sum and gains the better of the two; the warm start alone is timed here to
     show what it would save where it is enough."""
-    from optimal.references import _flown_guess
+    from optimal.solve import _flown_guess
 
     suite = {s.name: s for s in load_suite("paper-t4").scenarios}
     source, target = suite["t4-wmax-8"], suite["t4-wmax-7"]

@@ -39,6 +39,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from optimal.names import REFERENCES, reference_version
 from optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.model.airframe import MODEL_VERSION
@@ -217,7 +218,6 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
     that gains more by over EXPORT_TOLERANCE (within it, the first).
     """
     from optimal.interface import is_clairvoyant
-    from optimal.references import reference_version
 
     by_key: dict[ShippedKey, dict[str, Any]] = {}
     for record in sorted(records, key=lambda r: (r.suite, r.scenario_name, r.seed)):
@@ -265,8 +265,6 @@ def beaten_entries(entries: Iterable[Mapping[str, Any]], records: Iterable[Episo
     lift, so a 6-DOF flight may lie a little above its ceiling without any solve being at fault. The
     clairvoyant ``optimal-mpc`` is a controller here, as for ``--improve``.
     """
-    from optimal.references import REFERENCES
-
     best: dict[tuple[str, int], EpisodeRecord] = {}  # the best whole 6-DOF flight of each (digest, seed)
     for r in records:
         if r.fidelity != "sixdof" or r.status != Status.OK or r.controller in REFERENCES:

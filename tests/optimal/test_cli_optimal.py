@@ -85,7 +85,7 @@ def test_nodes_run_in_parallel_by_default_only_where_one_solve_runs_at_a_time():
 @pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
 def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference):
     import optimal.airframe as airframe
-    import optimal.references as references
+    import optimal.records as records
     from optimal.references import run_references
 
     asked = []
@@ -94,7 +94,7 @@ def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference)
         asked.append(openmp)
         raise KeyboardInterrupt  # stop before any NLP is built; nothing is stored
 
-    monkeypatch.setattr(references, "solve_interface", solve)
+    monkeypatch.setattr(records, "solve_interface", solve)  # where a task's records call it
     monkeypatch.setattr(airframe, "airframe_optimal", solve)
     scenario = Scenario("s", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
     for openmp in (True, False):
@@ -106,7 +106,8 @@ def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference)
 @pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
 def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
     import optimal.airframe as airframe
-    import optimal.references as references
+    import optimal.solve as solve
+    from optimal.records import _airframe_records
     from optimal.references import AIRFRAME, INTERFACE, ReferenceTask
     from soarbench.atmosphere import DrydenTurbulence
 
@@ -116,8 +117,8 @@ def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
         asked.append((flight.name, openmp))
         raise KeyboardInterrupt  # stop before any NLP is built
 
-    monkeypatch.setattr(references, "interface_optimal", solver)
-    monkeypatch.setattr(references, "mean_air_optimum", lambda flight, openmp=False: None)
+    monkeypatch.setattr(solve, "interface_optimal", solver)
+    monkeypatch.setattr(solve, "mean_air_optimum", lambda flight, openmp=False: None)
     monkeypatch.setattr(airframe, "airframe_optimal", solver)
     calm = Scenario("calm", air=Air((BellThermal(),)), start=StartState(x=-50.0, y=-50.0), horizon=10.0)
     gusty = Scenario("gusty", air=Air((BellThermal(), DrydenTurbulence(intensity="light"))),
@@ -125,8 +126,8 @@ def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
     for flight in (calm, gusty.with_seed(0)):
         with pytest.raises(KeyboardInterrupt):
             if reference == INTERFACE:
-                references.solve_interface(flight, 1, openmp=True, search_budget=0)  # the NLP's choice only
+                solve.solve_interface(flight, 1, openmp=True, search_budget=0)  # the NLP's choice only
             else:
                 task = ReferenceTask(flight, AIRFRAME, 0, (("s", 0, flight.name),), openmp=True)
-                references._airframe_records(task, flight)
+                _airframe_records(task, flight)
     assert asked == [("calm", True), ("gusty", False)]

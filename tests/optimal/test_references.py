@@ -307,7 +307,8 @@ def test_a_solved_reference_is_re_solved_from_a_neighbour_s_better_optimum_flown
 def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tracked(tmp_path, short_airframe):
     """No controller flew SHORT, but its airframe reference gains more than its (weak) interface reference:
     the 6-DOF flying the airframe's path is the start."""
-    from optimal.references import _airframe_records, improve_interface_references, reference_version
+    from optimal.records import _airframe_records
+    from optimal.references import improve_interface_references, reference_version
 
     weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
                        controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
@@ -327,7 +328,8 @@ def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tr
 @pytest.mark.xdist_group("short-references")  # with the interface and airframe solves of SHORT
 def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(tmp_path, short_interface,
                                                                                 short_airframe):
-    from optimal.references import _airframe_records, _interface_records, improve_airframe_references
+    from optimal.records import _airframe_records, _interface_records
+    from optimal.references import improve_airframe_references
 
     (interface_task,) = plan([("t", SHORT, [0])], [INTERFACE])
     (airframe_task,) = plan([("t", SHORT, [0])], [AIRFRAME])
@@ -528,14 +530,14 @@ def test_global_search_is_the_first_start_and_the_reference_is_at_least_its_flig
 
 
 def test_where_ipopt_ends_below_the_search_the_search_flight_is_the_reference(monkeypatch):
-    import optimal.references as references
+    import optimal.solve as solve
 
     def failed(flight, starts, openmp=False):  # every start ends without a flight
         return _failure(flight)
 
-    monkeypatch.setattr(references, "interface_optimal", failed)
+    monkeypatch.setattr(solve, "interface_optimal", failed)
     flight = dataclasses.replace(SHORT, horizon=10.0)
-    result, _ = references.solve_interface(flight, 0, search_budget=200)
+    result, _ = solve.solve_interface(flight, 0, search_budget=200)
     assert result.ok and result.ipopt_status.startswith("search flight")
     assert any(n.startswith("global search") for n in result.notes)
     gain, inside, _ = fly_commands(make_plant("sixdof", flight.air, flight.airframe), flight,
@@ -555,7 +557,8 @@ def _failure(flight):
 
 def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
     import optimal.airframe as airframe
-    from optimal.references import ReferenceTask, _airframe_records
+    from optimal.plan import ReferenceTask
+    from optimal.records import _airframe_records
 
     asked = []
 

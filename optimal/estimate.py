@@ -1,0 +1,76 @@
+"""How long one planned solve should take, from constants measured on a 2-core machine (:func:`estimate`)."""
+
+from __future__ import annotations
+
+from optimal.interface import is_clairvoyant
+from optimal.names import AIRFRAME
+from optimal.plan import ReferenceTask
+from optimal.search import search_runs
+from optimal.solve import SEARCH_FAMILIES
+
+# Seconds per IPOPT iteration and per node (one 1 s command) of the compiled interface NLP, exact Hessian
+# [measured on this 2-core machine]: serial 9.4 ms (8 nodes, 17 iterations in 1.28 s, nothing else running
+# on its core) and 9.8 ms (paper-t2, 100 nodes: 138.6 s for 141 iterations, README "Speed"); in parallel
+# (--openmp, both cores) 5.9 ms (82.5 s for the same 141). The high end is a busy machine: 22 ms per node
+# and iteration measured with three or four other jobs on the two cores (8 nodes, 17 iterations in 3 s).
+_INTERFACE_NODE_ITERATION_S = {False: (0.0094, 0.025), True: (0.0059, 0.025)}
+# IPOPT iterations of one cold start, air without turbulence: 17 for the 8 s flight above; the shipped
+# 100 s references took 31-299 (optimal/data/references.json, ipopt_iterations); the cap is 300
+# (interface_optimal's max_iter). The low end is 15 below 50 nodes, 30 from there.
+_INTERFACE_ITERATIONS = (15, 300)
+_LONG_FLIGHT_NODES, _LONG_FLIGHT_MIN_ITERATIONS = 50, 30
+# Through turbulence, per start (100 nodes, README "Speed", paper-t6 and the general suite's Dryden seeds):
+# up to 400 limited-memory iterations of ~1.2 s then up to 300 exact ones of ~4.5 s beside another solve;
+# the shipped seeds took 407-700 iterations, 1919-2896 s. Per node: 12-15 ms and 40-60 ms.
+_TURBULENT_PHASES = ((300, 400, 0.012, 0.015), (10, 300, 0.040, 0.060))
+# The airframe reference (2 starts on the 0.5 s grid, then the 0.25 s refinement), per 100 s of horizon:
+# 3.8-6.2 s alone, 8-19 s beside other jobs; through turbulence 227-570 s per seed (README "Speed")
+_AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
+# The global search, CPU seconds per flight and per second of horizon through the batched 6-DOF: 3000 flights
+# of 30 s in 6 s in a bell thermal beside two other jobs (6.7e-5); the high end a loaded machine. Through
+# Dryden turbulence each step costs ~10x (benchmarks/sim_speed.py).
+_SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (6.7e-4, 2e-3)}
+
+
+def estimate(task: ReferenceTask) -> str:
+    """One line: how long ``task``'s solve should take on a 2-core machine like the one measured (the
+    constants above), from its horizon, its air (turbulence or not), its starts and ``task.openmp``;
+    building its NLP the first time comes on top (optimal._compile.NLP_BUILD_NOTE)."""
+    flight = task.scenario.with_seed(task.air_seed)
+    turbulent, nodes = is_clairvoyant(flight), flight.steps
+    if task.reference == AIRFRAME:
+        low, high = (value * flight.horizon / 100.0 for value in _AIRFRAME_PER_100_S[turbulent])
+        how = (f"{flight.horizon:g} s of horizon{', through turbulence' if turbulent else ''}:"
+               f" {_AIRFRAME_PER_100_S[turbulent][0]:g}-{_AIRFRAME_PER_100_S[turbulent][1]:g} s per 100 s")
+        return f"estimate {_span(low, high)} ({how}), plus building its NLPs the first time"
+    if task.mirror_commands:
+        return "the mirror image's optimum, mirrored and flown (milliseconds; solved only if it does not fly)"
+    starts = max(task.starts + (1 if task.warm_commands else 0) + (1 if task.search_budget else 0), 1)
+    runs = len(search_runs(flight, SEARCH_FAMILIES)) if task.search_budget else 0
+    search_s = [runs * task.search_budget * flight.horizon * rate for rate in _SEARCH_S_PER_FLIGHT_SECOND[turbulent]]
+    searched = (f"; first {runs} global search{'es' if runs > 1 else ''} of {task.search_budget} flights,"
+                f" {_span(*search_s)}") if runs else ""
+    if turbulent:
+        low = starts * sum(lo * nodes * t_lo for lo, _, t_lo, _ in _TURBULENT_PHASES)
+        high = starts * sum(hi * nodes * t_hi for _, hi, _, t_hi in _TURBULENT_PHASES)
+        how = (f"{starts} start{'s' if starts > 1 else ''} x (up to 400 limited-memory iterations x {nodes} nodes x"
+               f" 12-15 ms + up to 300 exact x {nodes} x 40-60 ms), after this flight's optimum in its mean air"
+               f" (solved once per scenario) and building this seed's NLPs")
+        return f"estimate {_span(low + search_s[0], high + search_s[1])} ({how}{searched})"
+    per_node = _INTERFACE_NODE_ITERATION_S[task.openmp]
+    fewest = _LONG_FLIGHT_MIN_ITERATIONS if nodes >= _LONG_FLIGHT_NODES else _INTERFACE_ITERATIONS[0]
+    low = starts * fewest * nodes * per_node[0]
+    high = starts * _INTERFACE_ITERATIONS[1] * nodes * per_node[1]
+    how = (f"{starts} start{'s' if starts > 1 else ''} x {fewest}-{_INTERFACE_ITERATIONS[1]}"
+           f" IPOPT iterations x {nodes} nodes x {per_node[0] * 1000:.1f}-{per_node[1] * 1000:.0f} ms"
+           f" ({'--openmp' if task.openmp else 'serial'})")
+    return f"estimate {_span(low + search_s[0], high + search_s[1])} ({how}{searched}), plus building its NLP" \
+        " the first time"
+
+
+def _span(low: float, high: float) -> str:
+    """'20 s-3 min' style range of two durations in seconds."""
+    def one(seconds: float) -> str:
+        return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min" if seconds < 5400 else \
+            f"{seconds / 3600:.1f} h"
+    return f"{one(low)}-{one(high)}"
