@@ -70,48 +70,14 @@ def optimal(
     References of the built-in suites ship with soarbench: each is taken after its commands re-fly to its
     energy through the simulator's own step (milliseconds), and refused, naming the scenario, otherwise.
     """
-    from pathlib import Path
-
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from optimal._compile import PROGRESS_EVERY
-    from optimal.references import REFERENCES, plan, run_references
-    from optimal.shipped import SHIPPED_FILE
+    from optimal.references import plan, run_references
 
-    if jobs < 1:
-        fail(f"--jobs must be >= 1, got {jobs}")
-    if starts < 0:
-        fail(f"--starts must be >= 0, got {starts}")
-    if not 0 <= search_budget <= MAX_ATTACK_BUDGET:
-        fail(f"--search-budget must be in [0, {MAX_ATTACK_BUDGET}] flights, got {search_budget}")
-    if starts == 0 and search_budget == 0:
-        fail("--starts 0 needs a global search to start from (--search-budget > 0)")
-    if not (executor in ("local", "ray") or executor.startswith("ray://")):
-        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
-    names = list(REFERENCES) if reference.strip() == "all" else [n.strip() for n in reference.split(",") if n.strip()]
-    for name in names:
-        if name not in REFERENCES:
-            fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
-    suites = load_suites(suite)
-    if max_seeds is not None and not 1 <= max_seeds <= MAX_SEEDS:
-        most = max((len(seeds) for s in suites for _, seeds in s.entries), default=0)
-        fail(f"--max-seeds must be in [1, {MAX_SEEDS}], got {max_seeds} (these suites' scenarios have at most"
-             f" {most} seeds)")
-    entries = [(s.name, flight, seeds[:max_seeds]) for s in suites for flight, seeds in s.entries]
-    if scenario is not None:
-        entries = _only_scenarios(entries, scenario, suite)
-    shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
-    if shipped_only and shipped_file is None:
-        fail("--shipped-only needs shipped references (--shipped builtin or a file), got --shipped none")
-    if shipped_file is not None and not shipped_file.is_file():
-        fail(f"--shipped must be builtin, none or an existing file, got {shipped!r}")
-    if shipped_file is not None:
-        from optimal.shipped import load_entries
-
-        try:
-            load_entries(shipped_file)
-        except (ValueError, KeyError, TypeError) as error:  # json.JSONDecodeError is a ValueError
-            fail(f"--shipped {shipped}: not a shipped references file ({error})")
+    names = _checked_options(jobs, starts, search_budget, executor, reference)
+    entries = _entries(suite, max_seeds, scenario)
+    shipped_file = _shipped_file(shipped, shipped_only)
     if attack:
         _attack(suite, entries, max_seeds, budget, search_seed, shipped_file)
         return
@@ -137,13 +103,78 @@ def optimal(
                                  search_budget=search_budget,
                                  on_task=finished, shipped=shipped_file, solve_missing=not shipped_only,
                                  openmp=openmp, progress=PROGRESS_EVERY)
+    _print_summary(summary, shipped_only, store.path)
+    if improve:
+        _improve(results, entries, openmp)
+
+
+def _checked_options(jobs: int, starts: int, search_budget: int, executor: str, reference: str) -> list[str]:
+    """The reference names ``--reference`` asks for, after the numbers and the executor are checked (a bad one:
+    :func:`fail`)."""
+    from optimal.references import REFERENCES
+
+    if jobs < 1:
+        fail(f"--jobs must be >= 1, got {jobs}")
+    if starts < 0:
+        fail(f"--starts must be >= 0, got {starts}")
+    if not 0 <= search_budget <= MAX_ATTACK_BUDGET:
+        fail(f"--search-budget must be in [0, {MAX_ATTACK_BUDGET}] flights, got {search_budget}")
+    if starts == 0 and search_budget == 0:
+        fail("--starts 0 needs a global search to start from (--search-budget > 0)")
+    if not (executor in ("local", "ray") or executor.startswith("ray://")):
+        fail(f"--executor must be local, ray or ray://host:port, got {executor!r}")
+    names = list(REFERENCES) if reference.strip() == "all" else [n.strip() for n in reference.split(",") if n.strip()]
+    for name in names:
+        if name not in REFERENCES:
+            fail(f"--reference must be one of {', '.join(REFERENCES)} or all, got {name!r}")
+    return names
+
+
+def _entries(suite: str, max_seeds: int | None, scenario: str | None) -> list:
+    """The (suite, scenario, seeds) entries of ``--suite``, ``--max-seeds`` and ``--scenario`` (bad input:
+    :func:`fail`)."""
+    suites = load_suites(suite)
+    if max_seeds is not None and not 1 <= max_seeds <= MAX_SEEDS:
+        most = max((len(seeds) for s in suites for _, seeds in s.entries), default=0)
+        fail(f"--max-seeds must be in [1, {MAX_SEEDS}], got {max_seeds} (these suites' scenarios have at most"
+             f" {most} seeds)")
+    entries = [(s.name, flight, seeds[:max_seeds]) for s in suites for flight, seeds in s.entries]
+    if scenario is not None:
+        entries = _only_scenarios(entries, scenario, suite)
+    return entries
+
+
+def _shipped_file(shipped: str, shipped_only: bool):
+    """The shipped references file ``--shipped`` names (None: ``none``), checked to load as one (else
+    :func:`fail`)."""
+    from pathlib import Path
+
+    from optimal.shipped import SHIPPED_FILE
+
+    shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
+    if shipped_only and shipped_file is None:
+        fail("--shipped-only needs shipped references (--shipped builtin or a file), got --shipped none")
+    if shipped_file is not None and not shipped_file.is_file():
+        fail(f"--shipped must be builtin, none or an existing file, got {shipped!r}")
+    if shipped_file is not None:
+        from optimal.shipped import load_entries
+
+        try:
+            load_entries(shipped_file)
+        except (ValueError, KeyError, TypeError) as error:  # json.JSONDecodeError is a ValueError
+            fail(f"--shipped {shipped}: not a shipped references file ({error})")
+    return shipped_file
+
+
+def _print_summary(summary, shipped_only: bool, path) -> None:
+    """What a run did, one line, then the references not shipped and those refused (a refusal: exit 1)."""
     # steady circling is a centred circle's trim (milliseconds), not one of the NLPs --shipped-only leaves out
     solved = "no interface or airframe NLP solved (--shipped-only)" if shipped_only else \
         f"{summary.solved} interface or airframe NLP{'' if summary.solved == 1 else 's'} solved"
     console.print(f"{summary.shipped} shipped (re-flown and checked), {solved}, {summary.failures} failure records,"
                   f" {summary.computed} steady-circling limit{'' if summary.computed == 1 else 's'} computed"
                   f" (a centred circle's trim, milliseconds each), {summary.copied} records copied from other suites,"
-                  f" {summary.skipped} already stored -> {store.path}", highlight=False, soft_wrap=True)
+                  f" {summary.skipped} already stored -> {path}", highlight=False, soft_wrap=True)
     if summary.not_shipped:
         console.print(f"{len(summary.not_shipped)} references not shipped and not solved (--shipped-only; without it"
                       " soarbench optimal solves them):", highlight=False)
@@ -154,24 +185,28 @@ def optimal(
     if summary.refused:
         console.print("a refused reference is not stored; --shipped none solves it instead", highlight=False)
         raise typer.Exit(code=1)
-    if improve:
-        from optimal.references import improve_airframe_references, improve_interface_references
 
-        with open_store(results, create=False) as improving:
-            flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
-            # the interface references first: a raised one can then raise its airframe reference
-            tried = {kind: improve(improving, flights=flights, openmp=openmp) for kind, improve in
-                     (("interface", improve_interface_references), ("airframe", improve_airframe_references))}
-        for kind, items in tried.items():
-            for item in items:
-                after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
-                before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
-                    "stored solver failure; best flight:"
-                console.print(f"{item.scenario_name} seed {item.seed}: {kind} {before}"
-                              f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
-                              highlight=False, markup=False)
-            if not items:
-                console.print(f"no stored flight beats an {kind} reference", highlight=False)
+
+def _improve(results: str, entries, openmp: bool) -> None:
+    """``--improve``: the stored interface, then airframe references of ``entries`` re-solved where a stored
+    flight beats them, one line per re-solve."""
+    from optimal.references import improve_airframe_references, improve_interface_references
+
+    with open_store(results, create=False) as improving:
+        flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
+        # the interface references first: a raised one can then raise its airframe reference
+        tried = {kind: improve(improving, flights=flights, openmp=openmp) for kind, improve in
+                 (("interface", improve_interface_references), ("airframe", improve_airframe_references))}
+    for kind, items in tried.items():
+        for item in items:
+            after = "did not converge" if item.after is None else f"{item.after:.1f} J/kg"
+            before = f"reference {item.before:.1f} beaten by" if math.isfinite(item.before) else \
+                "stored solver failure; best flight:"
+            console.print(f"{item.scenario_name} seed {item.seed}: {kind} {before}"
+                          f" {item.beaten_by} ({item.flight:.1f}); re-solved from its flight: {after}",
+                          highlight=False, markup=False)
+        if not items:
+            console.print(f"no stored flight beats an {kind} reference", highlight=False)
 
 
 def _only_scenarios(entries: list, names: str, suite: str) -> list:
