@@ -473,6 +473,68 @@ def _mean_air_optimum(calm: Scenario, interval: float, bank_limit: float, load_f
     return _MEAN_AIR_OPTIMA[key]
 
 
+def _checked_grids(scenario: Scenario, grids: tuple[float, ...], turbulent: bool) -> tuple[float, ...]:
+    """The control intervals :func:`airframe_optimal` solves: ``grids``, through turbulence the first only
+    (TURBULENT_GRIDS); raises ValueError unless each interval divides the horizon."""
+    if turbulent:
+        grids = grids[: len(TURBULENT_GRIDS)]
+    for interval in grids:
+        steps = scenario.horizon / interval
+        if interval <= 0 or abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"grid interval {interval!r} s must divide the horizon {scenario.horizon} s")
+    return grids
+
+
+def _first_grid_starts(scenario: Scenario, first: _GridNLP, interval: float, limits: EnvelopeLimits, starts: int,
+                       flights: Sequence[FlightStart]) -> list[tuple[str, float, np.ndarray, np.ndarray | None]]:
+    """The starts of :func:`airframe_optimal` on its first grid (``first``, of ``interval`` s), each (label, its
+    energy gain, controls, node states or None: integrated from the controls): ``flights`` where given (their
+    controls clipped to ``limits``), else the ``starts`` best simple flights of the plant."""
+    initial = []
+    for label, guess_gain, per_second in ([] if flights else _plant_guesses(scenario, limits, starts)):
+        ratio = int(round(1.0 / interval)) if interval <= 1 else 1
+        initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if interval <= 1
+                                            else per_second[:, :: int(round(interval))])[:, : first.steps], None))
+    for flight in flights:
+        if flight.controls.shape != (2, first.steps) or flight.states.shape != (6, first.steps + 1):
+            raise ValueError(f"a flight start on the {interval:g} s grid needs (2, {first.steps}) controls and"
+                             f" (6, {first.steps + 1}) states")
+        energy = _energy(flight.states)
+        controls = np.vstack([np.clip(flight.controls[0], limits.alpha_min, limits.alpha_max),
+                              np.clip(flight.controls[1], -limits.bank_limit, limits.bank_limit)])
+        initial.append((flight.label, float(energy[-1] - energy[0]), controls, flight.states))
+    return initial
+
+
+def _solve_starts(scenario: Scenario, first: _GridNLP, rough: _GridNLP | None, limits: EnvelopeLimits,
+                  x0: np.ndarray, air: np.ndarray, initial: Sequence[tuple[str, float, np.ndarray, np.ndarray | None]],
+                  interval: float, outcomes: list[StartOutcome]) -> tuple[_Solution | None, str]:
+    """Every start of ``initial`` solved on :func:`airframe_optimal`'s first grid (``first``, of ``interval`` s;
+    through turbulence from the solution of its limited-memory NLP ``rough``), each one's outcome appended to
+    ``outcomes``. Returns (the solution that gains most, None if none converged; the last IPOPT status)."""
+    best: _Solution | None = None
+    last_status = ""
+    for number, (label, guess_gain, controls, given) in enumerate(initial, 1):
+        # a flight's own states are the nodes' start (multiple shooting needs no consistent guess)
+        states = _integrate(first.advance, x0, controls, air, first.interval) if given is None else given
+        what = f"start {number}/{len(initial)} ({label} @ {interval:g} s), "
+        report(f"{what}from a flight of {guess_gain:+.1f} J/kg")
+        rough_iterations, rough_elapsed = 0, 0.0
+        if rough is not None:
+            rough_solution = _solve(scenario, rough, limits, x0, states, controls, what=f"{what}limited-memory ")
+            states, controls = rough_solution.states, rough_solution.controls
+            rough_iterations, rough_elapsed = rough_solution.iterations, rough_solution.elapsed
+        solution = _solve(scenario, first, limits, x0, states, controls, what=what)
+        solution = dataclasses.replace(solution, iterations=solution.iterations + rough_iterations,
+                                       elapsed=solution.elapsed + rough_elapsed)
+        last_status = solution.status
+        outcomes.append(StartOutcome(f"{label} @ {interval:g} s", guess_gain, solution.status, solution.gain,
+                                     None, solution.iterations, solution.elapsed))
+        if solution.gain is not None and (best is None or solution.gain > best.gain):
+            best = solution
+    return best, last_status
+
+
 def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float, ...] = DEFAULT_GRIDS,
                      bank_limit: float = ROLL_LIMIT, load_factor_limit: float = LOAD_FACTOR_LIMIT,
                      max_iter: int = 500, ipopt_options: dict | None = None, openmp: bool = False,
@@ -492,7 +554,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
         openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP, on every grid.
             ``soarbench optimal`` asks for it in air without turbulence only
-            (:func:`optimal.references._parallel_nodes`).
+            (:func:`optimal.solve._parallel_nodes`).
         flights: starts given as flights (:class:`FlightStart`, on the first grid); when given, they are
             the only starts (no simple flights, no mean-air optimum): ``--improve``'s re-solve from the
             interface reference's flight (:func:`optimal.guesses.point_mass_path`).
@@ -513,12 +575,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     if not grids:
         raise ValueError("grids must name at least one control interval")
     turbulent = is_clairvoyant(scenario)
-    if turbulent:
-        grids = grids[: len(TURBULENT_GRIDS)]
-    for interval in grids:
-        steps = scenario.horizon / interval
-        if interval <= 0 or abs(steps - round(steps)) > 1e-9:
-            raise ValueError(f"grid interval {interval!r} s must divide the horizon {scenario.horizon} s")
+    grids = _checked_grids(scenario, grids, turbulent)
     limits = envelope(scenario.airframe, bank_limit, load_factor_limit)
     extra = tuple(sorted((ipopt_options or {}).items()))
     x0 = _start(scenario)
@@ -530,21 +587,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
                   command_names=("alpha", "bank"), clairvoyant=turbulent)
 
     first = _grid_nlp(scenario, grids[0], limits, max_iter, extra, search=turbulent, openmp=openmp)
-    best: _Solution | None = None
-    last_status = ""
-    initial = []  # (label, its energy gain, controls, node states or None: integrated from the controls)
-    for label, guess_gain, per_second in ([] if flights else _plant_guesses(scenario, limits, starts)):
-        ratio = int(round(1.0 / grids[0])) if grids[0] <= 1 else 1
-        initial.append((label, guess_gain, (np.repeat(per_second, ratio, axis=1) if grids[0] <= 1
-                                            else per_second[:, :: int(round(grids[0]))])[:, : first.steps], None))
-    for flight in flights:
-        if flight.controls.shape != (2, first.steps) or flight.states.shape != (6, first.steps + 1):
-            raise ValueError(f"a flight start on the {grids[0]:g} s grid needs (2, {first.steps}) controls and"
-                             f" (6, {first.steps + 1}) states")
-        energy = _energy(flight.states)
-        controls = np.vstack([np.clip(flight.controls[0], limits.alpha_min, limits.alpha_max),
-                              np.clip(flight.controls[1], -limits.bank_limit, limits.bank_limit)])
-        initial.append((flight.label, float(energy[-1] - energy[0]), controls, flight.states))
+    initial = _first_grid_starts(scenario, first, grids[0], limits, starts, flights)
     if turbulent and not flights:  # through turbulence, first the optimum of the same flight in its mean air
         # two starts (both turn directions) whatever ``starts`` is: in still air (paper-t6's mean air) the
         # right-turning simple flight does not converge in 500 iterations, the left-turning one does in 271
@@ -557,24 +600,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
     # through turbulence each start first takes limited-memory iterations (as the interface reference does)
     rough = (_grid_nlp(scenario, grids[0], limits, TURBULENT_LIMITED_MEMORY_ITERATIONS, extra, limited_memory=True,
                        search=True, openmp=openmp) if turbulent else None)
-    for number, (label, guess_gain, controls, given) in enumerate(initial, 1):
-        # a flight's own states are the nodes' start (multiple shooting needs no consistent guess)
-        states = _integrate(first.advance, x0, controls, air, first.interval) if given is None else given
-        what = f"start {number}/{len(initial)} ({label} @ {grids[0]:g} s), "
-        report(f"{what}from a flight of {guess_gain:+.1f} J/kg")
-        rough_iterations, rough_elapsed = 0, 0.0
-        if rough is not None:
-            rough_solution = _solve(scenario, rough, limits, x0, states, controls, what=f"{what}limited-memory ")
-            states, controls = rough_solution.states, rough_solution.controls
-            rough_iterations, rough_elapsed = rough_solution.iterations, rough_solution.elapsed
-        solution = _solve(scenario, first, limits, x0, states, controls, what=what)
-        solution = dataclasses.replace(solution, iterations=solution.iterations + rough_iterations,
-                                       elapsed=solution.elapsed + rough_elapsed)
-        last_status = solution.status
-        outcomes.append(StartOutcome(f"{label} @ {grids[0]:g} s", guess_gain, solution.status, solution.gain,
-                                     None, solution.iterations, solution.elapsed))
-        if solution.gain is not None and (best is None or solution.gain > best.gain):
-            best = solution
+    best, last_status = _solve_starts(scenario, first, rough, limits, x0, air, initial, grids[0], outcomes)
     version = model_version(make_plant(Fidelity.POINTMASS, scenario.air, scenario.airframe),
                             f"airframe NLP: (alpha, bank) controls, RK4 <= {MAX_SUBSTEP:g} s"
                             + (f"; the realisation's winds called; first up to {TURBULENT_LIMITED_MEMORY_ITERATIONS}"
