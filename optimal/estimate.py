@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from optimal.interface import is_clairvoyant
+from optimal.interface import TURBULENT_INTERFACE_ITERATIONS, is_clairvoyant
 from optimal.names import AIRFRAME
 from optimal.plan import ReferenceTask
 from optimal.search import search_runs
@@ -19,10 +19,12 @@ _INTERFACE_NODE_ITERATION_S = {False: (0.0094, 0.025), True: (0.0059, 0.025)}
 # (interface_optimal's max_iter). The low end is 15 below 50 nodes, 30 from there.
 _INTERFACE_ITERATIONS = (15, 300)
 _LONG_FLIGHT_NODES, _LONG_FLIGHT_MIN_ITERATIONS = 50, 30
-# Through turbulence, per start (100 nodes, README "Speed", paper-t6 and the general suite's Dryden seeds):
-# up to 400 limited-memory iterations of ~1.2 s then up to 300 exact ones of ~4.5 s beside another solve;
-# the shipped seeds took 407-700 iterations, 1919-2896 s. Per node: 12-15 ms and 40-60 ms.
-_TURBULENT_PHASES = ((300, 400, 0.012, 0.015), (10, 300, 0.040, 0.060))
+# Through turbulence, per start (100 nodes): up to TURBULENT_INTERFACE_ITERATIONS (limited-memory, exact)
+# iterations; model 3's paper-t6 seed 0 beside two other solves: 400 limited-memory in 253 s (6.3 ms per node),
+# exact 4-5 s each (40-60 ms per node); the low ends are half the caps. Building the seed's two NLPs (its
+# winds called) took 283 s and 108 s there, on top.
+_TURBULENT_PER_NODE_S = ((0.006, 0.015), (0.040, 0.060))
+_TURBULENT_NLP_BUILD_S = (120.0, 420.0)
 # The airframe reference (2 starts on the 0.5 s grid, then the 0.25 s refinement), per 100 s of horizon:
 # 3.8-6.2 s alone, 8-19 s beside other jobs; through turbulence 227-570 s per seed (README "Speed")
 _AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
@@ -51,11 +53,14 @@ def estimate(task: ReferenceTask) -> str:
     searched = (f"; first {runs} global search{'es' if runs > 1 else ''} of {task.search_budget} flights,"
                 f" {_span(*search_s)}") if runs else ""
     if turbulent:
-        low = starts * sum(lo * nodes * t_lo for lo, _, t_lo, _ in _TURBULENT_PHASES)
-        high = starts * sum(hi * nodes * t_hi for _, hi, _, t_hi in _TURBULENT_PHASES)
-        how = (f"{starts} start{'s' if starts > 1 else ''} x (up to 400 limited-memory iterations x {nodes} nodes x"
-               f" 12-15 ms + up to 300 exact x {nodes} x 40-60 ms), after this flight's optimum in its mean air"
-               f" (solved once per scenario) and building this seed's NLPs")
+        caps = TURBULENT_INTERFACE_ITERATIONS
+        low = starts * sum(cap / 2 * nodes * per[0] for cap, per in zip(caps, _TURBULENT_PER_NODE_S, strict=True))
+        high = starts * sum(cap * nodes * per[1] for cap, per in zip(caps, _TURBULENT_PER_NODE_S, strict=True))
+        calm = ", after this flight's optimum in its mean air (solved once per scenario)" if task.starts else ""
+        how = (f"{starts} start{'s' if starts > 1 else ''} x (up to {caps[0]} limited-memory iterations x {nodes}"
+               f" nodes x 6-15 ms + up to {caps[1]} exact x {nodes} x 40-60 ms){calm}; building this seed's two"
+               f" NLPs {_span(*_TURBULENT_NLP_BUILD_S)}")
+        low, high = low + _TURBULENT_NLP_BUILD_S[0], high + _TURBULENT_NLP_BUILD_S[1]
         return f"estimate {_span(low + search_s[0], high + search_s[1])} ({how}{searched})"
     per_node = _INTERFACE_NODE_ITERATION_S[task.openmp]
     fewest = _LONG_FLIGHT_MIN_ITERATIONS if nodes >= _LONG_FLIGHT_NODES else _INTERFACE_ITERATIONS[0]

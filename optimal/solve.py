@@ -97,11 +97,12 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     if warm_commands:
         chosen.append(_flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}"))
         known = True
-    elif is_clairvoyant(flight):
+    elif is_clairvoyant(flight) and (starts > 0 or not chosen):
         # through turbulence: first the same flight's optimum in its mean air (continuation), then the
         # best starts-1 simple flights, as the airframe reference does. Flown through the gusts it may be
         # worse than a simple flight (paper-t6 seed 0: -929 J/kg against optimised TD3's -713, both
-        # outside the limits) and still the better start: IPOPT climbs from it to a gain
+        # outside the limits) and still the better start: IPOPT climbs from it to a gain. With starts 0
+        # the search's flight is polished alone, as --starts says
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
             chosen.append(_flown_guess(flight, calm, "mean-air-optimum"))

@@ -545,6 +545,31 @@ def test_where_ipopt_ends_below_the_search_the_search_flight_is_the_reference(mo
     assert inside and gain == result.energy_gain_J_per_kg > 0  # the search climbs in the thermal
 
 
+def test_through_turbulence_starts_0_polishes_the_search_flight_alone(monkeypatch):
+    """--starts 0 means the search's flight alone, through turbulence too: no mean-air optimum beside it
+    (solved once per scenario, minutes); with starts 1 it comes first among the rest."""
+    import optimal.solve as solve
+
+    gusty = dataclasses.replace(SHORT, horizon=10.0, air=Air((*SHORT.air.components, DrydenTurbulence(seed=1))))
+    asked, calm = [], []
+
+    def starts_of(flight, starts, openmp=False):
+        asked.append([g.label for g in starts])
+        return _failure(flight)
+
+    def mean_air(flight, starts=2, openmp=False):
+        calm.append(flight.name)
+        return np.zeros((2, int(flight.horizon)))
+
+    monkeypatch.setattr(solve, "interface_optimal", starts_of)
+    monkeypatch.setattr(solve, "mean_air_optimum", mean_air)
+    solve.solve_interface(gusty, 0, search_budget=100)
+    [searched] = asked[-1]
+    assert searched.startswith("search-") and calm == []
+    solve.solve_interface(gusty, 1, search_budget=100)
+    assert asked[-1] == [searched, "mean-air-optimum"] and calm == [gusty.name]
+
+
 def _failure(flight):
     from optimal.result import ReferenceResult
 
