@@ -9,9 +9,9 @@ Definitions used by every rule [C]:
 
 * a controller *succeeds* on a scenario when more than half of its flown seeds end ``captured``
   (metric ``captured`` = 1: circling inside one thermal radius over the last 30 s without losing
-  height, ``soarbench.harness.metrics``) **and** gain energy (``energy_gain_J_per_kg`` > 0);
-  it *fails* otherwise;
-* it *gains energy* when its mean energy gain over the flown seeds is > 0 J/kg;
+  height, ``soarbench.harness.metrics``) **and** gain energy (scored energy gain > 0,
+  ``soarbench.report.analysis.scored_energy_gain``); it *fails* otherwise;
+* it *gains energy* when its mean scored energy gain over the flown seeds is > 0 J/kg;
 * a scenario's verdict is "no" when any check fails, "n/a" when a check cannot be made (the controller
   is missing from the results, flew no episode, or a trajectory is missing) and none failed, "yes"
   when all pass, and "—" where the paper states nothing for that scenario;
@@ -73,7 +73,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         "TD3 locates and circles the centre from all four; prefers clockwise",
         f"{PAPER_SOURCE}, section 3.3, Table 2, Figure 5 (and section 4.2, Figure 10); via docs/spec.md section 1",
         "Figures 5 and 10",
-        "per start: td3 succeeds (captured and energy gain > 0). Table: every start reproduces, and td3's"
+        "per start: td3 succeeds (captured and scored energy gain > 0). Table: every start reproduces, and td3's"
         " captured flights turn clockwise (net track-angle change over the last 30 s > 0 seen from"
         " above) at more starts than anticlockwise.",
     ),
@@ -87,7 +87,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         "Figures 6a and 11",
         "per start (x0, −50): td3 succeeds for −90 ≤ x0 ≤ −40; td3 fails for x0 ≤ −100 (the paper shows"
         " −100, and says TD3 misses the centre at both far starts of Figure 11 [I]); optimised-td3 succeeds"
-        " at x0 = −100, −500, −780. Table: every start reproduces, and td3's mean energy gain at x0 = −40 is"
+        " at x0 = −100, −500, −780. Table: every start reproduces, and td3's mean scored energy gain at x0 = −40 is"
         " below its gains at both −50 and −70.",
     ),
     "t4": Finding(
@@ -106,7 +106,7 @@ PAPER_FINDINGS: dict[str, Finding] = {
         f"{PAPER_SOURCE}, section 4.3, Table 5, Figure 14; via docs/spec.md section 1",
         "Figure 14",
         "at (−50, −50): td3 fails and optimised-td3 succeeds (climbing to the centre and circling: captured"
-        " and energy gain > 0); at (−60, −50): neither td3 nor optimised-td3 gains energy (the paper:"
+        " and scored energy gain > 0); at (−60, −50): neither td3 nor optimised-td3 gains energy (the paper:"
         " \"neither ... can achieve energy gain\"). Table: both starts reproduce.",
     ),
     "t6": Finding(
@@ -133,7 +133,7 @@ class Outcome:
     n: int
     n_flown: int
     n_failed: int  # controller errors and solver failures
-    mean_energy: float
+    mean_energy: float  # mean scored energy gain over the flown seeds (finite ones); NaN without any
     n_success: int
     n_captured: int
     cw: int  # captured flown seeds circling clockwise / anticlockwise (seen from above)
@@ -152,10 +152,10 @@ class Outcome:
 
 def outcome(records: Sequence[EpisodeRecord]) -> Outcome:
     flown = [r for r in records if an.is_flown(r)]
-    energies = np.array([an.energy_gain(r) for r in flown], dtype=float)
+    energies = np.array([an.scored_energy_gain(r) for r in flown], dtype=float)
     finite = energies[np.isfinite(energies)]
     captured = [r for r in flown if an.metric(r, "captured") == 1.0]
-    success = [r for r in captured if an.energy_gain(r) > 0.0]
+    success = [r for r in captured if an.scored_energy_gain(r) > 0.0]
     turns = [an.turn_direction(r) for r in captured]
     peaks, finals = [], []
     for r in flown:
