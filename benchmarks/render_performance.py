@@ -182,6 +182,7 @@ def tuned_speed(figures: dict[str, Any]) -> list[str]:
 # name, title, renderer (generic: every figure as a row)
 BENCHMARKS: tuple[tuple[str, str, Callable[[dict[str, Any]], list[str]]], ...] = (
     ("sim_speed", "Simulator speed", sim_speed),
+    ("turbulence_speed", "Turbulence against calm air", generic),
     ("tuned_speed", "The tuned fixed attitude in `make bench`", tuned_speed),
     ("suite_speed", "Harness speed", generic),
     ("host_overhead", "The controller host's cost", generic),

@@ -148,8 +148,9 @@ def test_gusts_are_near_gaussian(paths):
 def test_welch_spectra_along_a_path_are_dryden_in_bands(paths):
     # half-decade bands of x = L Omega from 0.3 to 30 (both sides of the break at x = 1), 16 seeds x
     # 2 headings: along-path horizontal gust against the longitudinal form, cross-path and w against
-    # the transverse form, within 20 % (observed at most 16 % over seeds 0-15, 16-31 and 32-47). One
-    # path sees one line per mode: the scatter is that of 32 modes per field
+    # the transverse form, within 20 % (seeds 0-15: 10.7 %; over 128 seeds in blocks of 16 the worst
+    # 15.4 % on average: dryden.DIRECTIONS). One path sees one line per mode: the scatter is that of the
+    # field's 20 modes in four direction groups
     scales = DrydenTurbulence().scales
     sample_rate = AIRSPEED / SPACING
     spectra = []
