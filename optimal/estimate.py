@@ -30,8 +30,9 @@ _TURBULENT_NLP_BUILD_S = (120.0, 420.0)
 _AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
 # The global search, CPU seconds per flight and per second of horizon through the batched 6-DOF: 3000 flights
 # of 30 s in 6 s in a bell thermal beside two other jobs (6.7e-5); the high end a loaded machine. Through
-# Dryden turbulence each step costs ~10x (benchmarks/sim_speed.py).
-_SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (6.7e-4, 2e-3)}
+# model 3's Dryden field: paper-t6, 3001 flights of 100 s in 47-83 s beside two or three other solves
+# (1.6e-4 - 2.8e-4; ~3x calm air, benchmarks/turbulence_speed.py).
+_SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (1.5e-4, 6e-4)}
 
 
 def estimate(task: ReferenceTask) -> str:
