@@ -91,10 +91,10 @@ def test_no_guess_when_no_pursuit_stays_within_the_limits():
 
 
 def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_when_exported():
-    """The shipped file has been through --improve: where a turbulent flight's airframe reference gains more
-    than its interface reference, the 6-DOF flying the airframe's path (the rival --improve tries) gains no
-    more. `python -m optimal.shipped` checks every such pair as it writes the file (~5 s each); here, the
-    first pair, as shipped, and the same pair with its interface entry lowered below that flight."""
+    """The shipped file has been through --improve: a turbulent flight's interface entry gains at least what the
+    6-DOF flying its airframe reference's path gains (the rival --improve tries; `python -m optimal.shipped`
+    checks every pair as it writes the file, ~5 s each). Here, the first turbulent pair as shipped, and the
+    same pair with its interface entry lowered below that flight, which the check names."""
     from optimal.interface import fly_commands
     from optimal.shipped import below_tracked_airframe
 
@@ -102,19 +102,20 @@ def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_
     entries = [e for e in load_entries().values() if e["seed"] is not None and e["status"] == "ok"]
     interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == INTERFACE}
     pairs = [(e, interface[(e["scenario_digest"], e["seed"])]) for e in entries if e["reference"] == AIRFRAME
-             and (e["scenario_digest"], e["seed"]) in interface
-             and e["energy_gain_J_per_kg"] > interface[(e["scenario_digest"], e["seed"])]["energy_gain_J_per_kg"]]
-    assert len(pairs) >= 5  # paper-t6 seeds 0 and 3, the general suite's light-gust seeds (2026-12-21)
+             and (e["scenario_digest"], e["seed"]) in interface]
+    assert len(pairs) >= 5  # paper-t6's seeds 0-4 at least
     airframe, rival = pairs[0]
-    assert below_tracked_airframe([airframe, rival], scenarios) == []
     # the flight the check compares, flown as the harness would fly its commands
     flight = scenarios[airframe["scenario_digest"]].with_seed(airframe["seed"])
     guess = tracked_by_sixdof(flight, np.asarray(airframe["controls"], dtype=float).T,
                               float(airframe["control_interval_s"]))
+    assert guess is not None, "no pursuit of the airframe path stays within the limits"
     flown, inside, _ = fly_commands(make_plant(Fidelity.SIXDOF, flight.air, flight.airframe), flight, guess.commands)
     assert inside and flown == pytest.approx(guess.energy_gain, abs=1e-9)
-    assert flown <= rival["energy_gain_J_per_kg"] + 1e-3
-    lowered = {**rival, "energy_gain_J_per_kg": flown - 1.0}
-    (line,) = below_tracked_airframe([airframe, lowered], scenarios)
+    assert flown <= rival["energy_gain_J_per_kg"] + 1e-3  # as shipped: not below its rival
+    assert below_tracked_airframe([airframe, rival], scenarios) == []
+    # lowered below both that flight and the airframe entry (the check looks only where the airframe gains more)
+    low = min(flown, airframe["energy_gain_J_per_kg"]) - 1.0
+    (line,) = below_tracked_airframe([airframe, {**rival, "energy_gain_J_per_kg": low}], scenarios)
     assert line.startswith(f"{INTERFACE} of {rival['scenario_name']} seed {rival['seed']}")
-    assert f"gains {flown:.1f} J/kg, above the entry's {flown - 1.0:.1f}" in line
+    assert f"gains {flown:.1f} J/kg, above the entry's {low:.1f}" in line
