@@ -213,7 +213,7 @@ _SOLVERS: dict[str, Callable[[ReferenceTask, Scenario], list[EpisodeRecord]]] = 
 }
 
 
-def solve(task: ReferenceTask) -> list[EpisodeRecord]:
+def solve_task(task: ReferenceTask) -> list[EpisodeRecord]:
     """Solve one task and return one record per target (a picklable top-level function for executors).
 
     With ``task.progress`` it first writes its estimate (:func:`estimate`), then IPOPT's progress every

@@ -27,7 +27,7 @@ from optimal.improve import Improvement, improve_airframe_references, improve_in
 from optimal.interface import is_clairvoyant
 from optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
 from optimal.plan import ReferenceTask, _flight, _levels, neighbour_distance, neighbours, plan, shipped_key
-from optimal.records import REPLAY_BUDGET_S, ReplayCommands, from_shipped, solve
+from optimal.records import REPLAY_BUDGET_S, ReplayCommands, from_shipped, solve_task
 from optimal.shipped import SHIPPED_FILE, RefusedReference, load_entries
 from optimal.solve import (
     SEARCH_BUDGET,
@@ -50,7 +50,7 @@ __all__ = [
     "Verification", "estimate", "from_shipped", "global_search", "improve_airframe_references",
     "improve_interface_references", "mean_air_optimum", "mirror_result", "neighbour_distance", "neighbours", "plan",
     "reference_energies", "reference_version", "run_references", "search_note", "search_result", "shipped_key",
-    "solve", "solve_interface", "verify_shipped",
+    "solve_interface", "solve_task", "verify_shipped",
 ]
 
 
@@ -92,7 +92,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
     ``openmp``: each NLP (interface and airframe) evaluates its nodes in parallel (faster where one solve
     runs at a time; through turbulence the nodes stay serial). ``progress``: each solve writes its estimate
-    and a line every ``progress`` IPOPT iterations (:func:`solve`; 0: silent).
+    and a line every ``progress`` IPOPT iterations (:func:`optimal.records.solve_task`; 0: silent).
     """
     from soarbench.harness.executors import execute
 
@@ -129,7 +129,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
         keys = store.keys()
         wave = [_warm_started(store, keys, task, nearest.get(id(task))) for task in level]
         task_of.update({task.keys()[0]: task for task in wave})
-        execute(wave, solve, keep, jobs=jobs, executor=executor)
+        execute(wave, solve_task, keep, jobs=jobs, executor=executor)
     return tally.summary(len(tasks))
 
 
