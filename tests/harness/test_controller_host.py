@@ -144,6 +144,21 @@ def test_a_version_that_is_not_one_stable_string_is_one_build_error(tmp_path, co
     assert records == []  # refused before anything flew
 
 
+def test_the_pipe_carries_every_observation_field_but_the_true_scenario():
+    """The host's hand-written field lists (it imports nothing of soarbench before its containment) are
+    Observation's in order, without the privileged ``scenario``, and PublicScenario's numbers."""
+    import dataclasses
+
+    from soarbench.controllers import START_FIELDS, Observation, PublicScenario
+    from soarbench.harness.host import OBSERVATION_FIELDS, SCENARIO_FIELDS
+    from soarbench.scenarios import StartState
+
+    assert OBSERVATION_FIELDS == tuple(f.name for f in dataclasses.fields(Observation) if f.name != "scenario")
+    numbers = [f.name for f in dataclasses.fields(PublicScenario) if f.name not in ("start_values", "airframe_values")]
+    assert SCENARIO_FIELDS == tuple(numbers)  # then START_FIELDS' values, then the airframe as JSON
+    assert START_FIELDS == tuple(f.name for f in dataclasses.fields(StartState))
+
+
 def test_reset_gets_no_identity_of_the_scenario_and_seed_zero():
     """The public scenario carries the horizon, limits, start and airframe; nothing that names the scenario."""
     from soarbench.controllers import PublicScenario
