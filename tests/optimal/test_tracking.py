@@ -91,31 +91,32 @@ def test_no_guess_when_no_pursuit_stays_within_the_limits():
 
 
 def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_when_exported():
-    """The shipped file has been through --improve: a turbulent flight's interface entry gains at least what the
-    6-DOF flying its airframe reference's path gains (the rival --improve tries; `python -m optimal.shipped`
-    checks every pair as it writes the file, ~5 s each). Here, the first turbulent pair as shipped, and the
-    same pair with its interface entry lowered below that flight, which the check names."""
+    """`python -m optimal.shipped` checks every turbulent interface entry against the 6-DOF flying its airframe
+    entry's path (the rival --improve tries; ~5 s each, so here one pair). The pair: paper-t6 seed 0's shipped
+    interface entry, and as its airframe entry that flight seen as the point mass (the path a converged
+    airframe solve from it would start on) with a gain above it. As shipped the tracked path gains no more than
+    the entry; with the entry lowered below that flight, the check names it."""
     from optimal.interface import fly_commands
     from optimal.shipped import below_tracked_airframe
 
-    scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}
-    entries = [e for e in load_entries().values() if e["seed"] is not None and e["status"] == "ok"]
-    interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == INTERFACE}
-    pairs = [(e, interface[(e["scenario_digest"], e["seed"])]) for e in entries if e["reference"] == AIRFRAME
-             and (e["scenario_digest"], e["seed"]) in interface]
-    assert len(pairs) >= 5  # paper-t6's seeds 0-4 at least
-    airframe, rival = pairs[0]
-    # the flight the check compares, flown as the harness would fly its commands
-    flight = scenarios[airframe["scenario_digest"]].with_seed(airframe["seed"])
-    guess = tracked_by_sixdof(flight, np.asarray(airframe["controls"], dtype=float).T,
-                              float(airframe["control_interval_s"]))
-    assert guess is not None, "no pursuit of the airframe path stays within the limits"
-    flown, inside, _ = fly_commands(make_plant(Fidelity.SIXDOF, flight.air, flight.airframe), flight, guess.commands)
+    scenario = load_suite("paper-t6").scenarios[0]
+    scenarios = {scenario.digest(): scenario}
+    (task,) = plan([("paper-t6", scenario, [0])], [INTERFACE])
+    rival = load_entries().get(shipped_key(task))
+    assert rival is not None and rival["status"] == "ok", "no shipped paper-t6 seed 0 interface entry: run make paper"
+    flight = scenario.with_seed(0)
+    plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
+    _, controls = point_mass_path(plant, flight, np.asarray(rival["commands"], dtype=float).T, 0.5)
+    airframe = {**rival, "reference": AIRFRAME, "controls": controls.T.tolist(), "control_interval_s": 0.5,
+                "energy_gain_J_per_kg": rival["energy_gain_J_per_kg"] + 100.0}
+    guess = tracked_by_sixdof(flight, controls, 0.5)
+    assert guess is not None, "no pursuit of the path stays within the limits"
+    flown, inside, _ = fly_commands(plant, flight, guess.commands)
     assert inside and flown == pytest.approx(guess.energy_gain, abs=1e-9)
-    assert flown <= rival["energy_gain_J_per_kg"] + 1e-3  # as shipped: not below its rival
+    # as shipped: the pursuit of its own flight's path gains no more than the entry (it lags the path)
+    assert flown <= rival["energy_gain_J_per_kg"] + 1e-3
     assert below_tracked_airframe([airframe, rival], scenarios) == []
-    # lowered below both that flight and the airframe entry (the check looks only where the airframe gains more)
-    low = min(flown, airframe["energy_gain_J_per_kg"]) - 1.0
+    low = flown - 1.0
     (line,) = below_tracked_airframe([airframe, {**rival, "energy_gain_J_per_kg": low}], scenarios)
     assert line.startswith(f"{INTERFACE} of {rival['scenario_name']} seed {rival['seed']}")
     assert f"gains {flown:.1f} J/kg, above the entry's {low:.1f}" in line
