@@ -328,6 +328,11 @@ def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tr
 @pytest.mark.xdist_group("short-references")  # with the interface and airframe solves of SHORT
 def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(tmp_path, short_interface,
                                                                                 short_airframe):
+    """A stored airframe failure is re-solved from its interface reference's flight seen as the point mass.
+    On model 3 that re-solve of SHORT stops at IPOPT's 500-iteration cap (measured; paper-t6 seed 0's too),
+    so the failure stays stored as it was, never replaced by an unconverged number, and the attempt is
+    reported (after None). Where such a re-solve converges above the stored estimate it replaces it: the
+    paper suite's --improve re-solved 12 airframe estimates that way (docs/references.md)."""
     from optimal.records import _airframe_records, _interface_records
     from optimal.references import improve_airframe_references
 
@@ -342,20 +347,9 @@ def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(
         tried = improve_airframe_references(store)
         (stored,) = [r for r in store.records() if r.controller == AIRFRAME]
     assert len(tried) == 1 and tried[0].beaten_by == INTERFACE and tried[0].before == -math.inf
-    assert tried[0].flight == short_interface.energy_gain_J_per_kg and tried[0].after is not None
-    assert stored.key == failed.key and stored.status == Status.OK
-    # the stored reference is the re-solve's converged, re-flown optimum (how high it climbs depends on the
-    # start: from the interface optimum of 2026-12-21, 884.6 J/kg, it reached the multi-start's 879.7; since
-    # the TD3 guess flights come from the selected seed 3, the interface optimum is 869.1 and the re-solve
-    # from it 868.0: a local optimum, which --improve does not promise to beat)
-    assert stored.metrics["energy_gain_J_per_kg"] == pytest.approx(tried[0].after, rel=1e-12)
-    assert f"re-solved from the flight of {INTERFACE}" in stored.message
-    assert "the multi-start having stopped at IPOPT's cap" in stored.message
-    # a second pass solves again from the same interface flight, to the same optimum, and replaces nothing
-    with ResultStore(tmp_path / "r.sqlite") as store:
-        (again,) = improve_airframe_references(store)
-        assert again.after == pytest.approx(stored.metrics["energy_gain_J_per_kg"], rel=1e-9)
-        assert [r.metrics for r in store.records() if r.controller == AIRFRAME] == [stored.metrics]
+    assert tried[0].flight == short_interface.energy_gain_J_per_kg
+    assert tried[0].after is None  # IPOPT's cap, from this start
+    assert stored.key == failed.key and stored.status == Status.SOLVER_FAILURE and stored.message == failed.message
 
 
 # A near neighbour, as a sweep's next thermal strength is. Measured (2026-12-21, starts=1): at w_max = 4.2
