@@ -1,5 +1,5 @@
-"""The committed paper report (reports/paper/, model v2): no normalised score above 1 unless flagged, and
-its turbulent rows are what the code flies now."""
+"""The committed paper report (reports/paper/): no normalised score above 1 unless flagged, its turbulent
+rows are what the code flies now, and its figures folder holds only the figures it shows."""
 
 from __future__ import annotations
 
@@ -71,3 +71,11 @@ def test_the_committed_paper_t6_rows_are_what_the_code_flies_now(controller):
         gains.append(record.metrics["energy_gain_J_per_kg"])
     assert len(gains) == 20
     assert float(np.mean(gains)) == pytest.approx(committed, abs=0.05 + 1e-9)
+
+
+def test_the_committed_report_ships_only_the_figures_it_shows():
+    # write_report leaves files it did not write alone, so a figure of an earlier report would linger
+    markdown, html = REPORT.read_text(encoding="utf-8"), (REPORT.parent / "index.html").read_text(encoding="utf-8")
+    figures = sorted(p.name for p in (REPORT.parent / "figures").iterdir())
+    assert figures, "no figures"
+    assert [name for name in figures if name not in markdown or name not in html] == []
