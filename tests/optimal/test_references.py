@@ -65,13 +65,15 @@ def paper_airframe():
 def test_an_ipopt_start_stopped_at_its_cap_gives_its_best_flown_iterate():
     """Three iterations from one simple flight: IPOPT stops short of a KKT point, and the start's result is
     the best flight among its iterates, at least the start's own flight, labelled as an iterate and flown
-    again to its energy by the harness."""
-    result = interface_optimal(SHORT, starts=1, max_iter=3)
+    again to its energy by the harness. 8 s of SHORT: the 8-node NLP of this air structure is compiled for
+    the MPC's window already (an 8 s flight converges in ~17 iterations, so 3 stop short)."""
+    short = dataclasses.replace(SHORT, horizon=8.0)
+    result = interface_optimal(short, starts=1, max_iter=3)
     assert result.ok and result.ipopt_status == "Maximum_Iterations_Exceeded", result.starts
     [start] = result.starts
     assert result.energy_gain_J_per_kg >= start.guess_energy_gain - 1e-6
     assert any(n.startswith("best flown iterate") and "not a KKT point" in n for n in result.notes)
-    record = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
+    record = run_episode(EpisodeTask("t", short, INTERFACE, 0, "sixdof", 60.0),
                          controller=ReplayCommands(result.commands))
     assert record.metrics["energy_gain_J_per_kg"] == pytest.approx(result.energy_gain_J_per_kg, rel=1e-7)
 
