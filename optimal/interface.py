@@ -201,7 +201,7 @@ class _IntervalNLP:
         name = f"interface_{plant.fidelity.value}_{n}_{hessian.replace('-', '_')}"
         if realisation is not None:
             name += "_" + realisation_digest(realisation)
-        # every iterate is seen: progress lines, and through turbulence each is flown (module docstring);
+        # every iterate is seen: progress lines, and each is flown (_BestFlight, module docstring);
         # the generated C is the same with or without it
         self.iterations = IterationWatch(f"{name}_iterations", self.n_w, nf * n + n, plant.n_state + plant.n_air,
                                          ENERGY_SCALE)

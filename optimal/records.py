@@ -133,7 +133,8 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
 
 
 def _iterate_note(result: ReferenceResult) -> str:
-    """'; best flown iterate: ...' where the reference is one of IPOPT's iterates (through turbulence), else ''."""
+    """'; best flown iterate: ...' where the reference is one of IPOPT's iterates (through turbulence always;
+    in smooth air where IPOPT stopped short or passed a better flight), else ''."""
     return "".join(f"; {n}" for n in result.notes if n.startswith("best flown iterate"))
 
 
