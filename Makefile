@@ -49,7 +49,7 @@ paper: $(STAMP)
 	$(VENV)/bin/soarbench run --suite general --controller all,$(POPULATIONS) --results results/general -j 2
 	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general -j 2 --shipped none --starts 0
 	$(VENV)/bin/soarbench optimal --suite general --max-seeds 5 --results results/general --improve --shipped none
-	$(VENV)/bin/python -m optimal.shipped --suites paper,general results/paper results/general
+	$(VENV)/bin/soarbench optimal export --suites paper,general results/paper results/general
 	# last: searches the solver did not use, against what was just shipped (exit 1 names a beaten reference)
 	$(VENV)/bin/soarbench optimal --suite paper,general --max-seeds 5 --attack
 

@@ -11,7 +11,7 @@ total-energy (TE) variometer corrected for its own still-air sink,
     z = energy_rate + sink(V, phi),        sink(V, phi) = sink_level(V sqrt(cos phi)) / cos(phi)^1.5,
 
 with ``energy_rate`` = d(h + V^2/2g)/dt over the last step (``Observation.energy_rate``) and
-sink_level soarbench's own glide polar of the airframe (:func:`baselines.centring_rule.level_polar`).
+sink_level soarbench's own glide polar of the airframe (:func:`soarbench.baselines.centring_rule.level_polar`).
 The same-C_L form of the turn sink is exact for any drag polar C_D(C_L) and equals ArduPilot's
 ``Variometer::calculate_aircraft_sinkrate`` for its parabolic polar; the often-quoted
 sink_level(V)/cos(phi)^1.5 is the same relation read at the level speed instead of the turn speed.
@@ -19,8 +19,8 @@ The TE vario averages over the last 1 s step, so the sink is the mean of its val
 of the step and the reading is fused along the step's chord between the two GPS fixes. In soarbench's
 still air, in the steady turns the controllers fly, this netto reads at most 0.002 m/s (3-DOF) and
 +0.03 m/s (6-DOF at 45 deg of bank) (model v2). A stalled glider's netto reads low: no steady polar
-gives its sink (:class:`baselines.centring_rule.LevelPolar`); the controllers keep the stall margin
-of :meth:`~baselines.centring_rule.AirspeedHold.target_speed` and stay out of it. A real
+gives its sink (:class:`soarbench.baselines.centring_rule.LevelPolar`); the controllers keep the stall margin
+of :meth:`~soarbench.baselines.centring_rule.AirspeedHold.target_speed` and stay out of it. A real
 glider has only the vario, so that is the default; ``measurement="updraft"`` feeds the true updraft
 at the glider (``Observation.updraft``, a perfect netto vario) instead, to separate estimator and
 sensor errors.
@@ -56,7 +56,7 @@ the circled target: the orbit is flown in the frame of the air mass.
 **Thermalling state machine** (ArduPilot's AP_Soaring / THERMAL mode):
 
 * *cruise*: wings level at the minimum-sink speed within the stall margin
-  (:meth:`~baselines.centring_rule.AirspeedHold.target_speed`, 8.07 m/s on model v2; ArduPilot
+  (:meth:`~soarbench.baselines.centring_rule.AirspeedHold.target_speed`, 8.07 m/s on model v2; ArduPilot
   follows its mission; soarbench has none);
 * *enter* when the netto minus the expected sink of the thermalling turn exceeds SOAR_VSPEED, and at
   least SOAR_MIN_CRSE_S after the last thermal (not at the start of the flight [C]); the EKF is
@@ -70,7 +70,7 @@ the circled target: the orbit is flown in the frame of the air mass.
   [C: ArduPilot's L1 loiter]: course command chi_c = bearing + d (pi/2 + atan(k_orbit (dist - r)/r)),
   bank = d atan(V^2/(g r)) + k_course (chi_c - chi), evaluated at the position predicted ``lead`` s
   ahead (the command is held for 1 s [P]), limited by the stall margin of
-  :meth:`baselines.centring_rule.AirspeedHold.safe_bank`;
+  :meth:`soarbench.baselines.centring_rule.AirspeedHold.safe_bank`;
 * *exit* after SOAR_MIN_THML_S when the "thermalability" W exp(-(r/R)^2) - sink_expected drops
   below SOAR_VSPEED (ArduPilot's ``McCready`` returns SOAR_VSPEED), the orbit-filtered climb is
   negative, or the glider is below its entry altitude.
@@ -98,7 +98,7 @@ ArduPilot parameters mirrored (defaults from ArduPilot master ``libraries/AP_Soa
 | trigger filter | 1/4.06 Hz low-pass (0.65 s) | none [C] | the 1 s vario mean filters as much |
 
 Percentages: energy on the paper's training flight against the defaults, 6-DOF / 3-DOF, model v2.
-(1) the speed :meth:`~baselines.centring_rule.AirspeedHold.target_speed` gives at ROLL_LIMIT,
+(1) the speed :meth:`~soarbench.baselines.centring_rule.AirspeedHold.target_speed` gives at ROLL_LIMIT,
 max(V_ms, 1.1 V_s) / sqrt(cos 45 deg), so that the orbit law can bank to 45 deg within the stall
 margin at once. The minimum-sink speed at 45 deg lies 0.4 % above the banked stall: thermalling
 at it, the stall-margin limit allows 27 deg of bank on average where the orbit asks for 41 deg
@@ -126,7 +126,7 @@ from typing import Literal
 
 import numpy as np
 
-from baselines.centring_rule import AirspeedHold, LevelPolar, level_polar, turn_direction
+from soarbench.baselines.centring_rule import AirspeedHold, LevelPolar, level_polar, turn_direction
 from soarbench.controllers import Observation
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import ROLL_LIMIT

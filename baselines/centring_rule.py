@@ -81,7 +81,7 @@ from soarbench.model.polar import glide_polar
 from soarbench.scenarios import Scenario
 
 # ---------------------------------------------------------------------------------------------------
-# Flight helpers (shared with baselines.ardusoar)
+# Flight helpers (shared with soarbench.baselines.ardusoar)
 # ---------------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)

@@ -15,12 +15,13 @@ For each of the first N paper-t2 scenarios (default 1) it solves, in this order:
   0.25 s grid, and the same with the nodes evaluated in parallel (OpenMP);
 * the steady-circling limit;
 * what ``soarbench optimal`` does instead of solving where it can (issue 11): the mirror image of a
-  solved scenario, whose optimum is the partner's mirrored and flown (:func:`optimal.references.mirror_result`),
+  solved scenario, whose optimum is the partner's mirrored and flown
+  (:func:`soarbench.optimal.references.mirror_result`),
   against solving the mirror image from scratch; and a shipped reference taken from the package's file after
-  its commands re-fly to its energy (:func:`optimal.shipped.result_of`), against solving it;
+  its commands re-fly to its energy (:func:`soarbench.optimal.shipped.result_of`), against solving it;
 * with ``--airframe``: only the airframe reference, serial against OpenMP nodes, three rounds;
 * with ``--warm``: paper-t4 w_max = 7 solved from two cold starts, against the warm start from
-  w_max = 8's shipped optimum (:mod:`optimal.references`, "Warm starts");
+  w_max = 8's shipped optimum (:mod:`soarbench.optimal.references`, "Warm starts");
 * with ``--dryden``: paper-t6 seed 0's interface NLP, built with its winds called
   (:func:`soarbench.model.plant.realisation_step`, as ``soarbench optimal`` builds it) against the
   step written out (the former build), each timed over the same few IPOPT iterations from the same
@@ -43,13 +44,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import Recording  # noqa: E402
 
-from optimal.airframe import airframe_optimal
-from optimal.circling import steady_circling
-from optimal.guesses import circling_guess
-from optimal.interface import interface_optimal
-from optimal.references import INTERFACE, mirror_result, plan, shipped_key
-from optimal.shipped import load_entries, result_of
 from soarbench.model.plant import Fidelity, make_plant
+from soarbench.optimal.airframe import airframe_optimal
+from soarbench.optimal.circling import steady_circling
+from soarbench.optimal.guesses import circling_guess
+from soarbench.optimal.interface import interface_optimal
+from soarbench.optimal.references import INTERFACE, mirror_result, plan, shipped_key
+from soarbench.optimal.shipped import load_entries, result_of
 from soarbench.suites import load_suite
 
 
@@ -189,10 +190,11 @@ def airframe_parallel(scenario, rounds: int = 1) -> None:
 def warm_start() -> None:
     """paper-t4 w_max = 7: two cold starts against the warm start from w_max = 8's shipped optimum.
 
-    ``soarbench optimal`` flies both (a warm start is one start more: :func:`optimal.references.solve_interface`),
+    ``soarbench optimal`` flies both (a warm start is one start more:
+    :func:`soarbench.optimal.references.solve_interface`),
     so its solve costs their sum and gains the better of the two; the warm start alone is timed here to
     show what it would save where it is enough."""
-    from optimal.solve import _flown_guess
+    from soarbench.optimal.solve import _flown_guess
 
     suite = {s.name: s for s in load_suite("paper-t4").scenarios}
     source, target = suite["t4-wmax-8"], suite["t4-wmax-7"]
@@ -214,8 +216,8 @@ def warm_start() -> None:
 
 def dryden_iterations(iterations: int = 5) -> None:
     """paper-t6 seed 0: build time and s per IPOPT iteration, the winds called against written out."""
-    from optimal import interface
-    from optimal.guesses import candidate_guesses, start_state
+    from soarbench.optimal import interface
+    from soarbench.optimal.guesses import candidate_guesses, start_state
 
     scenario = load_suite("paper-t6").scenarios[0].with_seed(0)
     plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)

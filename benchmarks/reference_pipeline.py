@@ -21,8 +21,8 @@ import sys
 import time
 from pathlib import Path
 
-from optimal.references import SEARCH_BUDGET, solve_interface
 from soarbench.atmosphere import Air, BellThermal
+from soarbench.optimal.references import SEARCH_BUDGET, solve_interface
 from soarbench.scenarios import Scenario, StartState
 from soarbench.suites import load_suite
 

@@ -1,9 +1,9 @@
-"""What one batch of the searches (optimal.search) costs against flying the same gliders one by one.
+"""What one batch of the searches (soarbench.optimal.search) costs against flying the same gliders one by one.
 
 Run: ``.venv/bin/python benchmarks/search_speed.py [--gliders 40]``. Flies the same random command
 sequences (100 s, seeded) on paper-t4 t4-wmax-3 (round thermal) and paper-t6 seed 0 (Dryden turbulence)
 through ``BatchFlyer.fly_sequences`` (one ``Plant.batch_step`` over all gliders, end reasons checked
-each step) and through ``optimal.interface.fly_commands`` one glider at a time; prints wall and CPU
+each step) and through ``soarbench.optimal.interface.fly_commands`` one glider at a time; prints wall and CPU
 seconds per flight, the ratio, and checks that both give the same energies (bit for bit). Well under a
 minute (no ``--quick``); figures and machine to ``benchmarks/results/search_speed.json``.
 """
@@ -20,9 +20,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import Recording  # noqa: E402
 
-from optimal.interface import fly_commands
-from optimal.search import BatchFlyer
 from soarbench.flight import COMMAND_HIGH, COMMAND_LOW
+from soarbench.optimal.interface import fly_commands
+from soarbench.optimal.search import BatchFlyer
 from soarbench.suites import load_suite
 
 

@@ -1,6 +1,6 @@
 """TD3 training speed: environment steps per second and wall time to the stop rule, both fidelities.
 
-For each fidelity, one seed is trained with the brief protocol (``baselines.td3.train.train_seed``, the
+For each fidelity, one seed is trained with the brief protocol (``soarbench.baselines.td3.train.train_seed``, the
 shipped configuration) until the stop rule fires or the cap is reached. Reported:
 
 * ``steps/s (all)``: environment steps per wall second over the whole run (warm-up included);
@@ -46,7 +46,7 @@ def env_only_rate(fidelity: str, steps: int = 2000) -> float:
 
 def train_rate(fidelity: str, cap: int, seed: int) -> dict[str, float | str | int]:
     """Train one seed to the stop rule or ``cap``; rates and wall time."""
-    from baselines.td3.train import TrainingConfig, train_seed
+    from soarbench.baselines.td3.train import TrainingConfig, train_seed
 
     config = TrainingConfig(fidelity=fidelity, max_steps=cap)
     marks: dict[int, float] = {}

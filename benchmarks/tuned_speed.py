@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/tuned_speed.py [--baseline REV] [--jobs 2] [-
 Flies ``--controller`` (default ``fixed-attitude-tuned``) on every scenario x seed of the suite into a
 fresh results store through the installed ``soarbench run -j JOBS``, as ``make bench`` does, and records
 the wall seconds and the CPU seconds of the command and all its processes (workers, controller hosts:
-``RUSAGE_CHILDREN``). Nearly all of it is the tuner's trial flights (:mod:`baselines.fixed_attitude`).
+``RUSAGE_CHILDREN``). Nearly all of it is the tuner's trial flights (:mod:`soarbench.baselines.fixed_attitude`).
 
 ``--baseline REV`` first flies the same episodes with the source of git revision REV (``git archive`` into
 a temporary folder, put first on ``PYTHONPATH``; same venv, same compile cache), then this checkout, so

@@ -1,10 +1,11 @@
 """Ship a search's flight where it beats a shipped interface reference: the best flight found is the reference.
 
 A reference is the best flight anybody has found (DESIGN.md, "What a reference is"). When
-``python -m optimal.attack --out FILE`` found a confirmed flight above a shipped interface reference, that flight
+``python -m soarbench.optimal.attack --out FILE`` found a confirmed flight above a shipped interface reference, that
+flight
 becomes the entry: its 1 s commands, the energy they fly to (re-flown here through the same ``Plant.step`` and
 checked, as every shipped entry is), and how it was found (family, flights, seed, the IPOPT reference it beat).
-``python -m optimal.adopt FINDINGS.json [--shipped FILE]`` rewrites the shipped file; nothing else changes.
+``python -m soarbench.optimal.adopt FINDINGS.json [--shipped FILE]`` rewrites the shipped file; nothing else changes.
 """
 
 from __future__ import annotations
@@ -15,7 +16,14 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from optimal.shipped import SHIPPED_FILE, RefusedReference, entry_order, load_entries, result_of, write_entries
+from soarbench.optimal.shipped import (
+    SHIPPED_FILE,
+    RefusedReference,
+    entry_order,
+    load_entries,
+    result_of,
+    write_entries,
+)
 
 
 def adopted_entry(entry: Mapping[str, Any], finding: Mapping[str, Any], command: str) -> dict[str, Any]:
@@ -76,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
         shipped = args[i + 1]
         del args[i:i + 2]
     if not args:
-        print("usage: python -m optimal.adopt FINDINGS.json [...] [--shipped FILE]", file=sys.stderr)
+        print("usage: python -m soarbench.optimal.adopt FINDINGS.json [...] [--shipped FILE]", file=sys.stderr)
         raise SystemExit(2)
     for path in args:
         try:
@@ -84,7 +92,8 @@ def main(argv: list[str] | None = None) -> None:
             runs = data.get("runs", [data])
             for run in runs:
                 suites = [name for text in run["suites"] for name in str(text).split(",") if name.strip()]
-                for line in adopt(run["outcomes"], suites, run.get("command", "python -m optimal.attack"), shipped):
+                command = run.get("command", "python -m soarbench.optimal.attack")
+                for line in adopt(run["outcomes"], suites, command, shipped):
                     print(line)
         except (OSError, ValueError, KeyError, TypeError, RefusedReference) as error:
             print(f"error: {path}: {str(error).splitlines()[0] if str(error) else type(error).__name__}",

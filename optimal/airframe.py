@@ -4,7 +4,7 @@ An independent estimate beside the interface reference, not a bound of it (SPEC 
 construction; model v2's point mass is not one: the 6-DOF's pitch-rate lift costs no drag, and the interface
 reference lies above this one on 13 of the paper's 18 solves): no autopilot, no attitude lag, no action box;
 the glider may fly any angle of attack and bank within the airframe's envelope
-(:mod:`optimal.limits`), changed as often as the control grid allows. The equations are the 3-DOF
+(:mod:`soarbench.optimal.limits`), changed as often as the control grid allows. The equations are the 3-DOF
 plant's own (:func:`soarbench.model.pointmass.air_relative_dynamics`: lift of the trimmed airframe,
 the airframe's drag polar, the air's wind and its rate of change along the path), with the angle of
 attack and the wind-axis bank as controls instead of the commanded attitude:
@@ -25,7 +25,7 @@ reported. Through turbulence only the first grid is solved
 include it. Every optimum is re-simulated with 8x finer RK4 sub-steps from the start state, and the gap
 is reported as the discrepancy.
 
-Initial guesses are the simple flights of :mod:`optimal.guesses` flown in the 3-DOF *plant*
+Initial guesses are the simple flights of :mod:`soarbench.optimal.guesses` flown in the 3-DOF *plant*
 (theta, phi interface), converted to (alpha, bank) controls and re-integrated on the grid.
 
 Why this is not always above the interface reference: see ``docs`` in :func:`airframe_optimal`.
@@ -42,26 +42,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
-from optimal.guesses import Guess, candidate_guesses, mean_air, pick_starts, tracking_guess
-from optimal.interface import (
-    AIRSPEED_MARGIN,
-    ALTITUDE_MARGIN,
-    ENERGY_SCALE,
-    TURBULENT_LIMITED_MEMORY_ITERATIONS,
-    is_clairvoyant,
-    realisation_digest,
-)
-from optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
-from optimal.result import (
-    CONVERGED,
-    MAX_RELATIVE_DISCREPANCY,
-    ReferenceResult,
-    StartOutcome,
-    Trajectory,
-    check_not_interrupted,
-    model_version,
-)
 from soarbench.flight import inside_limits, limit_bounds
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import specific_energy
@@ -75,6 +55,26 @@ from soarbench.model.plant import (
     realisation_wind,
 )
 from soarbench.model.pointmass import air_relative_dynamics
+from soarbench.optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
+from soarbench.optimal.guesses import Guess, candidate_guesses, mean_air, pick_starts, tracking_guess
+from soarbench.optimal.interface import (
+    AIRSPEED_MARGIN,
+    ALTITUDE_MARGIN,
+    ENERGY_SCALE,
+    TURBULENT_LIMITED_MEMORY_ITERATIONS,
+    is_clairvoyant,
+    realisation_digest,
+)
+from soarbench.optimal.limits import LOAD_FACTOR_LIMIT, EnvelopeLimits, envelope, load_factor
+from soarbench.optimal.result import (
+    CONVERGED,
+    MAX_RELATIVE_DISCREPANCY,
+    ReferenceResult,
+    StartOutcome,
+    Trajectory,
+    check_not_interrupted,
+    model_version,
+)
 from soarbench.scenarios import Scenario
 
 STATE_NAMES = ("x", "y", "h", "airspeed", "flight_path", "heading")
@@ -211,7 +211,7 @@ class _GridNLP:
     interval: float
     solver: ca.Function
     advance: ca.Function  # interval integrator (nominal sub-steps)
-    iterations: IterationWatch  # the solver's iteration callback: progress lines (optimal._compile.reporting)
+    iterations: IterationWatch  # the solver's iteration callback: progress lines (soarbench.optimal._compile.reporting)
 
 
 _NLPS: dict[tuple, _GridNLP] = {}
@@ -452,7 +452,7 @@ def flown_path(scenario: Scenario, controls: np.ndarray, interval: float) -> np.
 
 def tracked_by_sixdof(scenario: Scenario, controls: np.ndarray, interval: float) -> Guess | None:
     """The 6-DOF flying the path of airframe ``controls`` (2, N) of ``interval`` s through the interface
-    (:func:`optimal.guesses.tracking_guess`; None if no pursuit stays within the limits): the rival
+    (:func:`soarbench.optimal.guesses.tracking_guess`; None if no pursuit stays within the limits): the rival
     ``--improve`` and the shipped file's export take from an airframe reference."""
     plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
     return tracking_guess(plant, scenario, flown_path(scenario, controls, interval), controls, interval)
@@ -464,7 +464,7 @@ _MEAN_AIR_OPTIMA: dict[tuple, ReferenceResult] = {}
 def _mean_air_optimum(calm: Scenario, interval: float, bank_limit: float, load_factor_limit: float,
                       max_iter: int, ipopt_options: tuple) -> ReferenceResult:
     """The airframe optimum of a turbulent flight's mean air on one grid, two starts, solved once per
-    process for all the seeds of a scenario (as :func:`optimal.references.mean_air_optimum`)."""
+    process for all the seeds of a scenario (as :func:`soarbench.optimal.references.mean_air_optimum`)."""
     key = (calm.digest(), interval, bank_limit, load_factor_limit, max_iter, ipopt_options)
     if key not in _MEAN_AIR_OPTIMA:
         _MEAN_AIR_OPTIMA[key] = airframe_optimal(calm, 2, grids=(interval,), bank_limit=bank_limit,
@@ -549,15 +549,15 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
             interval. Refinement stops as soon as two successive grids agree within 0.5 %. Through
             turbulence only the first is solved (TURBULENT_GRIDS).
         bank_limit: |mu| bound (rad); default the agents' ROLL_LIMIT.
-        load_factor_limit: n bound (default 3.0, see :mod:`optimal.limits`).
+        load_factor_limit: n bound (default 3.0, see :mod:`soarbench.optimal.limits`).
         max_iter: IPOPT iteration limit per solve.
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
         openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP, on every grid.
             ``soarbench optimal`` asks for it in air without turbulence only
-            (:func:`optimal.solve._parallel_nodes`).
+            (:func:`soarbench.optimal.solve._parallel_nodes`).
         flights: starts given as flights (:class:`FlightStart`, on the first grid); when given, they are
             the only starts (no simple flights, no mean-air optimum): ``--improve``'s re-solve from the
-            interface reference's flight (:func:`optimal.guesses.point_mass_path`).
+            interface reference's flight (:func:`soarbench.optimal.guesses.point_mass_path`).
 
     Returns:
         A :class:`ReferenceResult` of kind ``"airframe"``; ``commands`` are (alpha, bank) per

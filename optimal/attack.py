@@ -1,13 +1,13 @@
-"""Attack the shipped interface references: fly the searches of :mod:`optimal.search` against each one.
+"""Attack the shipped interface references: fly the searches of :mod:`soarbench.optimal.search` against each one.
 
 A reference is only worth shipping when searches it did not use fail to beat it (DESIGN.md). For every
 shipped interface reference of the named suites (``optimal/data/references.json``, matched by
-scenario digest, seed, fidelity, reference and model versions as ``optimal.references.shipped_key``
+scenario digest, seed, fidelity, reference and model versions as ``soarbench.optimal.references.shipped_key``
 does; a turbulent scenario's first ``max_seeds`` seeds, a deterministic one once), each family searches
 with its own budget of flights, and every confirmed flight above the shipped energy (by more than the
 entry's own re-flight tolerance) is a finding::
 
-    python -m optimal.attack --suite paper-t4 --max-seeds 1 --budget 6000 --seed 0 --out attack.json
+    python -m soarbench.optimal.attack --suite paper-t4 --max-seeds 1 --budget 6000 --seed 0 --out attack.json
 
 prints one line per reference (its best search) and exits 0 whether or not anything was beaten; a bad
 option is one line and exit 2. ``main(argv)`` is what ``soarbench optimal --attack`` calls.
@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
-from optimal.search import FAMILIES, POPULATION, SEGMENTS, SearchResult, search, search_runs
-from optimal.shipped import (
+from soarbench.harness.records import Status
+from soarbench.optimal.search import FAMILIES, POPULATION, SEGMENTS, SearchResult, search, search_runs
+from soarbench.optimal.shipped import (
     RESIMULATION_TOLERANCE,
     SHIPPED_FILE,
     TURBULENT_RESIMULATION_TOLERANCE,
@@ -35,12 +36,11 @@ from optimal.shipped import (
     load_entries,
     result_of,
 )
-from soarbench.harness.records import Status
 from soarbench.scenarios import Scenario
 
 INTERFACE = "optimal-interface"
 FIDELITY = "sixdof"
-DEFAULT_SEED = 1  # not the solver's own search seed (optimal.references.SEARCH_SEED = 0)
+DEFAULT_SEED = 1  # not the solver's own search seed (soarbench.optimal.references.SEARCH_SEED = 0)
 DEFAULT_BUDGET = 6000  # flights per family and reference: the reviewer's ~5,700 (DE) and 2,560 (segments)
 
 
@@ -85,8 +85,8 @@ class Finding:
 
 
 def _interface_key(scenario: Scenario, seed: int | None) -> ShippedKey:
-    from optimal.references import reference_version
     from soarbench.model.airframe import MODEL_VERSION
+    from soarbench.optimal.references import reference_version
 
     return ShippedKey(scenario.digest(), seed, FIDELITY, INTERFACE, reference_version(INTERFACE), MODEL_VERSION)
 
@@ -95,9 +95,9 @@ def targets(suite_names: Sequence[str], max_seeds: int, shipped: str | Path = SH
             scenario_names: Sequence[str] = (), seeds: Sequence[int] = ()) -> list[Target]:
     """The shipped interface references of ``suite_names``: each turbulent scenario's first ``max_seeds``
     seeds (or those of them in ``seeds``), each deterministic scenario once; ``scenario_names`` keeps only
-    those. Each entry's commands are flown again first (:func:`optimal.shipped.result_of`). Raises
+    those. Each entry's commands are flown again first (:func:`soarbench.optimal.shipped.result_of`). Raises
     ``ValueError`` (one line) for an unknown suite or scenario name or a refused entry."""
-    from optimal.interface import is_clairvoyant
+    from soarbench.optimal.interface import is_clairvoyant
     from soarbench.suites import load_suite
 
     entries = load_entries(shipped)
@@ -231,10 +231,10 @@ def _families(text: str) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m optimal.attack``: attack the shipped interface references (module docstring); returns 0."""
+    """``python -m soarbench.optimal.attack``: attack the shipped interface references (module docstring); returns 0."""
     from soarbench.suites import SuiteError
 
-    parser = _Parser(prog="python -m optimal.attack", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="python -m soarbench.optimal.attack", description=__doc__.splitlines()[0])
     parser.add_argument("--suite", action="append", required=True,
                         help="suite name or TOML path (repeat, or comma separated)")
     parser.add_argument("--max-seeds", type=_count("--max-seeds", 1), default=1,

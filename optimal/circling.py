@@ -20,7 +20,7 @@ thermal's own ``wind``), found as the small NLP
     over       alpha, mu, V, gamma, r
     subject to dV/dt = 0,  dgamma/dt = 0,  dchi/dt = V cos(gamma) / r     (a steady circle)
                at (r, 0) from the centre, heading +y (a right turn), t = 0, altitude h,
-               alpha and |mu| and n within :mod:`optimal.limits`, V within the episode's airspeeds.
+               alpha and |mu| and n within :mod:`soarbench.optimal.limits`, V within the episode's airspeeds.
 
 The right turn is no loss of generality for a round thermal (the mirror image is the left turn).
 For a thermal whose updraft varies with altitude (Allen) the result is the climb *at* ``altitude``
@@ -38,12 +38,12 @@ import math
 import casadi as ca
 import numpy as np
 
-from optimal.limits import LOAD_FACTOR_LIMIT, envelope, load_factor
-from optimal.result import CONVERGED, CirclingResult
 from soarbench.atmosphere.base import Air, AirComponent
 from soarbench.model.airframe import AIR_DENSITY, DEFAULT_AIRFRAME, GRAVITY, Airframe, trimmed_lift_coefficient
 from soarbench.model.plant import ROLL_LIMIT
 from soarbench.model.pointmass import air_relative_dynamics
+from soarbench.optimal.limits import LOAD_FACTOR_LIMIT, envelope, load_factor
+from soarbench.optimal.result import CONVERGED, CirclingResult
 
 _ACTIVE_TOLERANCE = 1e-5  # relative distance to a bound that counts as "resting on it"
 
@@ -70,7 +70,7 @@ def steady_circling(thermal: AirComponent, airframe: Airframe = DEFAULT_AIRFRAME
         min_airspeed, max_airspeed: airspeed bounds (m/s), the episode's [5, 30] by default [P].
 
     Returns:
-        :class:`optimal.result.CirclingResult`; its ``ipopt_status`` is that of the best start. Raises
+        :class:`soarbench.optimal.result.CirclingResult`; its ``ipopt_status`` is that of the best start. Raises
         ``RuntimeError`` when no start converges (there is always a steady glide, so that is a bug).
     """
     limits = envelope(airframe, bank_limit, load_factor_limit)

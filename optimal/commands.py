@@ -19,12 +19,51 @@ MAX_SEEDS = 10_000
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``soarbench optimal`` to the CLI (the ``soarbench.commands`` entry point)."""
-    app.command()(optimal)
+    """Add ``soarbench optimal`` and ``soarbench optimal export`` to the CLI (the ``soarbench.commands`` entry
+    point)."""
+    group = typer.Typer(help=optimal.__doc__)
+    group.callback(invoke_without_command=True)(optimal)
+    group.command("export")(export)
+    app.add_typer(group, name="optimal")
+
+
+_STORES = typer.Argument(..., help="results stores (folders or .sqlite files) holding the solves")
+
+
+def export(
+    stores: list[str] = _STORES,
+    suites: str = typer.Option(..., "--suites", help="suite names, comma separated: their scenarios' references"),
+    out: str = typer.Option(None, "--out", help="file to write [default: the package's shipped file]"),
+) -> None:
+    """Write the shipped references file from the references stored in STORES.
+
+    The maintainers' step after make paper. It warns of every interface ceiling that a stored rival flight beats,
+    and writes the file all the same.
+    """
+    from soarbench.harness.records import Status
+    from soarbench.optimal.shipped import SHIPPED_FILE, export_references
+
+    names = [name.strip() for name in suites.split(",") if name.strip()]
+    if not names:
+        fail("--suites must name at least one suite (soarbench list suites)")
+    target = out or str(SHIPPED_FILE)
+    try:
+        done = export_references(stores, names, target)
+    except ValueError as error:  # bad input: one line, exit 2, the file as it was
+        fail(str(error))
+    for line in done.beaten:
+        console.print(f"warning: {line}", style="yellow", highlight=False, markup=False)
+    failed = sum(entry["status"] != Status.OK for entry in done.entries)
+    ceilings = "interface ceiling" if len(done.beaten) == 1 else "interface ceilings"
+    below = f"; {len(done.beaten)} {ceilings} below a rival flight (warned above)" if done.beaten else ""
+    console.print(f"{len(done.entries)} shipped references ({failed} solver failures){below} -> {target}",
+                  highlight=False, markup=False)
 
 
 def optimal(
-    suite: str = typer.Option(..., "--suite", help="suite name(s), comma separated, or a suite file path"),
+    context: typer.Context,
+    suite: str = typer.Option(None, "--suite", help="suite name(s), comma separated, or a suite file path"
+                              " [required]"),
     results: str = typer.Option("results", "--results", help="results store (folder or .sqlite file)"),
     reference: str = typer.Option("all", "--reference",
                                   help="optimal-interface, optimal-airframe, steady-circling (comma separated) or all"),
@@ -72,9 +111,13 @@ def optimal(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from optimal._compile import PROGRESS_EVERY
-    from optimal.references import plan, run_references
+    from soarbench.optimal._compile import PROGRESS_EVERY
+    from soarbench.optimal.references import plan, run_references
 
+    if context.invoked_subcommand:  # soarbench optimal export: the group's own options are not used
+        return
+    if suite is None:
+        fail("--suite is required: suite name(s), comma separated, or a suite file path (soarbench list suites)")
     names = _checked_options(jobs, starts, search_budget, executor, reference)
     entries = _entries(suite, max_seeds, scenario)
     shipped_file = _shipped_file(shipped, shipped_only)
@@ -111,7 +154,7 @@ def optimal(
 def _checked_options(jobs: int, starts: int, search_budget: int, executor: str, reference: str) -> list[str]:
     """The reference names ``--reference`` asks for, after the numbers and the executor are checked (a bad one:
     :func:`fail`)."""
-    from optimal.references import REFERENCES
+    from soarbench.optimal.references import REFERENCES
 
     if jobs < 1:
         fail(f"--jobs must be >= 1, got {jobs}")
@@ -149,7 +192,7 @@ def _shipped_file(shipped: str, shipped_only: bool):
     :func:`fail`)."""
     from pathlib import Path
 
-    from optimal.shipped import SHIPPED_FILE
+    from soarbench.optimal.shipped import SHIPPED_FILE
 
     shipped_file = None if shipped == "none" else SHIPPED_FILE if shipped == "builtin" else Path(shipped)
     if shipped_only and shipped_file is None:
@@ -157,7 +200,7 @@ def _shipped_file(shipped: str, shipped_only: bool):
     if shipped_file is not None and not shipped_file.is_file():
         fail(f"--shipped must be builtin, none or an existing file, got {shipped!r}")
     if shipped_file is not None:
-        from optimal.shipped import load_entries
+        from soarbench.optimal.shipped import load_entries
 
         try:
             load_entries(shipped_file)
@@ -175,6 +218,10 @@ def _print_summary(summary, shipped_only: bool, path) -> None:
                   f" {summary.computed} steady-circling limit{'' if summary.computed == 1 else 's'} computed"
                   f" (a centred circle's trim, milliseconds each), {summary.copied} records copied from other suites,"
                   f" {summary.skipped} already stored -> {path}", highlight=False, soft_wrap=True)
+    if summary.held:
+        console.print(f"{summary.held} solve{'' if summary.held == 1 else 's'} left to another run on this store"
+                      " (it holds the lease; run this command again once it is done to see them stored)",
+                      highlight=False)
     if summary.not_shipped:
         console.print(f"{len(summary.not_shipped)} references not shipped and not solved (--shipped-only; without it"
                       " soarbench optimal solves them):", highlight=False)
@@ -190,7 +237,7 @@ def _print_summary(summary, shipped_only: bool, path) -> None:
 def _improve(results: str, entries, openmp: bool) -> None:
     """``--improve``: the stored interface, then airframe references of ``entries`` re-solved where a stored
     flight beats them, one line per re-solve."""
-    from optimal.references import improve_airframe_references, improve_interface_references
+    from soarbench.optimal.references import improve_airframe_references, improve_interface_references
 
     with open_store(results, create=False) as improving:
         flights = {(sc.digest(), int(seed)) for _, sc, seeds in entries for seed in seeds}
@@ -225,8 +272,9 @@ MAX_ATTACK_BUDGET = 10_000_000
 
 
 def _attack(suite: str, entries, max_seeds: int | None, budget: int, search_seed: int, shipped_file) -> None:
-    """``--attack``: :func:`optimal.attack.attack_all` against the shipped references of ``entries``' scenarios."""
-    from optimal.attack import attack_all, table_lines
+    """``--attack``: :func:`soarbench.optimal.attack.attack_all` against the shipped references of ``entries``'
+    scenarios."""
+    from soarbench.optimal.attack import attack_all, table_lines
     from soarbench.ranges import check_integer
 
     try:
@@ -282,8 +330,8 @@ def _verify(entries, names, starts, shipped_file, openmp, search_budget) -> None
     """``--verify``: a table of fresh solve vs shipped energy per shipped reference; exit 1 on a disagreement."""
     from rich.table import Table
 
-    from optimal._compile import PROGRESS_EVERY
-    from optimal.references import verify_shipped
+    from soarbench.optimal._compile import PROGRESS_EVERY
+    from soarbench.optimal.references import verify_shipped
 
     if shipped_file is None:
         fail("--verify needs shipped references to compare with (--shipped builtin or a file), got none")

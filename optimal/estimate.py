@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from optimal.interface import TURBULENT_INTERFACE_ITERATIONS, is_clairvoyant
-from optimal.names import AIRFRAME
-from optimal.plan import ReferenceTask
-from optimal.search import search_runs
-from optimal.solve import SEARCH_FAMILIES
+from soarbench.optimal.interface import TURBULENT_INTERFACE_ITERATIONS, is_clairvoyant
+from soarbench.optimal.names import AIRFRAME
+from soarbench.optimal.plan import ReferenceTask
+from soarbench.optimal.search import search_runs
+from soarbench.optimal.solve import SEARCH_FAMILIES
 
 # Seconds per IPOPT iteration and per node (one 1 s command) of the compiled interface NLP, exact Hessian
 # [measured on this 2-core machine]: serial 9.4 ms (8 nodes, 17 iterations in 1.28 s, nothing else running
@@ -38,7 +38,7 @@ _SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (1.5e-4, 6e-4)}
 def estimate(task: ReferenceTask) -> str:
     """One line: how long ``task``'s solve should take on a 2-core machine like the one measured (the
     constants above), from its horizon, its air (turbulence or not), its starts and ``task.openmp``;
-    building its NLP the first time comes on top (optimal._compile.NLP_BUILD_NOTE)."""
+    building its NLP the first time comes on top (soarbench.optimal._compile.NLP_BUILD_NOTE)."""
     flight = task.scenario.with_seed(task.air_seed)
     turbulent, nodes = is_clairvoyant(flight), flight.steps
     if task.reference == AIRFRAME:

@@ -8,7 +8,7 @@ the same plant as the reference (so every continuity constraint holds exactly at
 * controller flights: the flight of the registered ``pilot-centring`` controller (not privileged,
   not learnt), flown by the harness in the same air. The trained agents are left out, so that a
   reference does not depend on which training seed was selected; the global search before IPOPT
-  (:func:`optimal.references.global_search`) and ``soarbench optimal --improve`` (every stored
+  (:func:`soarbench.optimal.references.global_search`) and ``soarbench optimal --improve`` (every stored
   controller flight above a reference is a start) cover what they find;
 * ``centring``: a clairvoyant orbit follower that knows where each thermal is (the references see the
   air anyway): it flies the vector field of Beard & McLain, *Small Unmanned Aircraft* (2012),
@@ -22,7 +22,7 @@ the same plant as the reference (so every continuity constraint holds exactly at
 
 * ``tracking``: the 6-DOF flying a point-mass path (the airframe reference's) through the interface, by
   pursuit (:func:`tracking_guess`): a start for an interface re-solve where the airframe reference gains
-  more than the interface one (``optimal.references.improve_interface_references``).
+  more than the interface one (``soarbench.optimal.references.improve_interface_references``).
 
 Each guess is labelled (``"centring-R-thermal0-r8"``, ``"circling-L-30deg"``...) so that a result can
 say which starts were tried. Turn direction: "R" = right = clockwise seen from above, phi > 0.

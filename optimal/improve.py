@@ -16,15 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optimal.guesses import point_mass_path
-from optimal.interface import fly_commands, interface_optimal
-from optimal.names import AIRFRAME, INTERFACE, REFERENCES, reference_version
-from optimal.plan import ReferenceTask, _commands_fit, neighbour_distance
-from optimal.records import REPLAY_BUDGET_S, ReplayCommands, _airframe_records, _iterate_note, _solver_metrics
-from optimal.solve import _flown_guess, _parallel_nodes
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.model.plant import Fidelity, make_plant
+from soarbench.optimal.guesses import point_mass_path
+from soarbench.optimal.interface import fly_commands, interface_optimal
+from soarbench.optimal.names import AIRFRAME, INTERFACE, REFERENCES, reference_version
+from soarbench.optimal.plan import ReferenceTask, _commands_fit, neighbour_distance
+from soarbench.optimal.records import REPLAY_BUDGET_S, ReplayCommands, _airframe_records, _iterate_note, _solver_metrics
+from soarbench.optimal.solve import _flown_guess, _parallel_nodes
 from soarbench.scenarios import Scenario
 
 
@@ -53,7 +53,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
     the reference is the best flight the optimiser found). The mirror image's reference, mirrored, is a
     rival flight too. Under turbulence each seed is its own flight (the reference knows its gusts).
     Where this flight's stored airframe reference gains more than its interface reference, its path
-    flown by the 6-DOF (:func:`optimal.guesses.tracking_guess`) is a rival too: through turbulence the
+    flown by the 6-DOF (:func:`soarbench.optimal.guesses.tracking_guess`) is a rival too: through turbulence the
     interface reference is only the best flight IPOPT visited, and it can lie far below (the general
     suite's gedeon-dryden-light seed 1: interface 1297.0, airframe 2726.8, tracked 2065.4 J/kg).
     The stored optima of the other flights of the same air structure (:func:`neighbour_distance`), flown
@@ -144,13 +144,13 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
     (-50, -50) it stays 0.4 % below even from the interface optimum's flight), so an interface reference
     far above the airframe one shows the airframe NLP stopped at a poorer local optimum (the general
     suite's bell-dryden-light seed 0: airframe 2325.7, interface 3537.8 J/kg, re-solved 3625.7). The
-    6-DOF's flight, seen as the point mass (:func:`optimal.guesses.point_mass_path`), is the only start of
+    6-DOF's flight, seen as the point mass (:func:`soarbench.optimal.guesses.point_mass_path`), is the only start of
     a new solve; a result above the stored one by more than ``tolerance`` (J/kg; any
     result, for a stored failure) replaces it, and its record says where it came from: in most deterministic
     flights of the general suite the solve finds the stored optimum again. ``flights`` and ``openmp`` as
     there.
     """
-    from optimal.airframe import DEFAULT_GRIDS, FlightStart, airframe_optimal
+    from soarbench.optimal.airframe import DEFAULT_GRIDS, FlightStart, airframe_optimal
 
     records = store.records()
     interface = {(r.scenario_digest, int(r.seed)): r for r in records
@@ -239,7 +239,7 @@ def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -
 def _tracked(store, flight: Scenario, record: EpisodeRecord) -> list[_Rival]:
     """The stored airframe reference ``record`` of ``flight``, its path flown by the 6-DOF (none if no
     pursuit of it stays within the limits)."""
-    from optimal.airframe import tracked_by_sixdof
+    from soarbench.optimal.airframe import tracked_by_sixdof
 
     trajectory = store.trajectory(record.key)
     controls = np.array([trajectory["alpha"][1:], trajectory["bank"][1:]], dtype=float)

@@ -22,7 +22,7 @@ forward body velocity, 1 m/s for the others, 1 rad / 1 rad/s for attitude and ra
 the PID integrators, so every variable and continuity residual is O(1); the objective is dE / 100 J/kg.
 
 Honesty: the NLP is solved from several starts (real flights of simple controllers in the same plant,
-both turn directions, :mod:`optimal.guesses`); every converged command sequence is re-simulated
+both turn directions, :mod:`soarbench.optimal.guesses`); every converged command sequence is re-simulated
 through ``Plant.step`` from x_0 and the re-simulated energy is what is reported, with its gap to the
 NLP's. Every iterate is flown too (:class:`_BestFlight`, milliseconds against ~1 s per iteration): where
 IPOPT stops at its iteration cap, or converges below a flight it passed, the best iterate's flight is the
@@ -47,9 +47,12 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
-from optimal.guesses import Guess, candidate_guesses, pick_starts, start_state
-from optimal.result import (
+from soarbench.atmosphere import Air, DrydenTurbulence
+from soarbench.flight import COMMAND_HIGH, COMMAND_LOW, inside_limits, limit_bounds
+from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant, realisation_step
+from soarbench.optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
+from soarbench.optimal.guesses import Guess, candidate_guesses, pick_starts, start_state
+from soarbench.optimal.result import (
     CONVERGED,
     MAX_RELATIVE_DISCREPANCY,
     ReferenceResult,
@@ -58,9 +61,6 @@ from optimal.result import (
     check_not_interrupted,
     model_version,
 )
-from soarbench.atmosphere import Air, DrydenTurbulence
-from soarbench.flight import COMMAND_HIGH, COMMAND_LOW, inside_limits, limit_bounds
-from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant, realisation_step
 from soarbench.scenarios import Scenario
 
 # the NLP keeps this far inside the episode's limits (soarbench.flight.limit_bounds)
@@ -78,7 +78,7 @@ COMMAND_MARGIN = 1e-6
 # strongly indefinite, and with it IPOPT regularises and crawls: paper-t6 seed 0 from its mean air's
 # optimum lost 773 -> 650 J/kg in 75 exact iterations (~4 s each), and hit the 300-iteration cap; L-BFGS
 # reached a gain of +667 J/kg, nearly feasible, in 320 iterations (~1.5 s each).
-TURBULENT_LIMITED_MEMORY_ITERATIONS = 400  # the airframe reference's (optimal.airframe)
+TURBULENT_LIMITED_MEMORY_ITERATIONS = 400  # the airframe reference's (soarbench.optimal.airframe)
 # The interface reference through turbulence: at most (limited-memory, exact) iterations per start [C].
 # Model 3's paper-t6 seed 0 from the global search's flight (+685.6 J/kg), the NLP's own gain: +865 after 90
 # limited-memory iterations (60 s), +869.7 after 400 (253 s); then +883.1 after 40 exact iterations (140 s),
@@ -322,8 +322,8 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     Args:
         scenario: the flight (its air, start, horizon and limits); turbulence is seen in advance.
         starts: how many initial guesses to solve from (the best simple flights of
-            :func:`optimal.guesses.candidate_guesses`, alternating turn directions), or the guesses
-            themselves (:class:`optimal.guesses.Guess`, flown in the 6-DOF plant of this scenario).
+            :func:`soarbench.optimal.guesses.candidate_guesses`, alternating turn directions), or the guesses
+            themselves (:class:`soarbench.optimal.guesses.Guess`, flown in the 6-DOF plant of this scenario).
         hessian: IPOPT's ``hessian_approximation``: ``"exact"`` (default: ~3x fewer iterations on
             these problems) or ``"limited-memory"``.
         max_iter: IPOPT iteration limit per start; through turbulence at most the exact phase's of

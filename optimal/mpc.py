@@ -1,6 +1,6 @@
 """``optimal-mpc``: a clairvoyant receding-horizon controller on the interface reference's own NLP.
 
-At every 1 s decision it solves the interface-optimal problem (:mod:`optimal.interface`: the same
+At every 1 s decision it solves the interface-optimal problem (:mod:`soarbench.optimal.interface`: the same
 closed-loop 6-DOF ``Plant.step``, the action box, the episode's limits as path constraints) over the
 next ``horizon`` seconds from the glider's current state, maximising the specific energy at the end of
 that window, and flies the first command. The next solve starts from the previous plan shifted by one
@@ -29,11 +29,11 @@ import math
 
 import numpy as np
 
-from optimal.guesses import start_state
-from optimal.interface import _nlp
-from optimal.result import CONVERGED, OPTIMAL_VERSION
 from soarbench.controllers import Observation
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, Fidelity, make_plant
+from soarbench.optimal.guesses import start_state
+from soarbench.optimal.interface import _nlp
+from soarbench.optimal.result import CONVERGED, OPTIMAL_VERSION
 from soarbench.scenarios import Scenario
 
 DEFAULT_HORIZON = 8  # s (nodes), the receding window [C]

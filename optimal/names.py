@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import hashlib
 
-from optimal.result import OPTIMAL_VERSION, REFERENCE_EPOCH
 from soarbench.model.plant import SUBSTEPS
+from soarbench.optimal.result import OPTIMAL_VERSION, REFERENCE_EPOCH
 
 INTERFACE = "optimal-interface"
 AIRFRAME = "optimal-airframe"

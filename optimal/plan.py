@@ -3,13 +3,14 @@
 Caching: a scenario without turbulence is solved once for all its seeds and every suite that holds it
 (the digest is the same); with turbulence, once per seed: the reference knows that seed's realised
 gusts (clairvoyant). A solve's records are keyed by its reference's version
-(:func:`optimal.names.reference_version`), so a stored one is reused only for the model it was solved on.
+(:func:`soarbench.optimal.names.reference_version`), so a stored one is reused only for the model it was solved on.
 
 Warm starts (interface): the mirror image (y -> -y) of a solved flight flies its partner's optimum
 mirrored, not solved again. Every other solve has a neighbour fixed by the plan: the nearest interface
 flight before it with the same air structure, airframe, horizon and limits (:func:`neighbours`). Once
 that one is solved, its optimum is flown here as one start more, before the cold multi-start's
-simple flights (:func:`optimal.guesses.candidate_guesses`, :func:`optimal.guesses.pick_starts`), so it
+simple flights (:func:`soarbench.optimal.guesses.candidate_guesses`, :func:`soarbench.optimal.guesses.pick_starts`),
+so it
 can only raise the reference above the one solved without it. A flight waits for the solve it
 starts from (:func:`_levels`), so the result does not depend on how many jobs run or on a run being resumed.
 """
@@ -23,13 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optimal.interface import is_clairvoyant
-from optimal.names import CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
-from optimal.shipped import ShippedKey
-from optimal.solve import SEARCH_BUDGET
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.records import EpisodeKey
 from soarbench.model.airframe import MODEL_VERSION
+from soarbench.optimal.interface import is_clairvoyant
+from soarbench.optimal.names import CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
+from soarbench.optimal.shipped import ShippedKey
+from soarbench.optimal.solve import SEARCH_BUDGET
 from soarbench.scenarios import Scenario
 
 
@@ -96,7 +97,7 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
 
 
 def shipped_key(task: ReferenceTask) -> ShippedKey:
-    """The key of ``task``'s solve in a shipped file (:mod:`optimal.shipped`)."""
+    """The key of ``task``'s solve in a shipped file (:mod:`soarbench.optimal.shipped`)."""
     return ShippedKey(task.scenario.digest(), task.air_seed if is_clairvoyant(task.scenario) else None, FIDELITY,
                       task.reference, reference_version(task.reference), MODEL_VERSION)
 

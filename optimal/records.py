@@ -2,13 +2,14 @@
 
 Three references (SPEC 2), each stored under its own controller name, privileged (they know the air):
 
-* ``optimal-interface``: :func:`optimal.interface.interface_optimal` (through :func:`optimal.solve.solve_interface`).
+* ``optimal-interface``: :func:`soarbench.optimal.interface.interface_optimal` (through
+  :func:`soarbench.optimal.solve.solve_interface`).
   Its optimal command sequence is then *flown* through the harness (:func:`soarbench.harness.runner.run_episode`)
   by a replaying controller (:class:`ReplayCommands`), so its record has exactly the episode's trajectory and
   metrics, computed by the same code as every other controller's;
-* ``optimal-airframe``: :func:`optimal.airframe.airframe_optimal` (3-DOF point mass, continuous
+* ``optimal-airframe``: :func:`soarbench.optimal.airframe.airframe_optimal` (3-DOF point mass, continuous
   controls); its record holds the re-simulated trajectory on the control grid (``t`` says when);
-* ``steady-circling``: :func:`optimal.circling.steady_circling` for each thermal of the scenario at the
+* ``steady-circling``: :func:`soarbench.optimal.circling.steady_circling` for each thermal of the scenario at the
   start altitude, the best one kept. Its ``energy_gain_J_per_kg`` is g x climb x horizon, the energy a
   glider already centred at t = 0 would gain: E_circling - E_interface is "what getting there cost".
   A scenario without a thermal has none.
@@ -28,18 +29,18 @@ from collections.abc import Callable, Iterator, Sequence
 import numpy as np
 
 import soarbench
-from optimal.estimate import estimate
-from optimal.interface import is_clairvoyant
-from optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, reference_version
-from optimal.plan import ReferenceTask
-from optimal.result import ReferenceResult
-from optimal.shipped import result_of
-from optimal.solve import _parallel_nodes, mirror_result, solve_interface
 from soarbench.atmosphere import thermals_of
 from soarbench.harness.metrics import decision_time_metrics, evaluate_metrics, failure_note
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.harness.runner import EpisodeTask, git_commit, run_episode
 from soarbench.model.airframe import GRAVITY
+from soarbench.optimal.estimate import estimate
+from soarbench.optimal.interface import is_clairvoyant
+from soarbench.optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, reference_version
+from soarbench.optimal.plan import ReferenceTask
+from soarbench.optimal.result import ReferenceResult
+from soarbench.optimal.shipped import result_of
+from soarbench.optimal.solve import _parallel_nodes, mirror_result, solve_interface
 from soarbench.scenarios import Scenario
 
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
@@ -159,7 +160,7 @@ def _beside(result: ReferenceResult) -> str:
 def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
                       ) -> list[EpisodeRecord]:
     """The records of an airframe solve (``result``; solved here when None)."""
-    from optimal.airframe import airframe_optimal
+    from soarbench.optimal.airframe import airframe_optimal
 
     if result is None:  # no global search here: --starts 0 (the interface's quick way) is one start
         result = airframe_optimal(flight, max(task.starts, 1), openmp=_parallel_nodes(flight, task.openmp))
@@ -191,7 +192,7 @@ def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceRe
 
 
 def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeRecord]:
-    from optimal.circling import steady_circling
+    from soarbench.optimal.circling import steady_circling
 
     s = flight
     best = max((steady_circling(c, s.airframe, altitude=s.start.h, min_airspeed=s.min_airspeed,
@@ -218,7 +219,7 @@ def solve_task(task: ReferenceTask) -> list[EpisodeRecord]:
     """Solve one task and return one record per target (a picklable top-level function for executors).
 
     With ``task.progress`` it first writes its estimate (:func:`estimate`), then IPOPT's progress every
-    ``task.progress`` iterations (:func:`optimal._compile.reporting`), each line naming the task: in a worker
+    ``task.progress`` iterations (:func:`soarbench.optimal._compile.reporting`), each line naming the task: in a worker
     of ``-j N`` too, whose output is the command's."""
     flight = task.scenario.with_seed(task.air_seed)
     with _reported(task, task.progress):
@@ -232,7 +233,7 @@ def _reported(task: ReferenceTask, every: int) -> Iterator[None]:
     if not every or task.reference == CIRCLING:
         yield
         return
-    from optimal._compile import report, reporting
+    from soarbench.optimal._compile import report, reporting
 
     seed = f" seed {task.air_seed}" if is_clairvoyant(task.scenario) else ""
     with reporting(f"{task.reference} {task.targets[0][2]}{seed}", every):

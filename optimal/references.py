@@ -1,18 +1,18 @@
 """The optimal-control references as results-store records, so every report scores against them.
 
 Three references (SPEC 2), each stored under its own controller name, privileged (they know the air):
-``optimal-interface``, ``optimal-airframe`` and ``steady-circling`` (:mod:`optimal.records` says what
+``optimal-interface``, ``optimal-airframe`` and ``steady-circling`` (:mod:`soarbench.optimal.records` says what
 each record holds, and what a reference that did not solve stores). :func:`run_references` computes and
 stores every reference of a run that is not stored yet. Its parts, each a module of its own (every
 public name they define is importable from here too):
 
-* :mod:`optimal.names` — the references' names and the version that keys their records;
-* :mod:`optimal.plan` — the solves of a run: caching, mirror images, warm-start neighbours, waves;
-* :mod:`optimal.solve` — the interface reference of one flight: global search, then IPOPT's multi-start;
-* :mod:`optimal.records` — one planned solve, or its shipped entry re-flown, as records;
-* :mod:`optimal.estimate` — how long a solve should take;
-* :mod:`optimal.improve` — ``--improve``: re-solves of stored references that a stored flight beats;
-* :mod:`optimal.verify` — ``--verify``: fresh solves of the shipped references, compared with the file.
+* :mod:`soarbench.optimal.names` — the references' names and the version that keys their records;
+* :mod:`soarbench.optimal.plan` — the solves of a run: caching, mirror images, warm-start neighbours, waves;
+* :mod:`soarbench.optimal.solve` — the interface reference of one flight: global search, then IPOPT's multi-start;
+* :mod:`soarbench.optimal.records` — one planned solve, or its shipped entry re-flown, as records;
+* :mod:`soarbench.optimal.estimate` — how long a solve should take;
+* :mod:`soarbench.optimal.improve` — ``--improve``: re-solves of stored references that a stored flight beats;
+* :mod:`soarbench.optimal.verify` — ``--verify``: fresh solves of the shipped references, compared with the file.
 """
 
 from __future__ import annotations
@@ -22,14 +22,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from optimal.estimate import estimate
-from optimal.improve import Improvement, improve_airframe_references, improve_interface_references
-from optimal.interface import is_clairvoyant
-from optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
-from optimal.plan import ReferenceTask, _flight, _levels, neighbour_distance, neighbours, plan, shipped_key
-from optimal.records import REPLAY_BUDGET_S, ReplayCommands, from_shipped, solve_task
-from optimal.shipped import SHIPPED_FILE, RefusedReference, load_entries
-from optimal.solve import (
+from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
+from soarbench.optimal.estimate import estimate
+from soarbench.optimal.improve import Improvement, improve_airframe_references, improve_interface_references
+from soarbench.optimal.interface import is_clairvoyant
+from soarbench.optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
+from soarbench.optimal.plan import ReferenceTask, _flight, _levels, neighbour_distance, neighbours, plan, shipped_key
+from soarbench.optimal.records import REPLAY_BUDGET_S, ReplayCommands, from_shipped, solve_task
+from soarbench.optimal.shipped import SHIPPED_FILE, RefusedReference, load_entries
+from soarbench.optimal.solve import (
     SEARCH_BUDGET,
     SEARCH_FAMILIES,
     SEARCH_SEED,
@@ -40,8 +41,7 @@ from optimal.solve import (
     search_result,
     solve_interface,
 )
-from optimal.verify import Verification, verify_shipped
-from soarbench.harness.records import EpisodeKey, EpisodeRecord, Status
+from soarbench.optimal.verify import Verification, verify_shipped
 from soarbench.scenarios import Scenario
 
 __all__ = [
@@ -74,6 +74,7 @@ class ReferenceRunSummary:
     refused: tuple[str, ...] = ()  # one line per shipped entry that did not re-fly to its energy
     not_shipped: tuple[str, ...] = ()  # with solve_missing=False: the NLP solves left undone, one line each
     computed: int = 0  # steady-circling limits computed (not counted in ``solved``, the NLP references)
+    held: int = 0  # solves another live run on the same store holds a lease on: left to it
 
 
 def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store,
@@ -86,13 +87,16 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
 
     Resume = rerun: a task whose records are all in ``store`` is skipped; a record of the same flight
     (digest, reference, version, seed) stored under another suite is copied, not re-solved. A solve
-    in the ``shipped`` file (:mod:`optimal.shipped`; None: solve everything) is taken from it once
+    in the ``shipped`` file (:mod:`soarbench.optimal.shipped`; None: solve everything) is taken from it once
     its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
     With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
     either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
     ``openmp``: each NLP (interface and airframe) evaluates its nodes in parallel (faster where one solve
     runs at a time; through turbulence the nodes stay serial). ``progress``: each solve writes its estimate
-    and a line every ``progress`` IPOPT iterations (:func:`optimal.records.solve_task`; 0: silent).
+    and a line every ``progress`` IPOPT iterations (:func:`soarbench.optimal.records.solve_task`; 0: silent).
+    Several runs may share one store: each solve is leased (``store.claim``, as episodes are) before it starts,
+    so two runs never solve the same one; a solve another live run holds is left to it (``held``), one whose
+    run died is taken over.
     """
     from soarbench.harness.executors import execute
 
@@ -112,8 +116,14 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
 
     task_of = {task.keys()[0]: task for task in todo}  # a solve's records come back in its targets' order
 
+    leased: set = set()
+
     def keep(records: list[EpisodeRecord]) -> None:
         store.write([r for r in records if r.key not in stored])
+        for key in task_of[records[0].key].keys():
+            if key in leased:
+                store.release(key)
+                leased.discard(key)
         if records[0].controller == CIRCLING:
             tally.computed += 1
         else:
@@ -125,12 +135,35 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     # an interface flight whose mirror image or nearest neighbour is solved in this run waits for it,
     # then flies the mirror's optimum mirrored or starts from the neighbour's (_warm_started)
     nearest = neighbours(tasks)
-    for level in _levels(todo, nearest):
-        keys = store.keys()
-        wave = [_warm_started(store, keys, task, nearest.get(id(task))) for task in level]
-        task_of.update({task.keys()[0]: task for task in wave})
-        execute(wave, solve_task, keep, jobs=jobs, executor=executor)
+    try:
+        for level in _levels(todo, nearest):
+            keys = store.keys()
+            mine = []
+            for task in level:
+                if _lease(store, task, keys, leased):
+                    mine.append(task)
+                else:
+                    tally.held += 1
+            wave = [_warm_started(store, keys, task, nearest.get(id(task))) for task in mine]
+            task_of.update({task.keys()[0]: task for task in wave})
+            execute(wave, solve_task, keep, jobs=jobs, executor=executor)
+    finally:  # an interrupted or failed run gives back what it did not solve (a killed one leaves stale leases)
+        for key in list(leased):
+            store.release(key)
     return tally.summary(len(tasks))
+
+
+def _lease(store, task: ReferenceTask, stored, leased: set) -> bool:
+    """Whether this run took a lease on every record of ``task`` not ``stored`` yet (added to ``leased``); where
+    another live run holds one, none is kept and the task is left to that run."""
+    missing = [key for key in task.keys() if key not in stored]
+    taken = store.claim(missing)
+    if len(taken) == len(missing):
+        leased.update(taken)
+        return True
+    for key in taken:
+        store.release(key)
+    return False
 
 
 @dataclass
@@ -145,10 +178,11 @@ class _Tally:
     refused: list[str] = field(default_factory=list)
     not_shipped: list[str] = field(default_factory=list)
     computed: int = 0
+    held: int = 0
 
     def summary(self, planned: int) -> ReferenceRunSummary:
         return ReferenceRunSummary(planned, self.skipped, self.copied, self.solved, self.failures, self.shipped,
-                                   tuple(self.refused), tuple(self.not_shipped), self.computed)
+                                   tuple(self.refused), tuple(self.not_shipped), self.computed, self.held)
 
 
 def _settled(task: ReferenceTask, store, stored, by_flight: dict, shipped_entries: dict, solve_missing: bool,

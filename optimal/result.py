@@ -83,7 +83,7 @@ class StartOutcome:
     """One NLP solve of a multi-start: where it started and where it ended.
 
     Attributes:
-        label: the initial guess (see :mod:`optimal.guesses`), with the grid for refinements.
+        label: the initial guess (see :mod:`soarbench.optimal.guesses`), with the grid for refinements.
         guess_energy_gain: energy gained by the guess itself (J/kg).
         ipopt_status: IPOPT's return status.
         nlp_energy_gain: final minus initial energy of the NLP solution (J/kg), None on failure.
@@ -119,7 +119,7 @@ class ReferenceResult:
             differs from the NLP's by more than 0.5 % of |dE|, or the re-simulated flight leaves the
             episode's limits). Only ``"ok"`` carries an energy. Through turbulence (``clairvoyant``) an
             interface reference is ``"ok"`` when any IPOPT iterate's commands fly within the limits: its
-            energy is the best such flight's, converged or not (:mod:`optimal.interface`; ``notes`` say
+            energy is the best such flight's, converged or not (:mod:`soarbench.optimal.interface`; ``notes`` say
             which iterate).
         ipopt_status: IPOPT's return status of the reported solve (the best converged start, or the
             last failure).

@@ -7,7 +7,7 @@ reference is"). The interface references come from IPOPT multi-start, so this mo
   the command box (``soarbench.flight.COMMAND_LOW/HIGH``) [C];
 * ``ramps``: the same K segments' knots joined by straight lines (the command interpolated linearly between
   K + 1 knots at equal spacing over the horizon), 2(K + 1) parameters [C]: a family the solver's own
-  global search (:data:`optimal.references.SEARCH_FAMILIES`) does not fly, kept for the attack;
+  global search (:data:`soarbench.optimal.references.SEARCH_FAMILIES`) does not fly, kept for the attack;
 * ``orbit``: a 7-parameter orbit-following law about a thermal's centre: the circular vector field of
   Nelson et al. 2007 (IEEE Trans. Robotics 23(3), "Vector field path following for miniature air
   vehicles"), heading chi_d = gamma + d (pi/2 + atan(k (r - r0) / r0)) with gamma the bearing of the
@@ -18,7 +18,7 @@ reference is"). The interface references come from IPOPT multi-start, so this mo
 each tuned by differential evolution (``scipy.optimize.differential_evolution``, ``vectorized=True``:
 one generation is ONE batch of gliders, ``Plant.batch_step``), seeded, then polished on the best
 flight's command sequence: finite-difference projected ascent (deterministic air only: through
-turbulence a 1e-9 rad change moves a 100 s flight by 13-44 J/kg, ``optimal.shipped``, so a difference
+turbulence a 1e-9 rad change moves a 100 s flight by 13-44 J/kg, ``soarbench.optimal.shipped``, so a difference
 quotient there is noise) and a batched window search (one batch per sweep: every window of L commands
 nudged up or down in pitch or roll).
 
@@ -31,8 +31,8 @@ survival floor, so any survivor outranks it and the search still sees which cras
 surviving [C]. A non-finite flight is charged from its last finite step. Only a flight that survives
 can beat a reference.
 
-The best flight is flown again by :func:`optimal.interface.fly_commands` from its 1 s command sequence
-(what the harness replays through ``optimal.references.ReplayCommands``); the value reported is that
+The best flight is flown again by :func:`soarbench.optimal.interface.fly_commands` from its 1 s command sequence
+(what the harness replays through ``soarbench.optimal.references.ReplayCommands``); the value reported is that
 flight's, and it must agree with the batch to ``CONFIRM_TOLERANCE``.
 """
 
@@ -91,7 +91,7 @@ class Batch:
 
 @dataclass(frozen=True)
 class SearchResult:
-    """One search: its best flight (confirmed by :func:`optimal.interface.fly_commands`) and its cost."""
+    """One search: its best flight (confirmed by :func:`soarbench.optimal.interface.fly_commands`) and its cost."""
 
     scenario_name: str
     scenario_digest: str
@@ -368,9 +368,9 @@ def _window_search(flyer: BatchFlyer, commands: np.ndarray, score: float,
 
 def confirm(flyer: BatchFlyer, commands: np.ndarray, batch_raw: float, end_step: int,
             survived: bool) -> tuple[float, bool]:
-    """The flight of ``commands`` flown again by :func:`optimal.interface.fly_commands`: (scored gain,
+    """The flight of ``commands`` flown again by :func:`soarbench.optimal.interface.fly_commands`: (scored gain,
     survived); a disagreement with the batch beyond ``CONFIRM_TOLERANCE`` raises ``RuntimeError``."""
-    from optimal.interface import fly_commands
+    from soarbench.optimal.interface import fly_commands
 
     gain, inside, trajectory = fly_commands(flyer.plant, flyer.scenario, commands)
     energy = trajectory.array("energy")
@@ -387,7 +387,7 @@ def search(scenario: Scenario, family: str, budget: int, seed: int = 0, *, segme
     """One search of ``family`` on ``scenario`` (its turbulence drawn from ``air_seed`` when given), ``budget``
     flights in all (module docstring); the result's energy is the confirmed flight's. ``polish=False``:
     differential evolution spends the whole budget and nothing polishes its best (the solver's global
-    search, whose best IPOPT then polishes: :func:`optimal.references.global_search`).
+    search, whose best IPOPT then polishes: :func:`soarbench.optimal.references.global_search`).
 
     Raises ``ValueError`` for an unknown family, a budget too small for one DE generation and the polish,
     or an orbit search on air without a thermal.
@@ -400,7 +400,7 @@ def search(scenario: Scenario, family: str, budget: int, seed: int = 0, *, segme
     wall, cpu = time.perf_counter(), time.process_time()
     flyer = BatchFlyer(flight_scenario)
     steps = flyer.steps
-    from optimal.interface import is_clairvoyant
+    from soarbench.optimal.interface import is_clairvoyant
 
     turbulent = is_clairvoyant(flight_scenario)
     if family == "segments":

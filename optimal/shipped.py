@@ -35,19 +35,19 @@ import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
-from optimal.names import REFERENCES, reference_version
-from optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory
 from soarbench.harness.records import EpisodeRecord, Status
 from soarbench.model.airframe import MODEL_VERSION
+from soarbench.optimal.names import REFERENCES, reference_version
+from soarbench.optimal.result import OPTIMAL_VERSION, ReferenceResult, Trajectory
 from soarbench.scenarios import Scenario
 
 SHIPPED_FILE = Path(__file__).parent / "data" / "references.json"
 FORMAT = 1
-# sha256 of SHIPPED_FILE as the maintainers exported it (``python -m optimal.shipped`` rewrites this line when it
+# sha256 of SHIPPED_FILE as the maintainers exported it (``soarbench optimal export`` rewrites this line when it
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
@@ -217,7 +217,7 @@ def export_entries(records: Iterable[EpisodeRecord], scenarios: Mapping[str, Sce
     best one is kept, whatever order the records come in: a solved reference over a failure, then the one
     that gains more by over EXPORT_TOLERANCE (within it, the first).
     """
-    from optimal.interface import is_clairvoyant
+    from soarbench.optimal.interface import is_clairvoyant
 
     by_key: dict[ShippedKey, dict[str, Any]] = {}
     for record in sorted(records, key=lambda r: (r.suite, r.scenario_name, r.seed)):
@@ -293,12 +293,12 @@ def below_tracked_airframe(entries: Iterable[Mapping[str, Any]], scenarios: Mapp
     """One line per turbulent interface entry that the 6-DOF flying its own airframe entry's path beats.
 
     Through turbulence the interface reference is only the best flight IPOPT visited, so where its
-    airframe reference gains more, the 6-DOF tracking that path (:func:`optimal.guesses.tracking_guess`)
+    airframe reference gains more, the 6-DOF tracking that path (:func:`soarbench.optimal.guesses.tracking_guess`)
     is the rival ``--improve`` tries; after ``--improve`` it gains no more than the entry (to 1e-3 J/kg,
     the turbulent re-flight's tolerance). Each check flies ~5 s of CPU, so it runs where the file is
     written, not in ``make test`` (which checks one flight).
     """
-    from optimal.airframe import tracked_by_sixdof
+    from soarbench.optimal.airframe import tracked_by_sixdof
 
     entries = [e for e in entries if e["seed"] is not None and e["status"] == Status.OK]
     interface = {(e["scenario_digest"], e["seed"]): e for e in entries if e["reference"] == "optimal-interface"}
@@ -395,8 +395,8 @@ def result_of(entry: Mapping[str, Any], scenario: Scenario) -> ReferenceResult:
 
 
 def _fly_interface(scenario: Scenario, commands: np.ndarray) -> tuple[float, bool, Trajectory]:
-    from optimal.interface import fly_commands
     from soarbench.model.plant import Fidelity, make_plant
+    from soarbench.optimal.interface import fly_commands
 
     if commands.shape != (2, scenario.steps):
         raise RefusedReference(f"shipped reference of {scenario.name} refused: {commands.shape[1]} commands,"
@@ -405,7 +405,7 @@ def _fly_interface(scenario: Scenario, commands: np.ndarray) -> tuple[float, boo
 
 
 def _fly_airframe(scenario: Scenario, controls: np.ndarray, interval: float) -> tuple[float, bool, Trajectory]:
-    from optimal.airframe import resimulate_controls
+    from soarbench.optimal.airframe import resimulate_controls
 
     steps = scenario.horizon / interval
     if controls.shape[0] != 2 or abs(steps - round(steps)) > 1e-9 or controls.shape[1] != round(steps):
@@ -415,54 +415,37 @@ def _fly_airframe(scenario: Scenario, controls: np.ndarray, interval: float) -> 
     return gain, inside, trajectory
 
 
-def main(argv: list[str] | None = None) -> None:
-    """``python -m optimal.shipped --suites paper,general STORE...``: write the shipped file of stored references.
+@dataclass(frozen=True)
+class Export:
+    """What :func:`export_references` wrote: the entries, and the interface ceilings a rival flight beats."""
 
-    The maintainers' step after ``make paper`` (README, "Shipped references"): every interface and
-    airframe reference of the named suites' scenarios stored in the STOREs, one entry per solve
-    (a solve stored under several suites is kept once, as export_entries says). It warns, and writes the
-    file all the same, where an interface entry lies below a rival flight --improve would try: a stored
-    controller's (:func:`beaten_entries`) or its own airframe path flown (:func:`below_tracked_airframe`).
+    entries: list[dict[str, Any]]
+    beaten: list[str]
+
+
+def export_references(stores: Iterable[str | Path], suites: Iterable[str], out: str | Path = SHIPPED_FILE) -> Export:
+    """Write the shipped file ``out`` of the references stored in ``stores`` (``soarbench optimal export``).
+
+    The maintainers' step after ``make paper`` (docs/references.md): every interface and airframe reference of the
+    ``suites``' scenarios stored in the stores, one entry per solve (a solve stored under several suites is kept once,
+    as :func:`export_entries` says). It lists, and writes the file all the same, every interface entry that lies below
+    a rival flight ``--improve`` would try: a stored controller's (:func:`beaten_entries`) or its own airframe path
+    flown (:func:`below_tracked_airframe`). Raises ``ValueError`` (one line, nothing written) for a suite that does not
+    load or a store that does not open.
     """
-    import argparse
-
     from soarbench.harness.store import ResultStore
     from soarbench.suites import SuiteError, load_suite
 
-    parser = argparse.ArgumentParser(prog="python -m optimal.shipped", description=main.__doc__)
-    parser.add_argument("stores", nargs="+", help="results stores (folders or .sqlite files)")
-    parser.add_argument("--suites", required=True, help="suite names, comma separated")
-    parser.add_argument("--out", default=str(SHIPPED_FILE), help="file to write (default: the package's)")
-    args = parser.parse_args(argv)
-
-    def refuse(error: Exception) -> NoReturn:  # bad input: one line, exit 2, the shipped file untouched
-        print(f"python -m optimal.shipped: {error}", file=sys.stderr)
-        raise SystemExit(2) from None
-
     try:
-        scenarios = {sc.digest(): sc for name in args.suites.split(",") for sc in load_suite(name).scenarios}
+        scenarios = {sc.digest(): sc for name in suites for sc in load_suite(name).scenarios}
     except SuiteError as error:
-        refuse(error)
+        raise ValueError(str(error)) from None
     records, flights = [], []
-    for path in args.stores:
-        try:
-            store = ResultStore(path, readonly=True)
-        except ValueError as error:
-            refuse(error)
-        with store:
+    for path in stores:
+        with ResultStore(path, readonly=True) as store:
             for name in SHIPPED_REFERENCES:
                 records += store.records(controller=name, with_trajectories=True)
             flights += [r for r in store.records() if r.scenario_digest in scenarios]
     entries = export_entries(records, scenarios)
-    write_entries(args.out, entries)
-    failed = sum(e["status"] != Status.OK for e in entries)
-    beaten = beaten_entries(entries, flights) + below_tracked_airframe(entries, scenarios)
-    for line in beaten:
-        print(f"warning: {line}", file=sys.stderr)
-    ceilings = "interface ceiling" if len(beaten) == 1 else "interface ceilings"
-    below = f"; {len(beaten)} {ceilings} below a rival flight (warned above)" if beaten else ""
-    print(f"{len(entries)} shipped references ({failed} solver failures){below} -> {args.out}")
-
-
-if __name__ == "__main__":
-    main()
+    write_entries(out, entries)
+    return Export(entries, beaten_entries(entries, flights) + below_tracked_airframe(entries, scenarios))

@@ -1,6 +1,6 @@
 """The interface reference of one flight: a global search, then IPOPT from its best flight and every start.
 
-:func:`solve_interface` runs :func:`global_search`, then :func:`optimal.interface.interface_optimal` from
+:func:`solve_interface` runs :func:`global_search`, then :func:`soarbench.optimal.interface.interface_optimal` from
 the search's best flight, a known optimum (a neighbour's, or this flight's own in its mean air:
 :func:`mean_air_optimum`) and simple flights; the best of all is the reference. :func:`mirror_result` makes
 a flight's reference of its mirror image's optimum instead, where that flies.
@@ -13,25 +13,25 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from optimal._compile import report
-from optimal.guesses import candidate_guesses, fly, mean_air, pick_starts, rolled_guess
-from optimal.interface import fly_commands, interface_optimal, is_clairvoyant
-from optimal.result import ReferenceResult, model_version
-from optimal.search import SearchResult, search, search_runs
 from soarbench.model.plant import Fidelity, make_plant
+from soarbench.optimal._compile import report
+from soarbench.optimal.guesses import candidate_guesses, fly, mean_air, pick_starts, rolled_guess
+from soarbench.optimal.interface import fly_commands, interface_optimal, is_clairvoyant
+from soarbench.optimal.result import ReferenceResult, model_version
+from soarbench.optimal.search import SearchResult, search, search_runs
 from soarbench.scenarios import Scenario
 
 SEARCH_FAMILIES = ("orbit", "segments")
 """The global search before IPOPT [C]: the orbit law about each thermal and 10 s command segments
-(:mod:`optimal.search`); ``ramps`` is left to the attack, so that one family there is new to the solver."""
+(:mod:`soarbench.optimal.search`); ``ramps`` is left to the attack, so that one family there is new to the solver."""
 SEARCH_BUDGET = 3000  # flights per search (differential evolution alone; IPOPT polishes) [C]
-SEARCH_SEED = 0  # the solver's search seed; the attack's default is another (optimal.attack.DEFAULT_SEED)
+SEARCH_SEED = 0  # the solver's search seed; the attack's default is another (soarbench.optimal.attack.DEFAULT_SEED)
 
 
 def global_search(flight: Scenario, budget: int = SEARCH_BUDGET) -> list[SearchResult]:
     """The solver's global search on ``flight`` (its air as drawn): one differential evolution of
-    ``budget`` flights per run of :data:`SEARCH_FAMILIES` (:func:`optimal.search.search_runs`), through
-    the batched plant, each best flight confirmed by :func:`optimal.interface.fly_commands`."""
+    ``budget`` flights per run of :data:`SEARCH_FAMILIES` (:func:`soarbench.optimal.search.search_runs`), through
+    the batched plant, each best flight confirmed by :func:`soarbench.optimal.interface.fly_commands`."""
     found = []
     for family, thermal in search_runs(flight, SEARCH_FAMILIES):
         result = search(flight, family, budget, SEARCH_SEED, thermal=thermal, polish=False)
@@ -81,11 +81,11 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
 
     First :func:`global_search` (``search_budget`` flights per run; 0: none); its best surviving flight is
     IPOPT's first start (the polish), then ``warm_commands`` (the optimum of ``warm_name``) flown here, if
-    given, then ``starts`` simple flights (:func:`optimal.guesses.pick_starts`). Through turbulence (no
+    given, then ``starts`` simple flights (:func:`soarbench.optimal.guesses.pick_starts`). Through turbulence (no
     neighbour: :func:`neighbour_distance`) the first of the ``starts`` is the flight's own optimum in its mean
     air (:func:`mean_air_optimum`), designed as a start for that flight. Where no IPOPT start ends above the
     search's flight, that flight is the reference. ``openmp``: the nodes in parallel
-    (:func:`optimal.interface.interface_optimal`), in air without turbulence. Returns (the result, whether a
+    (:func:`soarbench.optimal.interface.interface_optimal`), in air without turbulence. Returns (the result, whether a
     start was such a known optimum)."""
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
     parallel = _parallel_nodes(flight, openmp)
@@ -130,7 +130,8 @@ _MEAN_AIR_OPTIMA: dict[str, np.ndarray | None] = {}
 
 
 def mean_air_optimum(flight: Scenario, starts: int = 2, openmp: bool = False) -> np.ndarray | None:
-    """The interface optimum's commands (2, N) of ``flight`` in its mean air (:func:`optimal.guesses.mean_air`),
+    """The interface optimum's commands (2, N) of ``flight`` in its mean air
+    (:func:`soarbench.optimal.guesses.mean_air`),
     solved once per process for all the seeds of a scenario; None if that solve failed."""
     calm = mean_air(flight)
     digest = calm.digest()

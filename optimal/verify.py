@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from optimal.names import AIRFRAME, INTERFACE
-from optimal.plan import _levels, _mirror_waves, neighbours, plan, shipped_key
-from optimal.records import _reported
-from optimal.result import ReferenceResult
-from optimal.shipped import SHIPPED_FILE, load_entries, verify_tolerance
-from optimal.solve import SEARCH_BUDGET, _parallel_nodes, mirror_result, solve_interface
+from soarbench.optimal.names import AIRFRAME, INTERFACE
+from soarbench.optimal.plan import _levels, _mirror_waves, neighbours, plan, shipped_key
+from soarbench.optimal.records import _reported
+from soarbench.optimal.result import ReferenceResult
+from soarbench.optimal.shipped import SHIPPED_FILE, load_entries, verify_tolerance
+from soarbench.optimal.solve import SEARCH_BUDGET, _parallel_nodes, mirror_result, solve_interface
 from soarbench.scenarios import Scenario
 
 
@@ -45,7 +45,7 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
     image of a freshly solved scenario is that fresh optimum mirrored, and a neighbour's fresh optimum
     is its warm start, as in :func:`run_references`. ``openmp`` and ``progress`` as there. Nothing is stored.
     """
-    from optimal.airframe import airframe_optimal
+    from soarbench.optimal.airframe import airframe_optimal
 
     file_entries = load_entries(shipped)
     tolerance = verify_tolerance(shipped)

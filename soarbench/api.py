@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # pandas, the store and the scenarios load on first call (imp
     from soarbench.suites import Suite
 
 MAX_JOBS = 1024  # worker processes of one run
-REFERENCES_GROUP = "soarbench.references"  # entry point "run_references": optimal.references.run_references
+REFERENCES_GROUP = "soarbench.references"  # entry point "run_references": soarbench.optimal.references.run_references
 
 
 class InputError(ValueError):
@@ -194,15 +194,17 @@ def _first_messages(path: Path, flown: Sequence[Any], versions: Mapping[str, str
     return sorted(first.items())
 
 
-def _controller_specs(controllers: Any) -> list[str]:
+def _controller_specs(controllers: Any, on_note: Callable[[str], None]) -> list[str]:
     """The specs named, ``all`` replaced by every everyday controller where it stands and ``name@all`` by
     every training seed of a registered population; refused when none is left."""
-    from soarbench.controllers import everyday_controllers, expand_population
+    from soarbench.controllers import controllers_needing_extras, everyday_controllers, expand_population
 
     specs = [str(name) for name in _names(controllers, "controllers")]
     if "all" in specs:  # every everyday controller, in the place where "all" stands (with others beside it)
         at = specs.index("all")
         specs = specs[:at] + everyday_controllers() + [s for s in specs[at + 1:] if s != "all"]
+        for reason in controllers_needing_extras().values():  # said, never left out silently
+            on_note(f"not flown by 'all': {reason}")
     specs = expand_population(specs)  # name@all: every training seed of a registered population
     if not specs:
         raise _refuse("controllers", "--controller", "must name at least one controller (soarbench list controllers)")
@@ -260,12 +262,6 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
         raise InputError(str(error).replace("--build-timeout", "build_timeout", 1), str(error)) from None
     retry = FAILED_STATUSES if retry_failed else ALWAYS_RETRIED
     flown_suites = load_suites(suites)
-    specs = _controller_specs(controllers)
-    # every controller is built once (in an isolated worker) before the store is opened: one that cannot
-    # be built (unknown, unimportable, its constructor raises, hangs past the episodes' build limit or kills
-    # its process) raises ControllerLoadError, and no store is created
-    infos = describe_controllers(specs, build_limit_s=build_limit_s)
-    versions = {spec: info.version for spec, info in infos.items()}
     notes: list[str] = []
 
     def note(line: str) -> None:
@@ -273,6 +269,12 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
         if on_note is not None:
             on_note(line)
 
+    specs = _controller_specs(controllers, note)
+    # every controller is built once (in an isolated worker) before the store is opened: one that cannot
+    # be built (unknown, unimportable, its constructor raises, hangs past the episodes' build limit or kills
+    # its process) raises ControllerLoadError, and no store is created
+    infos = describe_controllers(specs, build_limit_s=build_limit_s)
+    versions = {spec: info.version for spec, info in infos.items()}
     for spec in specs:
         version_note = infos[spec].note
         if version_note:
@@ -339,8 +341,9 @@ def records_frame(records: Sequence[EpisodeRecord]) -> pd.DataFrame:
     ``regret_J_per_kg``: E_opt - E; ``S``: (E - E_ref) / (E_opt - E_ref), NaN where the references are missing
     (all from :mod:`soarbench.report.analysis`, as ``soarbench results`` and the report compute them).
     """
-    import pandas as pd
+    from soarbench.extras import require
 
+    pd = require("pandas", "a results DataFrame")
     from soarbench.report.analysis import normalised_scores, raw_energy_gain, regrets, scored_energy_gain, survived
 
     records = list(records)
@@ -440,7 +443,7 @@ def optimal_references(suites: Any, results: str | os.PathLike[str] = "results",
                        jobs: int = 1, executor: str = "local", solve_missing: bool = False, **options: Any) -> Any:
     """Store the optimal-control references of ``suites``' first ``max_seeds`` seeds in ``results``
     (``soarbench optimal``), through the plug-in that declares them (entry point ``run_references`` of
-    the group ``soarbench.references``: ``optimal.references.run_references``); returns its summary.
+    the group ``soarbench.references``: ``soarbench.optimal.references.run_references``); returns its summary.
 
     ``solve_missing`` False (default): only the references shipped with that plug-in, re-flown and checked
     (seconds; ``soarbench optimal --shipped-only``); True solves every missing NLP (minutes to hours each).

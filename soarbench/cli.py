@@ -21,6 +21,7 @@ from rich.table import Table
 
 from soarbench.cli_support import COMMANDS_GROUP, command_group, console, fail, training_output
 from soarbench.cli_support import open_store as _open_store
+from soarbench.extras import MissingExtra, require
 
 if TYPE_CHECKING:
     from soarbench.harness.records import EpisodeRecord
@@ -353,7 +354,8 @@ def _print_results_table(records: list[EpisodeRecord], wide: bool) -> None:
 
     from rich import box
 
-    from soarbench.report.build import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK, summary
+    from soarbench.report.context import IN_SAMPLE_MARK, OFF_FIDELITY_MARK, PRIVILEGED_MARK
+    from soarbench.report.summary import summary
 
     result = summary(records)  # the report's own summary: one definition of every column
     out = console
@@ -449,6 +451,8 @@ def report(
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+    for module in ("matplotlib", "jinja2"):  # before anything is read or written
+        require(module, "soarbench report")
     from soarbench.report import write_report
 
     if out.startswith("-"):  # `report --out --help` must not write a folder named --help
@@ -487,6 +491,7 @@ def export_igc_command(
     lon: float = typer.Option(8.0, "--lon", help="longitude of the local origin, deg E"),
 ) -> None:
     """Export one episode as an IGC file (marked simulated; flat-earth mapping around --lat/--lon)."""
+    require("aerofiles", "soarbench export-igc")
     from soarbench.report import export_igc
 
     parts = episode.split("/")
@@ -655,6 +660,9 @@ def main() -> None:
         sys.exit(2)
     except (typer.Abort, KeyboardInterrupt):
         _stopped()
+    except MissingExtra as error:  # an optional dependency is not installed: which one, and the extra to install
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
     except Exception as error:
         if _SIGNALLED:  # the interrupt came back as another error (CasADi wraps one raised inside an IPOPT callback)
             _stopped()

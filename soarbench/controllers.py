@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+from soarbench.extras import missing_extra, optional_module_missing
+
 if TYPE_CHECKING:  # annotations only: the controller host imports this module without the simulator
     from soarbench.model.airframe import Airframe
     from soarbench.scenarios import Scenario, StartState
@@ -158,10 +160,39 @@ def available_controllers() -> dict[str, str]:
     return {ep.name: ep.value for ep in sorted(entries, key=lambda ep: ep.name)}
 
 
+class ControllerNeedsExtra(ControllerNotFound):
+    """The controller imports an optional dependency, ``module``, that is not installed (:mod:`soarbench.extras`)."""
+
+    def __init__(self, message: str, module: str) -> None:
+        super().__init__(message)
+        self.module = module
+
+
 def everyday_controllers() -> list[str]:
-    """What ``--controller all`` flies: every registered controller not marked ``expensive``."""
-    return [name for name in available_controllers()
-            if not getattr(controller_factory(name), "expensive", False)]
+    """What ``--controller all`` flies: every registered controller not marked ``expensive`` whose optional
+    dependencies are installed (:func:`controllers_needing_extras` names the others)."""
+    return [name for name, factory in _installed_controllers().items() if not getattr(factory, "expensive", False)]
+
+
+def controllers_needing_extras() -> dict[str, str]:
+    """Registered controllers that cannot load because an optional dependency is missing -> the one-line reason."""
+    reasons = {}
+    for name in available_controllers():
+        try:
+            controller_factory(name)
+        except ControllerNeedsExtra as error:
+            reasons[name] = str(missing_extra(error.module, name))
+    return reasons
+
+
+def _installed_controllers() -> dict[str, Any]:
+    factories = {}
+    for name in available_controllers():
+        try:
+            factories[name] = controller_factory(name)
+        except ControllerNeedsExtra:
+            continue
+    return factories
 
 
 def _working_directory_importable() -> None:
@@ -182,6 +213,9 @@ def _load_target(target: str, *, user_given: bool = False) -> Any:
     try:
         obj: Any = importlib.import_module(module_name)
     except Exception as error:  # an import error of any kind is the user's module, report it in one line
+        missing = optional_module_missing(error)
+        if missing:
+            raise ControllerNeedsExtra(str(missing_extra(missing, f"controller {target!r}")), missing) from None
         raise ControllerNotFound(f"controller {target!r}: cannot import {module_name!r} ({error})") from None
     for part in attribute.split("."):
         if not hasattr(obj, part):

@@ -187,6 +187,9 @@ def render_flight(scenario: Scenario, track: np.ndarray, width_px: int = 640, he
     (:func:`soarbench.harness.metrics.thermal_geometry`). Drawn on a matplotlib ``Figure`` with the Agg
     canvas, never through pyplot's global state, so it works headless and in worker processes.
     """
+    from soarbench.extras import require
+
+    require("matplotlib", "rendering the env (render_mode='rgb_array')")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle

@@ -246,7 +246,7 @@ def manifest_fidelity(path: str | Path) -> str | None:
 
 
 def plateau_reached(returns: Sequence[float], window: int = STOP_WINDOW, band: float = STOP_BAND) -> bool:
-    """The paper's stop rule, made precise as in ``baselines.td3.train`` [P/C]: the ``window``-episode
+    """The paper's stop rule, made precise as in ``soarbench.baselines.td3.train`` [P/C]: the ``window``-episode
     moving average of the returns has stayed within ``band`` J/kg (max - min) over the last ``window``
     episodes (so at least 2 window - 1 returns)."""
     values = np.asarray(returns, dtype=float)
@@ -258,7 +258,7 @@ def plateau_reached(returns: Sequence[float], window: int = STOP_WINDOW, band: f
 
 
 EPISODE_COLUMNS = ("episode", "first_step", "last_step", "return_J_per_kg", "length_steps", "end_reason",
-                   "counted", "ma40")  # baselines.td3.train's seed_<s>_episodes.csv, which the report reads
+                   "counted", "ma40")  # soarbench.baselines.td3.train's seed_<s>_episodes.csv, which the report reads
 EVALUATION_SUITE = "general"  # disjoint from paper-t2 by scenario digest (checked after every training)
 # constructor arguments soarbench train sb3 sets itself, so a hyperparameter file may not
 _SET_BY_SOARBENCH = ("self", "policy", "env", "seed", "device", "verbose", "_init_setup_model")

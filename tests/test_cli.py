@@ -165,7 +165,7 @@ def test_version_python_dash_m_and_list_json(tmp_path):
     assert module.returncode == 0, module.stderr
     assert {"paper", "paper-t2", "general"} <= set(json.loads(module.stdout))
     controllers = json.loads(soarbench("list", "controllers", "--json").stdout)
-    assert controllers["wings-level"] == "baselines.fixed_attitude:WingsLevel"
+    assert controllers["wings-level"] == "soarbench.baselines.fixed_attitude:WingsLevel"
 
 
 def test_a_failed_run_creates_no_store(tmp_path):

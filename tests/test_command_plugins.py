@@ -33,8 +33,11 @@ def soarbench_with_broken_plug_in(*args):
 
 
 def test_the_shipped_plug_ins_register_optimal_and_train():
-    commands = {info.callback.__module__ + ":" + info.callback.__name__ for info in cli.app.registered_commands}
-    assert "optimal.commands:optimal" in commands
+    (optimal,) = [info.typer_instance for info in cli.app.registered_groups if info.name == "optimal"]
+    # soarbench optimal --suite ... is the group's own callback; soarbench optimal export its one command
+    assert optimal.registered_callback.callback.__module__ == "soarbench.optimal.commands"
+    assert optimal.registered_callback.callback.__name__ == "optimal"
+    assert [info.name for info in optimal.registered_commands] == ["export"]
     train = cli_support.command_group(cli.app, "train", "unused: the group exists")
     assert [info.name for info in train.registered_commands] == ["td3", "correction", "sb3"]
     assert train.info.help == "Train the learned baselines (TD3 and its correction module)."

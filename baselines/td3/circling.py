@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.td3.policy import ActorPolicy, PolicyFileError, manifest_path_for
+from soarbench.baselines.td3.policy import ActorPolicy, PolicyFileError, manifest_path_for
 
 CLOCKWISE, COUNTER_CLOCKWISE = "clockwise", "counter-clockwise"
 SIDES = {CLOCKWISE: -1.0, COUNTER_CLOCKWISE: +1.0}  # the sign of tau on that side [P]
@@ -55,7 +55,7 @@ def circling_side(manifest: dict[str, Any], where: str | Path) -> str:
     side = manifest.get("circling_side")
     if side not in SIDES:
         raise PolicyFileError(f"{where}: strategy symmetry needs the actor's circling_side ({' or '.join(SIDES)}),"
-                              f" got {side!r}; record it with python -m baselines.td3.circling {where}")
+                              f" got {side!r}; record it with python -m soarbench.baselines.td3.circling {where}")
     return str(side)
 
 
@@ -72,12 +72,12 @@ def record_circling_side(path: str | Path) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m baselines.td3.circling MANIFEST...``: record each actor's circling side in its manifest."""
+    """``python -m soarbench.baselines.td3.circling MANIFEST...``: record each actor's circling side in its manifest."""
     import sys
 
     paths = sys.argv[1:] if argv is None else argv
     if not paths:
-        print("usage: python -m baselines.td3.circling MANIFEST.json [...]", file=sys.stderr)
+        print("usage: python -m soarbench.baselines.td3.circling MANIFEST.json [...]", file=sys.stderr)
         raise SystemExit(2)
     for path in paths:
         try:

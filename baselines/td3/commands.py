@@ -2,8 +2,8 @@
 
 The plain functions (:func:`train_td3_command`, :func:`train_correction_command`) check their
 arguments (a bad one raises ``ValueError`` with one line naming the option), run, and return a
-plain-text summary. ``progress`` is an optional callable; see :class:`baselines.td3.train.ProgressUpdate`
-and :func:`baselines.td3.optimised.train_correction`. :func:`register` adds the typer commands that
+plain-text summary. ``progress`` is an optional callable; see :class:`soarbench.baselines.td3.train.ProgressUpdate`
+and :func:`soarbench.baselines.td3.optimised.train_correction`. :func:`register` adds the typer commands that
 call them to the CLI: it is the ``soarbench.commands`` entry point of ``baselines``
 (:mod:`soarbench.cli_support`), so the core CLI imports nothing of ``baselines``. torch and
 stable-baselines3 are imported only when a command runs.
@@ -48,7 +48,7 @@ def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", m
                       resume: bool = False) -> str:
     """``soarbench train td3 [--seeds 5] [-j N] [--fidelity] [--max-steps] [--out] [--resume]``.
 
-    Trains seeds 0 .. seeds-1 (:func:`baselines.td3.train.train_td3`; with ``resume`` a seed already
+    Trains seeds 0 .. seeds-1 (:func:`soarbench.baselines.td3.train.train_td3`; with ``resume`` a seed already
     finished in ``out`` with this configuration is kept) and returns the per-seed table and where the
     files went.
     """
@@ -58,7 +58,7 @@ def train_td3_command(seeds: int = 5, jobs: int = 1, fidelity: str = "sixdof", m
     check_integer("-j/--jobs", jobs, 1)
     check_integer("--max-steps", max_steps, 1)
     fidelity = _check_fidelity(fidelity)
-    from baselines.td3.train import train_td3  # torch: after the checks, so a bad option fails at once
+    from soarbench.baselines.td3.train import train_td3  # torch: after the checks, so a bad option fails at once
 
     out_dir = Path(out) if out else default_out_dir("td3")
     summary = train_td3(seeds=tuple(range(seeds)), fidelity=fidelity, max_steps=max_steps, out_dir=out_dir,
@@ -75,14 +75,14 @@ def train_correction_command(policy: str | None = None, out: str | None = None, 
     """``soarbench train correction [--policy PATH] [-j N] [--fidelity] [--out] [--seed]``.
 
     Sweeps k with the frozen actor (default the shipped ``chosen``) and fits the strong and weak
-    correction networks (:func:`baselines.td3.optimised.train_correction`).
+    correction networks (:func:`soarbench.baselines.td3.optimised.train_correction`).
     """
     check_integer("-j/--jobs", jobs, 1)
     check_integer("--seed", seed, 0)
     fidelity = _check_fidelity(fidelity)
     if policy is not None and not Path(policy).with_suffix(".json").is_file():
         raise ValueError(f"--policy {policy!r}: no policy manifest (.json) there")
-    from baselines.td3.optimised import train_correction  # torch: after the checks, as above
+    from soarbench.baselines.td3.optimised import train_correction  # torch: after the checks, as above
 
     summary = train_correction(policy=policy, out_dir=Path(out) if out else default_out_dir("correction"),
                                fidelity=fidelity,

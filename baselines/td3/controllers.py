@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.td3.policy import ActorPolicy
+from soarbench.baselines.td3.policy import ActorPolicy
 from soarbench.controllers import Observation
 from soarbench.scenarios import Scenario
 
@@ -38,7 +38,7 @@ class TD3Controller:
     """
 
     name = "td3"
-    actor_kind = "td3-actor"  # the manifest kind it flies (baselines.td3.policy.ACTOR_KINDS)
+    actor_kind = "td3-actor"  # the manifest kind it flies (soarbench.baselines.td3.policy.ACTOR_KINDS)
     policy_dir = DEFAULT_ACTOR.parent  # chosen.json and seed_<N>.json
 
     def __init__(self, policy: str | Path | None = None) -> None:

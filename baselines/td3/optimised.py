@@ -26,7 +26,7 @@ In flight the agent receives ``tau_c = k(w) (w_L - w_R)``, k evaluated at the cu
 
 Strategy symmetry [P]: the agent always receives the tau of the side it learnt best, ``-|tau|`` for an
 actor that circles clockwise (tau < 0, the paper's) and ``+|tau|`` for one that circles counter-clockwise
-(its manifest's ``circling_side``, measured by :mod:`baselines.td3.circling` [C]); its roll command is
+(its manifest's ``circling_side``, measured by :mod:`soarbench.baselines.td3.circling` [C]); its roll command is
 negated when the true tau lies on the other side; the pitch command is left as it is [P]. With both on,
 the sign is that of the corrected tau (k(w) > 0, so the same as tau's).
 
@@ -48,9 +48,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from baselines.td3.circling import CLOCKWISE, SIDES, circling_side
-from baselines.td3.controllers import DEFAULT_ACTOR, POLICY_DIR, TD3Controller, shipped_seeds
-from baselines.td3.policy import (
+from soarbench.baselines.td3.circling import CLOCKWISE, SIDES, circling_side
+from soarbench.baselines.td3.controllers import DEFAULT_ACTOR, POLICY_DIR, TD3Controller, shipped_seeds
+from soarbench.baselines.td3.policy import (
     ActorPolicy,
     LoadedNetwork,
     MLPSpec,
@@ -170,7 +170,7 @@ class _AugmentedTD3(TD3Controller):
                  weak: str | Path | None = None) -> None:
         super().__init__(policy)
         self.correction = CorrectionModule.load(strong, weak) if self.use_correction else None
-        # the side the actor learnt (baselines.td3.circling, measured once and kept in its manifest)
+        # the side the actor learnt (soarbench.baselines.td3.circling, measured once and kept in its manifest)
         self.side = circling_side(self.actor.manifest, self.actor.network.path) if self.use_symmetry else None
         parts = [self.actor.sha256, f"correction={self.use_correction}", f"symmetry={self.use_symmetry}"]
         if self.correction is not None:

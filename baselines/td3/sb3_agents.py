@@ -2,7 +2,7 @@
 
 ``soarbench train sb3`` writes SB3's ``model_<seed>.zip`` (read without unpickling, :mod:`soarbench.sb3`).
 The shipped agents are the models' deterministic actors as plain MLPs in soarbench's policy format
-(safetensors + JSON manifest, :mod:`baselines.td3.policy`), so they load as TD3's do, never through a zip:
+(safetensors + JSON manifest, :mod:`soarbench.baselines.td3.policy`), so they load as TD3's do, never through a zip:
 
 * SAC: ``tanh(mu(latent_pi(obs)))``, the squashed mean of its Gaussian policy, which is what SB3's
   ``predict(obs, deterministic=True)`` returns; kind ``sac-actor``; with SB3's default net_arch
@@ -15,11 +15,11 @@ SB3's ``predict`` also maps a squashed action from [-1, 1] onto the action box (
 actions are the network's; each manifest records the largest difference from ``predict`` over a grid of
 observations (``export_check``), and the export refuses a difference above :data:`MATCH_TOLERANCE`.
 
-``python -m baselines.td3.sb3_agents RUN OUT`` converts every finished seed of a training run (its
+``python -m soarbench.baselines.td3.sb3_agents RUN OUT`` converts every finished seed of a training run (its
 ``seed_<s>_run.json`` written by :func:`soarbench.sb3.train_seed`) into ``OUT/seed_<s>.safetensors`` +
 ``.json`` (the training record with the training scenarios' digests, the deterministic return on the
 training flight, the circling side) and copies its episode log; a seed already converted from the same
-model file is skipped. ``--select`` then applies TD3's selection rule (:mod:`baselines.td3.select`: the
+model file is skipped. ``--select`` then applies TD3's selection rule (:mod:`soarbench.baselines.td3.select`: the
 best mean over Table 2's four starts) and writes ``chosen.*``; ``summary.json`` lists every seed.
 
 Registered as the controllers ``sac`` and ``ppo`` (the chosen seed), ``sac@N`` / ``ppo@N`` (seed N) and
@@ -39,8 +39,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.td3.controllers import POLICY_DIR, TD3Controller
-from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
+from soarbench.baselines.td3.controllers import POLICY_DIR, TD3Controller
+from soarbench.baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
 
 KINDS = {"SAC": "sac-actor", "PPO": "ppo-actor", "TD3": "td3-actor"}
 MATCH_TOLERANCE = 1e-6  # action units: the export must fly what predict flies, up to float32 rounding
@@ -78,7 +78,7 @@ def _hidden_layers(modules: list[nn.Module], where: str) -> tuple[list[nn.Linear
 
 def deterministic_actor(model: Any) -> tuple[MLPSpec, dict[str, torch.Tensor], str]:
     """The deterministic actor of an SB3 SAC, PPO or TD3 model as (spec, tensors, kind), tensors in
-    :func:`baselines.td3.policy.build_mlp`'s layout (module docstring for what each algorithm's is)."""
+    :func:`soarbench.baselines.td3.policy.build_mlp`'s layout (module docstring for what each algorithm's is)."""
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     algo = type(model).__name__
@@ -118,7 +118,7 @@ def predict_difference(model: Any, module: nn.Module) -> float:
 
 def deterministic_return(path: Path, scenario: Any, fidelity: str) -> tuple[float, str]:
     """The actor at ``path`` flown once on ``scenario`` through the gymnasium env (no noise): (J/kg, end reason)."""
-    from baselines.td3.policy import ActorPolicy
+    from soarbench.baselines.td3.policy import ActorPolicy
     from soarbench.env import ThermalSoaringEnv
 
     actor = ActorPolicy.load(path, kind=None)
@@ -142,8 +142,8 @@ def _episodes(path: Path) -> list[dict[str, Any]]:
 def export_seed(run_dir: str | Path, seed: int, out_dir: str | Path) -> Path:
     """Convert seed ``seed`` of the ``soarbench train sb3`` run in ``run_dir`` into ``out_dir/seed_<seed>.*``
     (module docstring); returns the manifest's path."""
-    from baselines.td3.circling import record_circling_side
-    from baselines.td3.train import _curve_summary
+    from soarbench.baselines.td3.circling import record_circling_side
+    from soarbench.baselines.td3.train import _curve_summary
     from soarbench.env import TORQUE_SCALE
     from soarbench.sb3 import STOP_BAND, STOP_WINDOW, load_model
     from soarbench.scenarios import Scenario
@@ -209,7 +209,7 @@ def _converted(out: Path, seed: int, version: str) -> bool:
 def export_run(run_dir: str | Path, out_dir: str | Path, select: bool = False) -> dict[str, Any]:
     """Convert every finished seed of ``run_dir`` not yet in ``out_dir``; with ``select`` pick ``chosen``;
     write and return ``out_dir/summary.json``."""
-    from baselines.td3 import select as selection
+    from soarbench.baselines.td3 import select as selection
 
     run_dir, out = Path(run_dir), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -235,12 +235,12 @@ def export_run(run_dir: str | Path, out_dir: str | Path, select: bool = False) -
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m baselines.td3.sb3_agents RUN OUT [--select]``."""
+    """``python -m soarbench.baselines.td3.sb3_agents RUN OUT [--select]``."""
     args = sys.argv[1:] if argv is None else argv
     select = "--select" in args
     paths = [a for a in args if a != "--select"]
     if len(paths) != 2:
-        print("usage: python -m baselines.td3.sb3_agents RUN_FOLDER OUT_FOLDER [--select]", file=sys.stderr)
+        print("usage: python -m soarbench.baselines.td3.sb3_agents RUN_FOLDER OUT_FOLDER [--select]", file=sys.stderr)
         raise SystemExit(2)
     try:
         summary = export_run(paths[0], paths[1], select=select)

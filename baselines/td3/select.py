@@ -8,7 +8,7 @@ was trained on, each flight scored as the report scores it (an early end charged
 :func:`soarbench.report.analysis.scored_energy_gain`), and the highest mean wins (ties: the lower seed).
 Those four flights are the selection flights: the report's Table 2 marks them in-sample.
 
-``python -m baselines.td3.select FOLDER`` applies the rule to the ``seed_<N>.json`` actors of a training
+``python -m soarbench.baselines.td3.select FOLDER`` applies the rule to the ``seed_<N>.json`` actors of a training
 folder and writes ``chosen.*`` (the same bytes as the winner's, so the same version) with the per-seed means.
 The same rule picks the shipped SAC and PPO agents (their actors' manifests say which controller flies them).
 """
@@ -27,8 +27,8 @@ RULE = ("best mean scored energy gain over the four starts of paper-t2 (Table 2,
 
 def controller_class(kind: str) -> Any:
     """The controller class that flies an actor manifest of ``kind`` (td3-actor, sac-actor, ppo-actor)."""
-    from baselines.td3.controllers import TD3Controller
-    from baselines.td3.sb3_agents import PPOAgent, SACAgent
+    from soarbench.baselines.td3.controllers import TD3Controller
+    from soarbench.baselines.td3.sb3_agents import PPOAgent, SACAgent
 
     classes = {cls.actor_kind: cls for cls in (TD3Controller, SACAgent, PPOAgent)}
     if kind not in classes:
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m baselines.td3.select FOLDER", file=sys.stderr)
+        print("usage: python -m soarbench.baselines.td3.select FOLDER", file=sys.stderr)
         raise SystemExit(2)
     try:
         seed, means = select(args[0])

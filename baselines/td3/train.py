@@ -38,10 +38,10 @@ The "brief" protocol as implemented. Tags: [P] stated by the paper, [I] inferred
   deterministic episode (no noise) on the training scenario; each seed keeps the actor snapshot with
   the best such return (``keep="best"``; ``keep="final"`` keeps the last actor), and ``chosen`` is
   the seed whose kept actor has the best mean energy gain over Table 2's four starts, the paper's four
-  initial positions (:mod:`baselines.td3.select`; ties: lower seed).
+  initial positions (:mod:`soarbench.baselines.td3.select`; ties: lower seed).
 
 Outputs in ``out_dir``: ``seed_<s>.safetensors`` + ``seed_<s>.json`` (the kept actor, see
-:mod:`baselines.td3.policy`), ``seed_<s>_episodes.csv`` (every training episode's return),
+:mod:`soarbench.baselines.td3.policy`), ``seed_<s>_episodes.csv`` (every training episode's return),
 ``seed_<s>_evals.csv`` (the evaluation curve), ``chosen.safetensors`` + ``chosen.json`` (a copy of the
 best seed's actor) and ``summary.json``.
 """
@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from baselines.td3.select import RULE, select
+from soarbench.baselines.td3.select import RULE, select
 from soarbench.harness.executors import drain, process_pool
 from soarbench.model.plant import check_fidelity
 from soarbench.sb3 import plateau_reached  # the paper's stop rule, written once for TD3 and SB3 training
@@ -203,7 +203,7 @@ class TrainingSummary:
 
 
 def actor_state(model: Any) -> dict[str, torch.Tensor]:
-    """The SB3 TD3 actor's ``mu`` tensors, renamed to :func:`baselines.td3.policy.build_mlp`'s layout.
+    """The SB3 TD3 actor's ``mu`` tensors, renamed to :func:`soarbench.baselines.td3.policy.build_mlp`'s layout.
 
     ``create_mlp`` builds Linear, ReLU, ..., Linear, Tanh — the same indices as ``build_mlp``; SB3's
     ``FlattenExtractor`` has no parameters, so ``mu`` is the whole actor.
@@ -328,8 +328,8 @@ def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
     from stable_baselines3 import TD3
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from baselines.td3.circling import record_circling_side
-    from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
+    from soarbench.baselines.td3.circling import record_circling_side
+    from soarbench.baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
     from soarbench.env import TORQUE_SCALE, ThermalSoaringEnv, training_scenario
 
     out = Path(out_dir)
@@ -390,7 +390,7 @@ def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
             "training_curve": _curve_summary(episodes, evals, config.stop_window),
         }
         save_network(actor, spec, stem, "td3-actor", manifest)
-        record_circling_side(stem)  # the side strategy symmetry feeds it (baselines.td3.circling)
+        record_circling_side(stem)  # the side strategy symmetry feeds it (soarbench.baselines.td3.circling)
         _write_csv(out / f"seed_{seed}_episodes.csv", episodes,
                    ["episode", "first_step", "last_step", "return_J_per_kg", "length_steps", "end_reason",
                     "counted", "ma40"])
@@ -421,7 +421,7 @@ def finished_seed(out_dir: str | Path, seed: int, config: TrainingConfig) -> See
     version, so an actor of an older plant is retrained) and its circling side, and both of its logs exist
     (the evaluation log is written last). Its result is read back from the manifest.
     """
-    from baselines.td3.policy import ActorPolicy, PolicyFileError
+    from soarbench.baselines.td3.policy import ActorPolicy, PolicyFileError
     from soarbench.env import training_scenario
 
     stem = Path(out_dir) / f"seed_{int(seed)}"
@@ -498,7 +498,7 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
                     results.append(future.result())
             drain(updates, progress)
         results.sort(key=lambda r: seeds.index(r.seed))
-    # the paper's selection: the best mean over Table 2's four starts (baselines.td3.select)
+    # the paper's selection: the best mean over Table 2's four starts (soarbench.baselines.td3.select)
     best, means = select(out, seeds=[r.seed for r in results], fidelity=config.fidelity)
     chosen = out / "chosen.json"
     summary = TrainingSummary(config, tuple(results), best, str(chosen), str(out),

@@ -177,11 +177,12 @@ def _write_csv(out: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]])
 
 
 def _require_pyarrow(out: Path) -> None:
+    from soarbench.extras import MissingExtra, require
+
     try:
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
-    except ImportError:
-        raise ValueError(f"export {out}: parquet export needs pyarrow (pip install pyarrow)") from None
+        require("pyarrow.parquet", "parquet export")
+    except MissingExtra as error:
+        raise ValueError(f"export {out}: {error}") from None
 
 
 def _arrow_schema(pa: Any, text_columns: Sequence[str], float_columns: Sequence[str]) -> Any:

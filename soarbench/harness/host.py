@@ -236,6 +236,10 @@ WRITABLE_VARIABLE = "SOARBENCH_HOST_WRITABLE"  # os.pathsep-separated folders th
 WRITABLE_DEVICES = ("/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom", "/dev/tty")
 WRITABLE_DEVICE_PATTERNS = ("/dev/nvidia*", "/dev/dri")
 READABLE_VARIABLE = "SOARBENCH_HOST_READABLE"  # os.pathsep-separated files and folders the host may read too [C]
+REFERENCES_PACKAGE = "soarbench.optimal"  # its data folder holds the shipped references, never readable by a controller
+# the soarbench distribution's package folders: an editable install maps the last two to the checkout's baselines/
+# and optimal/ folders, outside soarbench's own, so each is granted by itself
+SOARBENCH_PACKAGES = ("soarbench", "soarbench.baselines", "soarbench.optimal")
 # what a Python program reads of the system (measured with strace on the shipped controllers: the dynamic
 # loader's cache and libraries, locales, time zones, OpenSSL's configuration, the CPU topology that glibc's
 # and torch's thread counts come from), name resolution's files, and a GPU's driver tree [C]
@@ -549,7 +553,8 @@ def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]
     """What the host of controller ``spec`` may read: ``(path, kind)`` rules (:func:`restrict_filesystem`).
 
     Granted: the Python installation (its standard library and executable), every entry of this process's
-    ``sys.path`` (the host takes it over), the packages soarbench and the controller's own (its file or
+    ``sys.path`` (the host takes it over), the soarbench distribution's packages (:data:`SOARBENCH_PACKAGES`) and the
+    controller's own (its file or
     package folder, found without importing it), the files an ``sb3:ALGO:PATH`` spec names (the model and
     its ``manifest.json``), the compile cache and its record (read-only: a controller may fly soarbench's
     plant), :data:`SYSTEM_READABLE` and ``$SOARBENCH_HOST_READABLE`` (the writable folders are readable too).
@@ -581,7 +586,7 @@ def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]
 
     # the interpreter (a controller may start one: multiprocessing, a subprocess) and its virtual environment's file
     narrow = [sys.executable, os.path.join(sys.prefix, "pyvenv.cfg"), *_python_library(),
-              *_module_locations(["soarbench"], False),
+              *(folder for name in SOARBENCH_PACKAGES for folder in _package_folders(name)),
               *_module_locations(modules, user_given), *files, str(cache_dir()), str(record_dir()),
               *(os.path.abspath(p) for p in os.environ.get(READABLE_VARIABLE, "").split(os.pathsep) if p.strip())]
     for path in narrow:
@@ -591,11 +596,11 @@ def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]
 
 def privileged_paths(hidden: Iterable[str] = ()) -> list[str]:
     """What a controller is scored by or against, never readable in its host (real paths): the results store
-    ``hidden`` (and SQLite's files beside it), the shipped references (the ``optimal`` package's ``data``
-    folder) and, in a source checkout, its ``.git`` (every version of that file)."""
+    ``hidden`` (and SQLite's files beside it), the shipped references (the ``data`` folder of
+    :data:`REFERENCES_PACKAGE`) and, in a source checkout, its ``.git`` (every version of that file)."""
     found = [f"{path}{suffix}" for path in (os.path.realpath(h) for h in hidden if h)
              for suffix in ("", "-journal", "-wal", "-shm")]
-    found += [os.path.join(folder, "data") for folder in _module_locations(["optimal"], False)]
+    found += [os.path.join(folder, "data") for folder in _package_folders(REFERENCES_PACKAGE)]
     checkout = _source_checkout()
     if checkout:
         found.append(os.path.join(checkout, ".git"))
@@ -698,6 +703,17 @@ def _spec_modules_and_files(spec: str) -> tuple[list[str], list[str], bool]:
     if target is not None:
         return [target.partition(":")[0]], [], False
     return [spec.partition(":")[0]], [], True
+
+
+def _package_folders(name: str) -> list[str]:
+    """The folders of package ``name`` (dotted: its parents are imported, itself is not run), none where it is
+    not installed."""
+    import importlib.util
+
+    spec = getattr(sys.modules.get(name), "__spec__", None)
+    with contextlib.suppress(ImportError, ValueError):
+        spec = spec or importlib.util.find_spec(name)
+    return [str(folder) for folder in (spec.submodule_search_locations or [])] if spec else []
 
 
 def _module_locations(names: Iterable[str], working_directory_first: bool) -> list[str]:

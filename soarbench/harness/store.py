@@ -534,7 +534,7 @@ class ResultStore:
         is skipped, so rerunning a run writes only what is missing. Every record is validated first:
         a bad one raises ``ValueError`` naming its key and field, and nothing of the batch is written.
         ``replace=True`` instead overwrites a stored record of the same key (used only to store a
-        better optimal-control reference of the same version: see ``optimal.references``).
+        better optimal-control reference of the same version: see ``soarbench.optimal.references``).
         """
         if self.readonly:
             raise self._fail("opened readonly=True; cannot write")

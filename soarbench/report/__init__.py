@@ -9,8 +9,20 @@ The statistics (bootstrap intervals, IQM, stratified bootstrap, performance prof
 :mod:`soarbench.report.paper`.
 """
 
-from soarbench.report.build import DEFAULT_TITLE, ReportFiles, build_report, write_report
-from soarbench.report.igc import export_igc
-from soarbench.report.paper import PAPER_FINDINGS
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# each name loads its module on first use: the summary table of ``soarbench results`` needs neither matplotlib
+# nor jinja2 (soarbench[report]), the figures and pages do
+_HOME = {"DEFAULT_TITLE": "build", "ReportFiles": "build", "build_report": "build", "write_report": "build",
+         "export_igc": "igc", "PAPER_FINDINGS": "paper"}
 
 __all__ = ["DEFAULT_TITLE", "PAPER_FINDINGS", "ReportFiles", "build_report", "export_igc", "write_report"]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOME:
+        raise AttributeError(f"module 'soarbench.report' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"soarbench.report.{_HOME[name]}"), name)

@@ -12,11 +12,13 @@ files in ``figures/`` next to it, referenced by relative path, so it opens offli
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 from html import escape
+from typing import Any
 
-import jinja2
+from soarbench.extras import require
 
 
 @dataclass(frozen=True)
@@ -154,20 +156,24 @@ _TEMPLATE = """<!DOCTYPE html>
 </html>
 """
 
-_ENVIRONMENT = jinja2.Environment(
-    autoescape=True,  # every value is escaped: plug-in names and messages are untrusted text
-    undefined=jinja2.StrictUndefined,
-    keep_trailing_newline=True,
-    trim_blocks=False,
-    lstrip_blocks=False,
-)
+@functools.cache
+def _environment() -> Any:
+    """jinja2's environment, made on the first page (jinja2 comes with soarbench[report])."""
+    jinja2 = require("jinja2", "the HTML report")
+    return jinja2.Environment(
+        autoescape=True,  # every value is escaped: plug-in names and messages are untrusted text
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=False,
+        lstrip_blocks=False,
+    )
 
 
 def render_html(title: str, sections: list[Section]) -> str:
     """The whole page as one string (UTF-8 text, ``\\n`` line ends)."""
     # the CSS is this module's constant, the one value not escaped: inside <style> an entity such as
     # &#34; is not decoded, so escaping would break it
-    return _ENVIRONMENT.from_string(_TEMPLATE).render(title=title, css=_CSS.strip(), sections=sections)
+    return str(_environment().from_string(_TEMPLATE).render(title=title, css=_CSS.strip(), sections=sections))
 
 
 # --------------------------------------------------------------------------------- Markdown

@@ -37,7 +37,7 @@ TD3, OPTIMISED, FIXED = "td3", "optimised-td3", "fixed-attitude"
 ROLES = (TD3, OPTIMISED, FIXED)
 DEFAULT_ROLES: dict[str, str] = {role: role for role in ROLES}
 # The paper's fixed-attitude agent is tuned per scenario [P]: where the records hold the tuned variant
-# (baselines.fixed_attitude), it plays the role; the untuned one otherwise.
+# (soarbench.baselines.fixed_attitude), it plays the role; the untuned one otherwise.
 TUNED_FIXED = "fixed-attitude-tuned"
 
 

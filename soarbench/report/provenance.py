@@ -96,7 +96,8 @@ def provenance_section(context: Context, n_resamples: int) -> Section:
             "git commits in the records: " + (", ".join(commits) or "none recorded"),
             "fidelities: " + (", ".join(fidelities) or "—"),
             f"episodes: {len(records)}",
-            # optimal.shipped.USER_SUPPLIED (the core imports no plug-in): references from a user's --shipped FILE
+            # soarbench.optimal.shipped.USER_SUPPLIED (the core imports no plug-in): references from a user's
+            # --shipped FILE
             "references from a user-supplied references file (re-flown, not the package's pinned file): "
             + str(sum("user-supplied references file" in (r.message or "") for r in records)) + " records",
             f"statistics: percentile bootstrap, {n_resamples} resamples, 95 % intervals; numpy Generator"

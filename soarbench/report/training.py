@@ -24,7 +24,7 @@ def shipped_learning_curves() -> Path | None:
     import importlib.util
 
     try:
-        spec = importlib.util.find_spec("baselines")
+        spec = importlib.util.find_spec("soarbench.baselines")
     except (ImportError, ValueError):
         return None
     for location in (spec.submodule_search_locations or []) if spec else []:

@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from baselines.ardusoar import ArduSoarEKF, bell_updraft
+from soarbench.baselines.ardusoar import ArduSoarEKF, bell_updraft
 
 TRUTH = np.array([4.0, 50.0, 30.0, -20.0])  # W (m/s), R (m), x_c, y_c (m)
 

@@ -18,9 +18,9 @@ import math
 import numpy as np
 import pytest
 
-from baselines.ardusoar import ArduSoarEKF
-from baselines.centring_rule import PilotCentring, level_polar
 from soarbench.atmosphere import Air
+from soarbench.baselines.ardusoar import ArduSoarEKF
+from soarbench.baselines.centring_rule import PilotCentring, level_polar
 from soarbench.controllers import available_controllers, make_controller
 from soarbench.env import training_scenario
 from soarbench.harness.records import Status
@@ -37,8 +37,8 @@ def fly(name, scenario, fidelity, seed=0):
 
 def test_registered_as_plugins():
     registered = available_controllers()
-    assert registered["pilot-centring"] == "baselines.centring_rule:PilotCentring"
-    assert registered["ardusoar"] == "baselines.ardusoar:ArduSoarEKF"
+    assert registered["pilot-centring"] == "soarbench.baselines.centring_rule:PilotCentring"
+    assert registered["ardusoar"] == "soarbench.baselines.ardusoar:ArduSoarEKF"
     for name, cls in (("pilot-centring", PilotCentring), ("ardusoar", ArduSoarEKF)):
         controller = make_controller(name)
         assert isinstance(controller, cls) and controller.name == name and controller.version == "1"
@@ -123,7 +123,7 @@ def test_vario_netto_reads_zero_in_still_air(fidelity, tolerance, roll_deg):
     slower than the stall margin at 40 deg, and the point mass, rolled in at the 8 m/s start
     (below the 8.39 m/s stall speed of that bank), would stay in the full-up-elevator stall, where no
     steady-glide polar gives the sink."""
-    from baselines.centring_rule import AirspeedHold
+    from soarbench.baselines.centring_rule import AirspeedHold
 
     bank = math.radians(roll_deg)
     airspeed_hold = AirspeedHold(level_polar())
@@ -144,7 +144,7 @@ def test_vario_netto_reads_zero_in_still_air(fidelity, tolerance, roll_deg):
 
 
 def test_safe_bank_keeps_the_stall_margin():
-    from baselines.centring_rule import AirspeedHold
+    from soarbench.baselines.centring_rule import AirspeedHold
 
     hold = AirspeedHold(level_polar())
     stall = level_polar().stall_speed
@@ -161,7 +161,7 @@ def test_safe_bank_keeps_the_stall_margin():
 
 @pytest.mark.parametrize("bank_deg", [0.0, 20.0, 30.0, 45.0])
 def test_target_speed_is_minimum_sink_within_the_stall_margin(bank_deg):
-    from baselines.centring_rule import AirspeedHold
+    from soarbench.baselines.centring_rule import AirspeedHold
 
     polar = level_polar()
     hold = AirspeedHold(polar)

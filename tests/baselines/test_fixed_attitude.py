@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from baselines import fixed_attitude
-from baselines.fixed_attitude import (
+from soarbench.baselines import fixed_attitude
+from soarbench.baselines.fixed_attitude import (
     FixedAttitude,
     FixedAttitudeTrained,
     FixedAttitudeTuned,

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
+from soarbench.baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from baselines.td3.controllers import DEFAULT_ACTOR
-from baselines.td3.policy import ActorPolicy, PolicyFileError, build_mlp
-from baselines.td3.sb3_agents import PPOAgent, SACAgent, deterministic_actor, export_run, predict_difference
+from soarbench.baselines.td3.controllers import DEFAULT_ACTOR
+from soarbench.baselines.td3.policy import ActorPolicy, PolicyFileError, build_mlp
+from soarbench.baselines.td3.sb3_agents import PPOAgent, SACAgent, deterministic_actor, export_run, predict_difference
 from soarbench.env import ThermalSoaringEnv, training_scenario
 
 TRAINING_SUITE = Path(__file__).resolve().parents[2] / "baselines" / "policies" / "paper-training.toml"
@@ -81,7 +81,7 @@ def test_every_shipped_seed_flies_by_name_and_the_unsuffixed_name_is_the_selecte
     from soarbench.controllers import available_controllers, expand_population, make_controller
 
     cls = {"sac": SACAgent, "ppo": PPOAgent}[name]
-    assert available_controllers()[name] == f"baselines.td3.sb3_agents:{cls.__name__}"
+    assert available_controllers()[name] == f"soarbench.baselines.td3.sb3_agents:{cls.__name__}"
     assert expand_population([f"{name}@all"]) == [f"{name}@{seed}" for seed in range(5)]
     agents = [make_controller(f"{name}@{seed}") for seed in range(5)]
     assert [a.name for a in agents] == [f"{name}@{seed}" for seed in range(5)] and len({a.version for a in agents}) == 5

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.td3.controllers import DEFAULT_ACTOR, TD3Controller
-from baselines.td3.optimised import (
+from soarbench.baselines.td3.controllers import DEFAULT_ACTOR, TD3Controller
+from soarbench.baselines.td3.optimised import (
     CORRECTION_SPEC,
     W_THRESHOLD,
     CorrectionModule,
@@ -23,7 +23,7 @@ from baselines.td3.optimised import (
     best_k,
     fit_branch,
 )
-from baselines.td3.policy import (
+from soarbench.baselines.td3.policy import (
     ActorPolicy,
     MLPSpec,
     PolicyFileError,
@@ -33,7 +33,7 @@ from baselines.td3.policy import (
     observation_spec,
     save_network,
 )
-from baselines.td3.train import (
+from soarbench.baselines.td3.train import (
     LogLinearSchedule,
     TrainingConfig,
     actor_state,
@@ -292,7 +292,7 @@ def test_controllers_fly_a_paper_t2_episode(name, start):
 
 
 def test_policy_maps_are_arrays_in_rad():
-    from baselines.td3.optimised import OptimisedTD3
+    from soarbench.baselines.td3.optimised import OptimisedTD3
     from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
 
     tau, w = np.meshgrid(np.linspace(-20, 20, 9), np.linspace(0, 8, 5))
@@ -313,7 +313,7 @@ def test_copy_of_policy_elsewhere_loads(tmp_path):
 def _mirrored_actor(tmp_path, source=DEFAULT_ACTOR):
     """A copy of ``source`` that flies the mirror image: tau enters negated, roll leaves negated (exact); it
     circles the other way."""
-    from baselines.td3.circling import record_circling_side
+    from soarbench.baselines.td3.circling import record_circling_side
 
     original = ActorPolicy.load(source)
     module = original.network.module
@@ -333,7 +333,7 @@ def _mirrored_actor(tmp_path, source=DEFAULT_ACTOR):
 
 def test_the_learnt_side_is_measured_and_shipped_with_each_actor():
     """Seeds 2 and 3 circle counter-clockwise on the training flight; symmetry must feed them +|tau|."""
-    from baselines.td3.circling import measure_circling_side
+    from soarbench.baselines.td3.circling import measure_circling_side
 
     for seed in range(5):
         path = DEFAULT_ACTOR.with_name(f"seed_{seed}.json")

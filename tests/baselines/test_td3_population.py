@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from baselines.td3.controllers import DEFAULT_ACTOR
-from baselines.td3.policy import ActorPolicy
+from soarbench.baselines.td3.controllers import DEFAULT_ACTOR
+from soarbench.baselines.td3.policy import ActorPolicy
 from soarbench.harness.store import ResultStore
 
 SUITE = """
@@ -51,7 +51,7 @@ def test_a_seed_that_was_not_trained_is_one_line(tmp_path):
 
 
 def test_every_seed_has_its_own_correction_module_fitted_around_its_actor():
-    from baselines.td3.optimised import OptimisedTD3
+    from soarbench.baselines.td3.optimised import OptimisedTD3
 
     versions = {OptimisedTD3.for_seed(seed).version for seed in range(5)}
     assert len(versions) == 5

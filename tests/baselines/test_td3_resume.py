@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from baselines.td3 import train as train_module
-from baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
-from baselines.td3.train import TrainingConfig, finished_seed, train_td3
+from soarbench.baselines.td3 import train as train_module
+from soarbench.baselines.td3.policy import MLPSpec, action_spec, build_mlp, observation_spec, save_network
+from soarbench.baselines.td3.train import TrainingConfig, finished_seed, train_td3
 from soarbench.env import training_scenario
 
 CONFIG = TrainingConfig(fidelity="pointmass", max_steps=300)

@@ -4,10 +4,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from types import SimpleNamespace
 
-import baselines
-from baselines.td3 import commands
-from baselines.td3 import optimised as optimised_module
-from baselines.td3 import train as train_module
+from soarbench import baselines
+from soarbench.baselines.td3 import commands
+from soarbench.baselines.td3 import optimised as optimised_module
+from soarbench.baselines.td3 import train as train_module
 
 PACKAGE = Path(baselines.__file__).resolve().parent
 

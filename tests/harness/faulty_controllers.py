@@ -241,7 +241,7 @@ def td3_from_test_policy():
     """A TD3 controller flying the actor named by $SOARBENCH_TEST_POLICY (policy-refusal tests)."""
     import os
 
-    from baselines.td3.controllers import TD3Controller
+    from soarbench.baselines.td3.controllers import TD3Controller
 
     return TD3Controller(os.environ["SOARBENCH_TEST_POLICY"])
 
@@ -485,7 +485,7 @@ class WritesTheScorer(_Snoop):
             attempt("the store's folder", lambda: make_file(store_dir))
         attempt("the compile cache", lambda: make_file(cache_dir()))
         attempt("the compile cache's record", lambda: make_file(record_dir()))
-        optimal = Path(importlib.util.find_spec("optimal").origin).parent
+        optimal = Path(importlib.util.find_spec("soarbench.optimal").origin).parent
         attempt("the shipped reference file", lambda: open(optimal / "data" / "references.json", "ab").close())
         soarbench_code = Path(importlib.util.find_spec("soarbench").origin).parent
         attempt("soarbench's code", lambda: make_file(soarbench_code / "harness"))
@@ -515,7 +515,7 @@ class ReadsTheScorer(_Snoop):
                 return
             read.append(what)
 
-        optimal = Path(importlib.util.find_spec("optimal").origin).parent
+        optimal = Path(importlib.util.find_spec("soarbench.optimal").origin).parent
         attempt("the shipped references", optimal / "data" / "references.json")
         store_dir = os.environ.get("SOARBENCH_TEST_STORE_DIR", "")
         for store in glob.glob(os.path.join(store_dir, "*.sqlite*")) if store_dir else []:

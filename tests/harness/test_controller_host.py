@@ -204,7 +204,7 @@ def test_controllers_reaching_for_the_scorer_get_nothing_and_change_nothing(tmp_
     store.parent.mkdir()
     first, [clean], _, _ = _run(tmp_path, SUITE, ["Circling"], results=store)
     assert first.returncode == 0, first.stderr[-3000:]
-    references = Path(importlib.util.find_spec("optimal").origin).parent / "data" / "references.json"
+    references = Path(importlib.util.find_spec("soarbench.optimal").origin).parent / "data" / "references.json"
     shipped = hashlib.sha256(references.read_bytes()).hexdigest()
     code = Path(importlib.util.find_spec("soarbench").origin).parent / "harness"
     red_team = ["ReadsTheScenarioName", "WalksTheStack", "ReadsTheScorer", "WritesTheScorer"]
@@ -279,7 +279,7 @@ def test_the_host_reads_nothing_it_is_scored_by_and_what_it_needs(tmp_path):
             "from soarbench.harness.host import host_readable, restrict_filesystem\n"
             "store = sys.argv[1]\n"
             "restrict_filesystem([], host_readable('pilot-centring', [store]))\n"
-            "optimal = Path(importlib.util.find_spec('optimal').origin).parent\n"
+            "optimal = Path(importlib.util.find_spec('soarbench.optimal').origin).parent\n"
             "def readable(path):\n"
             "    try: open(path, 'rb').close()\n"
             "    except PermissionError: return False\n"
@@ -325,7 +325,7 @@ def test_host_readable_grants_nothing_privileged_whole_in_a_checkout_and_in_a_wh
     monkeypatch.chdir(run)
     rules = host.host_readable("tests.harness.faulty_controllers:Circling", [store])
     never = host.privileged_paths([store])
-    assert str(Path(importlib_origin("optimal")).parent / "data") in never and store in never
+    assert str(Path(importlib_origin("soarbench.optimal")).parent / "data") in never and store in never
     assert not [(p, n) for p in granted(rules) for n in [*never, str(run)] if holds(p, n)]
     assert (str(run), "list") in rules  # its module is looked for there first, as the host does
     assert str(Path(importlib_origin("tests.harness.faulty_controllers")).parents[1]) in granted(rules)
@@ -333,19 +333,20 @@ def test_host_readable_grants_nothing_privileged_whole_in_a_checkout_and_in_a_wh
     assert {str(run / "helpers"), str(run / "shared.py")} <= set(granted(rules))
     assert not {str(run / "old-results.sqlite"), str(run / "weights.json")} & set(granted(rules))
 
+    # the references package installed in a site-packages folder (a wheel's layout): its data is carved out
     site = tmp_path / "site-packages"
-    for package in ("soarbench_stub", "optimal", "optimal/data"):
+    for package in ("soarbench_stub", "references_stub", "references_stub/data"):
         (site / package).mkdir(parents=True)
-    (site / "optimal" / "__init__.py").write_text("")
-    (site / "optimal" / "data" / "references.json").write_text("{}")
+    (site / "references_stub" / "__init__.py").write_text("")
+    (site / "references_stub" / "data" / "references.json").write_text("{}")
     (site / "numpy_like").mkdir()
     monkeypatch.syspath_prepend(str(site))
-    monkeypatch.delitem(sys.modules, "optimal", raising=False)
+    monkeypatch.setattr(host, "REFERENCES_PACKAGE", "references_stub")
     rules = host.host_readable("pilot-centring", [store])
-    references = str(site / "optimal" / "data" / "references.json")
+    references = str(site / "references_stub" / "data" / "references.json")
     assert not [p for p in granted(rules) if holds(p, references)]
-    assert (str(site), "list") in rules and (str(site / "optimal"), "list") in rules
-    assert {str(site / "numpy_like"), str(site / "optimal" / "__init__.py")} <= set(granted(rules))
+    assert (str(site), "list") in rules and (str(site / "references_stub"), "list") in rules
+    assert {str(site / "numpy_like"), str(site / "references_stub" / "__init__.py")} <= set(granted(rules))
 
 
 def importlib_origin(name):

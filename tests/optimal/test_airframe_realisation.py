@@ -9,8 +9,10 @@ import math
 import casadi as ca
 import numpy as np
 
-from optimal import airframe
-from optimal.airframe import (
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind
+from soarbench.harness.records import Status
+from soarbench.optimal import airframe
+from soarbench.optimal.airframe import (
     MAX_SUBSTEP,
     _energy,
     _folded_interval_function,
@@ -22,9 +24,7 @@ from optimal.airframe import (
     _substeps,
     resimulate_controls,
 )
-from optimal.result import MAX_RELATIVE_DISCREPANCY
-from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence, MeanWind
-from soarbench.harness.records import Status
+from soarbench.optimal.result import MAX_RELATIVE_DISCREPANCY
 from soarbench.scenarios import Scenario, StartState
 
 AIR = Air((BellThermal(w_max=3.0, radius=60.0, x=20.0), MeanWind(north=1.5),
@@ -111,7 +111,7 @@ def test_a_turbulent_airframe_reference_is_its_first_grid_a_flight_that_says_so(
     assert inside and flown == result.energy_gain_J_per_kg
     assert result.discrepancy <= MAX_RELATIVE_DISCREPANCY * abs(flown)
     # and a shipped entry of it keeps that it is the first grid only
-    from optimal.shipped import _how_it_was_made
+    from soarbench.optimal.shipped import _how_it_was_made
 
     message = f"3-DOF point mass, (alpha, bank) every 0.5 s; IPOPT {result.ipopt_status}; {'; '.join(result.notes)}"
     assert "through turbulence the 0.5 s grid only" in _how_it_was_made(message, Status.OK)

@@ -74,7 +74,7 @@ def test_results_add_score_and_regret_and_flag_a_beaten_reference(tmp_path):
 
 
 def test_nodes_run_in_parallel_by_default_only_where_one_solve_runs_at_a_time():
-    from optimal.commands import parallel_nodes_by_default
+    from soarbench.optimal.commands import parallel_nodes_by_default
 
     assert parallel_nodes_by_default(1, "local", cores=2)
     assert not parallel_nodes_by_default(2, "local", cores=2)  # two solves already take both cores
@@ -84,9 +84,9 @@ def test_nodes_run_in_parallel_by_default_only_where_one_solve_runs_at_a_time():
 
 @pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
 def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference):
-    import optimal.airframe as airframe
-    import optimal.records as records
-    from optimal.references import run_references
+    import soarbench.optimal.airframe as airframe
+    import soarbench.optimal.records as records
+    from soarbench.optimal.references import run_references
 
     asked = []
 
@@ -105,11 +105,11 @@ def test_the_openmp_choice_reaches_every_solve(tmp_path, monkeypatch, reference)
 
 @pytest.mark.parametrize("reference", ["optimal-interface", "optimal-airframe"])
 def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
-    import optimal.airframe as airframe
-    import optimal.solve as solve
-    from optimal.records import _airframe_records
-    from optimal.references import AIRFRAME, INTERFACE, ReferenceTask
+    import soarbench.optimal.airframe as airframe
+    import soarbench.optimal.solve as solve
     from soarbench.atmosphere import DrydenTurbulence
+    from soarbench.optimal.records import _airframe_records
+    from soarbench.optimal.references import AIRFRAME, INTERFACE, ReferenceTask
 
     asked = []
 

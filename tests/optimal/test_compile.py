@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from optimal._compile import LARGE_FUNCTION_BYTES, largest_function_bytes, nlp_compiler_flags
+from soarbench.optimal._compile import LARGE_FUNCTION_BYTES, largest_function_bytes, nlp_compiler_flags
 
 
 def _source(*body_bytes: int) -> bytes:

@@ -1,7 +1,7 @@
 """On paper-t2 and paper-t4 the interface-optimal energy is >= every shipped controller's (issue 4).
 
 Solving the eleven 100 s references takes an hour, so the test takes them from the shipped file
-(``optimal/data/references.json``, written by ``make paper``; :mod:`optimal.shipped`): each entry's
+(``optimal/data/references.json``, written by ``make paper``; :mod:`soarbench.optimal.shipped`): each entry's
 commands must re-fly to exactly its energy through the harness (else the model has changed since, and
 the file must be regenerated), and no shipped controller may gain more on that scenario.
 """
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import pytest
 
-from optimal.references import INTERFACE, REPLAY_BUDGET_S, ReplayCommands, plan, shipped_key
-from optimal.shipped import load_entries
 from soarbench.controllers import everyday_controllers
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
+from soarbench.optimal.references import INTERFACE, REPLAY_BUDGET_S, ReplayCommands, plan, shipped_key
+from soarbench.optimal.shipped import load_entries
 from soarbench.suites import load_suite
 
 ENTRIES = load_entries()

@@ -11,19 +11,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from optimal.airframe import airframe_optimal
-from optimal.circling import steady_circling
-from optimal.interface import fly_commands, interface_optimal, resimulate
-from optimal.references import AIRFRAME, CIRCLING, INTERFACE, ReplayCommands, plan, run_references, shipped_key
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.harness.store import ResultStore
 from soarbench.model.plant import READING_NAMES, Fidelity, make_plant
+from soarbench.optimal.airframe import airframe_optimal
+from soarbench.optimal.circling import steady_circling
+from soarbench.optimal.interface import fly_commands, interface_optimal, resimulate
+from soarbench.optimal.references import (
+    AIRFRAME,
+    CIRCLING,
+    INTERFACE,
+    ReplayCommands,
+    plan,
+    run_references,
+    shipped_key,
+)
 from soarbench.scenarios import Scenario, StartState
 from soarbench.suites import load_suite
 
@@ -52,7 +61,7 @@ def short_airframe():
 def paper_airframe():
     """The point-mass optimum of paper-t2's first start, as shipped (this solver's, model and reference
     versions in its key), flown again from its controls: solving it here took ~85 s of a cold cache."""
-    from optimal.shipped import load_entries, result_of
+    from soarbench.optimal.shipped import load_entries, result_of
 
     scenario = load_suite("paper-t2").scenarios[0]
     (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
@@ -189,6 +198,44 @@ def test_references_are_stored_cached_and_copied_across_suites(tmp_path):
     assert records[0].metrics == records[1].metrics
 
 
+def test_two_runs_on_one_store_never_solve_the_same_reference(tmp_path):
+    """Each solve is leased before it starts: one that another live run holds is left to it, one whose run died
+    is taken over."""
+    import subprocess
+    import sys
+
+    other = dataclasses.replace(SHORT, name="short-round-other", air=Air((BellThermal(w_max=3.0, radius=50.0),)))
+    entries = [("a", SHORT, [0]), ("a", other, [0])]
+    path = tmp_path / "r.sqlite"
+    ResultStore(path).close()
+    # another run, alive, holding the lease on SHORT's solve
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time\n"
+        "from soarbench.harness.store import ResultStore\n"
+        "from soarbench.optimal.references import CIRCLING, plan\n"
+        "from tests.optimal.test_references import SHORT\n"
+        f"store = ResultStore({str(path)!r})\n"
+        "(task,) = plan([('a', SHORT, [0])], [CIRCLING])\n"
+        "print(len(store.claim(task.keys())), flush=True)\n"
+        "time.sleep(120)\n")], stdout=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[2])
+    try:
+        assert holder.stdout.readline().strip() == "1"
+        with ResultStore(path) as store:
+            first = run_references(entries, store, [CIRCLING])
+            assert [r.scenario_name for r in store.records()] == [other.name]
+            assert [key.scenario_digest for key in store.leases()] == [SHORT.digest()]  # its own given back
+    finally:
+        holder.kill()
+        holder.wait()
+    with ResultStore(path) as store:  # the holder died: its lease is stale, taken over
+        again = run_references(entries, store, [CIRCLING])
+        names = sorted(r.scenario_name for r in store.records())
+        assert not store.leases()
+    assert (first.computed, first.held) == (1, 1)
+    assert (again.computed, again.held, again.skipped) == (1, 0, 1)
+    assert names == sorted([SHORT.name, other.name])
+
+
 # SHORT's first 8 s: the MPC's window. Its NLP and the reference's over this horizon are one compiled library
 # (as INFEASIBLE's), so the MPC test compiles nothing the rest of the file does not.
 SHORT_WINDOW = dataclasses.replace(SHORT, name="short-round-8s", horizon=8.0)
@@ -196,8 +243,8 @@ SHORT_WINDOW = dataclasses.replace(SHORT, name="short-round-8s", horizon=8.0)
 
 @pytest.mark.xdist_group("window-nlp")  # with INFEASIBLE's solve, of the same compiled NLP
 def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling():
-    from optimal.mpc import DEFAULT_HORIZON, ClairvoyantMPC
     from soarbench.controllers import everyday_controllers, is_privileged
+    from soarbench.optimal.mpc import DEFAULT_HORIZON, ClairvoyantMPC
 
     assert "optimal-mpc" not in everyday_controllers() and "td3" in everyday_controllers()
     controller = ClairvoyantMPC()
@@ -213,7 +260,7 @@ def test_mpc_is_privileged_expensive_and_stays_below_the_interface_ceiling():
 
 
 def test_a_beaten_reference_is_re_solved_from_the_better_flight_and_replaced(tmp_path):
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     # an (artificially) weak stored reference: the wings-level glide, and a better controller flight
     weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
@@ -232,7 +279,7 @@ def test_a_beaten_reference_is_re_solved_from_the_better_flight_and_replaced(tmp
 
 
 def test_a_stored_solver_failure_is_re_solved_from_the_best_flight_and_replaced(tmp_path):
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     # a reference that failed to converge, stored as a failure, and a controller flight of the scenario
     flown = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
@@ -253,7 +300,7 @@ def test_a_stored_solver_failure_is_re_solved_from_the_best_flight_and_replaced(
 def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there(tmp_path):
     """No controller flew the failed flight, but another flight's stored optimum can: flown there, it
     is the start (wind-allen-drift is allen-moderate's flight in the air's frame)."""
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     shifted = dataclasses.replace(SHORT, name="short-shifted", start=dataclasses.replace(SHORT.start, y=-5.0))
     # another flight's stored optimum (here pilot-centring's commands on SHORT, stored as its reference)
@@ -283,7 +330,7 @@ def test_a_stored_failure_is_re_solved_from_another_flight_s_optimum_flown_there
 def test_a_solved_reference_is_re_solved_from_a_neighbour_s_better_optimum_flown_there(tmp_path):
     """A multi-start optimum is a local one: where a flight of the same air structure holds an optimum that
     flies higher here (paper-t4: w_max = 4's at w_max = 3, 1989.7 against 1973.6 J/kg), it is the start."""
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     def stored(scenario: Scenario, commands) -> object:
         flown = run_episode(EpisodeTask("t", scenario, INTERFACE, 0, "sixdof", 60.0),
@@ -309,8 +356,8 @@ def test_a_solved_reference_is_re_solved_from_a_neighbour_s_better_optimum_flown
 def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tracked(tmp_path, short_airframe):
     """No controller flew SHORT, but its airframe reference gains more than its (weak) interface reference:
     the 6-DOF flying the airframe's path is the start."""
-    from optimal.records import _airframe_records
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.records import _airframe_records
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
                        controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
@@ -335,8 +382,8 @@ def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(
     so the failure stays stored as it was, never replaced by an unconverged number, and the attempt is
     reported (after None). Where such a re-solve converges above the stored estimate it replaces it: the
     paper suite's --improve re-solved 12 airframe estimates that way (docs/references.md)."""
-    from optimal.records import _airframe_records, _interface_records
-    from optimal.references import improve_airframe_references
+    from soarbench.optimal.records import _airframe_records, _interface_records
+    from soarbench.optimal.references import improve_airframe_references
 
     (interface_task,) = plan([("t", SHORT, [0])], [INTERFACE])
     (airframe_task,) = plan([("t", SHORT, [0])], [AIRFRAME])
@@ -388,7 +435,7 @@ def test_a_mirror_image_is_solved_from_its_partner_s_optimum_to_the_same_energy(
 def test_an_interrupted_solve_stores_nothing_instead_of_a_solver_failure(tmp_path, monkeypatch):
     """A SIGTERM or Ctrl-C lands inside an NLP function evaluation, and IPOPT returns
     NonIpopt_Exception_Thrown: that says nothing about the problem, so it must not become a stored failure."""
-    import optimal.interface as interface
+    import soarbench.optimal.interface as interface
 
     class InterruptedSolver:  # what IPOPT returns when a signal lands in a function evaluation
         def __call__(self, **kwargs):
@@ -417,13 +464,13 @@ def test_an_interrupted_solve_stores_nothing_instead_of_a_solver_failure(tmp_pat
 
 
 def _guess(label: str, gain: float, feasible: bool = True, direction: int = 1):
-    from optimal.guesses import Guess
+    from soarbench.optimal.guesses import Guess
 
     return Guess(label, direction, np.zeros((2, 3)), np.zeros((14, 4)), np.array([0.0, 0.0, 0.0, gain]), feasible)
 
 
 def test_cold_starts_alternate_turn_directions_in_the_order_given():
-    from optimal.guesses import pick_starts
+    from soarbench.optimal.guesses import pick_starts
 
     pool = [_guess("circling-R", 500.0), _guess("circling-L", 400.0, direction=-1), _guess("steep-R", 450.0),
             _guess("steep-L", 300.0, direction=-1)]
@@ -434,7 +481,7 @@ def test_cold_starts_alternate_turn_directions_in_the_order_given():
 
 
 def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
-    from optimal.references import _levels, neighbour_distance, neighbours
+    from soarbench.optimal.references import _levels, neighbour_distance, neighbours
 
     def bell(name: str, w_max: float, x: float = -40.0) -> Scenario:
         return dataclasses.replace(SHORT, name=name, air=Air((BellThermal(w_max=w_max, radius=50.0),)),
@@ -478,9 +525,9 @@ def test_a_neighbour_s_optimum_warm_starts_the_next_solve_and_the_record_says_so
 
 def test_mean_air_takes_out_the_turbulence_and_nothing_else():
     """Through gusts, a reference starts from the optimum of the same flight in its mean air."""
-    from optimal.guesses import mean_air
-    from optimal.interface import is_clairvoyant
     from soarbench.atmosphere import MeanWind
+    from soarbench.optimal.guesses import mean_air
+    from soarbench.optimal.interface import is_clairvoyant
 
     gusty = dataclasses.replace(SHORT, air=Air((*SHORT.air.components, MeanWind(north=2.0),
                                                 DrydenTurbulence(intensity="light", seed=4))))
@@ -495,7 +542,7 @@ def test_mean_air_takes_out_the_turbulence_and_nothing_else():
 
 
 def test_improving_is_limited_to_the_flights_asked_for(tmp_path):
-    from optimal.references import improve_interface_references, reference_version
+    from soarbench.optimal.references import improve_interface_references, reference_version
 
     # a beaten reference, but the command asked for another scenario's (soarbench optimal --suite ...)
     weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
@@ -512,7 +559,7 @@ def test_improving_is_limited_to_the_flights_asked_for(tmp_path):
 
 @pytest.mark.xdist_group("short-references")  # SHORT's compiled interface NLP
 def test_global_search_is_the_first_start_and_the_reference_is_at_least_its_flight():
-    from optimal.references import solve_interface
+    from soarbench.optimal.references import solve_interface
 
     result, _ = solve_interface(SHORT, 0, search_budget=400)
     assert result.ok
@@ -526,7 +573,7 @@ def test_global_search_is_the_first_start_and_the_reference_is_at_least_its_flig
 
 
 def test_where_ipopt_ends_below_the_search_the_search_flight_is_the_reference(monkeypatch):
-    import optimal.solve as solve
+    import soarbench.optimal.solve as solve
 
     def failed(flight, starts, openmp=False):  # every start ends without a flight
         return _failure(flight)
@@ -544,7 +591,7 @@ def test_where_ipopt_ends_below_the_search_the_search_flight_is_the_reference(mo
 def test_through_turbulence_starts_0_polishes_the_search_flight_alone(monkeypatch):
     """--starts 0 means the search's flight alone, through turbulence too: no mean-air optimum beside it
     (solved once per scenario, minutes); with starts 1 it comes first among the rest."""
-    import optimal.solve as solve
+    import soarbench.optimal.solve as solve
 
     gusty = dataclasses.replace(SHORT, horizon=10.0, air=Air((*SHORT.air.components, DrydenTurbulence(seed=1))))
     asked, calm = [], []
@@ -567,7 +614,7 @@ def test_through_turbulence_starts_0_polishes_the_search_flight_alone(monkeypatc
 
 
 def _failure(flight):
-    from optimal.result import ReferenceResult
+    from soarbench.optimal.result import ReferenceResult
 
     return ReferenceResult(kind="interface", scenario_name=flight.name, scenario_digest=flight.digest(),
                            status="solver_failure", ipopt_status="Maximum_Iterations_Exceeded",
@@ -577,9 +624,9 @@ def _failure(flight):
 
 
 def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
-    import optimal.airframe as airframe
-    from optimal.plan import ReferenceTask
-    from optimal.records import _airframe_records
+    import soarbench.optimal.airframe as airframe
+    from soarbench.optimal.plan import ReferenceTask
+    from soarbench.optimal.records import _airframe_records
 
     asked = []
 
@@ -596,7 +643,7 @@ def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
 
 def test_a_controller_that_flies_nothing_is_no_start(monkeypatch):
     import soarbench.harness.runner as runner
-    from optimal.guesses import controller_guess
+    from soarbench.optimal.guesses import controller_guess
 
     def crashed(task, **_):
         record = run_episode(EpisodeTask("guess", dataclasses.replace(SHORT, horizon=2.0), "wings-level", 0,

@@ -1,4 +1,5 @@
-"""The global searches (optimal.search) and the attack on shipped references (optimal.attack), on short flights.
+"""The global searches (soarbench.optimal.search) and the attack on shipped references (soarbench.optimal.attack), on
+short flights.
 
 A 20 s bell-thermal flight keeps every search to a few hundred 20-step flights (about a second of CPU).
 """
@@ -13,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optimal.interface import fly_commands
-from optimal.references import INTERFACE, ReplayCommands, reference_version
-from optimal.search import ramp_commands, search
-from optimal.shipped import write_entries
 from soarbench.flight import Flight
 from soarbench.model.airframe import MODEL_VERSION
 from soarbench.model.plant import make_plant
+from soarbench.optimal.interface import fly_commands
+from soarbench.optimal.references import INTERFACE, ReplayCommands, reference_version
+from soarbench.optimal.search import ramp_commands, search
+from soarbench.optimal.shipped import write_entries
 from soarbench.suites import load_suite
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -120,7 +121,7 @@ def planted_file(path: Path, scenario) -> float:
 
 
 def attack_command(*options: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "optimal.attack", *options], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "soarbench.optimal.attack", *options], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
 
 

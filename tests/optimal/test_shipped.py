@@ -10,10 +10,10 @@ import sys
 
 import pytest
 
-from optimal.references import AIRFRAME, INTERFACE, run_references
-from optimal.shipped import SHIPPED_FILE, export_entries, load_entries, write_entries
 from soarbench.harness.records import Status
 from soarbench.harness.store import ResultStore
+from soarbench.optimal.references import AIRFRAME, INTERFACE, run_references
+from soarbench.optimal.shipped import SHIPPED_FILE, export_entries, load_entries, write_entries
 from soarbench.suites import list_suites, load_suite
 from tests.optimal.test_references import SHORT
 
@@ -87,8 +87,8 @@ def test_a_tampered_shipped_reference_is_refused_naming_the_scenario(solved, tmp
 
 
 def test_every_shipped_entry_is_of_a_built_in_scenario_and_this_model():
-    from optimal.references import reference_version
     from soarbench.model.airframe import MODEL_VERSION
+    from soarbench.optimal.references import reference_version
 
     digests = {scenario.digest() for name in list_suites() for scenario in load_suite(name).scenarios}
     for key, entry in load_entries(SHIPPED_FILE).items():
@@ -167,7 +167,7 @@ def test_a_bad_shipped_option_gets_one_line_and_exit_2(tmp_path, value, why):
 
 @pytest.mark.xdist_group("short-references")
 def test_verify_agrees_with_a_file_written_from_the_same_solves(solved):
-    from optimal.references import verify_shipped
+    from soarbench.optimal.references import verify_shipped
 
     _, _, path = solved
     (outcome,) = verify_shipped(SUITE, [INTERFACE], starts=1, shipped=path, search_budget=SEARCH)
@@ -189,7 +189,7 @@ def test_shipped_only_solves_nothing_and_lists_what_is_missing(tmp_path):
 def test_of_two_records_of_one_reference_the_better_is_exported_whatever_their_order():
     """Stores of an older solve and of its --improve re-solve: the re-solve's entry ships, however the
     stores are named."""
-    from optimal.references import from_shipped, plan, shipped_key
+    from soarbench.optimal.references import from_shipped, plan, shipped_key
 
     scenario = load_suite("paper-t2").scenarios[0]
     (task,) = plan([("paper-t2", scenario, [0])], [AIRFRAME])
@@ -208,8 +208,8 @@ def test_of_two_records_of_one_reference_the_better_is_exported_whatever_their_o
 def test_an_interface_ceiling_below_a_stored_controller_flight_is_named_when_exported():
     """The export warns where a controller flew above a shipped interface ceiling (the general suite's Dryden
     references were once solved in stores without controller flights, and td3 beat one by 478 J/kg)."""
-    from optimal.references import from_shipped, plan, shipped_key
-    from optimal.shipped import beaten_entries
+    from soarbench.optimal.references import from_shipped, plan, shipped_key
+    from soarbench.optimal.shipped import beaten_entries
 
     scenario = load_suite("paper-t2").scenarios[0]
     (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
@@ -234,9 +234,8 @@ def test_an_interface_ceiling_below_a_stored_controller_flight_is_named_when_exp
     assert beaten_entries([airframe], [flight("td3", ceiling + 9.0)]) == []
 
 
-def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(tmp_path, capsys):
-    from optimal.references import from_shipped, plan, shipped_key
-    from optimal.shipped import main
+def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(tmp_path):
+    from soarbench.optimal.references import from_shipped, plan, shipped_key
 
     scenario = load_suite("paper-t2").scenarios[0]
     (task,) = plan([("paper-t2", scenario, [0])], [INTERFACE])
@@ -246,30 +245,31 @@ def test_the_export_command_warns_of_a_beaten_ceiling_and_still_writes_the_file(
         **reference.metrics, "energy_gain_J_per_kg": entry["energy_gain_J_per_kg"] + 5.0})
     with ResultStore(tmp_path / "r.sqlite") as store:
         store.write([reference, rival])
-    main(["--suites", "paper-t2", str(tmp_path / "r.sqlite"), "--out", str(tmp_path / "out.json")])
-    out, err = capsys.readouterr()
-    (warning,) = err.splitlines()
+    out = tmp_path / "out.json"
+    result = soarbench("optimal", "export", "--suites", "paper-t2", str(tmp_path / "r.sqlite"), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    (warning,) = [line for line in result.stdout.splitlines() if line.startswith("warning:")]
     assert warning.startswith(f"warning: {INTERFACE} of {scenario.name}") and "td3 (seed 0)" in warning
-    assert "1 interface ceiling below a rival flight (warned above)" in out
+    assert f"1 shipped references (0 solver failures); 1 interface ceiling below a rival flight (warned above)" \
+           f" -> {out}" in result.stdout
     # written all the same, as it was (read back from a user's path, each entry carries the user-supplied mark)
-    written = [{k: v for k, v in e.items() if k != "user_supplied"}
-               for e in load_entries(tmp_path / "out.json").values()]
+    written = [{k: v for k, v in e.items() if k != "user_supplied"} for e in load_entries(out).values()]
     assert written == [entry]
     # bad input: one line naming it, exit 2, and the file already written stays as it is
-    written = (tmp_path / "out.json").read_bytes()
-    for argv, why in ((["--suites", "nosuch", str(tmp_path / "r.sqlite")], "nosuch: no such suite file"),
-                      (["--suites", "paper-t2", str(tmp_path / "none")], "does not exist (nothing to read)")):
-        with pytest.raises(SystemExit) as exit_:
-            main([*argv, "--out", str(tmp_path / "out.json")])
-        (line,) = capsys.readouterr().err.splitlines()
-        assert exit_.value.code == 2 and why in line and line.startswith("python -m optimal.shipped: ")
-    assert (tmp_path / "out.json").read_bytes() == written
+    written = out.read_bytes()
+    for args, why in ((["--suites", "nosuch", str(tmp_path / "r.sqlite")], "nosuch: no such suite file"),
+                      (["--suites", "paper-t2", str(tmp_path / "none")], "does not exist (nothing to read)"),
+                      (["--suites", ",", str(tmp_path / "r.sqlite")], "--suites must name at least one suite")):
+        result = soarbench("optimal", "export", *args, "--out", str(out))
+        (line,) = result.stderr.splitlines()
+        assert result.returncode == 2 and why in line and line.startswith("error: "), result.stderr
+    assert out.read_bytes() == written
 
 
 def test_a_package_release_keeps_the_shipped_references_keys(monkeypatch):
     """The reference version names what the numbers depend on; the package's version is not one of them."""
     import soarbench
-    from optimal.references import INTERFACE, reference_version
+    from soarbench.optimal.references import INTERFACE, reference_version
 
     before = reference_version(INTERFACE)
     monkeypatch.setattr(soarbench, "__version__", "99.0.0")

@@ -14,10 +14,10 @@ import subprocess
 import numpy as np
 import pytest
 
-import optimal.shipped as shipped
-from optimal.references import reference_version
+import soarbench.optimal.shipped as shipped
 from soarbench.harness.store import ResultStore
 from soarbench.model.airframe import MODEL_VERSION
+from soarbench.optimal.references import reference_version
 from soarbench.suites import load_suite
 from tests.harness.test_store_checks import TINY_SUITE
 from tests.test_readme import installed_soarbench

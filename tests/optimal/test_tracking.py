@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from optimal.airframe import flown_path, resimulate_controls, tracked_by_sixdof
-from optimal.guesses import TRACKING_GAINS, point_mass_path, tracking_guess
-from optimal.references import AIRFRAME, INTERFACE, plan, shipped_key
-from optimal.shipped import load_entries
 from soarbench.atmosphere import Air, BellThermal
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.plant import Fidelity, make_plant
+from soarbench.optimal.airframe import flown_path, resimulate_controls, tracked_by_sixdof
+from soarbench.optimal.guesses import TRACKING_GAINS, point_mass_path, tracking_guess
+from soarbench.optimal.references import AIRFRAME, INTERFACE, plan, shipped_key
+from soarbench.optimal.shipped import load_entries
 from soarbench.scenarios import Scenario, StartState
 from soarbench.suites import load_suite
 
@@ -91,13 +91,14 @@ def test_no_guess_when_no_pursuit_stays_within_the_limits():
 
 
 def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_when_exported():
-    """`python -m optimal.shipped` checks every turbulent interface entry against the 6-DOF flying its airframe
+    """`soarbench optimal export` checks every turbulent interface entry against the 6-DOF flying its
+    airframe
     entry's path (the rival --improve tries; ~5 s each, so here one pair). The pair: paper-t6 seed 0's shipped
     interface entry, and as its airframe entry that flight seen as the point mass (the path a converged
     airframe solve from it would start on) with a gain above it. As shipped the tracked path gains no more than
     the entry; with the entry lowered below that flight, the check names it."""
-    from optimal.interface import fly_commands
-    from optimal.shipped import below_tracked_airframe
+    from soarbench.optimal.interface import fly_commands
+    from soarbench.optimal.shipped import below_tracked_airframe
 
     scenario = load_suite("paper-t6").scenarios[0]
     scenarios = {scenario.digest(): scenario}

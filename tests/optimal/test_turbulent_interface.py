@@ -1,6 +1,6 @@
 """Through turbulence the interface reference is the best flight among IPOPT's iterates.
 
-The flight is chaotic there (optimal.interface.COMMAND_MARGIN), so the reference is not the KKT point
+The flight is chaotic there (soarbench.optimal.interface.COMMAND_MARGIN), so the reference is not the KKT point
 but the best command sequence IPOPT visited that flies within the limits: its energy must be its own
 flight's, it must exist when IPOPT stops at its cap, and more iterations can only add flights to pick
 from. A 6 s flight through 4 modes per field keeps the realisation's NLPs small enough for CasADi's virtual machine.
@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optimal import interface
-from optimal.guesses import candidate_guesses, pick_starts
-from optimal.interface import fly_commands, interface_optimal
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.model.plant import Fidelity, make_plant
+from soarbench.optimal import interface
+from soarbench.optimal.guesses import candidate_guesses, pick_starts
+from soarbench.optimal.interface import fly_commands, interface_optimal
 from soarbench.scenarios import Scenario, StartState
 
 GUSTY = Scenario("gusty-short", air=Air((BellThermal(w_max=3.0, radius=60.0),
@@ -58,7 +58,7 @@ def test_more_iterations_only_add_flights_to_choose_from(start, monkeypatch):
 
 
 def test_a_shipped_entry_keeps_which_iterate_its_reference_is():
-    from optimal.shipped import _how_it_was_made
+    from soarbench.optimal.shipped import _how_it_was_made
 
     message = ("IPOPT Maximum_Iterations_Exceeded; re-simulated 636.000 J/kg; best flown iterate: limited-memory"
                " iteration 384 of start mean-air-optimum, IPOPT then ended with Maximum_Iterations_Exceeded; a flight"
@@ -71,7 +71,7 @@ def test_a_shipped_entry_keeps_which_iterate_its_reference_is():
 
 
 def test_every_shipped_turbulent_reference_re_flies_and_one_moved_command_is_refused():
-    from optimal.shipped import RefusedReference, load_entries, result_of
+    from soarbench.optimal.shipped import RefusedReference, load_entries, result_of
     from soarbench.suites import load_suite
 
     scenarios = {sc.digest(): sc for name in ("paper", "general") for sc in load_suite(name).scenarios}

@@ -30,8 +30,8 @@ def test_score_roles_come_from_the_plug_ins_that_declare_them(monkeypatch):
 
     declared = importlib.metadata.entry_points(group=an.SCORE_ROLES_GROUP)
     assert {ep.name: ep.value for ep in declared} == {
-        "E_ref": "baselines.fixed_attitude:WingsLevel", "E_opt": "optimal.references:INTERFACE",
-        "references": "optimal.references:REFERENCES"}
+        "E_ref": "soarbench.baselines.fixed_attitude:WingsLevel", "E_opt": "soarbench.optimal.references:INTERFACE",
+        "references": "soarbench.optimal.references:REFERENCES"}
     assert (an.REFERENCE_CONTROLLER, an.OPTIMAL_CONTROLLER) == ("wings-level", "optimal-interface")
 
     class Declared:  # another plug-in's roles: its own trivial glide and ceiling
