@@ -262,6 +262,7 @@ EPISODE_COLUMNS = ("episode", "first_step", "last_step", "return_J_per_kg", "len
 EVALUATION_SUITE = "general"  # disjoint from paper-t2 by scenario digest (checked after every training)
 # constructor arguments soarbench train sb3 sets itself, so a hyperparameter file may not
 _SET_BY_SOARBENCH = ("self", "policy", "env", "seed", "device", "verbose", "_init_setup_model")
+_NOISE_KEYS = ("noise_type", "noise_std")  # rl-zoo's keys for an off-policy algorithm's action noise
 _EXPONENT_ONLY = re.compile(r"[+-]?\d+[eE][+-]?\d+")  # 3e-4: a string in YAML 1.1, a number in YAML 1.2
 
 
@@ -354,10 +355,17 @@ def read_hyperparams(path: str | Path, algo: str) -> dict[str, Any]:
     if not isinstance(values, dict):
         raise ValueError(f"{label}: {name} must be a mapping of hyperparameters, got {type(values).__name__}")
     allowed = [p for p in inspect.signature(algorithm_class(name).__init__).parameters if p not in _SET_BY_SOARBENCH]
+    noise = "action_noise" in allowed  # off-policy: rl-zoo's noise_type and noise_std build its action noise
+    allowed = [p for p in allowed if p != "action_noise"] + (list(_NOISE_KEYS) if noise else [])
     unknown = [str(key) for key in values if key not in allowed and key != "policy"]
     if unknown:
         raise ValueError(f"{label}: unknown {name} hyperparameter(s) {', '.join(map(repr, unknown))}; "
                          f"allowed: {', '.join(allowed)}")
+    if ("noise_type" in values) != ("noise_std" in values) or values.get("noise_type", "normal") != "normal" or not (
+            isinstance(values.get("noise_std", 0.1), (int, float)) and 0 < values.get("noise_std", 0.1) <= 1):
+        raise ValueError(f"{label}: {name} action noise is noise_type: normal with noise_std in (0, 1] (action"
+                         f" units), both given; got noise_type {values.get('noise_type')!r},"
+                         f" noise_std {values.get('noise_std')!r}")
     if values.get("policy", "MlpPolicy") != "MlpPolicy":
         raise ValueError(f"{label}: {name}.policy must be 'MlpPolicy' (the policy soarbench loads), "
                          f"got {values['policy']!r}")
@@ -423,6 +431,12 @@ def _constructor_kwargs(hyperparams: dict[str, Any]) -> dict[str, Any]:
     import torch
 
     kwargs = dict(hyperparams)
+    if "noise_std" in kwargs:  # Gaussian exploration noise on each action, as rl-zoo's noise_type: normal
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        kwargs.pop("noise_type")
+        sigma = float(kwargs.pop("noise_std"))
+        kwargs["action_noise"] = NormalActionNoise(mean=np.zeros(2), sigma=np.full(2, sigma))
     if "activation_fn" in kwargs.get("policy_kwargs", {}):
         policy = dict(kwargs["policy_kwargs"])
         policy["activation_fn"] = getattr(torch.nn, policy["activation_fn"])

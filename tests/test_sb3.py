@@ -308,6 +308,27 @@ def test_hyperparameter_file_is_used_and_recorded(tmp_path):
     assert "paper is not disjoint" in warning and all(name in warning for name in load_suite("paper-t2").names)
 
 
+def test_action_noise_comes_from_rl_zoo_keys_for_off_policy_algorithms(tmp_path):
+    """noise_type: normal + noise_std give TD3 and SAC Gaussian action noise (TD3 explores with nothing else);
+    PPO has no action noise, and half a pair or another noise is one line naming the keys."""
+    from soarbench.sb3 import _constructor_kwargs, read_hyperparams
+
+    path = tmp_path / "hp.yaml"
+    path.write_text("TD3:\n  noise_type: normal\n  noise_std: 0.1\nPPO:\n  noise_std: 0.1\n")
+    noise = _constructor_kwargs(read_hyperparams(path, "TD3"))["action_noise"]
+    assert np.allclose(noise._sigma, [0.1, 0.1]) and np.allclose(noise._mu, [0.0, 0.0])
+    with pytest.raises(ValueError, match="unknown PPO hyperparameter.*'noise_std'"):
+        read_hyperparams(path, "PPO")
+    for body in ("  noise_std: 0.1\n", "  noise_type: ornstein-uhlenbeck\n  noise_std: 0.1\n",
+                 "  noise_type: normal\n  noise_std: 0\n"):
+        path.write_text("TD3:\n" + body)
+        with pytest.raises(ValueError, match="noise_type: normal with noise_std in"):
+            read_hyperparams(path, "TD3")
+    # the shipped td3-general configuration reads
+    shipped = Path(__file__).resolve().parents[1] / "baselines" / "policies" / "td3-general-hyperparams.yaml"
+    assert read_hyperparams(shipped, "TD3")["noise_std"] == 0.1
+
+
 def test_resume_keeps_a_seed_finished_with_the_same_settings(trained, tmp_path, monkeypatch):
     """Each seed's run record (seed_<s>_run.json, written last) lets a stopped run continue where it was."""
     import shutil
