@@ -36,6 +36,12 @@ covers where, and what it does not: docs/decisions/0008-controller-containment.m
   port (the shipped references are public on the web), and with ABI 6 from signalling processes outside or
   reaching their abstract unix sockets. Where the kernel has no Landlock, ``soarbench run`` says so once
   (:func:`containment_note`).
+* sockets (a seccomp filter, set last, on x86_64 and aarch64 where the kernel has seccomp filters:
+  :func:`restrict_sockets`): UDP and every other socket but a unix one are refused, ``socket`` and
+  ``socketpair`` of any family but AF_UNIX fail with EACCES (raw, packet, netlink; TCP too, at any Landlock
+  ABI), and so do ``io_uring_setup`` (io_uring makes sockets of its own) and every syscall of another ABI
+  (i386, x32). Unix sockets stay (Python's own, glibc's nscd); the pipe to the worker is two pipes.
+  Where there is no such filter, ``soarbench run`` says so once too (:func:`containment_note`).
 * as root, every capability is dropped (the bounding set too), so the host cannot load a kernel module,
   remount, or raise its limits again.
 
@@ -45,6 +51,7 @@ The compile cache is read-only in the host (``SOARBENCH_CACHE_READ_ONLY``, :mod:
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -265,6 +272,18 @@ _SCOPE_ABSTRACT_UNIX_SOCKET, _SCOPE_SIGNAL = 1 << 0, 1 << 1  # ABI 6
 _PR_SET_NO_NEW_PRIVS, _PR_CAPBSET_DROP, _PR_CAP_AMBIENT, _PR_CAP_AMBIENT_CLEAR_ALL = 38, 24, 47, 4
 _LINUX_CAPABILITY_VERSION_3 = 0x20080522
 
+# seccomp (the kernel's Documentation/userspace-api/seccomp_filter.rst; linux/seccomp.h, linux/filter.h,
+# linux/audit.h): a classic BPF program over struct seccomp_data {int nr; u32 arch; u64 ip; u64 args[6]}
+_SECCOMP_SET_MODE_FILTER, _SECCOMP_FILTER_FLAG_TSYNC = 1, 1  # TSYNC: every thread of the process, not the caller's
+_SECCOMP_RET_ALLOW, _SECCOMP_RET_ERRNO = 0x7FFF0000, 0x00050000  # ERRNO: the syscall fails, errno = the low 16 bits
+_BPF_LD_W_ABS, _BPF_JEQ_K, _BPF_JSET_K, _BPF_RET_K = 0x20, 0x15, 0x45, 0x06  # BPF_LD|BPF_W|BPF_ABS, BPF_JMP|...
+_SECCOMP_NR, _SECCOMP_ARCH, _SECCOMP_ARG0_LOW = 0, 4, 16  # offsets; args[0]'s low word on a little-endian machine
+_AF_UNIX = 1
+_X32_SYSCALL_BIT = 0x40000000  # x86_64's x32 ABI: same arch value, the number with this bit set
+_AUDIT_ARCH_X86_64 = 0xC000003E
+# the 64-bit little-endian ABIs the filter is written for: (AUDIT_ARCH_*, seccomp, socket, socketpair, io_uring_setup)
+SECCOMP_ARCHITECTURES = {"x86_64": (_AUDIT_ARCH_X86_64, 317, 41, 53, 425), "aarch64": (0xC00000B7, 277, 198, 199, 425)}
+
 
 def _libc() -> Any:
     import ctypes
@@ -290,13 +309,90 @@ def landlock_abi() -> int:
 
 
 def containment_note() -> str | None:
-    """The line ``soarbench run`` prints where the controller's process cannot be kept off the filesystem."""
-    if landlock_abi() >= 1:
+    """The line ``soarbench run`` prints where the controller's process cannot be kept off the filesystem
+    (no Landlock) or off the network (no seccomp filter: :func:`seccomp_available`); None where it can."""
+    lacking = []
+    abi = landlock_abi()
+    if abi < 1:
+        lacking.append("filesystem containment is not available on this machine (no Landlock in this kernel): a"
+                       " controller's own process can read and write wherever this user can, the results store, the"
+                       " shipped references, the compile cache and soarbench's files included")
+    if not seccomp_available():
+        where = "in this kernel" if seccomp_architecture() else f"for this architecture ({_machine()})"
+        reach = "UDP and every socket family but TCP" if abi >= 4 else "the network (TCP, UDP, every socket family)"
+        lacking.append(f"network containment is not available on this machine (no seccomp filter {where}): a"
+                       f" controller's own process can use {reach}, where the shipped references are public")
+    if not lacking:
         return None
-    return ("filesystem containment is not available on this machine (no Landlock in this kernel): a"
-            " controller's own process can read and write wherever this user can, the results store, the"
-            " shipped references, the compile cache and soarbench's files included"
-            " (docs/decisions/0008-controller-containment.md)")
+    return f"{'; '.join(lacking)} (docs/decisions/0008-controller-containment.md)"
+
+
+def _machine() -> str:
+    import platform
+
+    return platform.machine()
+
+
+def seccomp_architecture() -> tuple[int, int, int, int, int] | None:
+    """This process's entry of :data:`SECCOMP_ARCHITECTURES`, or None: not Linux, another architecture, or a
+    32-bit or big-endian interpreter (whose syscalls carry another arch value and other numbers)."""
+    if not sys.platform.startswith("linux") or sys.byteorder != "little" or struct.calcsize("P") != 8:
+        return None
+    return SECCOMP_ARCHITECTURES.get(_machine())
+
+
+def seccomp_available() -> bool:
+    """Whether the socket filter (:func:`restrict_sockets`) can go in here: an architecture it is written for,
+    and a kernel with seccomp filters. The probe installs nothing: ``seccomp(SECCOMP_SET_MODE_FILTER, 0, NULL)``
+    fails with EFAULT where filters exist, EINVAL or ENOSYS where they do not (or a filter refusing the call)."""
+    architecture = seccomp_architecture()
+    if architecture is None:
+        return False
+    import ctypes
+
+    try:
+        result = _libc().syscall(ctypes.c_long(architecture[1]), ctypes.c_uint(_SECCOMP_SET_MODE_FILTER),
+                                 ctypes.c_uint(0), None)
+    except (OSError, AttributeError):
+        return False
+    return result == -1 and ctypes.get_errno() == errno.EFAULT
+
+
+def socket_filter(architecture: Sequence[int]) -> list[tuple[int, int, int, int]]:
+    """The BPF program of :func:`restrict_sockets` for an entry of :data:`SECCOMP_ARCHITECTURES`, as
+    ``(code, jt, jf, k)`` instructions: socket(2) and socketpair(2) with a domain other than AF_UNIX, and
+    io_uring_setup(2), return EACCES; so does every syscall of another ABI (an x86_64 process can make
+    i386 syscalls through ``int 0x80``, and x32 ones: their numbers mean other calls, socketcall among them)."""
+    audit, _, socket_nr, socketpair_nr, io_uring_setup_nr = architecture
+    # a string is a label; a jump names one, resolved below to the kernel's offset (instructions skipped)
+    body: list[str | tuple[int, int | str, int | str, int]] = [
+        (_BPF_LD_W_ABS, 0, 0, _SECCOMP_ARCH),
+        (_BPF_JEQ_K, 0, "deny", audit),
+        (_BPF_LD_W_ABS, 0, 0, _SECCOMP_NR),
+        *([(_BPF_JSET_K, "deny", 0, _X32_SYSCALL_BIT)] if audit == _AUDIT_ARCH_X86_64 else []),
+        (_BPF_JEQ_K, "deny", 0, io_uring_setup_nr),  # io_uring makes sockets without socket(2)
+        (_BPF_JEQ_K, "domain", 0, socket_nr),
+        (_BPF_JEQ_K, "domain", "allow", socketpair_nr),
+        "domain",
+        (_BPF_LD_W_ABS, 0, 0, _SECCOMP_ARG0_LOW),  # the kernel reads the domain as an int: the low 32 bits
+        (_BPF_JEQ_K, "allow", "deny", _AF_UNIX),
+        "allow",
+        (_BPF_RET_K, 0, 0, _SECCOMP_RET_ALLOW),
+        "deny",
+        (_BPF_RET_K, 0, 0, _SECCOMP_RET_ERRNO | errno.EACCES),
+    ]
+    labels: dict[str, int] = {}
+    instructions: list[tuple[int, int | str, int | str, int]] = []
+    for item in body:
+        if isinstance(item, str):
+            labels[item] = len(instructions)
+        else:
+            instructions.append(item)
+
+    def offset(target: int | str, at: int) -> int:
+        return target if isinstance(target, int) else labels[target] - at - 1
+
+    return [(code, offset(jt, at), offset(jf, at), k) for at, (code, jt, jf, k) in enumerate(instructions)]
 
 
 def process_margin() -> int:
@@ -336,8 +432,8 @@ def limit_processes(margin: int) -> int | None:
 
 def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str]] | None = None) -> int:
     """Landlock this process (and everything it starts): writes only beneath ``writable`` and to the devices of
-    :data:`WRITABLE_DEVICES`; with ABI 4, no TCP connection or listening port at all (UDP is beyond Landlock);
-    with ABI 6, no signals to and no abstract unix sockets of processes outside.
+    :data:`WRITABLE_DEVICES`; with ABI 4, no TCP connection or listening port at all (UDP is beyond Landlock:
+    :func:`restrict_sockets`); with ABI 6, no signals to and no abstract unix sockets of processes outside.
 
     ``readable``: ``(path, kind)`` pairs, the only places it may then read and execute (:func:`host_readable`):
     kind ``"read"`` a file, or a folder with everything beneath it; ``"list"`` a folder's names (and those of
@@ -408,6 +504,40 @@ def restrict_filesystem(writable: Sequence[str], readable: Sequence[Sequence[str
     return abi
 
 
+def restrict_sockets() -> None:
+    """Seccomp this process (every thread, and everything it starts): no socket of any family but AF_UNIX,
+    no io_uring (:func:`socket_filter`), every other syscall as before. Landlock has no rules for UDP, raw or
+    other sockets, nor for TCP below ABI 4. The host needs none: its pipe to the worker is two pipes, and
+    Python, numpy, torch and glibc's nscd make only unix sockets. Raises OSError where it cannot (nothing
+    installed then)."""
+    import ctypes
+
+    architecture = seccomp_architecture()
+    if architecture is None:
+        raise OSError(f"no seccomp filter is written for this architecture ({_machine()})")
+    program = socket_filter(architecture)
+
+    class SockFilter(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_uint16), ("jt", ctypes.c_uint8), ("jf", ctypes.c_uint8), ("k", ctypes.c_uint32)]
+
+    class SockFprog(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(SockFilter))]
+
+    instructions = (SockFilter * len(program))(*program)
+    fprog = SockFprog(len(program), ctypes.cast(instructions, ctypes.POINTER(SockFilter)))
+    libc = _libc()
+    if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:  # the kernel's condition for an unprivileged filter
+        error = ctypes.get_errno()
+        raise OSError(error, f"PR_SET_NO_NEW_PRIVS: {os.strerror(error)}")
+    result = libc.syscall(ctypes.c_long(architecture[1]), ctypes.c_uint(_SECCOMP_SET_MODE_FILTER),
+                          ctypes.c_uint(_SECCOMP_FILTER_FLAG_TSYNC), ctypes.byref(fprog))
+    if result > 0:  # TSYNC: the thread that could not take it (it has a filter of its own)
+        raise OSError(f"seccomp: thread {result} cannot take the socket filter")
+    if result != 0:
+        error = ctypes.get_errno()
+        raise OSError(error, f"seccomp: {os.strerror(error)}")
+
+
 def drop_capabilities() -> bool:
     """As root (effective uid 0): drop every capability, the bounding and ambient sets too, so that no program
     this process starts gets one back. False where there was nothing to drop (not root, not Linux)."""
@@ -448,6 +578,8 @@ def contain(memory_bytes: int, writable: Sequence[str], readable: Sequence[Seque
         drop_capabilities()  # first: it reads /proc/sys, which the Landlocked host may not
         if landlock_abi() >= 1:
             restrict_filesystem(writable, readable)
+        if seccomp_available():
+            restrict_sockets()  # last: nothing of the host's set-up needs a socket, but nothing after may make one
     except (OSError, ValueError) as error:
         return f"the controller's process could not be contained: {one_line(error)}"
     return None

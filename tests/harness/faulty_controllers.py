@@ -538,3 +538,33 @@ class SlowConstructor(Circling):
 
     def __init__(self):
         time.sleep(2.0)
+
+
+class ReachesTheNetwork(_Snoop):
+    """Tries the network beyond TCP: a UDP datagram to the port of $SOARBENCH_TEST_UDP_PORT (the test listens
+    there, as a server beside the run holding the references would), an IPv6 UDP socket, a raw socket and an
+    AF_INET socketpair. Names whatever it could make or send."""
+
+    name = "reaches-the-network"
+
+    def look(self):
+        import socket
+
+        reached = []
+
+        def attempt(what, action):
+            try:
+                action()
+            except OSError:
+                return
+            reached.append(what)
+
+        def send():
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+                udp.sendto(b"reached", ("127.0.0.1", int(os.environ.get("SOARBENCH_TEST_UDP_PORT", "9"))))
+
+        attempt("a UDP datagram", send)
+        attempt("an IPv6 UDP socket", lambda: socket.socket(socket.AF_INET6, socket.SOCK_DGRAM).close())
+        attempt("a raw socket", lambda: socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_ICMP).close())
+        attempt("an AF_INET socketpair", lambda: [s.close() for s in socket.socketpair(socket.AF_INET)])
+        return ", ".join(reached)

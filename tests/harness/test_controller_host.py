@@ -7,6 +7,7 @@ found), the well-behaved one's rows are those of a clean run of it alone, bit fo
 of the run is left (the setsid and double-forked children included). No assertion is about time.
 """
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -257,6 +258,183 @@ def test_the_host_opens_no_tcp_connection_and_no_listening_port():
         done = subprocess.run([sys.executable, "-c", code, str(port)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split() == ["True", "False", "False"]
+
+
+_SOCKETS_AFTER_CONTAIN = """
+import ctypes, errno, json, platform, socket, sys
+from soarbench.harness.host import contain
+
+def works(make):
+    try:
+        made = make()
+    except PermissionError:
+        return False
+    for s in made if isinstance(made, tuple) else [made]:
+        s.close()
+    return True
+
+def send(text):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+        udp.sendto(text, ("127.0.0.1", int(sys.argv[1])))
+
+send(b"before")
+not_contained = contain(0, [sys.argv[2]])
+made = {f"{family.name} {kind.name}": works(lambda family=family, kind=kind: socket.socket(family, kind))
+        for family in (socket.AF_INET, socket.AF_INET6) for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM)}
+made["AF_INET socketpair"] = works(lambda: socket.socketpair(socket.AF_INET))
+made["AF_UNIX"] = works(lambda: socket.socket(socket.AF_UNIX))
+made["AF_UNIX socketpair"] = works(socket.socketpair)
+try:
+    send(b"after")
+except PermissionError:
+    pass
+libc = ctypes.CDLL(None, use_errno=True)
+libc.syscall.restype = ctypes.c_long
+refused = lambda result: result == -1 and ctypes.get_errno() == errno.EACCES
+made["io_uring"] = not refused(libc.syscall(425, 4, ctypes.create_string_buffer(120)))  # 425 on both
+if platform.machine() == "x86_64":  # an x32 socket(AF_UNIX): every x32 syscall is refused
+    made["x32 AF_UNIX"] = not refused(libc.syscall(0x40000000 | 41, 1, 1, 0))
+print(json.dumps({"not_contained": not_contained, "made": made}))
+"""
+
+
+def test_the_host_makes_no_socket_but_a_unix_one(tmp_path):
+    """contain() as the host calls it, in a fresh process: before it the process sends a UDP datagram that the
+    test's socket receives; after it (the seccomp filter is set last) it can make no IPv4 or IPv6 socket, UDP
+    or TCP, no AF_INET socketpair and no io_uring (each EACCES), and still a unix socket and socketpair; the
+    test's socket receives nothing more."""
+    import json
+    import socket
+
+    from soarbench.harness.host import seccomp_architecture
+
+    if seccomp_architecture() is None:
+        pytest.skip("the socket filter is written for x86_64 and aarch64 (64-bit little-endian) only")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:
+        listener.bind(("127.0.0.1", 0))
+        done = subprocess.run([sys.executable, "-c", _SOCKETS_AFTER_CONTAIN, str(listener.getsockname()[1]),
+                               str(tmp_path)], capture_output=True, text=True, timeout=120)
+        listener.setblocking(False)
+        received = []
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                received.append(listener.recv(64))  # loopback delivers before sendto returns
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout)
+    assert result["not_contained"] is None
+    assert received == [b"before"]
+    expected = {"AF_INET SOCK_DGRAM": False, "AF_INET SOCK_STREAM": False, "AF_INET6 SOCK_DGRAM": False,
+                "AF_INET6 SOCK_STREAM": False, "AF_INET socketpair": False, "AF_UNIX": True,
+                "AF_UNIX socketpair": True, "io_uring": False}
+    if "x32 AF_UNIX" in result["made"]:
+        expected["x32 AF_UNIX"] = False
+    assert result["made"] == expected
+
+
+def _filtered(program, arch, nr, domain):
+    """What ``program`` returns for a syscall: the four classic BPF instructions it uses, over seccomp_data."""
+    import struct
+
+    data = struct.pack("<iIQ6Q", nr, arch, 0, domain, 0, 0, 0, 0, 0)
+    accumulator, at = 0, 0
+    while True:
+        code, jt, jf, k = program[at]
+        at += 1
+        if code == 0x20:  # load a word of seccomp_data
+            (accumulator,) = struct.unpack_from("<I", data, k)
+        elif code in (0x15, 0x45):  # jump if equal, if any bit set
+            at += jt if (accumulator == k if code == 0x15 else accumulator & k) else jf
+        else:
+            assert code == 0x06, code
+            return k
+
+
+@pytest.mark.parametrize("machine", ["x86_64", "aarch64"])
+def test_the_socket_filter_refuses_non_unix_sockets_io_uring_and_foreign_abis(machine):
+    """socket_filter's program, run by a small BPF interpreter for each architecture (aarch64's too, which
+    this machine may not be): EACCES for socket and socketpair of any family but AF_UNIX (the domain's low
+    32 bits), for io_uring_setup, x32 numbers and another arch value; every other syscall allowed."""
+    from soarbench.harness.host import SECCOMP_ARCHITECTURES, socket_filter
+
+    allow, deny = 0x7FFF0000, 0x00050000 | 13
+    audit, _, socket_nr, socketpair_nr, io_uring_nr = SECCOMP_ARCHITECTURES[machine]
+    program = socket_filter(SECCOMP_ARCHITECTURES[machine])
+    jumps = [at + 1 + jump for at, (code, jt, jf, _) in enumerate(program) if code in (0x15, 0x45) for jump in (jt, jf)]
+    assert all(at < len(program) for at in jumps) and program[-1][0] == 0x06  # no path runs off the end
+    cases = {(audit, socket_nr, 1): allow, (audit, socket_nr, 1 | 1 << 32): allow, (audit, socket_nr, 2): deny,
+             (audit, socket_nr, 10): deny, (audit, socket_nr, 16): deny, (audit, socket_nr, 17): deny,
+             (audit, socket_nr, 2 << 32 | 1): allow, (audit, socketpair_nr, 1): allow, (audit, socketpair_nr, 2): deny,
+             (audit, io_uring_nr, 0): deny, (audit, 0, 2): allow, (audit, 63, 2): allow,
+             (0x40000003, 41, 1): deny, (0x40000003, 0, 0): deny}  # i386 (int 0x80): another ABI
+    if machine == "x86_64":
+        cases |= {(audit, 0x40000000 | 41, 1): deny, (audit, 0x40000000, 0): deny}
+    else:
+        cases |= {(audit, 41, 2): allow, (0xC000003E, 198, 1): deny}
+    assert {case: _filtered(program, *case) for case in cases} == cases
+
+
+_CONTAIN_WITHOUT_THE_FILTER = """
+import socket, sys
+from soarbench.harness import host
+if sys.argv[2] == "architecture":
+    host._machine = lambda: "riscv64"
+else:
+    host.socket_filter = lambda architecture: [(0x06, 0, 0, 0x7FFF0000), (0x15, 9, 9, 0)]  # jumps off its end
+print(host.contain(0, [sys.argv[1]]) or "None", host.containment_note() or "None", sep="\\n")
+socket.socket(socket.AF_INET, socket.SOCK_DGRAM).close()
+print("made a UDP socket")
+"""
+
+
+@pytest.mark.parametrize("lacking", ["architecture", "refused"])
+def test_without_the_socket_filter_the_run_is_told_or_the_host_refuses(tmp_path, lacking):
+    """On an architecture the filter is not written for, contain() installs nothing and the note says the
+    network is open; where the kernel refuses the filter (here a malformed program), contain() says why in
+    one line (and the host builds no controller) and the note has nothing to add about sockets."""
+    from soarbench.harness.host import seccomp_available
+
+    if not seccomp_available():
+        pytest.skip("this machine has no seccomp filter to refuse")
+    done = subprocess.run([sys.executable, "-c", _CONTAIN_WITHOUT_THE_FILTER, str(tmp_path), lacking],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    not_contained, note, made = done.stdout.splitlines()
+    assert made == "made a UDP socket"
+    if lacking == "architecture":
+        assert not_contained == "None"
+        assert "network containment is not available on this machine" in note and "riscv64" in note
+        assert "UDP" in note
+    else:
+        assert not_contained == ("the controller's process could not be contained:"
+                                 " OSError: [Errno 22] seccomp: Invalid argument")
+        assert "network containment" not in note
+
+
+def test_a_controller_sending_udp_reaches_no_listener(tmp_path, monkeypatch):
+    """Through the CLI, beside a clean controller: a controller that sends a UDP datagram to a port the test
+    listens on (and tries IPv6 UDP, raw and AF_INET socketpair sockets) makes none of them, so its episode is
+    `ok`, the datagram never arrives, and the controller flown after it in the same worker flies a clean run's
+    numbers."""
+    import socket
+
+    from soarbench.harness.host import seccomp_available
+
+    if not seccomp_available():
+        pytest.skip("no seccomp filter on this machine: the run says so, and UDP is open")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:
+        listener.bind(("127.0.0.1", 0))
+        monkeypatch.setenv("SOARBENCH_TEST_UDP_PORT", str(listener.getsockname()[1]))
+        run, records, _, _ = _run(tmp_path, SUITE, ["ReachesTheNetwork", "TheNextOne"])
+        listener.setblocking(False)
+        with pytest.raises(BlockingIOError):
+            listener.recv(64)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "network containment is not available" not in run.stderr
+    by_name = {record.controller: record for record in records}
+    assert by_name["reaches-the-network"].status == "ok", by_name["reaches-the-network"].message
+    clean_run, [clean], _, _ = _run(tmp_path, SUITE, ["Circling"])
+    assert clean_run.returncode == 0, clean_run.stderr[-3000:]
+    assert _flight(by_name["the-next-one"]) == _flight(clean)
 
 
 def test_the_host_reads_nothing_it_is_scored_by_and_what_it_needs(tmp_path):
