@@ -282,7 +282,7 @@ def run(suites: Any, controllers: str | Iterable[str], results: str | os.PathLik
     hosted_here = executor == "local" and not all(info.privileged for info in infos.values())
     line = containment_note() if hosted_here else None
     if line:
-        note(line)  # a hosted controller flies on this machine, which cannot keep it off the filesystem
+        note(line)  # a hosted controller flies on this machine, which cannot keep it off the filesystem or network
     by_id: dict[str, str] = {}  # two specs of one controller (same declared name and version) fly once
     for spec in specs:
         by_id.setdefault(infos[spec].id, spec)
