@@ -16,9 +16,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# --dist loadgroup: tests that share one expensive optimal-control solve (xdist_group) run on one worker.
+# --dist loadgroup: tests that share one expensive optimal-control solve (xdist_group) run on one worker;
+# --durations: the slowest tests, where to look when the suite grows slow.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup
+	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
 
 # Everything but the tests marked slow (NLP solves, the browser, training, kill -9 / SIGTERM and hostile runs:
 # tests/conftest.py and @pytest.mark.slow); make test still runs them all.

@@ -23,7 +23,8 @@ model file is skipped. ``--select`` then applies TD3's selection rule (:mod:`soa
 best mean over Table 2's four starts) and writes ``chosen.*``; ``summary.json`` lists every seed.
 
 Registered as the controllers ``sac`` and ``ppo`` (the chosen seed), ``sac@N`` / ``ppo@N`` (seed N) and
-``sac@all`` / ``ppo@all``.
+``sac@all`` / ``ppo@all``; ``td3-general`` and ``sac-general`` likewise, trained on the randomised distribution of
+:mod:`soarbench.baselines.td3.general_training` instead of the paper's one flight.
 """
 
 from __future__ import annotations
@@ -64,6 +65,23 @@ class PPOAgent(TD3Controller):
     name = "ppo"
     actor_kind = "ppo-actor"
     policy_dir = POLICY_DIR / "ppo"
+
+
+class TD3General(TD3Controller):
+    """TD3 trained on the randomised distribution (``baselines/policies/td3-general``; the scenarios of
+    ``policies/general-training.toml``, :mod:`soarbench.baselines.td3.general_training`), flown as TD3's actor is."""
+
+    name = "td3-general"
+    actor_kind = "td3-actor"
+    policy_dir = POLICY_DIR / "td3-general"
+
+
+class SACGeneral(TD3Controller):
+    """SAC trained on the randomised distribution (``baselines/policies/sac-general``), flown as TD3's actor is."""
+
+    name = "sac-general"
+    actor_kind = "sac-actor"
+    policy_dir = POLICY_DIR / "sac-general"
 
 
 def _hidden_layers(modules: list[nn.Module], where: str) -> tuple[list[nn.Linear], str]:
