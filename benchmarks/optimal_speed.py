@@ -194,7 +194,7 @@ def warm_start() -> None:
     :func:`soarbench.optimal.references.solve_interface`),
     so its solve costs their sum and gains the better of the two; the warm start alone is timed here to
     show what it would save where it is enough."""
-    from soarbench.optimal.solve import _flown_guess
+    from soarbench.optimal.solve import flown_guess
 
     suite = {s.name: s for s in load_suite("paper-t4").scenarios}
     source, target = suite["t4-wmax-8"], suite["t4-wmax-7"]
@@ -207,7 +207,7 @@ def warm_start() -> None:
     print(f"{target.name}, warm start from {source.name}'s shipped optimum ({optimum.energy_gain_J_per_kg:.1f} J/kg)")
     cold, wall_cold = timed(interface_optimal, target, 2)
     print(describe("interface, 2 cold starts", cold, wall_cold))
-    guess = _flown_guess(target, np.array(optimum.commands, dtype=float).T, f"warm-{source.name}")
+    guess = flown_guess(target, np.array(optimum.commands, dtype=float).T, f"warm-{source.name}")
     warm, wall_warm = timed(interface_optimal, target, [guess])
     print(describe("interface, the warm start alone", warm, wall_warm))
     print(f"  ratio interface wall time, warm alone / cold: {wall_warm / wall_cold:.2f}; soarbench optimal flies"
@@ -226,7 +226,7 @@ def dryden_iterations(iterations: int = 5) -> None:
     print(f"{scenario.name} seed 0: {iterations} IPOPT iterations from {guess.label}")
     per_iteration = {}
     for label, realisation in (("winds called", scenario.air), ("written out", None)):
-        nlp, build = timed(interface._nlp, plant, scenario.steps, "exact", False, iterations, (), realisation)
+        nlp, build = timed(interface.interface_nlp, plant, scenario.steps, "exact", False, iterations, (), realisation)
         _, wall = timed(nlp.solver, x0=nlp.pack(guess.states, guess.commands), p=parameters, **nlp.bounds(scenario))
         count = max(1, int(nlp.solver.stats().get("iter_count", 0)))
         per_iteration[label] = wall / count

@@ -36,7 +36,7 @@ import numpy as np
 from _machine import Recording
 
 from soarbench.atmosphere import Air, AirComponent, BellThermal, DrydenTurbulence
-from soarbench.atmosphere.dryden import MAX_WAVENUMBER, FieldModes, _clipped_factor, _energy_fraction
+from soarbench.atmosphere.dryden import MAX_WAVENUMBER, FieldModes, clipped_altitude_factor, spectrum_energy_fraction
 from soarbench.model.plant import initial_state, make_plant
 
 FIDELITIES = ("sixdof", "pointmass")
@@ -55,11 +55,11 @@ def previous_modes(turbulence: DrydenTurbulence, n_modes: int = 32) -> tuple[Fie
         x_max = MAX_WAVENUMBER * length
         edges = np.geomspace(min(0.3, x_max / 100), x_max, n_modes + 1)
         edges[0] = 0.0
-        power = _energy_fraction(edges)
+        power = spectrum_energy_fraction(edges)
         target, low, high = power[:-1] + rng.random(n_modes) * np.diff(power), edges[:-1].copy(), edges[1:].copy()
         for _ in range(80):  # bisection for x with F(x) = target
             middle = 0.5 * (low + high)
-            below = _energy_fraction(middle) < target
+            below = spectrum_energy_fraction(middle) < target
             low, high = np.where(below, middle, low), np.where(below, high, middle)
         x = 0.5 * (low + high)
         cos_polar, azimuth = rng.uniform(-1.0, 1.0, n_modes), rng.uniform(0.0, 2 * math.pi, n_modes)
@@ -103,7 +103,7 @@ class CosineModes(AirComponent):
         north, east, up = position[0] - params[11 * n] * t, position[1] - params[11 * n + 1] * t, position[2]
         cos_h = ca.cos(row[0] * north + row[1] * east + row[2] * up + row[3])
         cos_v = ca.cos(row[6] * north + row[7] * east + row[8] * up + row[9])
-        ratio = (params[11 * n + 2] / _clipped_factor(up)) ** 0.4
+        ratio = (params[11 * n + 2] / clipped_altitude_factor(up)) ** 0.4
         return ca.vertcat(ratio * ca.dot(row[4], cos_h), ratio * ca.dot(row[5], cos_h), ca.dot(row[10], cos_v))
 
 

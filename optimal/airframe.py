@@ -554,7 +554,7 @@ def airframe_optimal(scenario: Scenario, starts: int = 2, *, grids: tuple[float,
         ipopt_options: extra IPOPT options (without the ``ipopt.`` prefix), e.g. ``{"print_level": 5}``.
         openmp: evaluate the nodes in parallel (OpenMP threads) inside the compiled NLP, on every grid.
             ``soarbench optimal`` asks for it in air without turbulence only
-            (:func:`soarbench.optimal.solve._parallel_nodes`).
+            (:func:`soarbench.optimal.solve.parallel_nodes`).
         flights: starts given as flights (:class:`FlightStart`, on the first grid); when given, they are
             the only starts (no simple flights, no mean-air optimum): ``--improve``'s re-solve from the
             interface reference's flight (:func:`soarbench.optimal.guesses.point_mass_path`).

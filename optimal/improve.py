@@ -22,9 +22,9 @@ from soarbench.model.plant import Fidelity, make_plant
 from soarbench.optimal.guesses import point_mass_path
 from soarbench.optimal.interface import fly_commands, interface_optimal
 from soarbench.optimal.names import AIRFRAME, INTERFACE, REFERENCES, reference_version
-from soarbench.optimal.plan import ReferenceTask, _commands_fit, neighbour_distance
-from soarbench.optimal.records import REPLAY_BUDGET_S, ReplayCommands, _airframe_records, _iterate_note, _solver_metrics
-from soarbench.optimal.solve import _flown_guess, _parallel_nodes
+from soarbench.optimal.plan import ReferenceTask, commands_fit, neighbour_distance
+from soarbench.optimal.records import REPLAY_BUDGET_S, ReplayCommands, airframe_records, iterate_note, solver_metrics
+from soarbench.optimal.solve import flown_guess, parallel_nodes
 from soarbench.scenarios import Scenario
 
 
@@ -106,15 +106,15 @@ def improve_interface_references(store, tolerance: float = 1e-3,
         best = max(rivals, key=lambda rival: rival.energy)
         commands, beaten_by = best.commands(), best.label
         flight = scenario.with_seed(seed)
-        result = interface_optimal(flight, [_flown_guess(flight, commands, f"{beaten_by} flight")],
-                                   openmp=_parallel_nodes(flight, openmp))
+        result = interface_optimal(flight, [flown_guess(flight, commands, f"{beaten_by} flight")],
+                                   openmp=parallel_nodes(flight, openmp))
         after = result.energy_gain_J_per_kg if result.ok else None
         outcome = Improvement(group[0].scenario_name, seed, beaten_by, reference, best.energy, after)
         done.append(outcome)
         if after is not None and after > reference:  # a failure (-inf) is replaced by any converged solve
             targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
             task = ReferenceTask(scenario, INTERFACE, seed, targets)
-            solver = _solver_metrics(result)
+            solver = solver_metrics(result)
             new = []
             for target in task.targets:
                 suite, _, name = target
@@ -124,7 +124,7 @@ def improve_interface_references(store, tolerance: float = 1e-3,
                 gusts = "; clairvoyant: knows this seed's realised gusts" if result.clairvoyant else ""
                 why = _why_replaced(reference)
                 note = (f"IPOPT {result.ipopt_status}; re-simulated {after:.3f} J/kg{gusts}; re-solved from the"
-                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}{_iterate_note(result)}")
+                        f" flight of {beaten_by} ({outcome.flight:.3f} J/kg), {why}{iterate_note(result)}")
                 new.append(dataclasses.replace(episode, metrics={**episode.metrics, **solver}, message=note,
                                                controller_version=reference_version(INTERFACE)))
             store.write(new, replace=True)
@@ -173,7 +173,7 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
         flight = scenario.with_seed(seed)
         plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
         path, controls = point_mass_path(plant, flight, _commands_of(store, rival), DEFAULT_GRIDS[0])
-        result = airframe_optimal(flight, 1, openmp=_parallel_nodes(flight, openmp),
+        result = airframe_optimal(flight, 1, openmp=parallel_nodes(flight, openmp),
                                   flights=[FlightStart(f"the flight of {INTERFACE}", path, controls)])
         after = result.energy_gain_J_per_kg if result.ok else None
         flown = rival.metrics["energy_gain_J_per_kg"]
@@ -184,7 +184,7 @@ def improve_airframe_references(store, tolerance: float = 1e-3,
             result = dataclasses.replace(result, notes=(*result.notes, f"re-solved from the flight of {INTERFACE}"
                                                         f" ({flown:.3f} J/kg), {why}"))
             targets = tuple((r.suite, int(r.seed), r.scenario_name) for r in group)
-            store.write(_airframe_records(ReferenceTask(scenario, AIRFRAME, seed, targets), flight, result),
+            store.write(airframe_records(ReferenceTask(scenario, AIRFRAME, seed, targets), flight, result),
                         replace=True)
         if on_task is not None:
             on_task(outcome)
@@ -226,7 +226,7 @@ def _transferred(store, flight: Scenario, references: Sequence[EpisodeRecord]) -
     for record in references:
         if record.scenario_digest == digest or (record.scenario_digest, int(record.seed)) in seen:
             continue
-        if not _commands_fit(flight, Scenario.from_dict(record.scenario)):
+        if not commands_fit(flight, Scenario.from_dict(record.scenario)):
             continue
         seen.add((record.scenario_digest, int(record.seed)))
         commands = _commands_of(store, record)

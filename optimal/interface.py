@@ -263,10 +263,13 @@ def realisation_digest(air: Air) -> str:
     return hashlib.sha256(air.parameter_vector().tobytes()).hexdigest()[:12]
 
 
-def _nlp(plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
-         ipopt_options: tuple = (), realisation: Air | None = None) -> _IntervalNLP:
-    """The NLP for this plant (by its cache key: plants are cached per air structure) and horizon; with a
-    ``realisation``, the NLP of that air alone (:func:`realisation_step`)."""
+def interface_nlp(plant: Plant, steps: int, hessian: str, openmp: bool, max_iter: int,
+                  ipopt_options: tuple = (), realisation: Air | None = None) -> _IntervalNLP:
+    """The interface NLP for this plant (by its cache key: plants are cached per air structure) and horizon
+    (``steps`` nodes, 1 s apart); with a ``realisation``, the NLP of that air alone (:func:`realisation_step`).
+
+    Built once per process for each key (:class:`_IntervalNLP`; the C compiled once per air structure and
+    horizon, ~1-3 min, then read from the disk cache) and reused."""
     key = (plant.fidelity, plant.airframe, plant.settings, plant.air_structure, steps, hessian, openmp, max_iter,
            ipopt_options, None if realisation is None else realisation_digest(realisation))
     if key not in _NLPS:
@@ -352,10 +355,10 @@ def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,
     rough_cap, exact_cap = TURBULENT_INTERFACE_ITERATIONS
     if realisation is not None:
         max_iter = min(int(max_iter), exact_cap)
-    nlp = _nlp(plant, steps, hessian, bool(openmp), int(max_iter), extra, realisation)
+    nlp = interface_nlp(plant, steps, hessian, bool(openmp), int(max_iter), extra, realisation)
     rough = None
     if realisation is not None and hessian == "exact":
-        rough = _nlp(plant, steps, "limited-memory", bool(openmp), rough_cap, extra, realisation)
+        rough = interface_nlp(plant, steps, "limited-memory", bool(openmp), rough_cap, extra, realisation)
     x0 = start_state(plant, scenario)
     air = scenario.air.parameter_vector()
     parameters = np.concatenate([x0, air])

@@ -32,7 +32,7 @@ import numpy as np
 from soarbench.controllers import Observation
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, Fidelity, make_plant
 from soarbench.optimal.guesses import start_state
-from soarbench.optimal.interface import _nlp
+from soarbench.optimal.interface import interface_nlp
 from soarbench.optimal.result import CONVERGED, OPTIMAL_VERSION
 from soarbench.scenarios import Scenario
 
@@ -60,7 +60,7 @@ class ClairvoyantMPC:
     def reset(self, scenario: Scenario, seed: int) -> None:
         self.scenario = scenario
         self.plant = make_plant(Fidelity.SIXDOF, scenario.air, scenario.airframe)
-        self.nlp = _nlp(self.plant, self.horizon, "exact", False, MAX_ITER)
+        self.nlp = interface_nlp(self.plant, self.horizon, "exact", False, MAX_ITER)
         self.air = scenario.air.parameter_vector()
         self.bounds = self.nlp.bounds(scenario)
         self.state = start_state(self.plant, scenario)

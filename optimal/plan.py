@@ -12,7 +12,7 @@ that one is solved, its optimum is flown here as one start more, before the cold
 simple flights (:func:`soarbench.optimal.guesses.candidate_guesses`, :func:`soarbench.optimal.guesses.pick_starts`),
 so it
 can only raise the reference above the one solved without it. A flight waits for the solve it
-starts from (:func:`_levels`), so the result does not depend on how many jobs run or on a run being resumed.
+starts from (:func:`solve_waves`), so the result does not depend on how many jobs run or on a run being resumed.
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def shipped_key(task: ReferenceTask) -> ShippedKey:
                       task.reference, reference_version(task.reference), MODEL_VERSION)
 
 
-def _commands_fit(a: Scenario, b: Scenario) -> bool:
+def commands_fit(a: Scenario, b: Scenario) -> bool:
     """Whether ``b``'s command sequence can fly ``a``: the same airframe, horizon and episode limits."""
     return (a.airframe, a.horizon, a.min_altitude, a.min_airspeed, a.max_airspeed) == (
         b.airframe, b.horizon, b.min_altitude, b.min_airspeed, b.max_airspeed)
@@ -120,7 +120,7 @@ def neighbour_distance(a: Scenario, b: Scenario) -> float | None:
     """
     if is_clairvoyant(a) or is_clairvoyant(b):
         return None
-    if a.air.structure() != b.air.structure() or not _commands_fit(a, b):
+    if a.air.structure() != b.air.structure() or not commands_fit(a, b):
         return None
     sa, sb = a.start, b.start
     heading = math.remainder(sa.heading - sb.heading, 2 * math.pi)
@@ -152,17 +152,17 @@ def neighbours(tasks: Sequence[ReferenceTask]) -> dict[int, ReferenceTask]:
     return found
 
 
-def _flight(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:
+def flight_key(task: ReferenceTask, scenario: Scenario) -> tuple[str, int | None]:
     """(digest, seed) of ``scenario`` flown as ``task`` flies: the seed only matters with turbulence."""
     return scenario.digest(), task.air_seed if is_clairvoyant(scenario) else None
 
 
-def _mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], list[tuple[ReferenceTask, ReferenceTask]]]:  # noqa: E501
+def mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], list[tuple[ReferenceTask, ReferenceTask]]]:  # noqa: E501
     """(tasks to solve first, [(task, its mirror image's task solved first)]): one of each mirror pair waits."""
-    interface = {_flight(t, t.scenario): t for t in todo if t.reference == INTERFACE}
+    interface = {flight_key(t, t.scenario): t for t in todo if t.reference == INTERFACE}
     first, mirrors, solved_first = [], [], set()
     for task in todo:
-        partner = interface.get(_flight(task, task.scenario.mirrored())) if task.reference == INTERFACE else None
+        partner = interface.get(flight_key(task, task.scenario.mirrored())) if task.reference == INTERFACE else None
         if partner is not None and id(partner) in solved_first:
             mirrors.append((task, partner))
         else:
@@ -171,10 +171,10 @@ def _mirror_waves(todo: Sequence[ReferenceTask]) -> tuple[list[ReferenceTask], l
     return first, mirrors
 
 
-def _levels(todo: Sequence[ReferenceTask], nearest: dict[int, ReferenceTask]) -> list[list[ReferenceTask]]:
+def solve_waves(todo: Sequence[ReferenceTask], nearest: dict[int, ReferenceTask]) -> list[list[ReferenceTask]]:
     """``todo`` in waves: a task comes one wave after the task it starts from (its mirror image's, else
     its neighbour's, when that one is in ``todo``); every dependency is earlier in the plan."""
-    first, mirrors = _mirror_waves(todo)
+    first, mirrors = mirror_waves(todo)
     depends = {id(task): partner for task, partner in mirrors}
     waiting = {id(task) for task in todo}
     for task in first:

@@ -40,7 +40,7 @@ from soarbench.optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, ref
 from soarbench.optimal.plan import ReferenceTask
 from soarbench.optimal.result import ReferenceResult
 from soarbench.optimal.shipped import result_of
-from soarbench.optimal.solve import _parallel_nodes, mirror_result, solve_interface
+from soarbench.optimal.solve import mirror_result, parallel_nodes, solve_interface
 from soarbench.scenarios import Scenario
 
 REPLAY_BUDGET_S = 60.0  # s per decision of the replaying controller (it only looks up a list)
@@ -82,7 +82,10 @@ def _record(task: ReferenceTask, target: tuple[str, int, str], status: str, mess
         metrics_version=metrics_version or {})
 
 
-def _solver_metrics(result: ReferenceResult) -> dict[str, float]:
+def solver_metrics(result: ReferenceResult) -> dict[str, float]:
+    """A reference solve's numbers for its records' metrics: the NLP's energy gain and its discrepancy from
+    the re-simulated flight (J/kg; NaN where there is none), solve time (s), IPOPT iterations, starts tried
+    and starts converged."""
     def number(value: float | None) -> float:
         return math.nan if value is None else float(value)
 
@@ -108,7 +111,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
     if result is None:
         result, warmed = solve_interface(flight, task.starts, task.warm_name, task.warm_commands, task.openmp,
                                          search_budget=task.search_budget)
-    solver = _solver_metrics(result)
+    solver = solver_metrics(result)
     records = []
     for target in task.targets:
         suite, seed, name = target
@@ -119,7 +122,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
                                           "sixdof", REPLAY_BUDGET_S), controller=ReplayCommands(result.commands))
         note = f"IPOPT {result.ipopt_status}; re-simulated {result.energy_gain_J_per_kg:.3f} J/kg"
         note += "".join(f"; {n}" for n in result.notes if n.startswith(("shipped", "global search")))
-        note += _iterate_note(result)
+        note += iterate_note(result)
         if mirrored:
             note += "; the mirror image's optimum, mirrored (y -> -y) and flown, not solved again"
         if warmed:
@@ -133,7 +136,7 @@ def _interface_records(task: ReferenceTask, flight: Scenario, result: ReferenceR
     return records
 
 
-def _iterate_note(result: ReferenceResult) -> str:
+def iterate_note(result: ReferenceResult) -> str:
     """'; best flown iterate: ...' where the reference is one of IPOPT's iterates (through turbulence always;
     in smooth air where IPOPT stopped short or passed a better flight), else ''."""
     return "".join(f"; {n}" for n in result.notes if n.startswith("best flown iterate"))
@@ -157,14 +160,14 @@ def _beside(result: ReferenceResult) -> str:
     return f" beside {others} simple flight{'s' if others > 1 else ''}, the best from {best}"
 
 
-def _airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
-                      ) -> list[EpisodeRecord]:
+def airframe_records(task: ReferenceTask, flight: Scenario, result: ReferenceResult | None = None,
+                     ) -> list[EpisodeRecord]:
     """The records of an airframe solve (``result``; solved here when None)."""
     from soarbench.optimal.airframe import airframe_optimal
 
     if result is None:  # no global search here: --starts 0 (the interface's quick way) is one start
-        result = airframe_optimal(flight, max(task.starts, 1), openmp=_parallel_nodes(flight, task.openmp))
-    solver = _solver_metrics(result)
+        result = airframe_optimal(flight, max(task.starts, 1), openmp=parallel_nodes(flight, task.openmp))
+    solver = solver_metrics(result)
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, _failure_message(result), solver, {}, None)
                 for target in task.targets]
@@ -211,7 +214,7 @@ def _circling_records(task: ReferenceTask, flight: Scenario) -> list[EpisodeReco
 
 
 _SOLVERS: dict[str, Callable[[ReferenceTask, Scenario], list[EpisodeRecord]]] = {
-    INTERFACE: _interface_records, AIRFRAME: _airframe_records, CIRCLING: _circling_records,
+    INTERFACE: _interface_records, AIRFRAME: airframe_records, CIRCLING: _circling_records,
 }
 
 
@@ -222,12 +225,12 @@ def solve_task(task: ReferenceTask) -> list[EpisodeRecord]:
     ``task.progress`` iterations (:func:`soarbench.optimal._compile.reporting`), each line naming the task: in a worker
     of ``-j N`` too, whose output is the command's."""
     flight = task.scenario.with_seed(task.air_seed)
-    with _reported(task, task.progress):
+    with solve_reporting(task, task.progress):
         return _SOLVERS[task.reference](task, flight)
 
 
 @contextlib.contextmanager
-def _reported(task: ReferenceTask, every: int) -> Iterator[None]:
+def solve_reporting(task: ReferenceTask, every: int) -> Iterator[None]:
     """Around ``task``'s solve: its estimate first, then IPOPT's progress every ``every`` iterations, each line
     prefixed with the reference and scenario (nothing where ``every`` is 0, or for steady circling)."""
     if not every or task.reference == CIRCLING:
@@ -248,6 +251,6 @@ def from_shipped(task: ReferenceTask, entry: dict) -> list[EpisodeRecord]:
     tried = {"starts_tried": float(entry["starts_tried"]), "starts_converged": float(entry["starts_converged"])}
     if not result.ok:
         return [_record(task, target, Status.SOLVER_FAILURE, f"{entry['how']} (shipped reference)",
-                        {**_solver_metrics(result), **tried}, {}, None) for target in task.targets]
-    records = (_interface_records if task.reference == INTERFACE else _airframe_records)(task, flight, result)
+                        {**solver_metrics(result), **tried}, {}, None) for target in task.targets]
+    records = (_interface_records if task.reference == INTERFACE else airframe_records)(task, flight, result)
     return [dataclasses.replace(r, metrics={**r.metrics, **tried}) for r in records]

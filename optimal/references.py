@@ -27,7 +27,15 @@ from soarbench.optimal.estimate import estimate
 from soarbench.optimal.improve import Improvement, improve_airframe_references, improve_interface_references
 from soarbench.optimal.interface import is_clairvoyant
 from soarbench.optimal.names import AIRFRAME, CIRCLING, FIDELITY, INTERFACE, REFERENCES, reference_version
-from soarbench.optimal.plan import ReferenceTask, _flight, _levels, neighbour_distance, neighbours, plan, shipped_key
+from soarbench.optimal.plan import (
+    ReferenceTask,
+    flight_key,
+    neighbour_distance,
+    neighbours,
+    plan,
+    shipped_key,
+    solve_waves,
+)
 from soarbench.optimal.records import REPLAY_BUDGET_S, ReplayCommands, from_shipped, solve_task
 from soarbench.optimal.shipped import SHIPPED_FILE, RefusedReference, load_entries
 from soarbench.optimal.solve import (
@@ -136,7 +144,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     # then flies the mirror's optimum mirrored or starts from the neighbour's (_warm_started)
     nearest = neighbours(tasks)
     try:
-        for level in _levels(todo, nearest):
+        for level in solve_waves(todo, nearest):
             keys = store.keys()
             mine = []
             for task in level:
@@ -244,7 +252,7 @@ def _warm_started(store, keys, task: ReferenceTask, neighbour: ReferenceTask | N
     if task.reference != INTERFACE:
         return task
     version = reference_version(INTERFACE)
-    digest, seed = _flight(task, task.scenario.mirrored())
+    digest, seed = flight_key(task, task.scenario.mirrored())
     if digest != task.scenario.digest():
         key = next((k for k in keys if k.scenario_digest == digest and k.controller == INTERFACE
                     and k.controller_version == version and (seed is None or k.seed == seed)), None)

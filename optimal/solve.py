@@ -88,14 +88,14 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     (:func:`soarbench.optimal.interface.interface_optimal`), in air without turbulence. Returns (the result, whether a
     start was such a known optimum)."""
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)
-    parallel = _parallel_nodes(flight, openmp)
+    parallel = parallel_nodes(flight, openmp)
     found = global_search(flight, search_budget) if search_budget > 0 else []
     survivors = [r for r in found if r.survived]
     best_search = max(survivors, key=lambda r: r.energy_gain_J_per_kg) if survivors else None
-    chosen = [_flown_guess(flight, best_search.commands, f"search-{best_search.family}")] if best_search else []
+    chosen = [flown_guess(flight, best_search.commands, f"search-{best_search.family}")] if best_search else []
     known = False
     if warm_commands:
-        chosen.append(_flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}"))
+        chosen.append(flown_guess(flight, np.array(warm_commands, dtype=float).T, f"warm-{warm_name}"))
         known = True
     elif is_clairvoyant(flight) and (starts > 0 or not chosen):
         # through turbulence: first the same flight's optimum in its mean air (continuation), then the
@@ -105,7 +105,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
         # the search's flight is polished alone, as --starts says
         calm = mean_air_optimum(flight, openmp=openmp)
         if calm is not None:
-            chosen.append(_flown_guess(flight, calm, "mean-air-optimum"))
+            chosen.append(flown_guess(flight, calm, "mean-air-optimum"))
             known = True
             starts -= 1  # in place of one simple flight
     # a warm start only adds to the cold multi-start: solved up from w_max = 2 with warm starts alone,
@@ -119,7 +119,7 @@ def solve_interface(flight: Scenario, starts: int, warm_name: str = "",
     return dataclasses.replace(result, notes=(*result.notes, note)), known
 
 
-def _parallel_nodes(flight: Scenario, openmp: bool) -> bool:
+def parallel_nodes(flight: Scenario, openmp: bool) -> bool:
     """``openmp`` for a flight without turbulence, for the interface and the airframe NLPs alike; through
     turbulence the nodes stay serial: parallel nodes were measured on a thermal's NLP only, and each
     seed's NLP would need its own -fopenmp build (~2 min each for paper-t6's interface NLP)."""
@@ -161,7 +161,7 @@ def mirror_result(flight: Scenario, mirror_commands: np.ndarray, energy: float) 
                            model_version=model_version(plant, "interface: the mirror image's optimum"))
 
 
-def _flown_guess(flight: Scenario, commands: np.ndarray, label: str):
+def flown_guess(flight: Scenario, commands: np.ndarray, label: str):
     """A start for the interface NLP: ``commands`` (2, >= N) flown through the 6-DOF plant of ``flight``."""
     plant_commands = commands[:, : flight.steps]
     plant = make_plant(Fidelity.SIXDOF, flight.air, flight.airframe)

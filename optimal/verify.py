@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from soarbench.optimal.names import AIRFRAME, INTERFACE
-from soarbench.optimal.plan import _levels, _mirror_waves, neighbours, plan, shipped_key
-from soarbench.optimal.records import _reported
+from soarbench.optimal.plan import mirror_waves, neighbours, plan, shipped_key, solve_waves
+from soarbench.optimal.records import solve_reporting
 from soarbench.optimal.result import ReferenceResult
 from soarbench.optimal.shipped import SHIPPED_FILE, load_entries, verify_tolerance
-from soarbench.optimal.solve import SEARCH_BUDGET, _parallel_nodes, mirror_result, solve_interface
+from soarbench.optimal.solve import SEARCH_BUDGET, mirror_result, parallel_nodes, solve_interface
 from soarbench.scenarios import Scenario
 
 
@@ -52,11 +52,11 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
     done = []
     tasks = [t for t in plan(entries, [r for r in references if r in (INTERFACE, AIRFRAME)], starts)
              if shipped_key(t) in file_entries]
-    _, mirrors = _mirror_waves(tasks)
+    _, mirrors = mirror_waves(tasks)
     partner_of = {id(task): partner for task, partner in mirrors}
     nearest = neighbours(tasks)
     fresh_results: dict[int, ReferenceResult] = {}
-    for task in [task for level in _levels(tasks, nearest) for task in level]:
+    for task in [task for level in solve_waves(tasks, nearest) for task in level]:
         entry = file_entries[shipped_key(task)]
         flight = task.scenario.with_seed(task.air_seed)
         # the mirror image and warm start of a fresh solve, as run_references does
@@ -67,17 +67,17 @@ def verify_shipped(entries: Sequence[tuple[str, Scenario, Sequence[int]]], refer
         if result is None and task.reference == INTERFACE:
             neighbour = nearest.get(id(task))
             warm = fresh_results.get(id(neighbour))
-            shown = dataclasses.replace(task, openmp=_parallel_nodes(flight, openmp),
+            shown = dataclasses.replace(task, openmp=parallel_nodes(flight, openmp),
                                         warm_commands=warm.commands if warm is not None and warm.ok else ())
-            with _reported(shown, progress):
+            with solve_reporting(shown, progress):
                 if warm is not None and warm.ok:
                     result, _ = solve_interface(flight, starts, neighbour.targets[0][2], warm.commands, openmp,
                                                 search_budget=search_budget)
                 else:
                     result, _ = solve_interface(flight, starts, openmp=openmp, search_budget=search_budget)
         if result is None:
-            with _reported(dataclasses.replace(task, openmp=_parallel_nodes(flight, openmp)), progress):
-                result = airframe_optimal(flight, starts, openmp=_parallel_nodes(flight, openmp))
+            with solve_reporting(dataclasses.replace(task, openmp=parallel_nodes(flight, openmp)), progress):
+                result = airframe_optimal(flight, starts, openmp=parallel_nodes(flight, openmp))
         fresh_results[id(task)] = result
         fresh, kept = result.energy_gain_J_per_kg, entry["energy_gain_J_per_kg"]
         seed = entry["seed"]

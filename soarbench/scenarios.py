@@ -25,7 +25,17 @@ from typing import Any
 
 from soarbench.atmosphere.base import Air, AirComponent
 from soarbench.model.airframe import DEFAULT_AIRFRAME, MODEL_VERSION, Airframe
-from soarbench.scenario_checks import _air, _airframe, _check_keys, _construct, _number, _show, _string, _table, _Where
+from soarbench.scenario_checks import (
+    Where,
+    air_from_data,
+    airframe_from_data,
+    check_keys,
+    checked_number,
+    checked_string,
+    checked_table,
+    construct_checked,
+    show_value,
+)
 
 
 @dataclass(frozen=True)
@@ -210,38 +220,38 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     Raises:
         SuiteError: one line naming the scenario and the field, for any unknown key or bad value.
     """
-    where = _Where(None, "scenario")
+    where = Where(None, "scenario")
     if not isinstance(data, Mapping):
-        raise where.error(f"must be a mapping, got {_show(data)}")
+        raise where.error(f"must be a mapping, got {show_value(data)}")
     name = data.get("name")
     if not isinstance(name, str):
-        raise where.error(f"name must be a string, got {_show(name)}")
-    where = _Where(None, f"scenario {name!r}")
-    _check_keys(data, _DICT_KEYS, where)
+        raise where.error(f"name must be a string, got {show_value(name)}")
+    where = Where(None, f"scenario {name!r}")
+    check_keys(data, _DICT_KEYS, where)
     kwargs: dict[str, Any] = {"name": name}
     if "air" in data:
-        kwargs["air"] = _air(data["air"], where, from_file=False)
+        kwargs["air"] = air_from_data(data["air"], where, from_file=False)
     if "start" in data:
-        start = _table(data["start"], where, "start")
-        _check_keys(start, _START_FIELDS, where, "start")
+        start = checked_table(data["start"], where, "start")
+        check_keys(start, _START_FIELDS, where, "start")
         for key, value in start.items():
-            _number(value, where, f"start.{key}", "")
-        kwargs["start"] = _construct(StartState, dict(start), where)
+            checked_number(value, where, f"start.{key}", "")
+        kwargs["start"] = construct_checked(StartState, dict(start), where)
     for key in ("horizon", "min_altitude", "min_airspeed", "max_airspeed"):
         if key in data:
-            kwargs[key] = _number(data[key], where, key, "", keep_int=True)
+            kwargs[key] = checked_number(data[key], where, key, "", keep_int=True)
     if "airframe" in data:
-        kwargs["airframe"] = _airframe(data["airframe"], where, from_file=False)
+        kwargs["airframe"] = airframe_from_data(data["airframe"], where, from_file=False)
     if "seed" in data:
         seed = data["seed"]
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise where.error(f"seed must be a non-negative integer, got {_show(seed)}")
+            raise where.error(f"seed must be a non-negative integer, got {show_value(seed)}")
         kwargs["seed"] = seed
     if "tags" in data:
         tags = data["tags"]
         if not isinstance(tags, list | tuple) or not all(isinstance(t, str) for t in tags):
-            raise where.error(f"tags must be a list of strings, got {_show(tags)}")
+            raise where.error(f"tags must be a list of strings, got {show_value(tags)}")
         kwargs["tags"] = tuple(tags)
     if "description" in data:
-        kwargs["description"] = _string(data["description"], where, "description")
-    return _construct(Scenario, kwargs, where)
+        kwargs["description"] = checked_string(data["description"], where, "description")
+    return construct_checked(Scenario, kwargs, where)

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from soarbench.scenario_checks import SuiteError, _seed_list, _show, _Where
+from soarbench.scenario_checks import SuiteError, Where, checked_seed_list, show_value
 from soarbench.scenarios import Scenario
 
 
@@ -70,10 +70,10 @@ class Suite:
         for entry in self.entries:
             if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], Scenario)):
                 raise SuiteError(f"suite {self.name!r}: each entry must be (scenario, seeds), "
-                                 f"got {_show(entry)}")
+                                 f"got {show_value(entry)}")
             scenario, seeds = entry
-            where = _Where(None, f"suite {self.name!r}: scenario {scenario.name!r}")
-            seeds = _seed_list(list(seeds) if isinstance(seeds, Sequence) else seeds, where, "seeds")
+            where = Where(None, f"suite {self.name!r}: scenario {scenario.name!r}")
+            seeds = checked_seed_list(list(seeds) if isinstance(seeds, Sequence) else seeds, where, "seeds")
             if scenario.name in seen:
                 raise SuiteError(f"suite {self.name!r}: duplicate scenario name {scenario.name!r}")
             seen.add(scenario.name)

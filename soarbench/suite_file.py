@@ -93,18 +93,18 @@ from soarbench.atmosphere.base import Air
 from soarbench.model.airframe import Airframe
 from soarbench.scenario_checks import (
     MAX_SEEDS,
-    _air,
-    _airframe,
-    _check_keys,
-    _construct,
-    _name,
-    _number,
-    _physical,
-    _seed_list,
-    _show,
-    _string,
-    _table,
-    _Where,
+    Where,
+    air_from_data,
+    airframe_from_data,
+    check_keys,
+    checked_name,
+    checked_number,
+    checked_physical,
+    checked_seed_list,
+    checked_string,
+    checked_table,
+    construct_checked,
+    show_value,
 )
 from soarbench.scenarios import Scenario, StartState
 from soarbench.suite import SubSuite, Suite, SuiteEntry
@@ -121,7 +121,7 @@ _START_KEYS = {"x": "x", "y": "y", "h": "h", "airspeed": "airspeed", "heading_de
 MAX_HORIZON = 86_400.0  # s: one day
 
 
-def _parse_fields(table: Mapping[str, Any], where: _Where) -> dict[str, Any]:
+def _parse_fields(table: Mapping[str, Any], where: Where) -> dict[str, Any]:
     """Check and convert one scenario table (or the defaults) key by key; returns converted values.
 
     ``n_seeds = N`` arrives as ``seeds = (0, ..., N - 1)``; a key without a parser (refused by the
@@ -136,57 +136,57 @@ def _parse_fields(table: Mapping[str, Any], where: _Where) -> dict[str, Any]:
     return out
 
 
-def _tags(value: object, where: _Where, key: str) -> tuple[str, ...]:
+def _tags(value: object, where: Where, key: str) -> tuple[str, ...]:
     if not isinstance(value, list):
-        raise where.error(f"tags must be a list of names, got {_show(value)}")
+        raise where.error(f"tags must be a list of names, got {show_value(value)}")
     for i, tag in enumerate(value):
-        _name(tag, where, f"tags[{i}]")
+        checked_name(tag, where, f"tags[{i}]")
     return tuple(dict.fromkeys(value))
 
 
-def _horizon(value: object, where: _Where, key: str) -> float:
-    seconds = _number(value, where, key, "s", low=1.0, high=MAX_HORIZON)
+def _horizon(value: object, where: Where, key: str) -> float:
+    seconds = checked_number(value, where, key, "s", low=1.0, high=MAX_HORIZON)
     if seconds != int(seconds):
-        raise where.error(f"horizon must be a whole number of seconds, got {_show(value)}")
+        raise where.error(f"horizon must be a whole number of seconds, got {show_value(value)}")
     return seconds
 
 
-def _n_seeds(value: object, where: _Where, key: str) -> tuple[int, ...]:
+def _n_seeds(value: object, where: Where, key: str) -> tuple[int, ...]:
     if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_SEEDS:
-        raise where.error(f"n_seeds must be an integer in [1, {MAX_SEEDS}], got {_show(value)}")
+        raise where.error(f"n_seeds must be an integer in [1, {MAX_SEEDS}], got {show_value(value)}")
     return tuple(range(value))
 
 
-def _in_physical_range(value: object, where: _Where, key: str) -> float:
-    return _physical(value, where, key, ranges.SCENARIO[key])
+def _in_physical_range(value: object, where: Where, key: str) -> float:
+    return checked_physical(value, where, key, ranges.SCENARIO[key])
 
 
-def _heading(value: object, where: _Where, key: str) -> float:
-    return _number(value, where, key, "deg", low=-360.0, high=360.0)
+def _heading(value: object, where: Where, key: str) -> float:
+    return checked_number(value, where, key, "deg", low=-360.0, high=360.0)
 
 
-def _attitude(value: object, where: _Where, key: str) -> float:
-    return _number(value, where, key, "deg", low=-89.0, high=89.0)
+def _attitude(value: object, where: Where, key: str) -> float:
+    return checked_number(value, where, key, "deg", low=-89.0, high=89.0)
 
 
-def _file_air(value: object, where: _Where, key: str) -> Air:
-    return _air(value, where, from_file=True)
+def _file_air(value: object, where: Where, key: str) -> Air:
+    return air_from_data(value, where, from_file=True)
 
 
-def _file_airframe(value: object, where: _Where, key: str) -> Airframe:
-    return _airframe(value, where, from_file=True)
+def _file_airframe(value: object, where: Where, key: str) -> Airframe:
+    return airframe_from_data(value, where, from_file=True)
 
 
 # how each key of a scenario table (or the defaults) is checked and converted
-_FIELD_PARSERS: dict[str, Callable[[Any, _Where, str], Any]] = {
-    "name": _name, "description": _string, "sub_suite": _name, "tags": _tags,
+_FIELD_PARSERS: dict[str, Callable[[Any, Where, str], Any]] = {
+    "name": checked_name, "description": checked_string, "sub_suite": checked_name, "tags": _tags,
     **dict.fromkeys(("x", "y", "h", "airspeed", "min_altitude", "min_airspeed", "max_airspeed"), _in_physical_range),
     "heading_deg": _heading, "roll_deg": _attitude, "pitch_deg": _attitude, "horizon": _horizon,
-    "seeds": _seed_list, "n_seeds": _n_seeds, "air": _file_air, "airframe": _file_airframe,
+    "seeds": checked_seed_list, "n_seeds": _n_seeds, "air": _file_air, "airframe": _file_airframe,
 }
 
 
-def _scenario_entry(defaults: Mapping[str, Any], own: dict[str, Any], where: _Where,
+def _scenario_entry(defaults: Mapping[str, Any], own: dict[str, Any], where: Where,
                     declared: Mapping[str, str]) -> tuple[SuiteEntry, str]:
     merged = {**defaults, **own}
     start = StartState()
@@ -218,7 +218,7 @@ def _scenario_entry(defaults: Mapping[str, Any], own: dict[str, Any], where: _Wh
         known = ", ".join(declared) or "none; declare them in [suite.sub_suites]"
         raise where.error(f"sub_suite must be one of the sub-suites declared in [suite.sub_suites] "
                           f"({known}), got {sub_suite!r}")
-    scenario = _construct(Scenario, kwargs, where)
+    scenario = construct_checked(Scenario, kwargs, where)
     return SuiteEntry(scenario, merged.get("seeds", (0,))), sub_suite  # Suite sets seed = seeds[0]
 
 
@@ -229,7 +229,7 @@ MAX_SUITE_BYTES = 1_000_000  # a suite file is at most 1 MB (the paper suite is 
 MAX_TOML_DEPTH = 16  # parts of one dotted key / [table.header], and nesting of arrays and inline tables
 
 
-def _check_toml_depth(text: str, where: _Where) -> None:
+def _check_toml_depth(text: str, where: Where) -> None:
     """Refuse, before parsing, a key of more than MAX_TOML_DEPTH parts or values nested deeper.
 
     The standard library's TOML parser is quadratic in the parts of a dotted key (100,000 parts in
@@ -295,31 +295,31 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
     Raises:
         SuiteError: one line, for any problem (syntax, unknown key, bad value, duplicate name).
     """
-    where = _Where(source, "")
+    where = Where(source, "")
     document = _toml_document(text, where)
-    _check_keys(document, _TOP_KEYS, where)
+    check_keys(document, _TOP_KEYS, where)
     if "suite" not in document:
         raise where.error('[suite] table is missing (it needs at least name = "...")')
-    suite_table = _table(document["suite"], where, "suite")
-    _check_keys(suite_table, _SUITE_KEYS, where, "suite")
+    suite_table = checked_table(document["suite"], where, "suite")
+    check_keys(suite_table, _SUITE_KEYS, where, "suite")
     if "name" not in suite_table:
         raise where.error("suite.name is missing")
-    name = _name(suite_table["name"], where, "suite.name")
-    description = _string(suite_table.get("description", ""), where, "suite.description")
+    name = checked_name(suite_table["name"], where, "suite.name")
+    description = checked_string(suite_table.get("description", ""), where, "suite.description")
 
     declared: dict[str, str] = {}
     if "sub_suites" in suite_table:
-        for key, value in _table(suite_table["sub_suites"], where, "suite.sub_suites").items():
-            _name(key, where, "suite.sub_suites key")
+        for key, value in checked_table(suite_table["sub_suites"], where, "suite.sub_suites").items():
+            checked_name(key, where, "suite.sub_suites key")
             if key == name:
                 raise where.error(f"suite.sub_suites.{key} must differ from the suite's own name")
-            declared[key] = _string(value, where, f"suite.sub_suites.{key}")
+            declared[key] = checked_string(value, where, f"suite.sub_suites.{key}")
 
     defaults: dict[str, Any] = {}
     if "defaults" in suite_table:
-        table = _table(suite_table["defaults"], where, "suite.defaults")
+        table = checked_table(suite_table["defaults"], where, "suite.defaults")
         defaults_where = where.within("suite.defaults")
-        _check_keys(table, _DEFAULT_KEYS, defaults_where)
+        check_keys(table, _DEFAULT_KEYS, defaults_where)
         defaults = _parse_fields(table, defaults_where)
 
     entries, members = _scenario_entries(document.get("scenario"), defaults, declared, where)
@@ -331,7 +331,7 @@ def parse_suite(text: str | bytes, source: str = "<string>") -> Suite:
                  source=source)
 
 
-def _toml_document(text: str | bytes, where: _Where) -> dict[str, Any]:
+def _toml_document(text: str | bytes, where: Where) -> dict[str, Any]:
     """The TOML document of a suite file's text: UTF-8, at most MAX_SUITE_BYTES characters, nested at most
     MAX_TOML_DEPTH deep, valid TOML; else a SuiteError."""
     if isinstance(text, bytes):
@@ -351,26 +351,26 @@ def _toml_document(text: str | bytes, where: _Where) -> dict[str, Any]:
 
 
 def _scenario_entries(scenarios: object, defaults: Mapping[str, Any], declared: Mapping[str, str],
-                      where: _Where) -> tuple[list[SuiteEntry], dict[str, list[str]]]:
+                      where: Where) -> tuple[list[SuiteEntry], dict[str, list[str]]]:
     """(the entries of the ``[[scenario]]`` tables, in file order; each declared sub-suite's scenario names)."""
     if scenarios is None or scenarios == []:
         raise where.error("needs at least one [[scenario]] table")
     if not isinstance(scenarios, list):
-        raise where.error(f"scenario must be an array of tables ([[scenario]]), got {_show(scenarios)}")
+        raise where.error(f"scenario must be an array of tables ([[scenario]]), got {show_value(scenarios)}")
     entries: list[SuiteEntry] = []
     members: dict[str, list[str]] = {sub: [] for sub in declared}
     seen: dict[str, int] = {}
     for index, item in enumerate(scenarios, start=1):
-        table = _table(item, where, f"scenario #{index}")  # e.g. scenario = [1, 2]
+        table = checked_table(item, where, f"scenario #{index}")  # e.g. scenario = [1, 2]
         scope = where.within(f"scenario #{index}")
         if "name" not in table:
             raise scope.error("name is missing")
-        scenario_name = _name(table["name"], scope, "name")
+        scenario_name = checked_name(table["name"], scope, "name")
         scope = where.within(f"scenario {scenario_name!r}")
         if scenario_name in seen:
             raise scope.error(f"name is a duplicate: scenario #{seen[scenario_name]} has the same name")
         seen[scenario_name] = index
-        _check_keys(table, _SCENARIO_KEYS, scope)
+        check_keys(table, _SCENARIO_KEYS, scope)
         own = _parse_fields(table, scope)
         # n_seeds arrives as seeds: a scenario's seeds or n_seeds replaces the defaults' either
         entry, sub_suite = _scenario_entry(defaults, own, scope, declared)

@@ -161,7 +161,7 @@ def export_seed(run_dir: str | Path, seed: int, out_dir: str | Path) -> Path:
     """Convert seed ``seed`` of the ``soarbench train sb3`` run in ``run_dir`` into ``out_dir/seed_<seed>.*``
     (module docstring); returns the manifest's path."""
     from soarbench.baselines.td3.circling import record_circling_side
-    from soarbench.baselines.td3.train import _curve_summary
+    from soarbench.baselines.td3.train import curve_summary
     from soarbench.env import TORQUE_SCALE
     from soarbench.sb3 import STOP_BAND, STOP_WINDOW, load_model
     from soarbench.scenarios import Scenario
@@ -203,7 +203,7 @@ def export_seed(run_dir: str | Path, seed: int, out_dir: str | Path) -> Path:
         "export_check": {"grid": f"tau {CHECK_TAU[0]:g}..{CHECK_TAU[-1]:g} m/s ({len(CHECK_TAU)}) x w "
                                  f"{CHECK_W[0]:g}..{CHECK_W[-1]:g} m/s ({len(CHECK_W)})",
                          "max_abs_action_difference_from_predict": difference},
-        "training_curve": _curve_summary([{**e, "counted": True} for e in episodes], [], STOP_WINDOW),
+        "training_curve": curve_summary([{**e, "counted": True} for e in episodes], [], STOP_WINDOW),
     }
     stem = out / f"seed_{seed}"
     save_network(module, spec, stem, kind, manifest)

@@ -297,8 +297,8 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -
             writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in columns})
 
 
-def _curve_summary(episodes: list[dict[str, Any]], evals: list[dict[str, Any]],
-                   window: int) -> dict[str, Any]:
+def curve_summary(episodes: list[dict[str, Any]], evals: list[dict[str, Any]],
+                  window: int) -> dict[str, Any]:
     """A compact training curve for the manifest: MA40 every 10 counted episodes, every evaluation."""
     counted = [e["return_J_per_kg"] for e in episodes if e["counted"]]
     ma = moving_average(counted, window)
@@ -387,7 +387,7 @@ def train_seed(seed: int, config: TrainingConfig, out_dir: str | Path,
                 "final_eval_return": final_eval,
                 "torch": torch.__version__, "stable_baselines3": _sb3_version(),
             },
-            "training_curve": _curve_summary(episodes, evals, config.stop_window),
+            "training_curve": curve_summary(episodes, evals, config.stop_window),
         }
         save_network(actor, spec, stem, "td3-actor", manifest)
         record_circling_side(stem)  # the side strategy symmetry feeds it (soarbench.baselines.td3.circling)
@@ -513,5 +513,5 @@ def train_td3(seeds: Sequence[int] = (0, 1, 2, 3, 4), fidelity: str = "sixdof", 
 
 __all__ = [
     "DEFAULT_OUT", "LogLinearSchedule", "ProgressUpdate", "SeedResult", "TrainingConfig", "TrainingSummary",
-    "finished_seed", "moving_average", "plateau_reached", "train_seed", "train_td3",
+    "curve_summary", "finished_seed", "moving_average", "plateau_reached", "train_seed", "train_td3",
 ]

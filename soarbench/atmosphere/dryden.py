@@ -213,8 +213,11 @@ def dryden_scales(altitude: float, w20: float) -> DrydenScales:
     return DrydenScales(sigma_uv, sigma_uv, sigma_w, length_uv, length_uv, altitude)
 
 
-def _clipped_factor(altitude: Symbolic) -> Symbolic:
-    """0.177 + 0.000823 h (h in ft), h smoothly clipped to 10 ... 1000 ft (CasADi or numpy)."""
+def clipped_altitude_factor(altitude: Symbolic) -> Symbolic:
+    """0.177 + 0.000823 h (h in ft), h smoothly clipped to 10 ... 1000 ft (CasADi or numpy).
+
+    The low-altitude factor of MIL-F-8785C: sigma_u = sigma_w / factor^0.4, L_u = h / factor^1.2
+    (module docstring); ``altitude`` in m."""
     width = _ALTITUDE_CORNER / FOOT
     if isinstance(altitude, (ca.SX, ca.MX, ca.DM)):
         # smooth_clip's operations, each square written (a - b)(b - a) subtracted: CasADi writes x*x as a
@@ -229,7 +232,7 @@ def _clipped_factor(altitude: Symbolic) -> Symbolic:
     return 0.177 + 0.000823 * height_ft
 
 
-# the smallest _clipped_factor (h clipped at 10 ft; the rounded corner reaches a little below)
+# the smallest clipped_altitude_factor (h clipped at 10 ft; the rounded corner reaches a little below)
 _FACTOR_MIN = 0.177 + 0.000823 * 9.9
 
 
@@ -262,13 +265,13 @@ def _tip_ratio(ratio: Symbolic, factor: Symbolic, tip_factor: Symbolic, referenc
     return ratio * series
 
 
-def _energy_fraction(x: np.ndarray) -> np.ndarray:
+def spectrum_energy_fraction(x: np.ndarray) -> np.ndarray:
     """Fraction of integral(E) below normalised wavenumber x = L k (closed form of x^4 / (1 + x^2)^3)."""
     return (2 * np.arctan(x) - 2 * x * (5 * x**2 + 3) / (3 * (1 + x**2) ** 2)) / math.pi
 
 
 def _energy_density(x: np.ndarray) -> np.ndarray:
-    """d(_energy_fraction)/dx: (16 / (3 pi)) x^4 / (1 + x^2)^3."""
+    """d(spectrum_energy_fraction)/dx: (16 / (3 pi)) x^4 / (1 + x^2)^3."""
     return 16.0 / (3.0 * math.pi) * x**4 / (1 + x**2) ** 3
 
 
@@ -349,7 +352,7 @@ def _draw_layout(scales: DrydenScales, n_modes: int, rng: np.random.Generator) -
         # one factor on every amplitude makes the space-mean square of the components in use, summed,
         # exactly count * sigma^2 * F(pi L): the variance below MAX_WAVENUMBER
         kept = amplitude[:, None] * polarisation[groups][:, used]
-        target = kept.shape[1] * sigma**2 * float(_energy_fraction(np.array(MAX_WAVENUMBER * length)))
+        target = kept.shape[1] * sigma**2 * float(spectrum_energy_fraction(np.array(MAX_WAVENUMBER * length)))
         amplitude = amplitude * math.sqrt(target / (0.5 * np.sum(kept**2)))
         fields.append((polarisation, amplitude, phases))
     order = np.lexsort((harmonics, groups))  # group order: the evaluation runs each group's harmonics in turn
@@ -617,7 +620,7 @@ class DrydenTurbulence(AirComponent):
 
     def sigmas_at(self, altitude: float | np.ndarray) -> np.ndarray:
         """(sigma_u, sigma_v, sigma_w) in m/s that the field has at ``altitude`` (m), shape (N, 3)."""
-        ratio = (_reference_factor(self) / _clipped_factor(np.atleast_1d(altitude))) ** 0.4
+        ratio = (_reference_factor(self) / clipped_altitude_factor(np.atleast_1d(altitude))) ** 0.4
         scales = self.scales
         return np.stack((scales.sigma_u * ratio, scales.sigma_v * ratio,
                          np.full_like(ratio, scales.sigma_w)), axis=1)
@@ -720,7 +723,7 @@ class DrydenTurbulence(AirComponent):
     def wind(self, params: Symbolic, position: Symbolic, t: Symbolic) -> Symbolic:
         table, north, east, up, reference_factor = self._unpack(params, position, t)
         sums = _mode_sums(table, north, east, up, int(self.n_modes), ca.cos, ca.sin)
-        ratio = (reference_factor / _clipped_factor(up)) ** 0.4
+        ratio = (reference_factor / clipped_altitude_factor(up)) ** 0.4
         return ca.vertcat(ratio * sums["horizontal"][0], ratio * sums["horizontal"][1], sums["vertical"])
 
     def wind_span(self, params: Symbolic, position: Symbolic, offset: Symbolic, t: Symbolic,
@@ -738,12 +741,12 @@ class DrydenTurbulence(AirComponent):
         bound = max_offset * MAX_WAVENUMBER * BIN_RATIO ** (min(DIRECTIONS, n) - n)  # |kappa_g e_g . d| <= it
         centre_sums, difference_sums, tips = _span_function(n, _taylor_terms(bound))(
             table, ca.vertcat(north, east, up), offset)
-        factor = _clipped_factor(up)
+        factor = clipped_altitude_factor(up)
         ratio = (reference_factor / factor) ** 0.4
         centre = ca.vertcat(ratio * centre_sums[0], ratio * centre_sums[1], centre_sums[2])
         terms = _factor_ratio_terms(max_offset)
-        left_ratio = _tip_ratio(ratio, factor, _clipped_factor(up - offset[2]), reference_factor, terms)
-        right_ratio = _tip_ratio(ratio, factor, _clipped_factor(up + offset[2]), reference_factor, terms)
+        left_ratio = _tip_ratio(ratio, factor, clipped_altitude_factor(up - offset[2]), reference_factor, terms)
+        right_ratio = _tip_ratio(ratio, factor, clipped_altitude_factor(up + offset[2]), reference_factor, terms)
         mean, half = (right_ratio + left_ratio) / 2, (right_ratio - left_ratio) / 2
         difference = ca.vertcat(mean * difference_sums[0] + half * tips[0],
                                 mean * difference_sums[1] + half * tips[1], difference_sums[2])
@@ -757,7 +760,7 @@ class DrydenTurbulence(AirComponent):
         the gradient from the modes' own (one called Function), not by differentiating the wind's expression."""
         table, north, east, up, reference_factor = self._unpack(params, position, t)
         centre_sums, gradient = _gradient_function(int(self.n_modes))(table, ca.vertcat(north, east, up))
-        factor = _clipped_factor(up)
+        factor = clipped_altitude_factor(up)
         ratio = (reference_factor / factor) ** 0.4
         # d ratio / dh = -0.4 ratio f'(h) / f(h): from the ratio, not a second pow
         ratio_rate = -0.4 * ratio * ca.jacobian(factor, up) / factor
@@ -791,7 +794,7 @@ class DrydenTurbulence(AirComponent):
             east = points[chunk, 1] - drift_east * t[chunk]
             up = points[chunk, 2]
             sums = _mode_sums(table, north, east, up, int(self.n_modes), np.cos, np.sin)
-            ratio = (reference_factor / _clipped_factor(up)) ** 0.4
+            ratio = (reference_factor / clipped_altitude_factor(up)) ** 0.4
             gusts[chunk, 0] = ratio * sums["horizontal"][0]
             gusts[chunk, 1] = ratio * sums["horizontal"][1]
             gusts[chunk, 2] = sums["vertical"]
@@ -799,5 +802,5 @@ class DrydenTurbulence(AirComponent):
 
 
 def _reference_factor(turbulence: DrydenTurbulence) -> float:
-    """_clipped_factor at the reference altitude, as a float (a parameter of the expression)."""
-    return float(_clipped_factor(np.asarray(float(turbulence.reference_altitude))))
+    """clipped_altitude_factor at the reference altitude, as a float (a parameter of the expression)."""
+    return float(clipped_altitude_factor(np.asarray(float(turbulence.reference_altitude))))

@@ -292,7 +292,9 @@ class ScoreSet:
     references_present: bool
 
 
-def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[PairKey, float]:
+def energies_by_pair(records: Sequence[EpisodeRecord], name: str) -> dict[PairKey, float]:
+    """:func:`pair_key` -> the scored energy gain (J/kg, :func:`scored_energy_gain`) of controller ``name``'s
+    flown records with a finite one: E_ref or E_opt of S for the reference controllers."""
     energies: dict[PairKey, float] = {}
     for record in records:
         if record.controller != name or not is_flown(record):
@@ -308,8 +310,8 @@ def _reference_energies(records: Sequence[EpisodeRecord], name: str) -> dict[Pai
 def normalised_scores(records: Sequence[EpisodeRecord]) -> ScoreSet:
     """S = (E - E_ref) / (E_opt - E_ref) for every flown record (module docstring)."""
     reference, optimal = cast(str, score_roles()["E_ref"]), cast(str, score_roles()["E_opt"])
-    e_ref = _reference_energies(records, reference)
-    e_opt = _reference_energies(records, optimal)
+    e_ref = energies_by_pair(records, reference)
+    e_opt = energies_by_pair(records, optimal)
     scores: dict[int, float] = {}
     counts: dict[tuple[str, str, str], int] = defaultdict(int)
     totals: dict[tuple[str, str], int] = defaultdict(int)
@@ -421,7 +423,7 @@ def start_of(scenario: dict) -> tuple[float, float]:
 def regrets(records: Sequence[EpisodeRecord]) -> dict[int, float]:
     """Regret E_opt - E (J/kg) of every flown record with a flown ``optimal-interface`` record on the
     same scenario digest, seed and fidelity; keyed by the record's position in ``records``."""
-    e_opt = _reference_energies(records, cast(str, score_roles()["E_opt"]))
+    e_opt = energies_by_pair(records, cast(str, score_roles()["E_opt"]))
     out: dict[int, float] = {}
     for index, record in enumerate(records):
         energy = scored_energy_gain(record)

@@ -38,8 +38,8 @@ def _why_no_score(context: Context, indices: Sequence[int]) -> str:
              if an.is_flown(records[i]) and math.isfinite(an.scored_energy_gain(records[i]))]
     if not flown:
         return f"no flown episode ({len(indices)} controller errors or solver failures)"
-    e_ref = an._reference_energies(records, an.REFERENCE_CONTROLLER)
-    e_opt = an._reference_energies(records, an.OPTIMAL_CONTROLLER)
+    e_ref = an.energies_by_pair(records, an.REFERENCE_CONTROLLER)
+    e_opt = an.energies_by_pair(records, an.OPTIMAL_CONTROLLER)
     reasons: dict[str, int] = defaultdict(int)
     for record in flown:
         key = an.pair_key(record)

@@ -108,7 +108,7 @@ def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
     import soarbench.optimal.airframe as airframe
     import soarbench.optimal.solve as solve
     from soarbench.atmosphere import DrydenTurbulence
-    from soarbench.optimal.records import _airframe_records
+    from soarbench.optimal.records import airframe_records
     from soarbench.optimal.references import AIRFRAME, INTERFACE, ReferenceTask
 
     asked = []
@@ -129,5 +129,5 @@ def test_through_turbulence_the_nodes_stay_serial(monkeypatch, reference):
                 solve.solve_interface(flight, 1, openmp=True, search_budget=0)  # the NLP's choice only
             else:
                 task = ReferenceTask(flight, AIRFRAME, 0, (("s", 0, flight.name),), openmp=True)
-                _airframe_records(task, flight)
+                airframe_records(task, flight)
     assert asked == [("calm", True), ("gusty", False)]

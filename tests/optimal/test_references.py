@@ -356,14 +356,14 @@ def test_a_solved_reference_is_re_solved_from_a_neighbour_s_better_optimum_flown
 def test_a_reference_below_its_airframe_reference_is_re_solved_from_that_path_tracked(tmp_path, short_airframe):
     """No controller flew SHORT, but its airframe reference gains more than its (weak) interface reference:
     the 6-DOF flying the airframe's path is the start."""
-    from soarbench.optimal.records import _airframe_records
+    from soarbench.optimal.records import airframe_records
     from soarbench.optimal.references import improve_interface_references, reference_version
 
     weak = run_episode(EpisodeTask("t", SHORT, INTERFACE, 0, "sixdof", 60.0),
                        controller=ReplayCommands([(0.0, 0.0)] * int(SHORT.horizon)))
     weak = dataclasses.replace(weak, controller_version=reference_version(INTERFACE))
     (task,) = plan([("t", SHORT, [0])], [AIRFRAME])
-    path = _airframe_records(task, SHORT, short_airframe)
+    path = airframe_records(task, SHORT, short_airframe)
     with ResultStore(tmp_path / "r.sqlite") as store:
         store.write([weak, *path])
         tried = improve_interface_references(store)
@@ -382,13 +382,13 @@ def test_an_airframe_failure_is_re_solved_from_its_interface_reference_s_flight(
     so the failure stays stored as it was, never replaced by an unconverged number, and the attempt is
     reported (after None). Where such a re-solve converges above the stored estimate it replaces it: the
     paper suite's --improve re-solved 12 airframe estimates that way (docs/references.md)."""
-    from soarbench.optimal.records import _airframe_records, _interface_records
+    from soarbench.optimal.records import _interface_records, airframe_records
     from soarbench.optimal.references import improve_airframe_references
 
     (interface_task,) = plan([("t", SHORT, [0])], [INTERFACE])
     (airframe_task,) = plan([("t", SHORT, [0])], [AIRFRAME])
     interface = _interface_records(interface_task, SHORT, short_interface)
-    (solved,) = _airframe_records(airframe_task, SHORT, short_airframe)
+    (solved,) = airframe_records(airframe_task, SHORT, short_airframe)
     failed = dataclasses.replace(solved, status=Status.SOLVER_FAILURE, end_reason=None, trajectory={},
                                  metrics={}, message="solver_failure (IPOPT: Maximum_Iterations_Exceeded)")
     with ResultStore(tmp_path / "r.sqlite") as store:
@@ -451,12 +451,12 @@ def test_an_interrupted_solve_stores_nothing_instead_of_a_solver_failure(tmp_pat
         def __getattr__(self, name):
             return getattr(self.nlp, name)
 
-    real = interface._nlp
+    real = interface.interface_nlp
 
     def interrupted(*args, **kwargs):
         return InterruptedNLP(real(*args, **kwargs))
 
-    monkeypatch.setattr(interface, "_nlp", interrupted)
+    monkeypatch.setattr(interface, "interface_nlp", interrupted)
     with ResultStore(tmp_path / "r.sqlite") as store:
         with pytest.raises(Exception, match="NonIpopt_Exception_Thrown"):
             run_references([("t", SHORT, [0])], store, [INTERFACE], starts=1)
@@ -481,7 +481,8 @@ def test_cold_starts_alternate_turn_directions_in_the_order_given():
 
 
 def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same_structure():
-    from soarbench.optimal.references import _levels, neighbour_distance, neighbours
+    from soarbench.optimal.plan import solve_waves
+    from soarbench.optimal.references import neighbour_distance, neighbours
 
     def bell(name: str, w_max: float, x: float = -40.0) -> Scenario:
         return dataclasses.replace(SHORT, name=name, air=Air((BellThermal(w_max=w_max, radius=50.0),)),
@@ -495,18 +496,19 @@ def test_each_interface_solve_starts_from_the_nearest_earlier_flight_of_the_same
     assert nearest == {"w8": "w4", "w4.5": "w4", "w4-far": "w4"}  # "two": another air structure, no neighbour
     assert neighbour_distance(flights[0], flights[2]) is None
     assert neighbour_distance(flights[0], flights[3]) == pytest.approx(0.5 / 4.5)  # w_max 4 vs 4.5, relative
-    waves = [[t.scenario.name for t in wave if t.reference == INTERFACE] for wave in _levels(tasks, neighbours(tasks))]
+    waves = [[t.scenario.name for t in wave if t.reference == INTERFACE]
+             for wave in solve_waves(tasks, neighbours(tasks))]
     assert waves == [["w4", "two"], ["w8", "w4.5", "w4-far"]]
     # a flight already stored is no wave's dependency: its neighbours start at once
     later = [t for t in tasks if t.scenario.name != "w4"]
-    assert [len(wave) for wave in _levels(later, neighbours(tasks))] == [len(later)]
+    assert [len(wave) for wave in solve_waves(later, neighbours(tasks))] == [len(later)]
     # through turbulence each seed is its own problem (it starts from its mean air's optimum): no
     # neighbour, so all seeds are solved in one wave
     gusty = dataclasses.replace(flights[0], name="gusty", air=Air((*flights[0].air.components,
                                                                   DrydenTurbulence(intensity="light"))))
     seeds = plan([("s", gusty, [0, 1, 2])], [INTERFACE])
     assert neighbours(seeds) == {} and neighbour_distance(gusty.with_seed(1), gusty.with_seed(0)) is None
-    assert [len(wave) for wave in _levels(seeds, neighbours(seeds))] == [3]
+    assert [len(wave) for wave in solve_waves(seeds, neighbours(seeds))] == [3]
 
 
 @pytest.mark.xdist_group("short-references")
@@ -626,7 +628,7 @@ def _failure(flight):
 def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
     import soarbench.optimal.airframe as airframe
     from soarbench.optimal.plan import ReferenceTask
-    from soarbench.optimal.records import _airframe_records
+    from soarbench.optimal.records import airframe_records
 
     asked = []
 
@@ -637,7 +639,7 @@ def test_starts_0_gives_the_airframe_reference_one_start(monkeypatch):
     monkeypatch.setattr(airframe, "airframe_optimal", solver)
     task = ReferenceTask(SHORT, AIRFRAME, 0, (("s", 0, SHORT.name),), starts=0)
     with pytest.raises(KeyboardInterrupt):
-        _airframe_records(task, SHORT)
+        airframe_records(task, SHORT)
     assert asked == [1]  # the airframe NLP has no global search to polish: one simple flight
 
 
