@@ -96,3 +96,33 @@ def test_every_shipped_seed_flies_by_name_and_the_unsuffixed_name_is_the_selecte
     chosen = make_controller(name)
     assert chosen.version == agents[summary["chosen_seed"]].version
     assert len(chosen.training_scenario_digests) == 4  # the training flight is one of Table 2's four starts
+
+
+@pytest.mark.parametrize("name", ["td3-general"])
+def test_the_general_agents_learnt_on_the_randomised_distribution_and_never_on_a_test_scenario(name):
+    from soarbench.baselines.td3 import general_training
+    from soarbench.baselines.td3.sb3_agents import TD3General
+    from soarbench.controllers import available_controllers, expand_population, make_controller
+    from soarbench.suites import list_suites, load_suite
+
+    cls = {"td3-general": TD3General}[name]
+    assert available_controllers()[name] == f"soarbench.baselines.td3.sb3_agents:{cls.__name__}"
+    assert expand_population([f"{name}@all"]) == [f"{name}@{seed}" for seed in range(5)]
+    training = [s.digest() for s in load_suite(str(general_training.TRAINING_FILE)).scenarios]
+    tested = {s.digest() for suite in list_suites() for s in load_suite(suite).scenarios}
+    agents = [make_controller(f"{name}@{seed}") for seed in range(5)]
+    assert len({a.version for a in agents}) == 5
+    for seed, agent in enumerate(agents):
+        manifest = agent.actor.manifest
+        assert manifest["kind"] == cls.actor_kind and manifest["training"]["seed"] == seed
+        assert manifest["training"]["training_scenario_digests"] == training
+        assert set(agent.training_scenario_digests) == set(training) and not tested & set(training)
+    summary = json.loads((cls.policy_dir / "summary.json").read_text())
+    means = summary["selection"]["means_J_per_kg"]
+    assert summary["chosen_seed"] == int(min(means, key=lambda s: (-means[s], int(s))))
+    chosen = make_controller(name)
+    assert chosen.version == agents[summary["chosen_seed"]].version
+    # selected on Table 2's four starts: those four are in-sample for the chosen agent, the general suite is not
+    paper_t2 = {s.digest() for s in load_suite("paper-t2").scenarios}
+    assert paper_t2 <= set(chosen.training_scenario_digests)
+    assert not {s.digest() for s in load_suite("general").scenarios} & set(chosen.training_scenario_digests)
