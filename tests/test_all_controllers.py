@@ -13,7 +13,8 @@ from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.suites import load_suite
 
 EXPECTED = {"wings-level", "fixed-attitude", "fixed-attitude-tuned", "fixed-attitude-trained", "pilot-centring",
-            "ardusoar", "td3", "optimised-td3", "td3-symmetry", "td3-correction", "sac", "ppo", "td3-general"}
+            "ardusoar", "td3", "optimised-td3", "td3-symmetry", "td3-correction", "sac", "ppo", "td3-general",
+            "sac-general"}
 
 
 def test_the_baselines_are_registered():

@@ -98,14 +98,14 @@ def test_every_shipped_seed_flies_by_name_and_the_unsuffixed_name_is_the_selecte
     assert len(chosen.training_scenario_digests) == 4  # the training flight is one of Table 2's four starts
 
 
-@pytest.mark.parametrize("name", ["td3-general"])
+@pytest.mark.parametrize("name", ["td3-general", "sac-general"])
 def test_the_general_agents_learnt_on_the_randomised_distribution_and_never_on_a_test_scenario(name):
     from soarbench.baselines.td3 import general_training
-    from soarbench.baselines.td3.sb3_agents import TD3General
+    from soarbench.baselines.td3.sb3_agents import SACGeneral, TD3General
     from soarbench.controllers import available_controllers, expand_population, make_controller
     from soarbench.suites import list_suites, load_suite
 
-    cls = {"td3-general": TD3General}[name]
+    cls = {"td3-general": TD3General, "sac-general": SACGeneral}[name]
     assert available_controllers()[name] == f"soarbench.baselines.td3.sb3_agents:{cls.__name__}"
     assert expand_population([f"{name}@all"]) == [f"{name}@{seed}" for seed in range(5)]
     training = [s.digest() for s in load_suite(str(general_training.TRAINING_FILE)).scenarios]
