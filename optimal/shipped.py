@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "a2138850d517504c0afb2017b1c33bf27389a9737ee30ca25eb32dbf6e1b4ae5"
+SHIPPED_SHA256 = "230df7dab78db5e4a03d0394265f6e543db9b2482cb54504c892c294150a7abc"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
