@@ -40,7 +40,7 @@ bench: $(STAMP)
 # (hours on 2 cores: run it in the background; every step resumes where it stopped). Every training seed of
 # each trained agent flies too (POPULATIONS), so each finding is stated over all of them. The references are the
 # global search polished by IPOPT (--starts 0); --improve then re-solves any that a stored flight beats.
-POPULATIONS := td3@all,td3-symmetry@all,td3-correction@all,optimised-td3@all,sac@all,ppo@all
+POPULATIONS := td3@all,td3-symmetry@all,td3-correction@all,optimised-td3@all,sac@all,ppo@all,td3-general@all,sac-general@all
 paper: $(STAMP)
 	$(VENV)/bin/soarbench run --suite paper --controller all,$(POPULATIONS) --results results/paper -j 2
 	$(VENV)/bin/soarbench optimal --suite paper --max-seeds 5 --results results/paper -j 2 --shipped none --starts 0
