@@ -171,28 +171,24 @@ class ControllerNeedsExtra(ControllerNotFound):
 def everyday_controllers() -> list[str]:
     """What ``--controller all`` flies: every registered controller not marked ``expensive`` whose optional
     dependencies are installed (:func:`controllers_needing_extras` names the others)."""
-    return [name for name, factory in _installed_controllers().items() if not getattr(factory, "expensive", False)]
+    factories, _ = _loadable_controllers()
+    return [name for name, factory in factories.items() if not getattr(factory, "expensive", False)]
 
 
 def controllers_needing_extras() -> dict[str, str]:
     """Registered controllers that cannot load because an optional dependency is missing -> the one-line reason."""
-    reasons = {}
-    for name in available_controllers():
-        try:
-            controller_factory(name)
-        except ControllerNeedsExtra as error:
-            reasons[name] = str(missing_extra(error.module, name))
-    return reasons
+    return _loadable_controllers()[1]
 
 
-def _installed_controllers() -> dict[str, Any]:
-    factories = {}
+def _loadable_controllers() -> tuple[dict[str, Any], dict[str, str]]:
+    """(registered name -> its factory, for those that load; name -> the reason, for those an extra is missing for)."""
+    factories, reasons = {}, {}
     for name in available_controllers():
         try:
             factories[name] = controller_factory(name)
-        except ControllerNeedsExtra:
-            continue
-    return factories
+        except ControllerNeedsExtra as error:
+            reasons[name] = str(missing_extra(error.module, name))
+    return factories, reasons
 
 
 def _working_directory_importable() -> None:

@@ -361,11 +361,11 @@ def read_hyperparams(path: str | Path, algo: str) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"{label}: unknown {name} hyperparameter(s) {', '.join(map(repr, unknown))}; "
                          f"allowed: {', '.join(allowed)}")
-    if ("noise_type" in values) != ("noise_std" in values) or values.get("noise_type", "normal") != "normal" or not (
-            isinstance(values.get("noise_std", 0.1), (int, float)) and 0 < values.get("noise_std", 0.1) <= 1):
+    noise_type, noise_std = values.get("noise_type"), values.get("noise_std")
+    noise_valid = noise_type == "normal" and isinstance(noise_std, (int, float)) and 0 < noise_std <= 1
+    if any(key in values for key in _NOISE_KEYS) and not noise_valid:  # neither key, or both and valid
         raise ValueError(f"{label}: {name} action noise is noise_type: normal with noise_std in (0, 1] (action"
-                         f" units), both given; got noise_type {values.get('noise_type')!r},"
-                         f" noise_std {values.get('noise_std')!r}")
+                         f" units), both given; got noise_type {noise_type!r}, noise_std {noise_std!r}")
     if values.get("policy", "MlpPolicy") != "MlpPolicy":
         raise ValueError(f"{label}: {name}.policy must be 'MlpPolicy' (the policy soarbench loads), "
                          f"got {values['policy']!r}")
