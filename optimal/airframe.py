@@ -435,7 +435,8 @@ def resimulate_controls(scenario: Scenario, controls: np.ndarray, interval: floa
     states = flown_path(scenario, controls, interval)
     energy = _energy(states)
     finite = bool(np.all(np.isfinite(states)))
-    inside = bool(np.all(inside_limits(scenario, states[2, 1:], states[3, 1:], finite)))
+    # the point mass's flight-path limit too: the 3-DOF stops being a model of the glider where it does
+    inside = bool(np.all(inside_limits(scenario, states[2, 1:], states[3, 1:], finite, states[4, 1:])))
     times = np.arange(controls.shape[1] + 1) * interval
     trajectory = Trajectory.from_arrays(t=times, x=states[0], y=states[1], h=states[2], airspeed=states[3],
                                         energy=energy)

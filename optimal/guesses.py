@@ -39,7 +39,7 @@ import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere import Air, DrydenTurbulence, thermals_of
-from soarbench.flight import inside_limits
+from soarbench.flight import flight_path_of, inside_limits
 from soarbench.model.airframe import GRAVITY
 from soarbench.model.frames import body_to_ned
 from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant, initial_state
@@ -129,7 +129,8 @@ def rolled_guess(plant: Plant, scenario: Scenario, label: str, direction: int,
     energy = readings[READING_NAMES.index("energy")]
     airspeed = readings[READING_NAMES.index("airspeed")]
     finite = np.all(np.isfinite(states)) & np.isfinite(airspeed[1:])  # airspeed is a reading, not a state
-    feasible = bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed[1:], finite)))
+    feasible = bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed[1:], finite,
+                                         flight_path_of(plant, states[:, 1:]))))
     return Guess(label, direction, commands, states, energy, feasible)
 
 

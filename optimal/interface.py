@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere import Air, DrydenTurbulence
-from soarbench.flight import COMMAND_HIGH, COMMAND_LOW, inside_limits, limit_bounds
+from soarbench.flight import COMMAND_HIGH, COMMAND_LOW, flight_path_of, inside_limits, limit_bounds
 from soarbench.model.plant import READING_NAMES, Fidelity, Plant, make_plant, realisation_step
 from soarbench.optimal._compile import NLP_BUILD_NOTE, IterationWatch, compiled_nlpsol, openmp_maps, report
 from soarbench.optimal.guesses import Guess, candidate_guesses, pick_starts, start_state
@@ -311,10 +311,12 @@ def fly_commands(plant: Plant, scenario: Scenario, commands: np.ndarray) -> tupl
 
 def within_limits(plant: Plant, scenario: Scenario, states: np.ndarray, readings: np.ndarray) -> bool:
     """Whether the environment would let this flight run to the horizon: every state finite, nodes 1..N
-    inside the altitude and airspeed limits (:func:`soarbench.flight.inside_limits`) [P]."""
+    inside the altitude and airspeed limits and, in the point mass, its flight-path limit
+    (:func:`soarbench.flight.inside_limits`) [P]."""
     airspeed = readings[_AIRSPEED, 1:]
     finite = np.all(np.isfinite(states)) & np.isfinite(airspeed)  # airspeed is a reading, not a state
-    return bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed, finite)))
+    return bool(np.all(inside_limits(scenario, states[plant.index("h"), 1:], airspeed, finite,
+                                     flight_path_of(plant, states[:, 1:]))))
 
 
 def interface_optimal(scenario: Scenario, starts: int | Sequence[Guess] = 2, *,

@@ -95,6 +95,12 @@ def broken_limits(scenario: Scenario, altitude: Any, airspeed: Any, finite: Any 
             airspeed > scenario.max_airspeed, steep)
 
 
+def flight_path_of(plant: Plant, states: Any) -> Any:
+    """The flight-path angle (rad) row of ``states`` (a state, or states as columns) that
+    :func:`broken_limits` tests: the point mass's; None for the 6-DOF, which has no such limit."""
+    return states[plant.index("flight_path")] if plant.fidelity is Fidelity.POINTMASS else None
+
+
 def inside_limits(scenario: Scenario, altitude: Any, airspeed: Any, finite: Any = True,
                   flight_path: Any = None) -> np.ndarray:
     """Whether each glider or node breaks none of :func:`broken_limits` (same arguments; a boolean array)."""
@@ -115,7 +121,7 @@ def _end_reason(scenario: Scenario, plant: Plant, state: list[float], readings: 
     """:func:`end_reasons` of one glider, on its state and readings as Python floats (the same tests, in
     the same order, on the same float64 values: the same answer, without the arrays)."""
     finite = all(map(math.isfinite, state)) and all(map(math.isfinite, readings))
-    flight_path = state[plant.index("flight_path")] if plant.fidelity is Fidelity.POINTMASS else None
+    flight_path = flight_path_of(plant, state)
     broken = broken_limits(scenario, state[plant.index("h")], readings[_READING["airspeed"]], finite, flight_path)
     for reason, hit in zip(LIMIT_REASONS, broken, strict=True):  # a loop: half a generator's cost, per step
         if hit:
@@ -138,7 +144,7 @@ def end_reasons(scenario: Scenario, plant: Plant, state: np.ndarray, readings: n
     The first limit each glider breaks, in :func:`broken_limits`' order (:data:`LIMIT_REASONS`).
     """
     finite = np.all(np.isfinite(state), axis=0) & np.all(np.isfinite(readings), axis=0)
-    flight_path = state[plant.index("flight_path")] if plant.fidelity is Fidelity.POINTMASS else None
+    flight_path = flight_path_of(plant, state)
     broken = np.array(np.broadcast_arrays(*broken_limits(scenario, state[plant.index("h")],
                                                          readings[_READING["airspeed"]], finite, flight_path)))
     first = np.argmax(broken, axis=0).tolist()  # the first True of each column
