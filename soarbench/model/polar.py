@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import root
 
 from soarbench.atmosphere.base import Air
 from soarbench.model.airframe import AIR_DENSITY, DEFAULT_AIRFRAME, LADAC_WING_POINTS, Airframe
@@ -51,6 +50,8 @@ def _steady_6dof(plant: Plant, pitch: float, guess: np.ndarray) -> tuple[np.ndar
         dot = np.asarray(plant.derivative(full(z), [pitch, 0.0], air)).ravel()
         return dot[[iu, iw, plant.index("q")]]
 
+    from scipy.optimize import root  # here: importing scipy costs every controller host 0.35 s at start
+
     sol = root(residual, guess, method="hybr", options={"xtol": 1e-12})
     return full(sol.x), bool(sol.success) and np.max(np.abs(sol.fun)) < 1e-8
 
@@ -64,6 +65,8 @@ def _steady_3dof(plant: Plant, pitch: float, guess: np.ndarray) -> tuple[np.ndar
     def residual(z: np.ndarray) -> np.ndarray:
         dot = np.asarray(plant.derivative(full(z), [pitch, 0.0], air)).ravel()
         return dot[[3, 4]]
+
+    from scipy.optimize import root  # here: importing scipy costs every controller host 0.35 s at start
 
     sol = root(residual, guess, method="hybr", options={"xtol": 1e-12})
     return full(sol.x), bool(sol.success) and np.max(np.abs(sol.fun)) < 1e-8

@@ -179,3 +179,15 @@ def test_license_is_an_spdx_string():
     project = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())["project"]
     assert project["license"] == "MIT"
     json.dumps(project)  # plain data only
+
+
+def test_building_a_classic_controller_imports_neither_scipy_nor_torch():
+    # every controller host imports what its controller needs and no more: scipy (0.35 s here) and torch
+    # (1.4 s) would be paid at the start of every hosted run of a controller that never calls them
+    import subprocess
+    import sys
+
+    code = ("import sys; from soarbench.controllers import make_controller; make_controller('pilot-centring');"
+            " print(sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'torch'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
