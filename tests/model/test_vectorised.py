@@ -1,0 +1,172 @@
+"""The plant's step in vector lanes (soarbench.model.vectorised) against the scalar native step.
+
+Equal within 1e-12 relative per element and sub-step, where "relative" is to max(|scalar value|, 1e-2)
+in the state's own unit (m, m/s, rad, rad/s): values below 1 cm, 1 cm/s or 10 mrad are held to 1e-14
+absolute instead (their ulp-level differences come from larger terms they are sums of). A full hold of
+``substeps`` sub-steps is held to ``substeps`` times that. Exact operations are exact (the same bits);
+the differences come from libmvec's vector transcendentals (within 4 ulp) against libm's (within 1 ulp).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
+from soarbench.model import vectorised
+from soarbench.model.compiled import compile_function
+from soarbench.model.plant import initial_state, make_plant
+
+PER_SUBSTEP = 1e-12
+FLOOR = 1e-2
+AIRS = {
+    "bell": Air((BellThermal(),)),
+    "dryden": Air((DrydenTurbulence(intensity="moderate"),)),
+    "calm": Air(),
+}
+FIDELITIES = ("pointmass", "sixdof")
+
+available = vectorised.detect_target() is not None and vectorised.vector_step(make_plant("pointmass")) is not None
+needs_vector = pytest.mark.skipif(not available, reason="no vector step here (not x86-64 Linux, no gcc or libmvec)")
+
+
+def relative_error(got: np.ndarray, expected: np.ndarray) -> float:
+    return float(np.max(np.abs(got - expected) / np.maximum(np.abs(expected), FLOOR)))
+
+
+def near_trim(plant, air: Air, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` states scattered about the start state (positions over the thermal, attitudes and rates off
+    trim), commands inside the box, the air's numbers per glider."""
+    rng = np.random.default_rng(seed)
+    states = np.tile(initial_state(plant, air, -50.0, -50.0, 100.0, 8.0)[:, None], (1, n))
+    states[0:2] += rng.uniform(-100.0, 100.0, (2, n))
+    states[2] = rng.uniform(30.0, 300.0, n)
+    states[3:] += 0.1 * rng.standard_normal((plant.n_state - 3, n))
+    commands = np.vstack([rng.uniform(-0.17, 0.17, n), rng.uniform(-0.78, 0.78, n)])
+    air_params = np.tile(air.parameter_vector()[:, None], (1, n))
+    return states, commands, air_params
+
+
+def scalar_columns(function, states, commands, air_params) -> np.ndarray:
+    return np.column_stack([np.asarray(function(states[:, j], commands[:, j], air_params[:, j])).ravel()
+                            for j in range(states.shape[1])])
+
+
+@needs_vector
+@pytest.mark.parametrize("air_name", list(AIRS))
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_one_substep_equals_the_scalar_substep(fidelity, air_name):
+    air = AIRS[air_name]
+    plant = make_plant(fidelity, air)
+    vector = vectorised.compile_vector(plant.substep, 1)
+    scalar = compile_function(plant.substep)
+    states, commands, air_params = near_trim(plant, air, 203, seed=1)
+    got = np.asarray(vector.mapped(203)(states, commands, air_params))
+    expected = np.asarray(scalar.map(203)(states, commands, air_params))
+    assert np.isfinite(expected).all()
+    assert relative_error(got, expected) <= PER_SUBSTEP
+    # the exact operations are exact: most elements are the scalar's very bits
+    assert np.mean(got == expected) > 0.3
+
+
+@needs_vector
+@pytest.mark.parametrize("air_name", ["bell", "dryden"])
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_one_hold_equals_the_native_step(fidelity, air_name):
+    air = AIRS[air_name]
+    plant = make_plant(fidelity, air)
+    states, commands, air_params = near_trim(plant, air, 37, seed=2)
+    got = np.asarray(vectorised.batch_step(plant, 37, threads=1)(states, commands, air_params))
+    expected = scalar_columns(plant.native_step, states, commands, air_params)
+    assert relative_error(got, expected) <= plant.substeps * PER_SUBSTEP
+
+
+@needs_vector
+@pytest.mark.parametrize("air_name", ["bell", "dryden"])
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_a_hundred_chained_holds(fidelity, air_name):
+    """Along the scalar plant's 100-hold flights, each vector hold from the scalar's state is within the
+    hold's bound; in the bell thermal the vector plant's own chained flights stay within 1e-10 of the
+    scalar's (in turbulence the chained flights part faster: differences of an ulp grow with the gusts)."""
+    air = AIRS[air_name]
+    plant = make_plant(fidelity, air)
+    n = 12
+    rng = np.random.default_rng(3)
+    states = np.tile(initial_state(plant, air, -50.0, -50.0, 100.0, 8.0)[:, None], (1, n))
+    states[0:2] += rng.uniform(-60.0, 60.0, (2, n))
+    commands = np.vstack([rng.uniform(-0.05, 0.05, n), rng.uniform(-0.6, 0.6, n)])
+    air_params = np.tile(air.parameter_vector()[:, None], (1, n))
+    vector, scalar = vectorised.batch_step(plant, n, threads=1), plant.batch_step(n)
+    chained, reference = states, states
+    for _ in range(100):
+        one = np.asarray(vector(reference, commands, air_params))
+        chained = np.asarray(vector(chained, commands, air_params))
+        reference = np.asarray(scalar(reference, commands, air_params))
+        assert relative_error(one, reference) <= plant.substeps * PER_SUBSTEP
+    assert np.isfinite(reference).all()
+    if air_name == "bell":
+        assert relative_error(chained, reference) <= 1e-10
+
+
+@needs_vector
+def test_batches_of_any_size_and_gliders_independent_of_their_batch():
+    air = AIRS["bell"]
+    plant = make_plant("pointmass", air)
+    lanes = vectorised.vector_step(plant).lanes
+    n = 2 * lanes + 3  # not a multiple of the block
+    states, commands, air_params = near_trim(plant, air, n, seed=4)
+    together = np.asarray(vectorised.batch_step(plant, n, threads=1)(states, commands, air_params))
+    alone = np.column_stack([np.asarray(vectorised.batch_step(plant, 1)(states[:, j], commands[:, j],
+                                                                         air_params[:, j])).ravel()
+                             for j in range(n)])
+    assert together.tobytes() == alone.tobytes()
+    order = np.random.default_rng(5).permutation(n)
+    shuffled = np.asarray(vectorised.batch_step(plant, n, threads=1)(states[:, order], commands[:, order],
+                                                                      air_params[:, order]))
+    assert shuffled.tobytes() == together[:, order].tobytes()
+    threaded = np.asarray(vectorised.batch_step(plant, n, threads=2)(states, commands, air_params))
+    assert threaded.tobytes() == together.tobytes()
+    # a glider gone non-finite leaves its neighbours' numbers alone
+    broken = states.copy()
+    broken[:, 1] = np.nan
+    broken[3, 2] = np.inf
+    flown = np.asarray(vectorised.batch_step(plant, n, threads=1)(broken, commands, air_params))
+    assert not np.isfinite(flown[:, 1]).any()
+    assert flown[:, 3:].tobytes() == together[:, 3:].tobytes() and flown[:, 0].tobytes() == together[:, 0].tobytes()
+
+
+@needs_vector
+@pytest.mark.parametrize("name", [name for name in vectorised.PREFERENCE if vectorised.detect_target(name)])
+def test_every_instruction_set_this_cpu_runs(name):
+    air = AIRS["bell"]
+    for fidelity in FIDELITIES:
+        plant = make_plant(fidelity, air)
+        vector = vectorised.vector_step(plant, name)
+        assert vector is not None and vector.lanes == vectorised.TARGETS[name].lanes
+        states, commands, air_params = near_trim(plant, air, 11, seed=6)
+        got = np.asarray(vector.mapped(11)(states, commands, air_params))
+        expected = scalar_columns(plant.native_step, states, commands, air_params)
+        assert relative_error(got, expected) <= plant.substeps * PER_SUBSTEP
+
+
+def test_switched_off_or_unsupported_gives_none(monkeypatch):
+    plant = make_plant("pointmass")
+    monkeypatch.setenv(vectorised.DISABLE_VARIABLE, "0")
+    assert vectorised.batch_step(plant, 8) is None
+    monkeypatch.delenv(vectorised.DISABLE_VARIABLE)
+    monkeypatch.setattr(vectorised, "cpu_flags", lambda: frozenset())
+    assert vectorised.detect_target() is None and vectorised.batch_step(plant, 8) is None
+
+
+def test_operations_without_a_vector_form_are_refused():
+    import casadi as ca
+    x = ca.SX.sym("x", 2)
+    u, p = ca.SX.sym("u", 2), ca.SX.sym("p", 1)
+    function = ca.Function("f", [x, u, p], [ca.vertcat(ca.floor(x[0]), x[1])])
+    with pytest.raises(vectorised.Unsupported):
+        vectorised.source(function, 1, "f", vectorised.TARGETS["sse2"])
+
+
+def test_constants_are_written_exactly():
+    for value in (0.1, -1.0 / 3.0, 5e-324, 1.7976931348623157e308):
+        assert float.fromhex(vectorised._literal(value)) == value
