@@ -4,16 +4,26 @@ Baseline, measured in the same run: a plain per-glider Python loop calling the s
 Function one glider at a time through CasADi's virtual machine (no compilation, no batching) — the
 speed a user gets from the physics without soarbench's compiled, mapped Functions.
 
-Run: ``.venv/bin/python benchmarks/sim_speed.py [--quick] [--out FILE.json]``. Targets (issue 2, 2-core
-machine): batched point mass >= 500,000 sim s/s, batched 6-DOF >= 20,000 sim s/s, single 6-DOF env step
-<= 1 ms. ``--quick`` (about a minute) flies batches of 1, 64 and 512 for 5 holds; the full run (several
-minutes) 1 ... 4096 for 20 holds.
+Run: ``.venv/bin/python benchmarks/sim_speed.py [--quick] [--out FILE.json] [--numba-site DIR]``. Targets
+(issue 2, 2-core machine): batched point mass >= 500,000 sim s/s, batched 6-DOF >= 20,000 sim s/s, single
+6-DOF env step <= 1 ms; issue 32: in the bell thermal at N >= 512, point mass >= 200,000 and 6-DOF
+>= 60,000 sim s per CPU s. ``--quick`` (a few minutes) flies batches of 1, 64 and 512 for 5 holds; the full
+run 1 ... 4096 for 20 holds.
+
+Three batched steps, timed in turns within each size (so that a busy machine slows them alike): the scalar
+batch (``Plant.native_step`` mapped over the gliders, threaded: what ``Plant.batch_step`` was before
+issue 32), the vectorised step (:mod:`soarbench.model.vectorised`: one SIMD lane per glider, libmvec) and,
+for the point mass in the bell thermal, a numba reference of the same equations
+(``benchmarks/numba_plant.py``, checked against the plant before it is timed). ``Plant.batch_step``'s
+own figure is whichever of the first two it uses. numba is no dependency of soarbench: ``--numba-site``
+appends the site-packages of a throwaway environment that has it (the same Python) to ``sys.path``.
 
 Also measured: the vector environment's step per glider at N = 64 against the single env's step (N = 1):
 what the single step's Python costs. Every figure and the machine (``_machine.py``) go to
-``benchmarks/results/sim_speed.json``. Ratios to a numba reference of the same equations and to a
-libm-priced bound are printed and stored where the benchmark has them; it has neither yet, and the JSON
-says so (and whether numba is installed: it is no dependency of soarbench).
+``benchmarks/results/sim_speed.json``, with the vector step's largest relative difference per RK4 sub-step
+from the scalar sub-step (to max(|value|, 1e-2), over scattered states). Ratios to the numba reference
+are printed and stored where numba could be imported (the JSON says why not where it could not); there is
+no libm-priced bound yet, and the JSON says so.
 
 Two airs, flown in the same run so that their ratio holds on a busy machine: the paper's round thermal
 (the targets' case) and paper-t6's moderate Dryden turbulence, whose model v2 field varies in space
@@ -23,7 +33,6 @@ Two airs, flown in the same run so that their ratio holds on a busy machine: the
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -35,7 +44,9 @@ from _machine import Recording  # noqa: E402
 
 from soarbench.atmosphere import Air, BellThermal, DrydenTurbulence
 from soarbench.env import ThermalSoaringEnv, ThermalSoaringVectorEnv
-from soarbench.model.plant import initial_state, make_plant
+from soarbench.model import vectorised
+from soarbench.model.compiled import compile_function
+from soarbench.model.plant import _batched, initial_state, make_plant
 from soarbench.scenarios import Scenario, StartState
 
 AIRS = {"bell thermal": Air((BellThermal(),)), "Dryden moderate": Air((DrydenTurbulence(intensity="moderate"),))}
@@ -87,12 +98,55 @@ def vector_env_step_ms(fidelity: str, air: Air, n: int, steps: int = 50) -> tupl
     return wall / n, cpu / n
 
 
-def batched_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, float]:
-    plant = make_plant(fidelity, air)
-    step = plant.batch_step(n)
-    states0 = np.tile(initial_state(plant, air, -50.0, -50.0, 100.0, 8.0)[:, None], (1, n))
+def batch_inputs(plant, air: Air, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    states = np.tile(initial_state(plant, air, -50.0, -50.0, 100.0, 8.0)[:, None], (1, n))
     commands = np.tile([[-0.02], [0.5]], (1, n))
     params = np.tile(air.parameter_vector()[:, None], (1, n))
+    return states, commands, params
+
+
+def batched_runs(fidelity: str, n: int, holds: int, air: Air) -> dict:
+    """``run() -> (simulated s, wall s, CPU s)`` of each batched step there is here, by name: "scalar" (the
+    native step mapped over threads), "vectorised" (where it builds) and "numba" (the point mass in the
+    bell thermal, where numba imports)."""
+    plant = make_plant(fidelity, air)
+    states0, commands, params = batch_inputs(plant, air, n)
+    steps = {"scalar": _batched(plant.native_step, n)}
+    vector = vectorised.batch_step(plant, n)
+    if vector is not None:
+        steps["vectorised"] = vector
+    reference = checked_numba_plant_for(plant)
+    if reference is not None:
+        steps["numba"] = reference
+        reference(states0, commands, params)  # compiled before it is timed
+
+    def timed(step):
+        def run():
+            states = states0
+            wall, cpu = _clocks()
+            for _ in range(holds):
+                states = step(states, commands, params)
+            return n * holds, time.perf_counter() - wall, time.process_time() - cpu
+        return run
+
+    return {name: timed(step) for name, step in steps.items()}
+
+
+def best_rates(runs: dict, repeats: int = 3) -> dict[str, tuple[float, float]]:
+    """:func:`_best_rate` of each run, the runs taken in turns (one repeat of each, then the next)."""
+    results: dict[str, list] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            results[name].append(run())
+    return {name: (max(sim / wall for sim, wall, _ in got), max(sim / cpu for sim, _, cpu in got))
+            for name, got in results.items()}
+
+
+def batched_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, float]:
+    """``Plant.batch_step``'s rate: (sim s per wall s, per CPU s)."""
+    plant = make_plant(fidelity, air)
+    states0, commands, params = batch_inputs(plant, air, n)
+    step = plant.batch_step(n)
 
     def run():
         states = states0
@@ -102,6 +156,11 @@ def batched_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, fl
         return n * holds, time.perf_counter() - wall, time.process_time() - cpu
 
     return _best_rate(run)
+
+
+def batch_step_kind(fidelity: str, air: Air, n: int) -> str:
+    """Which batched step ``Plant.batch_step`` is: "vectorised" or "scalar"."""
+    return "vectorised" if make_plant(fidelity, air).batch_step(n).name().startswith("vector_") else "scalar"
 
 
 def loop_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, float]:
@@ -120,19 +179,156 @@ def loop_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, float
     return _best_rate(run, repeats=1)
 
 
-def numba_reference() -> dict:
-    """Whether a numba reference of the plant's equations exists here (it does not yet) and numba is installed."""
-    installed = importlib.util.find_spec("numba") is not None
-    return {"available": False, "numba_installed": installed,
-            "why": "benchmarks/ has no numba reference of the plant's equations yet"
-                   + ("" if installed else "; numba is not installed (no dependency of soarbench)")}
+_NUMBA: dict = {}
+
+
+def numba_plant_for(plant):
+    """The checked numba reference for ``plant`` (point mass, bell thermal), or None (none, or no numba)."""
+    if plant.fidelity.value != "pointmass" or plant.air_structure != (("bell_thermal", 6),):
+        return None
+    import numba_plant
+
+    if not numba_plant.available():
+        return None
+    if "plant" not in _NUMBA:
+        _NUMBA["plant"] = numba_plant.NumbaPlant(plant)
+    return _NUMBA["plant"]
+
+
+def checked_numba_plant_for(plant):
+    """:func:`numba_plant_for`, only once :func:`numba_reference` found it flies the plant's numbers."""
+    return numba_plant_for(plant) if _NUMBA.get("checked") else None
+
+
+def numba_reference(air: Air) -> dict:
+    """Whether the numba reference runs here; where it does, its check against ``Plant.native_step``."""
+    import numba_plant
+
+    installed = numba_plant.available()
+    if not installed:
+        return {"available": False, "numba_installed": False,
+                "why": "numba is not installed (no dependency of soarbench; see --numba-site)"}
+    plant = make_plant("pointmass", air)
+    check = numba_plant.check(numba_plant_for(plant), plant, air)
+    if check["one_hold_max_relative"] > 1e-11:
+        return {"available": False, "numba_installed": True, "check": check,
+                "why": "benchmarks/numba_plant.py does not fly the plant's numbers (see check)"}
+    _NUMBA["checked"] = True
+    return {"available": True, "numba_installed": True, "check": check,
+            "what": "benchmarks/numba_plant.py: the point mass in the bell thermal, njit (no fastmath), one"
+                    " glider after another, one thread; ratio = vectorised / numba sim s per CPU s at the"
+                    " largest N of the bell-thermal point mass"}
+
+
+def vector_check(air: Air, fidelity: str, n: int = 512) -> dict:
+    """The vector sub-step against the scalar one from ``n`` scattered states: the largest relative
+    difference per element (to max(|value|, 1e-2); and with no floor) and the share of equal bits."""
+    plant = make_plant(fidelity, air)
+    vector = vectorised.compile_vector(plant.substep, 1)
+    if vector is None:
+        return {"available": False}
+    rng = np.random.default_rng(1)
+    states, commands, params = batch_inputs(plant, air, n)
+    states[0:2] += rng.uniform(-100.0, 100.0, (2, n))
+    states[2] = rng.uniform(30.0, 300.0, n)
+    states[3:] += 0.1 * rng.standard_normal((plant.n_state - 3, n))
+    commands = np.vstack([rng.uniform(-0.17, 0.17, n), rng.uniform(-0.78, 0.78, n)])
+    got = np.asarray(vector.mapped(n)(states, commands, params))
+    expected = np.asarray(compile_function(plant.substep).map(n)(states, commands, params))
+    difference = np.abs(got - expected)
+    return {"available": True,
+            "max_relative_floor_1e-2": float(np.max(difference / np.maximum(np.abs(expected), 1e-2))),
+            "max_relative_no_floor": float(np.max(difference / np.maximum(np.abs(expected), 1e-300))),
+            "equal_bits_share": float(np.mean(got == expected)), "states": n}
+
+
+def record_vector_checks(figures: dict) -> None:
+    target = vectorised.detect_target() if vectorised.enabled() else None
+    figures["vectorised"] = {
+        "target": target.name if target else None, "lanes": target.lanes if target else None,
+        "flags": [*vectorised.BASE_FLAGS, *target.flags] if target else None,
+        "max_relative_error_per_substep": {label: {fidelity: vector_check(air, fidelity)
+                                                   for fidelity in ("sixdof", "pointmass")}
+                                           for label, air in AIRS.items()},
+    }
+    bell = AIRS["bell thermal"]
+    figures["batch_step_uses"] = {fidelity: batch_step_kind(fidelity, bell, 64) for fidelity in ("sixdof", "pointmass")}
+    print(f"vector step: {figures['vectorised']['target']} ({figures['vectorised']['lanes']} lanes);"
+          f" Plant.batch_step uses {figures['batch_step_uses']}; per sub-step, largest relative difference"
+          " from the scalar sub-step (floor 1e-2):")
+    for label, by_fidelity in figures["vectorised"]["max_relative_error_per_substep"].items():
+        for fidelity, check in by_fidelity.items():
+            if check["available"]:
+                print(f"  {fidelity:10s} {label:16s} {check['max_relative_floor_1e-2']:.2e}"
+                      f" ({check['equal_bits_share']:.0%} of the elements bit-equal)")
+    figures["numba_reference"] = numba_reference(bell)
+    print("numba reference:", figures["numba_reference"].get("check") or figures["numba_reference"]["why"])
+
+
+def record_env_steps(figures: dict) -> None:
+    print("\nsingle env step (ms, CPU), and the vector env's step per glider at N = 64:")
+    for fidelity in ("sixdof", "pointmass"):
+        for label, air in AIRS.items():
+            one, many = env_step_ms(fidelity, air), vector_env_step_ms(fidelity, air, 64)
+            for i, clock in enumerate(("wall", "cpu")):
+                figures[f"env_step_ms_{clock}"].setdefault(fidelity, {})[label] = one[i]
+                figures[f"vector_env_step_ms_per_glider_n64_{clock}"].setdefault(fidelity, {})[label] = many[i]
+                figures[f"n1_over_n64_per_glider_{clock}"].setdefault(fidelity, {})[label] = one[i] / many[i]
+            print(f"  {fidelity:10s} {label:16s} N = 1 {one[1]:7.3f} ms, N = 64 {many[1]:7.3f} ms per glider"
+                  f" (N=1 / N=64: {one[1] / many[1]:.2f}x; wall {one[0]:.3f} / {many[0]:.3f} ms)")
+
+
+_FIGURE_NAMES = {"scalar": "scalar_batched_sim_s_per_s", "vectorised": "vectorised_sim_s_per_s",
+                 "numba": "numba_sim_s_per_s"}
+
+
+def _put(figures: dict, key: str, label: str, fidelity: str, n: int, value: float) -> None:
+    figures[key].setdefault(label, {}).setdefault(fidelity, {})[str(n)] = value
+
+
+def record_batches(figures: dict, sizes: tuple[int, ...], holds: int) -> None:
+    for label, air in AIRS.items():
+        for fidelity in ("sixdof", "pointmass"):
+            baseline = loop_rate(fidelity, n=8, holds=holds, air=air)
+            for i, clock in enumerate(("wall", "cpu")):
+                figures[f"loop_baseline_sim_s_per_s_{clock}"].setdefault(label, {})[fidelity] = baseline[i]
+            print(f"\n{fidelity}, {label}: per-glider Python loop on CasADi's VM (baseline):"
+                  f" {baseline[1]:,.0f} sim s per CPU s; batched, sim s per CPU s (x: ratios; wall in brackets):")
+            print(f"  {'batch':>6s} {'scalar':>10s} {'x loop':>7s} {'vectorised':>11s} {'x scalar':>9s}"
+                  f" {'numba':>10s} {'x numba':>8s}   wall: scalar, vectorised")
+            kind = batch_step_kind(fidelity, air, 64)
+            for n in sizes:
+                rates = best_rates(batched_runs(fidelity, n, holds, air))
+                for name, rate in rates.items():
+                    for i, clock in enumerate(("wall", "cpu")):
+                        _put(figures, f"{_FIGURE_NAMES[name]}_{clock}", label, fidelity, n, rate[i])
+                own = rates.get(kind, rates["scalar"])  # Plant.batch_step's own figure
+                for i, clock in enumerate(("wall", "cpu")):
+                    _put(figures, f"batched_sim_s_per_s_{clock}", label, fidelity, n, own[i])
+                scalar, vector, numba = rates["scalar"], rates.get("vectorised"), rates.get("numba")
+                line = f"  {n:6d} {scalar[1]:10,.0f} {scalar[1] / baseline[1]:7.1f}"
+                if vector is not None:
+                    _put(figures, "vectorised_over_scalar_cpu", label, fidelity, n, vector[1] / scalar[1])
+                    line += f" {vector[1]:11,.0f} {vector[1] / scalar[1]:9.2f}"
+                else:
+                    line += f" {'-':>11s} {'-':>9s}"
+                if numba is not None and vector is not None:
+                    _put(figures, "vectorised_over_numba_cpu", label, fidelity, n, vector[1] / numba[1])
+                    line += f" {numba[1]:10,.0f} {vector[1] / numba[1]:8.2f}"
+                else:
+                    line += f" {'-':>10s} {'-':>8s}"
+                print(line + f"   {scalar[0]:,.0f}" + (f", {vector[0]:,.0f}" if vector is not None else ""))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="batches 1, 64, 512 for 5 holds (about a minute)")
+    parser.add_argument("--quick", action="store_true", help="batches 1, 64, 512 for 5 holds (a few minutes)")
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/sim_speed.json)")
+    parser.add_argument("--numba-site", default=None,
+                        help="a site-packages folder with numba for this Python, appended to sys.path")
     args = parser.parse_args()
+    if args.numba_site:
+        sys.path.append(str(Path(args.numba_site).resolve()))
     sizes = (1, 64, 512) if args.quick else (1, 16, 64, 256, 1024, 4096)
     holds = 5 if args.quick else 20
     with Recording("sim_speed", quick=args.quick, out=args.out) as recording:
@@ -142,39 +338,42 @@ def main() -> None:
                              " batch counts both cores); on a shared machine the CPU figures are the steadier")
         for clock in ("wall", "cpu"):
             for key in ("env_step_ms", "vector_env_step_ms_per_glider_n64", "n1_over_n64_per_glider",
-                        "loop_baseline_sim_s_per_s", "batched_sim_s_per_s"):
+                        "loop_baseline_sim_s_per_s", "batched_sim_s_per_s", *_FIGURE_NAMES.values()):
                 figures[f"{key}_{clock}"] = {}
-        print("single env step (ms, CPU), and the vector env's step per glider at N = 64:")
-        for fidelity in ("sixdof", "pointmass"):
-            for label, air in AIRS.items():
-                one, many = env_step_ms(fidelity, air), vector_env_step_ms(fidelity, air, 64)
-                for i, clock in enumerate(("wall", "cpu")):
-                    figures[f"env_step_ms_{clock}"].setdefault(fidelity, {})[label] = one[i]
-                    figures[f"vector_env_step_ms_per_glider_n64_{clock}"].setdefault(fidelity, {})[label] = many[i]
-                    figures[f"n1_over_n64_per_glider_{clock}"].setdefault(fidelity, {})[label] = one[i] / many[i]
-                print(f"  {fidelity:10s} {label:16s} N = 1 {one[1]:7.3f} ms, N = 64 {many[1]:7.3f} ms per glider"
-                      f" (N=1 / N=64: {one[1] / many[1]:.2f}x; wall {one[0]:.3f} / {many[0]:.3f} ms)")
-        for label, air in AIRS.items():
-            for fidelity in ("sixdof", "pointmass"):
-                baseline = loop_rate(fidelity, n=8, holds=holds, air=air)
-                for i, clock in enumerate(("wall", "cpu")):
-                    figures[f"loop_baseline_sim_s_per_s_{clock}"].setdefault(label, {})[fidelity] = baseline[i]
-                print(f"\n{fidelity}, {label}: per-glider Python loop on CasADi's VM (baseline):"
-                      f" {baseline[1]:,.0f} sim s per CPU s")
-                print(f"  {'batch':>6s} {'sim s / CPU s':>15s} {'x baseline':>11s} {'sim s / wall s':>15s}")
-                for n in sizes:
-                    rate = batched_rate(fidelity, n, holds, air)
-                    for i, clock in enumerate(("wall", "cpu")):
-                        figures[f"batched_sim_s_per_s_{clock}"].setdefault(label, {}).setdefault(
-                            fidelity, {})[str(n)] = rate[i]
-                    print(f"  {n:6d} {rate[1]:15,.0f} {rate[1] / baseline[1]:11.1f} {rate[0]:15,.0f}")
-        figures["numba_reference"] = numba_reference()
+        figures["vectorised_over_scalar_cpu"], figures["vectorised_over_numba_cpu"] = {}, {}
+        record_vector_checks(figures)
+        record_env_steps(figures)
+        record_batches(figures, sizes, holds)
+        reference = figures["numba_reference"]
+        ratios = figures["vectorised_over_numba_cpu"].get("bell thermal", {}).get("pointmass", {})
+        if reference["available"] and ratios:
+            largest = max(ratios, key=int)
+            reference["ratio"], reference["ratio_at_n"] = ratios[largest], int(largest)
+        figures["issue_32_targets_sim_s_per_cpu_s"] = issue_32_targets(figures, sizes)
         figures["libm_priced_bound"] = {"available": False,
                                         "why": "the benchmark does not count the plant's operations yet"}
         for name in ("numba_reference", "libm_priced_bound"):
             if not figures[name]["available"]:
                 print(f"no ratio to the {name.replace('_', ' ')}: {figures[name]['why']}")
+        for fidelity, check in figures["issue_32_targets_sim_s_per_cpu_s"].items():
+            print(f"issue 32, {fidelity} in the bell thermal at N >= 512: {check}")
     recording.save()
+
+
+ISSUE_32_TARGETS = {"pointmass": 200_000.0, "sixdof": 60_000.0}  # sim s per CPU s, bell thermal, N >= 512
+
+
+def issue_32_targets(figures: dict, sizes: tuple[int, ...]) -> dict:
+    """The vectorised step's slowest bell-thermal rate at N >= 512 against issue 32's target, per fidelity."""
+    out = {}
+    rates = figures["vectorised_sim_s_per_s_cpu"].get("bell thermal", {})
+    for fidelity, target in ISSUE_32_TARGETS.items():
+        measured = [rates.get(fidelity, {}).get(str(n)) for n in sizes if n >= 512]
+        measured = [rate for rate in measured if rate is not None]
+        worst = min(measured) if measured else None
+        out[fidelity] = {"target": target, "slowest_at_n_ge_512": worst,
+                         "met": worst is not None and worst >= target}
+    return out
 
 
 if __name__ == "__main__":
