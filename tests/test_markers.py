@@ -40,6 +40,7 @@ def test_not_slow_leaves_out_a_slow_module_and_the_single_slow_tests_only():
     every, fast = collected(executors), collected("-m", "not slow", executors)
     assert sorted(set(every) - set(fast)) == [
         f"{executors}::test_kill_9_then_rerun_gives_the_uninterrupted_rows",
+        f"{executors}::test_ray_matches_local",
         f"{executors}::test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored"]
 
 

@@ -67,13 +67,14 @@ def test_list_controllers_names_every_seed(tmp_path):
     assert {f"optimised-td3@{s}" for s in range(5)} <= set(listing)
 
 
-def test_all_combines_with_the_seeds_of_a_population(tmp_path):
+def test_all_combines_with_the_seeds_of_a_population():
+    # what --controller all,td3@all flies: every everyday controller where "all" stands, then each seed (in
+    # process: flying them is the test above, and building 19 controllers twice each took 40-100 s here)
+    from soarbench.api import _controller_specs
     from soarbench.controllers import everyday_controllers
 
-    (tmp_path / "suite.toml").write_text(SUITE)
-    run = soarbench("run", "--suite", "suite.toml", "--controller", "all,td3@all", "--results", "r",
-                    "--fidelity", "pointmass", cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
-    with ResultStore(tmp_path / "r") as store:
-        names = {r.controller for r in store.records()}
-    assert names == set(everyday_controllers()) | {f"td3@{s}" for s in range(5)}
+    notes: list[str] = []
+    specs = _controller_specs("all,td3@all", notes.append)
+    assert specs == everyday_controllers() + [f"td3@{s}" for s in range(5)]
+    assert _controller_specs("td3@all,all", notes.append) == [f"td3@{s}" for s in range(5)] + everyday_controllers()
+    assert notes == []  # every extra is installed here: nothing left out

@@ -49,6 +49,7 @@ def test_two_workers_match_one(serial_rows, tmp_path):
         assert _comparable(store) == serial_rows
 
 
+@pytest.mark.slow  # starts a local Ray cluster: ~30 s
 def test_ray_matches_local(serial_rows, tmp_path):
     pytest.importorskip("ray")
     with ResultStore(tmp_path / "r.sqlite") as store:
