@@ -10,12 +10,14 @@ Run: ``.venv/bin/python benchmarks/sim_speed.py [--quick] [--out FILE.json] [--n
 >= 60,000 sim s per CPU s. ``--quick`` (a few minutes) flies batches of 1, 64 and 512 for 5 holds; the full
 run 1 ... 4096 for 20 holds.
 
-Three batched steps, timed in turns within each size (so that a busy machine slows them alike): the scalar
+Batched steps, timed in turns within each size (so that a busy machine slows them alike): the scalar
 batch (``Plant.native_step`` mapped over the gliders, threaded: what ``Plant.batch_step`` was before
-issue 32), the vectorised step (:mod:`soarbench.model.vectorised`: one SIMD lane per glider, libmvec) and,
-for the point mass in the bell thermal, a numba reference of the same equations
-(``benchmarks/numba_plant.py``, checked against the plant before it is timed). ``Plant.batch_step``'s
-own figure is whichever of the first two it uses. numba is no dependency of soarbench: ``--numba-site``
+issue 32), the vectorised step (:mod:`soarbench.model.vectorised`: one SIMD lane per glider) in its two
+kinds, exact (the scalar libm lane by lane: ``native_step``'s bits, ``Plant.batch_step``'s default) and
+fast (libmvec: within 1e-12 per sub-step, ``Plant.batch_step(n, fast=True)``), and, for the point mass in
+the bell thermal, a numba reference of the same equations (``benchmarks/numba_plant.py``, checked
+against the plant before it is timed). ``Plant.batch_step``'s own figure is whichever it uses. Issue 32's
+targets are the fast kind's. numba is no dependency of soarbench: ``--numba-site``
 appends the site-packages of a throwaway environment that has it (the same Python) to ``sys.path``.
 
 Also measured: the vector environment's step per glider at N = 64 against the single env's step (N = 1):
@@ -107,14 +109,15 @@ def batch_inputs(plant, air: Air, n: int) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def batched_runs(fidelity: str, n: int, holds: int, air: Air) -> dict:
     """``run() -> (simulated s, wall s, CPU s)`` of each batched step there is here, by name: "scalar" (the
-    native step mapped over threads), "vectorised" (where it builds) and "numba" (the point mass in the
-    bell thermal, where numba imports)."""
+    native step mapped over threads), "exact" and "vectorised" (the vector lanes, exact and fast, where they
+    build) and "numba" (the point mass in the bell thermal, where numba imports)."""
     plant = make_plant(fidelity, air)
     states0, commands, params = batch_inputs(plant, air, n)
     steps = {"scalar": _batched(plant.native_step, n)}
-    vector = vectorised.batch_step(plant, n)
-    if vector is not None:
-        steps["vectorised"] = vector
+    for name, exact in (("exact", True), ("vectorised", False)):
+        vector = vectorised.batch_step(plant, n, exact=exact)
+        if vector is not None:
+            steps[name] = vector
     reference = checked_numba_plant_for(plant)
     if reference is not None:
         steps["numba"] = reference
@@ -159,8 +162,9 @@ def batched_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, fl
 
 
 def batch_step_kind(fidelity: str, air: Air, n: int) -> str:
-    """Which batched step ``Plant.batch_step`` is: "vectorised" or "scalar"."""
-    return "vectorised" if make_plant(fidelity, air).batch_step(n).name().startswith("vector_") else "scalar"
+    """Which batched step ``Plant.batch_step`` is: "exact", "vectorised" (fast) or "scalar"."""
+    name = make_plant(fidelity, air).batch_step(n).name()
+    return "scalar" if not name.startswith("vector_") else "exact" if "_exact_" in name else "vectorised"
 
 
 def loop_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, float]:
@@ -221,11 +225,12 @@ def numba_reference(air: Air) -> dict:
 
 
 def vector_check(air: Air, fidelity: str, n: int = 512) -> dict:
-    """The vector sub-step against the scalar one from ``n`` scattered states: the largest relative
-    difference per element (to max(|value|, 1e-2); and with no floor) and the share of equal bits."""
+    """The fast vector sub-step against the scalar one from ``n`` scattered states: the largest relative
+    difference per element (to max(|value|, 1e-2); and with no floor) and the share of equal bits; and
+    the exact one's share of equal bits (1: all)."""
     plant = make_plant(fidelity, air)
-    vector = vectorised.compile_vector(plant.substep, 1)
-    if vector is None:
+    vector, exact = vectorised.compile_vector(plant.substep, 1), vectorised.compile_vector(plant.substep, 1, exact=True)
+    if vector is None or exact is None:
         return {"available": False}
     rng = np.random.default_rng(1)
     states, commands, params = batch_inputs(plant, air, n)
@@ -235,11 +240,13 @@ def vector_check(air: Air, fidelity: str, n: int = 512) -> dict:
     commands = np.vstack([rng.uniform(-0.17, 0.17, n), rng.uniform(-0.78, 0.78, n)])
     got = np.asarray(vector.mapped(n)(states, commands, params))
     expected = np.asarray(compile_function(plant.substep).map(n)(states, commands, params))
+    exact_got = np.asarray(exact.mapped(n)(states, commands, params))
     difference = np.abs(got - expected)
     return {"available": True,
             "max_relative_floor_1e-2": float(np.max(difference / np.maximum(np.abs(expected), 1e-2))),
             "max_relative_no_floor": float(np.max(difference / np.maximum(np.abs(expected), 1e-300))),
-            "equal_bits_share": float(np.mean(got == expected)), "states": n}
+            "equal_bits_share": float(np.mean(got == expected)),
+            "exact_equal_bits_share": float(np.mean(exact_got == expected)), "states": n}
 
 
 def record_vector_checks(figures: dict) -> None:
@@ -254,13 +261,14 @@ def record_vector_checks(figures: dict) -> None:
     bell = AIRS["bell thermal"]
     figures["batch_step_uses"] = {fidelity: batch_step_kind(fidelity, bell, 64) for fidelity in ("sixdof", "pointmass")}
     print(f"vector step: {figures['vectorised']['target']} ({figures['vectorised']['lanes']} lanes);"
-          f" Plant.batch_step uses {figures['batch_step_uses']}; per sub-step, largest relative difference"
-          " from the scalar sub-step (floor 1e-2):")
+          f" Plant.batch_step uses {figures['batch_step_uses']}; per sub-step, the fast kind's largest relative"
+          " difference from the scalar sub-step (floor 1e-2):")
     for label, by_fidelity in figures["vectorised"]["max_relative_error_per_substep"].items():
         for fidelity, check in by_fidelity.items():
             if check["available"]:
-                print(f"  {fidelity:10s} {label:16s} {check['max_relative_floor_1e-2']:.2e}"
-                      f" ({check['equal_bits_share']:.0%} of the elements bit-equal)")
+                print(f"  {fidelity:10s} {label:16s} fast {check['max_relative_floor_1e-2']:.2e}"
+                      f" ({check['equal_bits_share']:.0%} of the elements bit-equal);"
+                      f" exact: {check['exact_equal_bits_share']:.0%} bit-equal")
     figures["numba_reference"] = numba_reference(bell)
     print("numba reference:", figures["numba_reference"].get("check") or figures["numba_reference"]["why"])
 
@@ -278,8 +286,8 @@ def record_env_steps(figures: dict) -> None:
                   f" (N=1 / N=64: {one[1] / many[1]:.2f}x; wall {one[0]:.3f} / {many[0]:.3f} ms)")
 
 
-_FIGURE_NAMES = {"scalar": "scalar_batched_sim_s_per_s", "vectorised": "vectorised_sim_s_per_s",
-                 "numba": "numba_sim_s_per_s"}
+_FIGURE_NAMES = {"scalar": "scalar_batched_sim_s_per_s", "exact": "vectorised_exact_sim_s_per_s",
+                 "vectorised": "vectorised_sim_s_per_s", "numba": "numba_sim_s_per_s"}
 
 
 def _put(figures: dict, key: str, label: str, fidelity: str, n: int, value: float) -> None:
@@ -294,8 +302,8 @@ def record_batches(figures: dict, sizes: tuple[int, ...], holds: int) -> None:
                 figures[f"loop_baseline_sim_s_per_s_{clock}"].setdefault(label, {})[fidelity] = baseline[i]
             print(f"\n{fidelity}, {label}: per-glider Python loop on CasADi's VM (baseline):"
                   f" {baseline[1]:,.0f} sim s per CPU s; batched, sim s per CPU s (x: ratios; wall in brackets):")
-            print(f"  {'batch':>6s} {'scalar':>10s} {'x loop':>7s} {'vectorised':>11s} {'x scalar':>9s}"
-                  f" {'numba':>10s} {'x numba':>8s}   wall: scalar, vectorised")
+            print(f"  {'batch':>6s} {'scalar':>10s} {'x loop':>7s} {'exact':>10s} {'x scalar':>9s} {'fast':>10s}"
+                  f" {'x scalar':>9s} {'numba':>10s} {'fast/numba':>10s}   wall: scalar, exact, fast")
             kind = batch_step_kind(fidelity, air, 64)
             for n in sizes:
                 rates = best_rates(batched_runs(fidelity, n, holds, air))
@@ -306,18 +314,25 @@ def record_batches(figures: dict, sizes: tuple[int, ...], holds: int) -> None:
                 for i, clock in enumerate(("wall", "cpu")):
                     _put(figures, f"batched_sim_s_per_s_{clock}", label, fidelity, n, own[i])
                 scalar, vector, numba = rates["scalar"], rates.get("vectorised"), rates.get("numba")
+                exact = rates.get("exact")
                 line = f"  {n:6d} {scalar[1]:10,.0f} {scalar[1] / baseline[1]:7.1f}"
+                if exact is not None:
+                    _put(figures, "vectorised_exact_over_scalar_cpu", label, fidelity, n, exact[1] / scalar[1])
+                    line += f" {exact[1]:10,.0f} {exact[1] / scalar[1]:9.2f}"
+                else:
+                    line += f" {'-':>10s} {'-':>9s}"
                 if vector is not None:
                     _put(figures, "vectorised_over_scalar_cpu", label, fidelity, n, vector[1] / scalar[1])
-                    line += f" {vector[1]:11,.0f} {vector[1] / scalar[1]:9.2f}"
+                    line += f" {vector[1]:10,.0f} {vector[1] / scalar[1]:9.2f}"
                 else:
-                    line += f" {'-':>11s} {'-':>9s}"
+                    line += f" {'-':>10s} {'-':>9s}"
                 if numba is not None and vector is not None:
                     _put(figures, "vectorised_over_numba_cpu", label, fidelity, n, vector[1] / numba[1])
-                    line += f" {numba[1]:10,.0f} {vector[1] / numba[1]:8.2f}"
+                    line += f" {numba[1]:10,.0f} {vector[1] / numba[1]:10.2f}"
                 else:
-                    line += f" {'-':>10s} {'-':>8s}"
-                print(line + f"   {scalar[0]:,.0f}" + (f", {vector[0]:,.0f}" if vector is not None else ""))
+                    line += f" {'-':>10s} {'-':>10s}"
+                walls = [rate[0] for rate in (scalar, exact, vector) if rate is not None]
+                print(line + "   " + ", ".join(f"{wall:,.0f}" for wall in walls))
 
 
 def main() -> None:
@@ -340,7 +355,8 @@ def main() -> None:
             for key in ("env_step_ms", "vector_env_step_ms_per_glider_n64", "n1_over_n64_per_glider",
                         "loop_baseline_sim_s_per_s", "batched_sim_s_per_s", *_FIGURE_NAMES.values()):
                 figures[f"{key}_{clock}"] = {}
-        figures["vectorised_over_scalar_cpu"], figures["vectorised_over_numba_cpu"] = {}, {}
+        for key in ("vectorised_exact_over_scalar_cpu", "vectorised_over_scalar_cpu", "vectorised_over_numba_cpu"):
+            figures[key] = {}
         record_vector_checks(figures)
         record_env_steps(figures)
         record_batches(figures, sizes, holds)
@@ -364,7 +380,7 @@ ISSUE_32_TARGETS = {"pointmass": 200_000.0, "sixdof": 60_000.0}  # sim s per CPU
 
 
 def issue_32_targets(figures: dict, sizes: tuple[int, ...]) -> dict:
-    """The vectorised step's slowest bell-thermal rate at N >= 512 against issue 32's target, per fidelity."""
+    """The fast vectorised step's slowest bell-thermal rate at N >= 512 against issue 32's target, per fidelity."""
     out = {}
     rates = figures["vectorised_sim_s_per_s_cpu"].get("bell thermal", {})
     for fidelity, target in ISSUE_32_TARGETS.items():

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere.base import Air
-from soarbench.model import pointmass, sixdof
+from soarbench.model import pointmass, sixdof, vectorised
 from soarbench.model.airframe import DEFAULT_AIRFRAME, GRAVITY, Airframe
 from soarbench.model.compiled import compile_function
 from soarbench.model.frames import body_to_ned, specific_energy
@@ -113,9 +113,18 @@ class Plant:
     def native_readings(self) -> ca.Function:
         return compile_function(self.readings)
 
-    def batch_step(self, n: int) -> ca.Function:
-        """``step`` over ``n`` gliders at once (columns), threaded over the machine's cores."""
-        return _batched(self.native_step, n)
+    def batch_step(self, n: int, fast: bool = False) -> ca.Function:
+        """``step`` over ``n`` gliders at once (columns), threaded over the machine's cores.
+
+        One glider per SIMD lane where this machine builds that (:mod:`soarbench.model.vectorised`), else
+        ``native_step`` mapped. By default the lanes call the scalar libm for sines, exponentials, ...: the
+        numbers are ``native_step``'s bit for bit, so a batch flight and its single-glider replay (the
+        harness's, a search's confirmation) agree exactly. ``fast``: libmvec's vector functions instead,
+        about 3x faster again and within 1e-12 relative of ``native_step`` per sub-step, but not
+        bit-identical: a long 6-DOF flight's energy can part from its replay's by ~3e-9 J/kg in a thermal
+        and by far more in turbulence. Either way a glider's numbers do not depend on the others in the batch.
+        """
+        return _batch_step(self, n, fast)
 
     def batch_readings(self, n: int) -> ca.Function:
         return _batched(self.native_readings, n)
@@ -139,6 +148,13 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # no affinity call on this platform (macOS, Windows)
         return max(1, os.cpu_count() or 1)
+
+
+def _batch_step(plant: Plant, n: int, fast: bool) -> ca.Function:
+    vector = vectorised.batch_step(plant, n, exact=False) if fast else None
+    if vector is None:  # the exact lanes need no libmvec: where the fast ones do not build, they may
+        vector = vectorised.batch_step(plant, n, exact=True)
+    return vector if vector is not None else _batched(plant.native_step, n)
 
 
 @functools.lru_cache(maxsize=64)

@@ -2,27 +2,41 @@
 
 ``Plant.native_step`` is CasADi's generated C for one glider, compiled without vector instructions: each
 operation of the RK4 sub-step works on one double. This module writes its own C from the same SX
-algorithm (:attr:`Plant.substep`, instruction by instruction, in CasADi's order) in which every work
-variable is a vector of ``lanes`` doubles, one per glider (GCC's vector extensions), so that each
-arithmetic operation is one vector instruction and each sine, cosine, exponential, ... one call of
-glibc's vector math library (libmvec, ``_ZGV<isa>N<lanes>v_<name>``).
+algorithm (:attr:`Plant.substep`, instruction by instruction, in CasADi's order; called Functions, such
+as Dryden's mode sums, written inline) in which every work variable is a vector of ``lanes`` doubles, one
+per glider (GCC's vector extensions), so that each arithmetic operation is one vector instruction.
 
 The numbers. Addition, subtraction, multiplication, division, square root, comparisons, selections,
 min/max and absolute value are IEEE-exact per lane, so they give exactly the scalar code's bits for the
 same inputs: the operations are the same and in the same order, the compiler may not contract them
-(``-ffp-contract=off``, no ``-ffast-math``) and constants are written as exact hexadecimal literals.
-libmvec's transcendentals are within 4 ulp of the true value, where the scalar libm's are within 1 ulp,
-so a lane differs from ``native_step`` by a few ulp per transcendental, carried through the step:
-``tests/model/test_vectorised.py`` bounds it at 1e-12 relative per element (absolute floor stated
-there) per sub-step and over chained steps. Each lane is computed by the same instructions as every
-other (a short block is padded with copies of its last glider), so a glider's result never depends on
-which other gliders share its batch, nor on the batch's size.
+(``-ffp-contract=off``, no ``-ffast-math``) and constants are written as exact hexadecimal literals. The
+transcendentals (sin, cos, exp, log1p, asin, atan2, pow, ...) come in two kinds:
+
+* ``exact=True``: each lane calls the scalar libm, as the scalar code does. The step is then
+  ``native_step``'s bit for bit (``tests/model/test_vectorised.py``); the arithmetic alone is vectorised.
+  This is what ``Plant.batch_step`` flies by default, so that a batch flight and its single-glider
+  replay (the harness's, a search's confirmation to 1e-9 J/kg) agree exactly.
+* ``exact=False`` (fast): glibc's vector math library, libmvec (``_ZGV<isa>N<lanes>v_<name>``), within
+  4 ulp where the scalar libm is within 1: a lane differs from ``native_step`` by a few ulp per
+  transcendental, carried through the step, at most 1e-12 relative per element (to max(|value|, 1e-2))
+  per sub-step (the tests). Not bit-identical, so a chained flight parts from the scalar one as the
+  dynamics amplify an ulp: over 300 s of a 6-DOF flight in a thermal its energy by up to ~3e-9 J/kg,
+  in Dryden turbulence by far more (``Plant.batch_step(n, fast=True)``).
+
+Every lane is computed by the same instructions as every other (a short block is padded with copies of
+its last glider), so a glider's result never depends on which other gliders share its batch, nor on the
+batch's size.
 
 The instruction set is chosen at run time from what this CPU offers (``/proc/cpuinfo``): AVX-512
 (8 lanes), AVX2 (4 lanes) or SSE2 (2 lanes, any x86-64); the flags go into the library's hash, so a
 cache shared between machines never loads a library built for another CPU's instructions. Elsewhere (not
-x86-64 Linux, no compiler, no libmvec, ``SOARBENCH_NO_COMPILE`` or ``SOARBENCH_VECTORISE=0``)
-:func:`vector_step` is None and :func:`batch_step` returns None: the caller keeps the scalar batch.
+x86-64 Linux, no compiler, for the fast kind no libmvec, ``SOARBENCH_NO_COMPILE`` or
+``SOARBENCH_VECTORISE=0``) :func:`vector_step` and :func:`batch_step` return None: the caller keeps the
+scalar batch.
+
+Measured (``benchmarks/sim_speed.py``; the choice of layout too: the same C as scalar statements in a
+``#pragma omp simd`` loop gives the same bits and speed once gcc's sin/cos-to-sincos merging is kept
+out, which otherwise stops it vectorising; the vector types do not depend on the auto-vectoriser).
 
 Compilation and the cache are :func:`soarbench.model.compiled.cached_library`'s (hash-named, locked,
 sha256 recorded before a library is loaded).
@@ -80,6 +94,7 @@ TARGETS = {
 PREFERENCE = ("avx512", "avx2", "sse2")  # widest first (measured: benchmarks/sim_speed.py)
 
 
+@functools.lru_cache(maxsize=1)
 def cpu_flags() -> frozenset[str]:
     """This CPU's feature flags (Linux's /proc/cpuinfo); empty where there is none to read."""
     try:
@@ -161,11 +176,13 @@ def _literal(value: float) -> str:
 class _Emitter:
     """Writes one SX Function's algorithm as vector C statements, in CasADi's order, one variable each."""
 
-    def __init__(self, target: Target) -> None:
+    def __init__(self, target: Target, exact: bool = False) -> None:
         self.target = target
+        self.exact = exact
         self.lines: list[str] = []
         self.count = 0
         self.mvec: dict[str, int] = {}  # libmvec functions used -> arity
+        self.libm: dict[str, int] = {}  # exact: libm functions called lane by lane -> arity
 
     def fresh(self) -> str:
         self.count += 1
@@ -212,6 +229,10 @@ class _Emitter:
     def expression(self, op: int, a: str, b: str | None) -> str:
         if op in _EXACT:
             return _EXACT[op].format(a=a, b=b)
+        if self.exact and (op in _MVEC_UNARY or op in _MVEC_BINARY):
+            function, arity = (_MVEC_UNARY[op], 1) if op in _MVEC_UNARY else (_MVEC_BINARY[op], 2)
+            self.libm[function] = arity
+            return f"lanes_{function}({a})" if arity == 1 else f"lanes_{function}({a}, {b})"
         if op in _MVEC_UNARY:
             symbol = self.target.mvec(_MVEC_UNARY[op], 1)
             self.mvec[symbol] = 1
@@ -258,10 +279,12 @@ typedef long long VL __attribute__((vector_size({bytes})));
 """
 
 
-def source(function: ca.Function, substeps: int, name: str, target: Target) -> str:
+def source(function: ca.Function, substeps: int, name: str, target: Target, exact: bool = False) -> str:
     """C for ``name``: ``substeps`` repetitions of ``function(state, command, air) -> next_state`` (an SX
     Function, the command and air held) over one block of ``target.lanes`` gliders, as a CasADi external
-    (columns = gliders, the signature of ``Plant.step`` mapped over the block)."""
+    (columns = gliders, the signature of ``Plant.step`` mapped over the block). ``exact``: the transcendentals
+    through the scalar libm, lane by lane (the scalar code's very calls: bit-identical results), instead of
+    libmvec's vector functions."""
     if function.n_in() != 3 or function.n_out() != 1:
         raise Unsupported("expected (state, command, air) -> next_state")
     sizes = [function.nnz_in(i) for i in range(3)]
@@ -269,7 +292,7 @@ def source(function: ca.Function, substeps: int, name: str, target: Target) -> s
     if function.nnz_out(0) != n_state or any(not function.sparsity_in(i).is_dense() for i in range(3)):
         raise Unsupported("expected dense columns and a next state of the state's size")
     lanes = target.lanes
-    emitter = _Emitter(target)
+    emitter = _Emitter(target, exact)
     names = [f"s[{i}]" for i in range(sizes[0])] + [f"u[{i}]" for i in range(sizes[1])] \
         + [f"p[{i}]" for i in range(sizes[2])]
     outputs = emitter.emit(function, names)
@@ -279,10 +302,18 @@ def source(function: ca.Function, substeps: int, name: str, target: Target) -> s
     abs_mask = ", ".join(["0x7fffffffffffffffLL"] * lanes)
     declarations = "\n".join(
         f"extern V {symbol}({', '.join(['V'] * arity)});" for symbol, arity in sorted(emitter.mvec.items()))
+    if emitter.libm:
+        declarations = "#include <math.h>\n" + "\n".join(
+            f"static inline V lanes_{f}(V x) {{ V r; for (int l = 0; l < LANES; ++l) r[l] = {f}(x[l]); return r; }}"
+            if arity == 1 else
+            f"static inline V lanes_{f}(V x, V y) {{ V r; for (int l = 0; l < LANES; ++l) r[l] = {f}(x[l], y[l]);"
+            " return r; }"
+            for f, arity in sorted(emitter.libm.items())) + ("\n" + declarations if declarations else "")
     n_state, n_command, n_air = sizes
     sparsity = "\n".join(f"static const casadi_int sparsity_{i}[3] = {{{rows}, {lanes}, 1}};"
                          for i, rows in enumerate(sizes))
-    return _PRELUDE.format(title=f"{function.name()} x {substeps}, {target.name}", bytes=8 * lanes,
+    title = f"{function.name()} x {substeps}, {target.name}" + (", exact (libm)" if exact else "")
+    return _PRELUDE.format(title=title, bytes=8 * lanes,
                            lanes=lanes, splat=splat, abs_mask=abs_mask, sqrt=target.sqrt) + f"""
 {declarations}
 
@@ -367,6 +398,7 @@ class VectorStep:
     n_state: int
     n_command: int
     n_air: int
+    exact: bool = False
 
     @property
     def lanes(self) -> int:
@@ -380,8 +412,8 @@ class VectorStep:
         return _mapped(self, n, max(1, threads))
 
 
-def compile_vector(function: ca.Function, substeps: int = 1, target: Target | str | None = None
-                   ) -> VectorStep | None:
+def compile_vector(function: ca.Function, substeps: int = 1, target: Target | str | None = None,
+                   exact: bool = False) -> VectorStep | None:
     """``substeps`` repetitions of the SX Function ``function(state, command, air) -> next_state`` over one
     block of gliders in vector lanes, compiled (cached); None where it cannot be built here (module
     docstring). ``target``: a :class:`Target` or its name (default: the widest this CPU runs)."""
@@ -390,17 +422,17 @@ def compile_vector(function: ca.Function, substeps: int = 1, target: Target | st
     chosen = target if isinstance(target, Target) else detect_target(target)
     if chosen is None:
         return None
-    return _compiled(function, substeps, chosen)
+    return _compiled(function, substeps, chosen, exact)
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled(function: ca.Function, substeps: int, target: Target) -> VectorStep | None:
+def _compiled(function: ca.Function, substeps: int, target: Target, exact: bool) -> VectorStep | None:
     cc = compiler()
     if cc is None:
         return None
-    name = f"vstep_{target.name}"
+    name = f"vstep_{target.name}" + ("_exact" if exact else "")
     try:
-        text = source(function, substeps, name, target)
+        text = source(function, substeps, name, target, exact)
     except Unsupported as error:
         log.info("no vector step for %s: %s", function.name(), error)
         return None
@@ -410,13 +442,13 @@ def _compiled(function: ca.Function, substeps: int, target: Target) -> VectorSte
         return None
     block = ca.external(name, str(library))
     return VectorStep(block, str(library), name, target, function.nnz_in(0), function.nnz_in(1),
-                      function.nnz_in(2))
+                      function.nnz_in(2), exact)
 
 
-def vector_step(plant: Plant, target: Target | str | None = None) -> VectorStep | None:
+def vector_step(plant: Plant, target: Target | str | None = None, exact: bool = False) -> VectorStep | None:
     """The plant's ``step`` (its ``substeps`` RK4 sub-steps, command and air held) over one block of gliders
     in vector lanes; None where it cannot be built here."""
-    return compile_vector(plant.substep, plant.substeps, target)
+    return compile_vector(plant.substep, plant.substeps, target, exact)
 
 
 @functools.lru_cache(maxsize=64)
@@ -424,8 +456,8 @@ def _mapped(vector: VectorStep, n: int, threads: int) -> ca.Function:
     blocks = -(-n // vector.lanes)
     width = blocks * vector.lanes
     block = vector.block
-    mapped = block.map(blocks, "thread", min(threads, blocks)) if threads > 1 and blocks > 1 else \
-        block.map(blocks)
+    threads = min(threads, blocks)
+    mapped = block.map(blocks, "thread", threads) if threads > 1 else block.map(blocks)
     state = ca.MX.sym("state", vector.n_state, n)
     command = ca.MX.sym("command", vector.n_command, n)
     air = ca.MX.sym("air", vector.n_air, n)
@@ -434,16 +466,18 @@ def _mapped(vector: VectorStep, n: int, threads: int) -> ca.Function:
         return x if width == n else ca.horzcat(x, ca.repmat(x[:, n - 1], 1, width - n))
 
     result = mapped(padded(state), padded(command), padded(air))
-    return ca.Function(f"vector_{vector.target.name}_{n}", [state, command, air],
+    name = f"vector_{vector.target.name}{'_exact' if vector.exact else ''}_{n}" \
+        + (f"_threadmap{threads}" if threads > 1 else "")
+    return ca.Function(name, [state, command, air],
                        [result if width == n else result[:, :n]],
                        ["state", "command", "air"], ["next_state"])
 
 
-def batch_step(plant: Plant, n: int, threads: int | None = None, target: Target | str | None = None
-               ) -> ca.Function | None:
+def batch_step(plant: Plant, n: int, threads: int | None = None, target: Target | str | None = None,
+               exact: bool = False) -> ca.Function | None:
     """``plant.step`` over ``n`` gliders (columns) in vector lanes, threaded over ``threads`` (default: the
     cores this process may use) whole blocks; None where no vector step can be built here."""
-    vector = vector_step(plant, target) if n >= 1 else None
+    vector = vector_step(plant, target, exact) if n >= 1 else None
     if vector is None:
         return None
     if threads is None:

@@ -1,10 +1,12 @@
 """The plant's step in vector lanes (soarbench.model.vectorised) against the scalar native step.
 
-Equal within 1e-12 relative per element and sub-step, where "relative" is to max(|scalar value|, 1e-2)
-in the state's own unit (m, m/s, rad, rad/s): values below 1 cm, 1 cm/s or 10 mrad are held to 1e-14
-absolute instead (their ulp-level differences come from larger terms they are sums of). A full hold of
-``substeps`` sub-steps is held to ``substeps`` times that. Exact operations are exact (the same bits);
-the differences come from libmvec's vector transcendentals (within 4 ulp) against libm's (within 1 ulp).
+Exact lanes (the transcendentals through the scalar libm; ``Plant.batch_step``'s default): the native
+step's very bits. Fast lanes (libmvec): equal within 1e-12 relative per element and sub-step, where
+"relative" is to max(|scalar value|, 1e-2) in the state's own unit (m, m/s, rad, rad/s): values below
+1 cm, 1 cm/s or 10 mrad are held to 1e-14 absolute instead (their ulp-level differences come from larger
+terms they are sums of). A full hold of ``substeps`` sub-steps is held to ``substeps`` times that. Exact
+operations are exact (the same bits); the fast lanes' differences come from libmvec's vector
+transcendentals (within 4 ulp) against libm's (within 1 ulp).
 """
 
 from __future__ import annotations
@@ -50,6 +52,51 @@ def near_trim(plant, air: Air, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
 def scalar_columns(function, states, commands, air_params) -> np.ndarray:
     return np.column_stack([np.asarray(function(states[:, j], commands[:, j], air_params[:, j])).ravel()
                             for j in range(states.shape[1])])
+
+
+def same_bits(got: np.ndarray, expected: np.ndarray) -> bool:
+    """Equal bit for bit where finite, non-finite at the same places (a NaN's payload is not compared)."""
+    finite = np.isfinite(expected)
+    return bool(np.array_equal(np.isfinite(got), finite)
+                and got[finite].tobytes() == expected[finite].tobytes()
+                and np.array_equal(np.isnan(got), np.isnan(expected)))
+
+
+@needs_vector
+@pytest.mark.parametrize("air_name", list(AIRS))
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_exact_lanes_are_the_native_steps_bits(fidelity, air_name):
+    air = AIRS[air_name]
+    plant = make_plant(fidelity, air)
+    n = 29  # not a multiple of any block
+    states, commands, air_params = near_trim(plant, air, n, seed=7)
+    states[:, 5] = np.nan  # a glider gone non-finite stays so, and alone
+    expected = scalar_columns(plant.native_step, states, commands, air_params)
+    for threads in (1, 2):
+        got = np.asarray(vectorised.batch_step(plant, n, threads=threads, exact=True)(states, commands, air_params))
+        assert same_bits(got, expected)
+    # chained: a 60 s flight of the batch is the native step's flight
+    batch = vectorised.batch_step(plant, n, exact=True)
+    flown, reference = states, states
+    for _ in range(60):
+        flown = np.asarray(batch(flown, commands, air_params))
+        reference = scalar_columns(plant.native_step, reference, commands, air_params)
+    assert same_bits(flown, reference)
+
+
+@needs_vector
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_plant_batch_step_is_exact_by_default_and_fast_on_request(fidelity):
+    air = AIRS["dryden"]
+    plant = make_plant(fidelity, air)
+    n = 13
+    states, commands, air_params = near_trim(plant, air, n, seed=8)
+    expected = scalar_columns(plant.native_step, states, commands, air_params)
+    assert "_exact_" in plant.batch_step(n).name()
+    assert same_bits(np.asarray(plant.batch_step(n)(states, commands, air_params)), expected)
+    fast = plant.batch_step(n, fast=True)
+    assert fast.name().startswith("vector_") and "_exact" not in fast.name()
+    assert relative_error(np.asarray(fast(states, commands, air_params)), expected) <= plant.substeps * PER_SUBSTEP
 
 
 @needs_vector
@@ -141,12 +188,16 @@ def test_every_instruction_set_this_cpu_runs(name):
     air = AIRS["bell"]
     for fidelity in FIDELITIES:
         plant = make_plant(fidelity, air)
-        vector = vectorised.vector_step(plant, name)
-        assert vector is not None and vector.lanes == vectorised.TARGETS[name].lanes
         states, commands, air_params = near_trim(plant, air, 11, seed=6)
-        got = np.asarray(vector.mapped(11)(states, commands, air_params))
         expected = scalar_columns(plant.native_step, states, commands, air_params)
-        assert relative_error(got, expected) <= plant.substeps * PER_SUBSTEP
+        for exact in (False, True):
+            vector = vectorised.vector_step(plant, name, exact)
+            assert vector is not None and vector.lanes == vectorised.TARGETS[name].lanes
+            got = np.asarray(vector.mapped(11)(states, commands, air_params))
+            if exact:
+                assert same_bits(got, expected)
+            else:
+                assert relative_error(got, expected) <= plant.substeps * PER_SUBSTEP
 
 
 def test_switched_off_or_unsupported_gives_none(monkeypatch):
