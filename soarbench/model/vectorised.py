@@ -302,22 +302,25 @@ def source(function: ca.Function, substeps: int, name: str, target: Target, exac
     abs_mask = ", ".join(["0x7fffffffffffffffLL"] * lanes)
     declarations = "\n".join(
         f"extern V {symbol}({', '.join(['V'] * arity)});" for symbol, arity in sorted(emitter.mvec.items()))
-    if emitter.libm:
+    if emitter.libm:  # the lanes past the block's count (padding) are not worth a libm call: they keep x
         declarations = "#include <math.h>\n" + "\n".join(
-            f"static inline V lanes_{f}(V x) {{ V r; for (int l = 0; l < LANES; ++l) r[l] = {f}(x[l]); return r; }}"
-            if arity == 1 else
-            f"static inline V lanes_{f}(V x, V y) {{ V r; for (int l = 0; l < LANES; ++l) r[l] = {f}(x[l], y[l]);"
+            f"#define lanes_{f}(x) lanes1_{f}(x, count)\n"
+            f"static inline V lanes1_{f}(V x, int count) {{ V r = x; for (int l = 0; l < count; ++l) r[l] = {f}(x[l]);"
             " return r; }"
+            if arity == 1 else
+            f"#define lanes_{f}(x, y) lanes2_{f}(x, y, count)\n"
+            f"static inline V lanes2_{f}(V x, V y, int count) {{ V r = x; for (int l = 0; l < count; ++l)"
+            f" r[l] = {f}(x[l], y[l]); return r; }}"
             for f, arity in sorted(emitter.libm.items())) + ("\n" + declarations if declarations else "")
     n_state, n_command, n_air = sizes
-    sparsity = "\n".join(f"static const casadi_int sparsity_{i}[3] = {{{rows}, {lanes}, 1}};"
-                         for i, rows in enumerate(sizes))
     title = f"{function.name()} x {substeps}, {target.name}" + (", exact (libm)" if exact else "")
+    externals = "\n".join(_external(f"{name}_{width}", width, sizes) for width in range(1, lanes + 1))
     return _PRELUDE.format(title=title, bytes=8 * lanes,
                            lanes=lanes, splat=splat, abs_mask=abs_mask, sqrt=target.sqrt) + f"""
 {declarations}
 
-static void substep(const V* restrict s, const V* restrict u, const V* restrict p, V* restrict next) {{
+static void substep(const V* restrict s, const V* restrict u, const V* restrict p, V* restrict next, int count) {{
+    (void)count;
     {body}
     {stores}
 }}
@@ -338,7 +341,7 @@ static void block(const double* x, const double* u, const double* p, double* y, 
     gather(u, {n_command}, count, c);
     gather(p, {n_air}, count, q);
     for (int k = 0; k < {substeps}; ++k) {{
-        substep(s, c, q, next);
+        substep(s, c, q, next, count);
         memcpy(s, next, sizeof s);
     }}
     if (!y) return;
@@ -349,31 +352,40 @@ static void block(const double* x, const double* u, const double* p, double* y, 
     }}
 }}
 
-/* the block as a CasADi external: {name}(state[{n_state}x{lanes}], command[{n_command}x{lanes}], \
-air[{n_air}x{lanes}]) -> next_state[{n_state}x{lanes}] */
-{sparsity}
+/* the block as CasADi externals {name}_<width>(state[{n_state}x<width>], command[{n_command}x<width>],
+   air[{n_air}x<width>]) -> next_state[{n_state}x<width>], one per width 1 .. LANES */
+{externals}
+"""
 
-int {name}(const double** arg, double** res, casadi_int* iw, double* w, int mem) {{
+
+def _external(symbol: str, width: int, sizes: list[int]) -> str:
+    """CasADi's external interface of ``block`` over ``width`` gliders, named ``symbol``."""
+    sparsity = "\n".join(f"static const casadi_int {symbol}_s{i}[3] = {{{rows}, {width}, 1}};"
+                          for i, rows in enumerate(sizes))
+    return f"""{sparsity}
+int {symbol}(const double** arg, double** res, casadi_int* iw, double* w, int mem) {{
     (void)iw; (void)w; (void)mem;
-    block(arg[0], arg[1], arg[2], res[0], LANES);
+    block(arg[0], arg[1], arg[2], res[0], {width});
     return 0;
 }}
-int {name}_checkout(void) {{ return 0; }}
-void {name}_release(int mem) {{ (void)mem; }}
-void {name}_incref(void) {{}}
-void {name}_decref(void) {{}}
-casadi_int {name}_n_in(void) {{ return 3; }}
-casadi_int {name}_n_out(void) {{ return 1; }}
-double {name}_default_in(casadi_int i) {{ (void)i; return 0; }}
-const char* {name}_name_in(casadi_int i) {{
+int {symbol}_checkout(void) {{ return 0; }}
+void {symbol}_release(int mem) {{ (void)mem; }}
+void {symbol}_incref(void) {{}}
+void {symbol}_decref(void) {{}}
+casadi_int {symbol}_n_in(void) {{ return 3; }}
+casadi_int {symbol}_n_out(void) {{ return 1; }}
+double {symbol}_default_in(casadi_int i) {{ (void)i; return 0; }}
+const char* {symbol}_name_in(casadi_int i) {{
     switch (i) {{ case 0: return "state"; case 1: return "command"; case 2: return "air"; default: return 0; }}
 }}
-const char* {name}_name_out(casadi_int i) {{ return i == 0 ? "next_state" : 0; }}
-const casadi_int* {name}_sparsity_in(casadi_int i) {{
-    switch (i) {{ case 0: return sparsity_0; case 1: return sparsity_1; case 2: return sparsity_2; default: return 0; }}
+const char* {symbol}_name_out(casadi_int i) {{ return i == 0 ? "next_state" : 0; }}
+const casadi_int* {symbol}_sparsity_in(casadi_int i) {{
+    switch (i) {{
+        case 0: return {symbol}_s0; case 1: return {symbol}_s1; case 2: return {symbol}_s2; default: return 0;
+    }}
 }}
-const casadi_int* {name}_sparsity_out(casadi_int i) {{ return i == 0 ? sparsity_0 : 0; }}
-int {name}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {{
+const casadi_int* {symbol}_sparsity_out(casadi_int i) {{ return i == 0 ? {symbol}_s0 : 0; }}
+int {symbol}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {{
     if (sz_arg) *sz_arg = 3;
     if (sz_res) *sz_res = 1;
     if (sz_iw) *sz_iw = 0;
@@ -389,9 +401,10 @@ def enabled() -> bool:
 
 @dataclass(frozen=True)
 class VectorStep:
-    """A compiled vector step: ``block`` is the CasADi external over one block of ``lanes`` gliders."""
+    """A compiled vector step: ``blocks[w - 1]`` is the CasADi external over one block of ``w`` gliders,
+    ``w`` = 1 .. ``lanes`` (the same code: a narrower block pads its lanes; exact ones skip their libm calls)."""
 
-    block: ca.Function
+    blocks: tuple[ca.Function, ...]
     library: str
     name: str
     target: Target
@@ -404,12 +417,13 @@ class VectorStep:
     def lanes(self) -> int:
         return self.target.lanes
 
-    def mapped(self, n: int, threads: int = 1) -> ca.Function:
-        """``(state, command, air) -> next_state`` over ``n`` >= 1 gliders (columns): whole blocks, the last
-        padded with copies of the last glider, over ``threads`` threads."""
+    def mapped(self, n: int, threads: int = 1, single: ca.Function | None = None) -> ca.Function:
+        """``(state, command, air) -> next_state`` over ``n`` >= 1 gliders (columns): whole blocks over
+        ``threads`` threads, then one narrower block for the rest. ``single``: the scalar step (exact lanes
+        only, whose numbers are its bits) for a last single glider, which 8 lanes would fly slower."""
         if n < 1:
             raise ValueError(f"n must be at least 1, got {n}")
-        return _mapped(self, n, max(1, threads))
+        return _mapped(self, n, max(1, threads), single if self.exact else None)
 
 
 def compile_vector(function: ca.Function, substeps: int = 1, target: Target | str | None = None,
@@ -440,8 +454,8 @@ def _compiled(function: ca.Function, substeps: int, target: Target, exact: bool)
     library = cached_library(text.encode(), name, flags, cc)
     if library is None:
         return None
-    block = ca.external(name, str(library))
-    return VectorStep(block, str(library), name, target, function.nnz_in(0), function.nnz_in(1),
+    blocks = tuple(ca.external(f"{name}_{width}", str(library)) for width in range(1, target.lanes + 1))
+    return VectorStep(blocks, str(library), name, target, function.nnz_in(0), function.nnz_in(1),
                       function.nnz_in(2), exact)
 
 
@@ -452,35 +466,37 @@ def vector_step(plant: Plant, target: Target | str | None = None, exact: bool = 
 
 
 @functools.lru_cache(maxsize=64)
-def _mapped(vector: VectorStep, n: int, threads: int) -> ca.Function:
-    blocks = -(-n // vector.lanes)
-    width = blocks * vector.lanes
-    block = vector.block
-    threads = min(threads, blocks)
-    mapped = block.map(blocks, "thread", threads) if threads > 1 else block.map(blocks)
+def _mapped(vector: VectorStep, n: int, threads: int, single: ca.Function | None = None) -> ca.Function:
+    whole, rest = divmod(n, vector.lanes)
+    threads = min(threads, whole)
     state = ca.MX.sym("state", vector.n_state, n)
     command = ca.MX.sym("command", vector.n_command, n)
     air = ca.MX.sym("air", vector.n_air, n)
-
-    def padded(x: ca.MX) -> ca.MX:  # the last glider repeated to a whole block (its lanes are discarded)
-        return x if width == n else ca.horzcat(x, ca.repmat(x[:, n - 1], 1, width - n))
-
-    result = mapped(padded(state), padded(command), padded(air))
+    parts = []
+    if whole:
+        full = vector.blocks[-1]
+        mapped = full.map(whole, "thread", threads) if threads > 1 else full.map(whole)
+        columns = slice(0, whole * vector.lanes)
+        parts.append(mapped(state[:, columns], command[:, columns], air[:, columns]))
+    if rest:  # the last gliders: one narrower block (one glider in exact lanes: ``single``, the same bits)
+        block = single if rest == 1 and vector.exact and single is not None else vector.blocks[rest - 1]
+        columns = slice(whole * vector.lanes, n)
+        parts.append(block(state[:, columns], command[:, columns], air[:, columns]))
     name = f"vector_{vector.target.name}{'_exact' if vector.exact else ''}_{n}" \
         + (f"_threadmap{threads}" if threads > 1 else "")
-    return ca.Function(name, [state, command, air],
-                       [result if width == n else result[:, :n]],
+    return ca.Function(name, [state, command, air], [ca.horzcat(*parts)],
                        ["state", "command", "air"], ["next_state"])
 
 
 def batch_step(plant: Plant, n: int, threads: int | None = None, target: Target | str | None = None,
                exact: bool = False) -> ca.Function | None:
     """``plant.step`` over ``n`` gliders (columns) in vector lanes, threaded over ``threads`` (default: the
-    cores this process may use) whole blocks; None where no vector step can be built here."""
+    cores this process may use) whole blocks; ``exact``: the scalar libm's transcendentals (the numbers
+    are ``plant.native_step``'s bits); None where no vector step can be built here."""
     vector = vector_step(plant, target, exact) if n >= 1 else None
     if vector is None:
         return None
     if threads is None:
         from soarbench.model.plant import available_cores
         threads = available_cores()
-    return vector.mapped(n, threads)
+    return vector.mapped(n, threads, plant.native_step if exact else None)

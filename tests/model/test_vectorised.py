@@ -75,6 +75,10 @@ def test_exact_lanes_are_the_native_steps_bits(fidelity, air_name):
     for threads in (1, 2):
         got = np.asarray(vectorised.batch_step(plant, n, threads=threads, exact=True)(states, commands, air_params))
         assert same_bits(got, expected)
+    for width in (1, 17):  # a last single glider flies the scalar step: the same bits
+        got = np.asarray(vectorised.batch_step(plant, width, exact=True)(states[:, :width], commands[:, :width],
+                                                                         air_params[:, :width]))
+        assert same_bits(got, expected[:, :width])
     # chained: a 60 s flight of the batch is the native step's flight
     batch = vectorised.batch_step(plant, n, exact=True)
     flown, reference = states, states
