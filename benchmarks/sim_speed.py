@@ -8,7 +8,7 @@ Run: ``.venv/bin/python benchmarks/sim_speed.py [--quick] [--out FILE.json] [--n
 (issue 2, 2-core machine): batched point mass >= 500,000 sim s/s, batched 6-DOF >= 20,000 sim s/s, single
 6-DOF env step <= 1 ms; issue 32: in the bell thermal at N >= 512, point mass >= 200,000 and 6-DOF
 >= 60,000 sim s per CPU s. ``--quick`` (a few minutes) flies batches of 1, 64 and 512 for 5 holds; the full
-run 1 ... 4096 for 20 holds.
+run 1, 16, 64, 256, 512, 1024, 4096 for 20 holds.
 
 Batched steps, timed in turns within each size (so that a busy machine slows them alike): the scalar
 batch (``Plant.native_step`` mapped over the gliders, threaded: what ``Plant.batch_step`` was before
@@ -220,8 +220,9 @@ def numba_reference(air: Air) -> dict:
     _NUMBA["checked"] = True
     return {"available": True, "numba_installed": True, "check": check,
             "what": "benchmarks/numba_plant.py: the point mass in the bell thermal, njit (no fastmath), one"
-                    " glider after another, one thread; ratio = vectorised / numba sim s per CPU s at the"
-                    " largest N of the bell-thermal point mass"}
+                    " glider after another, one thread; ratio = Plant.batch_step's sim s per CPU s over numba's"
+                    " at the largest N of the bell-thermal point mass (the exact lanes: the table's figure),"
+                    " fast_ratio = the fast (libmvec) lanes' over numba's there"}
 
 
 def vector_check(air: Air, fidelity: str, n: int = 512) -> dict:
@@ -344,7 +345,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.numba_site:
         sys.path.append(str(Path(args.numba_site).resolve()))
-    sizes = (1, 64, 512) if args.quick else (1, 16, 64, 256, 1024, 4096)
+    sizes = (1, 64, 512) if args.quick else (1, 16, 64, 256, 512, 1024, 4096)
     holds = 5 if args.quick else 20
     with Recording("sim_speed", quick=args.quick, out=args.out) as recording:
         figures = recording.figures
@@ -361,10 +362,13 @@ def main() -> None:
         record_env_steps(figures)
         record_batches(figures, sizes, holds)
         reference = figures["numba_reference"]
-        ratios = figures["vectorised_over_numba_cpu"].get("bell thermal", {}).get("pointmass", {})
-        if reference["available"] and ratios:
-            largest = max(ratios, key=int)
-            reference["ratio"], reference["ratio_at_n"] = ratios[largest], int(largest)
+        numba = figures["numba_sim_s_per_s_cpu"].get("bell thermal", {}).get("pointmass", {})
+        if reference["available"] and numba:
+            largest = max(numba, key=int)
+            own = figures["batched_sim_s_per_s_cpu"]["bell thermal"]["pointmass"][largest]
+            fast = figures["vectorised_sim_s_per_s_cpu"].get("bell thermal", {}).get("pointmass", {}).get(largest)
+            reference.update(ratio=own / numba[largest], ratio_at_n=int(largest),
+                             fast_ratio=None if fast is None else fast / numba[largest])
         figures["issue_32_targets_sim_s_per_cpu_s"] = issue_32_targets(figures, sizes)
         figures["libm_priced_bound"] = {"available": False,
                                         "why": "the benchmark does not count the plant's operations yet"}
