@@ -194,3 +194,26 @@ def test_no_matching_reference_says_why(tmp_path, suite_file, scenario):
     done = attack_command("--suite", str(suite_file), "--shipped", str(tmp_path / "references.json"))
     assert done.returncode == 0, done.stderr
     assert "no shipped interface reference" in done.stdout and "1 entry of these scenarios" in done.stdout
+
+
+def test_a_search_flies_fast_lanes_without_turbulence_and_exact_ones_through_it(scenario):
+    # fast lanes (libmvec) are within a few ulp a sub-step: in smooth air a flight's energy stays within the
+    # fast tolerance of its replay; turbulence is chaotic, so there the batch must be native_step's bits
+    import dataclasses
+
+    from soarbench.atmosphere import Air, DrydenTurbulence
+    from soarbench.optimal.search import CONFIRM_TOLERANCE, FAST_CONFIRM_TOLERANCE, BatchFlyer
+
+    turbulent = dataclasses.replace(scenario, air=Air((*scenario.air.components, DrydenTurbulence(seed=3))))
+    smooth, rough = BatchFlyer(scenario), BatchFlyer(turbulent)
+    assert (smooth.fast, smooth.confirm_tolerance) == (True, FAST_CONFIRM_TOLERANCE)
+    assert (rough.fast, rough.confirm_tolerance) == (False, CONFIRM_TOLERANCE)
+    commands = np.random.default_rng(0).uniform([[-0.15], [-0.7]], [[0.15], [0.7]], (2, scenario.steps))
+    for flyer in (smooth, rough):
+        batch = flyer.fly(lambda k, states, readings, flyer=flyer: np.tile(commands[:, k:k + 1], (1, 3)), 3)
+        gain, inside, _ = fly_commands(flyer.plant, flyer.scenario, commands)
+        assert inside and batch.survived.all()
+        difference = np.abs(batch.raw - gain)
+        assert difference.max() <= flyer.confirm_tolerance
+        if not flyer.fast:
+            assert difference.max() == 0.0  # bit for bit
