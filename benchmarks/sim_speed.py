@@ -27,6 +27,16 @@ from the scalar sub-step (to max(|value|, 1e-2), over scattered states). Ratios 
 are printed and stored where numba could be imported (the JSON says why not where it could not); there is
 no libm-priced bound yet, and the JSON says so.
 
+The cost of a call itself (``call_overhead``): CPU microseconds per call of the fast lanes at N = 40 (a
+search's batch), 64 and 512 in the bell thermal, four ways, taken in turns: the Function on numpy arrays
+(each converted to a CasADi ``DM`` and the result back, as ``Plant.batch_step(n, fast=True)`` is called),
+``Plant.batch_step(n, fast=True, buffered=True)`` on the same arrays (``vectorised.Buffered``: copied into
+a function buffer's arrays and out), the compiled work alone (the same Function through a buffer whose
+arrays hold the inputs already: CasADi's map and the externals, nothing copied) and the buffered call's
+copies alone (in and out, no compiled call). The overhead is a way's time less the compiled work's.
+``--call-overhead`` measures only this and writes it into the existing JSON (its own machine record beside
+it), leaving the other figures as they are.
+
 Two airs, flown in the same run so that their ratio holds on a busy machine: the paper's round thermal
 (the targets' case) and paper-t6's moderate Dryden turbulence, whose model v2 field varies in space
 (centre and wing tips evaluate different Fourier modes: the cost of the rolling gust).
@@ -35,6 +45,7 @@ Two airs, flown in the same run so that their ratio holds on a busy machine: the
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -287,6 +298,96 @@ def record_env_steps(figures: dict) -> None:
                   f" (N=1 / N=64: {one[1] / many[1]:.2f}x; wall {one[0]:.3f} / {many[0]:.3f} ms)")
 
 
+CALL_OVERHEAD_SIZES = (40, 64, 512)
+
+
+def call_overhead(fidelity: str, air: Air, n: int, repeats: int = 15, seconds: float = 0.02) -> dict:
+    """CPU microseconds per call of the fast lanes over ``n`` gliders, best of ``repeats`` rounds of about
+    ``seconds`` each, the four ways taken in turns (module docstring); and each way's overhead."""
+    plant = make_plant(fidelity, air)
+    states, commands, params = batch_inputs(plant, air, n)
+    function = plant.batch_step(n, fast=True)
+    buffered = plant.batch_step(n, fast=True, buffered=True)
+    arrays = [np.ascontiguousarray(x.T) for x in (states, commands, params)]  # CasADi's column-major
+    result = np.zeros((n, plant.n_state))
+    buffer, compiled = function.buffer()
+    for i, array in enumerate(arrays):
+        buffer.set_arg(i, array.data)
+    buffer.set_res(0, result.data)
+    copied = [np.zeros_like(array) for array in arrays]
+
+    def copies() -> np.ndarray:  # what the buffered call adds to the compiled call: its copies in and out
+        for array, value in zip(copied, (states, commands, params), strict=True):
+            np.copyto(array.T, np.asarray(value, dtype=float))
+        return result.T.copy()
+
+    ways = {"function_numpy": lambda: np.asarray(function(states, commands, params)),
+            "buffered": lambda: buffered(states, commands, params),
+            "compiled": compiled, "copies": copies}
+    expected = np.asarray(function(states, commands, params))
+    compiled()
+    if not (buffered(states, commands, params).tobytes() == expected.tobytes() == result.T.copy().tobytes()):
+        raise AssertionError(f"{fidelity}, N = {n}: the buffered call is not the Function's bits")
+    start = time.process_time()
+    ways["function_numpy"]()
+    calls = max(2, int(seconds / max(time.process_time() - start, 1e-6)))
+    best = dict.fromkeys(ways, float("inf"))
+    for _ in range(repeats):
+        for name, way in ways.items():
+            cpu = time.process_time()
+            for _ in range(calls):
+                way()
+            best[name] = min(best[name], (time.process_time() - cpu) / calls * 1e6)
+    out = {f"{name}_us": value for name, value in best.items()}
+    for name in ("function_numpy", "buffered"):
+        out[f"{name}_overhead_us"] = best[name] - best["compiled"]
+        out[f"{name}_overhead_share"] = (best[name] - best["compiled"]) / best[name]
+    out["function_numpy_over_buffered"] = best["function_numpy"] / best["buffered"]
+    out["calls_per_round"] = calls
+    return out
+
+
+def record_call_overhead(figures: dict, repeats: int = 15) -> None:
+    label = "bell thermal"
+    measured = {fidelity: {str(n): call_overhead(fidelity, AIRS[label], n, repeats) for n in CALL_OVERHEAD_SIZES}
+                for fidelity in ("pointmass", "sixdof")}
+    figures["call_overhead"] = {
+        "air": label, "lanes": "fast", "repeats": repeats,
+        "what": "CPU us per call of Plant.batch_step(n, fast=True), best of the repeats, taken in turns:"
+                " function_numpy = the Function on numpy arrays (DM in and out), buffered = batch_step(n, fast=True,"
+                " buffered=True) on the same arrays, compiled = the same Function through a buffer already"
+                " holding the inputs (the compiled work and CasADi's map alone), copies = the buffered call's"
+                " copies in and out alone (no compiled call); overhead = a way less compiled",
+        "cpu_us": measured}
+    print("\ncall overhead, fast lanes, bell thermal (CPU us per call; overhead = less the compiled work):")
+    for fidelity, by_n in measured.items():
+        for n, row in by_n.items():
+            print(f"  {fidelity:10s} N = {int(n):4d}: compiled {row['compiled_us']:8.1f}, Function on numpy"
+                  f" {row['function_numpy_us']:8.1f} (+{row['function_numpy_overhead_us']:6.1f},"
+                  f" {row['function_numpy_overhead_share']:.0%}), buffered {row['buffered_us']:8.1f}"
+                  f" (+{row['buffered_overhead_us']:6.1f}, {row['buffered_overhead_share']:.0%}; its copies"
+                  f" {row['copies_us']:.1f});"
+                  f" {row['function_numpy_over_buffered']:.2f}x")
+
+
+def update_call_overhead(path: Path) -> None:
+    """``--call-overhead``: measure the call overhead alone and write it into the JSON at ``path``, with
+    the machine and load of this run beside it; the file's other figures are left as they are."""
+    from _machine import _now, describe, git_commit, load_average
+
+    data = json.loads(path.read_text())
+    run = {"command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]), "started": _now(),
+           "git_commit": git_commit(), "machine": {**describe(), "load_average_start": load_average()}}
+    figures: dict = {}
+    wall = time.perf_counter()
+    record_call_overhead(figures)
+    run.update(finished=_now(), wall_s=round(time.perf_counter() - wall, 3))
+    run["machine"]["load_average_end"] = load_average()
+    data["figures"]["call_overhead"] = {**figures["call_overhead"], "run": run}
+    path.write_text(json.dumps(data, indent=2) + "\n")
+    print(f"-> {path}")
+
+
 _FIGURE_NAMES = {"scalar": "scalar_batched_sim_s_per_s", "exact": "vectorised_exact_sim_s_per_s",
                  "vectorised": "vectorised_sim_s_per_s", "numba": "numba_sim_s_per_s"}
 
@@ -342,7 +443,13 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/sim_speed.json)")
     parser.add_argument("--numba-site", default=None,
                         help="a site-packages folder with numba for this Python, appended to sys.path")
+    parser.add_argument("--call-overhead", action="store_true",
+                        help="measure only the per-call overhead, into the existing JSON (its other figures kept)")
     args = parser.parse_args()
+    if args.call_overhead:
+        update_call_overhead(Path(args.out) if args.out else Path(__file__).resolve().parent / "results"
+                             / "sim_speed.json")
+        return
     if args.numba_site:
         sys.path.append(str(Path(args.numba_site).resolve()))
     sizes = (1, 64, 512) if args.quick else (1, 16, 64, 256, 512, 1024, 4096)
@@ -359,6 +466,7 @@ def main() -> None:
         for key in ("vectorised_exact_over_scalar_cpu", "vectorised_over_scalar_cpu", "vectorised_over_numba_cpu"):
             figures[key] = {}
         record_vector_checks(figures)
+        record_call_overhead(figures, repeats=5 if args.quick else 15)
         record_env_steps(figures)
         record_batches(figures, sizes, holds)
         reference = figures["numba_reference"]

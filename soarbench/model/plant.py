@@ -25,7 +25,7 @@ import math
 import os
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import casadi as ca
 import numpy as np
@@ -113,7 +113,13 @@ class Plant:
     def native_readings(self) -> ca.Function:
         return compile_function(self.readings)
 
-    def batch_step(self, n: int, fast: bool = False) -> ca.Function:
+    @overload
+    def batch_step(self, n: int, fast: bool = ..., buffered: Literal[False] = ...) -> ca.Function: ...
+
+    @overload
+    def batch_step(self, n: int, fast: bool = ..., *, buffered: Literal[True]) -> vectorised.Buffered: ...
+
+    def batch_step(self, n: int, fast: bool = False, buffered: bool = False) -> ca.Function | vectorised.Buffered:
         """``step`` over ``n`` gliders at once (columns), threaded over the machine's cores.
 
         One glider per SIMD lane where this machine builds that (:mod:`soarbench.model.vectorised`), else
@@ -123,8 +129,14 @@ class Plant:
         about 3x faster again and within 1e-12 relative of ``native_step`` per sub-step, but not
         bit-identical: a long 6-DOF flight's energy can part from its replay's by ~3e-9 J/kg in a thermal
         and by far more in turbulence. Either way a glider's numbers do not depend on the others in the batch.
+
+        ``buffered``: instead of the Function, a callable ``step(states, commands, air) -> np.ndarray`` of the
+        same Function through a CasADi function buffer (:class:`soarbench.model.vectorised.Buffered`): the
+        same numbers to the bit, without converting numpy arrays to CasADi matrices and back at each call
+        (a third of a fast call's CPU time at N = 512; ``benchmarks/sim_speed.py``, ``call_overhead``).
         """
-        return _batch_step(self, n, fast)
+        function = _batch_step(self, n, fast)
+        return vectorised.buffered(function) if buffered else function
 
     def batch_readings(self, n: int) -> ca.Function:
         return _batched(self.native_readings, n)

@@ -40,6 +40,14 @@ out, which otherwise stops it vectorising; the vector types do not depend on the
 
 Compilation and the cache are :func:`soarbench.model.compiled.cached_library`'s (hash-named, locked,
 sha256 recorded before a library is loaded).
+
+Calling a batch on numpy arrays. A CasADi Function called with numpy arrays converts each to a ``DM`` and
+its result back: at N = 512 that is about a third of a fast call's CPU time (``benchmarks/sim_speed.py``,
+``call_overhead``). :class:`Buffered` (``Plant.batch_step(n, fast, buffered=True)``) calls the same
+Function through a CasADi ``FunctionBuffer`` that points into numpy arrays it owns, as
+:class:`soarbench.flight.Flight` does for one glider: the inputs are copied into those arrays, the
+compiled code runs on them, and the result is copied out. The same Function on the same doubles: the
+same numbers to the bit, whichever kind of lanes (or the scalar batch) it is.
 """
 
 from __future__ import annotations
@@ -49,10 +57,12 @@ import logging
 import math
 import os
 import platform
+import threading
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
+import numpy as np
 
 from soarbench.model.compiled import cached_library, compiler
 
@@ -500,3 +510,80 @@ def batch_step(plant: Plant, n: int, threads: int | None = None, target: Target 
         from soarbench.model.plant import available_cores
         threads = available_cores()
     return vector.mapped(n, threads, plant.native_step if exact else None)
+
+
+class Buffered:
+    """``function(*inputs) -> output`` on numpy arrays through a CasADi ``FunctionBuffer``: no ``DM`` made or
+    read per call (module docstring). ``function``: dense inputs and one dense output (a batch step:
+    ``(state, command, air) -> next_state`` over n columns; the batched readings too).
+
+    Each call copies its arguments into this object's arrays (C-contiguous columns x rows: CasADi's
+    column-major rows x columns), runs the compiled code on them and returns a new ``(rows, columns)``
+    float64 array, the Function's own result bit for bit. An argument is anything numpy converts to
+    float64 and broadcasts to its input's shape, as CasADi's call takes it: a 1-D array is a column (one
+    glider's state at n = 1; a row where the input has one row), a column is repeated across the gliders
+    (one air for all). One call at a time (a lock): the arrays are this object's.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        if function.n_out() != 1:
+            raise ValueError(f"{function.name()}: Buffered calls a Function with one output, not {function.n_out()}")
+        for kind, count, sparsity in (("input", function.n_in(), function.sparsity_in),
+                                      ("output", 1, function.sparsity_out)):
+            for i in range(count):
+                if not sparsity(i).is_dense():
+                    raise ValueError(f"{function.name()}: {kind} {i} is not dense")
+        self.function = function
+        self.shapes = tuple((function.size1_in(i), function.size2_in(i)) for i in range(function.n_in()))
+        self.shape_out = (function.size1_out(0), function.size2_out(0))
+        # column-major rows x columns = C-order columns x rows; the .T views are the (rows, columns) arrays
+        self._inputs = tuple(np.zeros((columns, rows)) for rows, columns in self.shapes)
+        self._output = np.zeros(self.shape_out[::-1])
+        self._views = tuple(array.T for array in self._inputs)
+        buffer: Any  # casadi's hints want a size the SWIG wrapper takes from the buffer itself
+        buffer, self._call = function.buffer()
+        self._buffer = buffer  # kept: the call holds only its address
+        for i, array in enumerate(self._inputs):
+            buffer.set_arg(i, array.data)
+        buffer.set_res(0, self._output.data)
+        self._lock = threading.Lock()
+
+    def __call__(self, *inputs: Any) -> np.ndarray:
+        if len(inputs) != len(self.shapes):
+            raise TypeError(f"{self.function.name()} takes {len(self.shapes)} arguments, got {len(inputs)}")
+        with self._lock:
+            for i, (view, value) in enumerate(zip(self._views, inputs, strict=True)):
+                value = np.asarray(value, dtype=float)
+                if value.ndim == 1:  # a column, as CasADi reads it; a row where the input is one row
+                    value = value[None, :] if view.shape[0] == 1 and value.size == view.shape[1] else value[:, None]
+                try:
+                    np.copyto(view, value)
+                except ValueError:
+                    raise ValueError(f"{self.function.name()}: argument {i} has shape {value.shape}, the"
+                                     f" Function takes {view.shape}") from None
+            self._call()
+            if self._buffer.ret() != 0:
+                raise RuntimeError(f"{self.function.name()} failed (return code {self._buffer.ret()})")
+            return self._output.T.copy()
+
+    def name(self) -> str:
+        return self.function.name()
+
+    def __repr__(self) -> str:
+        return f"Buffered({self.function.name()}: {', '.join(f'{r}x{c}' for r, c in self.shapes)})"
+
+    # no state a caller sees (scratch arrays, a lock): a copy is this object; a pickle is its Function's
+    def __copy__(self) -> Buffered:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> Buffered:
+        return self
+
+    def __reduce__(self) -> tuple:
+        return buffered, (self.function,)
+
+
+@functools.lru_cache(maxsize=64)
+def buffered(function: ca.Function) -> Buffered:
+    """The :class:`Buffered` call of ``function``, one per Function (its calls take turns)."""
+    return Buffered(function)

@@ -225,3 +225,75 @@ def test_operations_without_a_vector_form_are_refused():
 def test_constants_are_written_exactly():
     for value in (0.1, -1.0 / 3.0, 5e-324, 1.7976931348623157e308):
         assert float.fromhex(vectorised._literal(value)) == value
+
+
+@needs_vector
+@pytest.mark.parametrize("fast", [False, True], ids=["exact", "fast"])
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_the_buffered_call_is_the_functions_bits(fidelity, fast):
+    """``Plant.batch_step(n, fast, buffered=True)`` on numpy arrays: the Function's numbers bit for bit, at
+    sizes that are no multiple of the lanes (a narrower last block; one glider left over)."""
+    lanes = vectorised.vector_step(make_plant(fidelity, AIRS["bell"])).lanes
+    for air_name in ("bell", "calm"):
+        air = AIRS[air_name]
+        plant = make_plant(fidelity, air)
+        for n in (2 * lanes + 3, lanes + 1, 1):
+            states, commands, air_params = near_trim(plant, air, n, seed=9)
+            if n > 2:
+                states[:, 2] = np.nan  # a non-finite glider: the same NaNs in the same places
+            function, step = plant.batch_step(n, fast), plant.batch_step(n, fast, buffered=True)
+            assert isinstance(step, vectorised.Buffered) and step.function is function
+            expected = np.asarray(function(states, commands, air_params))
+            got = step(states, commands, air_params)
+            assert isinstance(got, np.ndarray) and got.shape == (plant.n_state, n) and got.dtype == np.float64
+            assert same_bits(got, expected)
+            # chained over 5 holds, fed back its own results (and the Function its own DMs)
+            flown, reference = got, function(states, commands, air_params)
+            for _ in range(5):
+                flown = step(flown, commands, air_params)
+                reference = function(reference, commands, air_params)
+            assert same_bits(flown, np.asarray(reference))
+    assert plant.batch_step(n, fast, buffered=True) is step  # one per Function
+
+
+@needs_vector
+def test_the_buffered_call_takes_what_the_function_takes_and_keeps_no_result():
+    air = AIRS["bell"]
+    plant = make_plant("sixdof", air)
+    n = 11
+    states, commands, air_params = near_trim(plant, air, n, seed=10)
+    function, step = plant.batch_step(n, True), plant.batch_step(n, True, buffered=True)
+    expected = np.asarray(function(states, commands, air_params))
+    kept = states.copy()
+    first = step(states, commands, air_params)
+    assert np.array_equal(states, kept)  # the arguments are read, not written
+    # one air column for every glider, as CasADi's call repeats it; a Fortran-ordered, a strided argument
+    assert same_bits(step(np.asfortranarray(states), commands, air.parameter_vector()), expected)
+    wide = np.zeros((plant.n_state, 2 * n))
+    wide[:, ::2] = states
+    assert same_bits(step(wide[:, ::2], commands, air_params[:, :1]), expected)
+    assert same_bits(first, expected)  # a later call does not write into an earlier result
+    # one glider: its 1-D state, as the Function takes it
+    one = plant.batch_step(1, True, buffered=True)
+    assert same_bits(one(states[:, 0], commands[:, 0], air_params[:, 0])[:, 0],
+                     np.asarray(plant.batch_step(1, True)(states[:, 0], commands[:, 0], air_params[:, 0])).ravel())
+    with pytest.raises(ValueError, match="argument 0 has shape"):
+        step(states[:, :3], commands, air_params)
+    with pytest.raises(TypeError):
+        step(states, commands)
+
+
+def test_the_buffered_call_of_the_scalar_batch(monkeypatch):
+    """Without vector lanes (switched off here) the buffered call wraps the scalar batch: its bits too."""
+    monkeypatch.setenv(vectorised.DISABLE_VARIABLE, "0")
+    air = AIRS["dryden"]
+    plant = make_plant("pointmass", air)
+    n = 7
+    states, commands, air_params = near_trim(plant, air, n, seed=11)
+    function = plant.batch_step(n, fast=True)
+    assert not function.name().startswith("vector_")
+    step = plant.batch_step(n, fast=True, buffered=True)
+    assert step.function is function
+    assert same_bits(step(states, commands, air_params), np.asarray(function(states, commands, air_params)))
+    assert same_bits(step(states, commands, air_params), scalar_columns(plant.native_step, states, commands,
+                                                                       air_params))
