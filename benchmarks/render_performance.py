@@ -110,7 +110,7 @@ def _record(value: Any) -> bool:
     return isinstance(value, dict) and bool(value) and all(_scalar(v) for v in value.values())
 
 
-def generic(figures: dict[str, Any]) -> list[str]:
+def generic(figures: dict[str, Any], data: dict[str, Any] | None = None) -> list[str]:
     """Scalars as one (figure, value) table; the top-level records (mappings of scalars) as one table, a row
     each; a list or a mapping of records as a table of its own; anything deeper flattened into (path, value)."""
     lines: list[str] = []
@@ -136,7 +136,108 @@ def generic(figures: dict[str, Any]) -> list[str]:
     return lines
 
 
-def sim_speed(figures: dict[str, Any]) -> list[str]:
+# the batched variants sim_speed.py records (figure key stem, column): the scalar batch, the vector lanes
+# exact and fast (soarbench.model.vectorised), and the numba reference where it ran
+SIM_VARIANTS = (("scalar_batched_sim_s_per_s", "scalar batch"), ("vectorised_exact_sim_s_per_s", "exact lanes"),
+                ("vectorised_sim_s_per_s", "fast lanes"), ("numba_sim_s_per_s", "numba"))
+
+
+def machine_line(data: dict[str, Any], figures: dict[str, Any]) -> str:
+    """The machine the JSON describes, with the vector instruction set the lanes used."""
+    machine = data.get("machine", {})
+    mask = machine.get("affinity")
+    vector = figures.get("vectorised") or {}
+    lanes = (f"; vector lanes: {vector['target']}, {vector['lanes']} doubles per register"
+             f" (flags `{' '.join(vector.get('flags') or [])}`)" if vector.get("target") else
+             "; no vector lanes here" if vector else "")
+    return (f"Machine: {machine.get('cpu_model', '?')}, {machine.get('logical_cores', '?')} logical cores"
+            + (f" (affinity {','.join(map(str, mask))}: {machine.get('usable_cores', len(mask))} usable)"
+               if mask else "")
+            + f", {machine.get('platform', '?')}{lanes}.")
+
+
+def sim_variants(figures: dict[str, Any]) -> list[str]:
+    """A table per plant and air: every batched variant the JSON has at each N, sim s per CPU s, with the
+    fast lanes' ratios to the scalar batch and to numba."""
+    present = [(key, label) for key, label in SIM_VARIANTS if figures.get(f"{key}_cpu")]
+    if not present:
+        return []
+    airs = list(dict.fromkeys(air for key, _ in present for air in figures[f"{key}_cpu"]))
+    lines = ["", f"Every batched variant, simulated s per CPU s ({figures.get('holds_per_batch_run', '?')} holds of"
+             " 1 s, best of 3, taken in turns within each N): the scalar batch (`Plant.native_step` mapped over"
+             " threads), the vector lanes exact (`Plant.batch_step`'s default, `native_step`'s bits) and fast"
+             " (`Plant.batch_step(n, fast=True)`, libmvec), and the numba reference where it ran:"]
+    for fidelity in ("pointmass", "sixdof"):
+        for air in airs:
+            rates = {key: figures[f"{key}_cpu"].get(air, {}).get(fidelity, {}) for key, _ in present}
+            columns = [(key, label) for key, label in present if rates[key]]
+            if not columns:
+                continue
+            sizes = sorted({n for key, _ in columns for n in rates[key]}, key=int)
+            scalar, fast, numba = (rates.get(k, {}) for k in ("scalar_batched_sim_s_per_s", "vectorised_sim_s_per_s",
+                                                               "numba_sim_s_per_s"))
+            ratios = ([("fast / scalar", scalar)] if fast and scalar else []) + \
+                ([("fast / numba", numba)] if fast and numba else [])
+            rows = [[f"N = {n}", *(rates[key].get(n) for key, _ in columns),
+                     *(fast[n] / base[n] if n in fast and base.get(n) else None for _, base in ratios)]
+                    for n in sizes]
+            lines += ["", f"{fidelity}, {air}:", "",
+                      *table(["", *(label for _, label in columns), *(label for label, _ in ratios)], rows)]
+    return lines
+
+
+def sim_targets(figures: dict[str, Any]) -> list[str]:
+    """Issue 32's targets for the fast lanes in the bell thermal at N >= 512, and whether they are met."""
+    record = figures.get("issue_32_targets_sim_s_per_cpu_s")
+    if not record:
+        return []
+    rates = figures.get("vectorised_sim_s_per_s_cpu", {}).get("bell thermal", {})
+    rows = []
+    for fidelity, check in record.items():
+        measured = dict(sorted(((n, rate) for n, rate in rates.get(fidelity, {}).items() if int(n) >= 512),
+                               key=lambda item: int(item[0])))
+        slowest = min(measured.values()) if measured else check.get("slowest_at_n_ge_512")
+        met = None if slowest is None else slowest >= check["target"]
+        rows.append([fidelity, f"≥ {number(check['target'])}",
+                     ", ".join(f"{number(rate)} (N = {n})" for n, rate in measured.items()) or "—", slowest,
+                     "**yes**" if met else "**no**" if met is False else "—"])
+    return ["", "Issue 32's targets: the fast lanes in the bell thermal at N ≥ 512, simulated s per CPU s:", "",
+            *table(["plant", "target", "measured", "slowest", "met"], rows)]
+
+
+def sim_call_overhead(figures: dict[str, Any]) -> list[str]:
+    """The cost of a call on numpy arrays, the Function's against the buffered call's."""
+    record = figures.get("call_overhead")
+    if not record:
+        return []
+    run = record.get("run")
+    lines = ["", f"The cost of one call, fast lanes, {record.get('air', '?')}: CPU µs per call (best of"
+             f" {record.get('repeats', '?')}, the ways taken in turns). *compiled*: the Function through a buffer"
+             " that holds its inputs already (the compiled work and CasADi's map alone); *Function on numpy*:"
+             " `Plant.batch_step(n, fast=True)` called on numpy arrays (a `DM` made of each, the result read"
+             " back); *buffered*: `Plant.batch_step(n, fast=True, buffered=True)` on the same arrays (the same"
+             " bits); *its copies*: the buffered call's copies in and out alone, without the compiled call."
+             " Overhead: a way's time less the compiled work's, and its share of the way's time (the compiled"
+             " work's own spread on a busy machine is tens of µs: the copies are the buffered call's cost)."]
+    if run:
+        machine = run.get("machine", {})
+        load = [machine.get("load_average_start"), machine.get("load_average_end")]
+        lines += ["", f"Measured apart from the tables above: `{run.get('command', '?')}`, {run.get('started', '?')}"
+                  f" ({number(run.get('wall_s'))} s); {machine.get('cpu_model', '?')},"
+                  f" {machine.get('logical_cores', '?')} logical cores; load average (1 min)"
+                  f" {' → '.join(number(v[0]) if v else '?' for v in load)}"
+                  + (f"; commit {run['git_commit'][:12]}{'+dirty' if run['git_commit'].endswith('+dirty') else ''}"
+                     if run.get("git_commit") else "") + "."]
+    rows = [[fidelity, f"N = {n}", row["compiled_us"], row["function_numpy_us"], row["function_numpy_overhead_us"],
+             f"{row['function_numpy_overhead_share']:.0%}", row["buffered_us"], row["buffered_overhead_us"],
+             f"{row['buffered_overhead_share']:.0%}", row.get("copies_us"), row["function_numpy_over_buffered"]]
+            for fidelity, by_n in record.get("cpu_us", {}).items() for n, row in by_n.items()]
+    lines += ["", *table(["plant", "gliders", "compiled (µs)", "Function on numpy (µs)", "overhead (µs)", "share",
+                          "buffered (µs)", "overhead (µs)", "share", "its copies (µs)", "Function / buffered"], rows)]
+    return lines
+
+
+def sim_speed(figures: dict[str, Any], data: dict[str, Any] | None = None) -> list[str]:
     lines = ["Single environment step (ms) and the vector env's step per glider at N = 64, CPU time (wall time"
              " in brackets):", ""]
     rows = []
@@ -149,25 +250,47 @@ def sim_speed(figures: dict[str, Any]) -> list[str]:
             rows.append([fidelity, air, both("env_step_ms"), both("vector_env_step_ms_per_glider_n64"),
                          both("n1_over_n64_per_glider")])
     lines += table(["plant", "air", "N = 1 step (ms)", "N = 64, per glider (ms)", "N = 1 / N = 64"], rows)
+    uses = figures.get("batch_step_uses")
     for clock, unit in (("cpu", "CPU s"), ("wall", "wall s")):
         rates = figures[f"batched_sim_s_per_s_{clock}"]
         sizes = sorted({n for air in rates.values() for by_n in air.values() for n in by_n}, key=int)
         lines += ["", f"Batched `Plant.batch_step`, simulated s per {unit} ({figures['holds_per_batch_run']} holds"
-                  " of 1 s, best of 3), beside the per-glider Python loop on CasADi's virtual machine:", ""]
+                  " of 1 s, best of 3), beside the per-glider Python loop on CasADi's virtual machine"
+                  + (" (`Plant.batch_step` flies " + ", ".join(f"{f}: {k}" for f, k in uses.items()) + ")"
+                     if uses and clock == "cpu" else "") + ":", ""]
         rows = [[fidelity, air, figures[f"loop_baseline_sim_s_per_s_{clock}"][air][fidelity],
                  *(by_n.get(n) for n in sizes)]
                 for air, by_fidelity in rates.items() for fidelity, by_n in by_fidelity.items()]
         lines += table(["plant", "air", "loop baseline", *(f"N = {n}" for n in sizes)], rows)
+    if data is not None:
+        lines += ["", machine_line(data, figures)]
+    lines += sim_variants(figures)
+    lines += sim_targets(figures)
     for name, label in (("numba_reference", "numba reference"), ("libm_priced_bound", "libm-priced bound")):
         reference = figures.get(name, {})
         if reference.get("available"):
-            lines += ["", f"Ratio to the {label}: {number(reference.get('ratio'))}."]
+            fast = reference.get("fast_ratio")
+            lines += ["", f"Ratio to the {label}: {number(reference.get('ratio'))}"
+                      + (f" (`Plant.batch_step`'s figure at N = {reference['ratio_at_n']})"
+                         if reference.get("ratio_at_n") else "")
+                      + (f"; the fast lanes' {number(fast)}" if fast is not None else "") + "."]
         else:
             lines += ["", f"No ratio to a {label}: {reference.get('why', 'not measured')}."]
+    lines += sim_call_overhead(figures)
+    checks = (figures.get("vectorised") or {}).get("max_relative_error_per_substep")
+    if checks:
+        rows = [[fidelity, air, check.get("max_relative_floor_1e-2"), f"{check.get('equal_bits_share', 0):.0%}",
+                 f"{check.get('exact_equal_bits_share', 0):.0%}"]
+                for air, by_fidelity in checks.items() for fidelity, check in by_fidelity.items()
+                if check.get("available")]
+        lines += ["", "One RK4 sub-step of the lanes against the scalar sub-step, from scattered states: the fast"
+                  " lanes' largest difference relative to max(|value|, 1e-2), and the share of elements equal to"
+                  " the bit, fast and exact:", "",
+                  *table(["plant", "air", "fast, largest relative", "fast, bit-equal", "exact, bit-equal"], rows)]
     return lines
 
 
-def tuned_speed(figures: dict[str, Any]) -> list[str]:
+def tuned_speed(figures: dict[str, Any], data: dict[str, Any] | None = None) -> list[str]:
     lines = [f"`soarbench run --suite {figures['suite']} --controller {figures['controller']} -j {figures['jobs']}`"
              " into a fresh store; CPU seconds of the command and all its processes:", ""]
     rows = [[label, run["episodes"], run["wall_s"], run["cpu_s"]] for label, run in figures["runs"].items()]
@@ -179,8 +302,8 @@ def tuned_speed(figures: dict[str, Any]) -> list[str]:
     return lines
 
 
-# name, title, renderer (generic: every figure as a row)
-BENCHMARKS: tuple[tuple[str, str, Callable[[dict[str, Any]], list[str]]], ...] = (
+# name, title, renderer(figures, the whole JSON) (generic: every figure as a row)
+BENCHMARKS: tuple[tuple[str, str, Callable[[dict[str, Any], dict[str, Any]], list[str]]], ...] = (
     ("sim_speed", "Simulator speed", sim_speed),
     ("turbulence_speed", "Turbulence against calm air", generic),
     ("tuned_speed", "The tuned fixed attitude in `make bench`", tuned_speed),
@@ -204,7 +327,8 @@ def render() -> str:
             continue
         data = json.loads(path.read_text())
         lines += [f"## {title} (`benchmarks/{name}.py`)", "", conditions(data), ""]
-        lines += renderer(data.get("figures", {}))
+        figures = data.get("figures", {})
+        lines += renderer(figures, data)
         if data.get("notes"):
             lines += ["", *(f"- {note}" for note in data["notes"])]
         lines.append("")

@@ -101,3 +101,52 @@ def test_check_mode_fails_on_a_stale_document(render, tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["render_performance.py", "--check"])
     assert render.main() == 1
     assert stale.read_text() == "# edited by hand\n"
+
+
+def test_the_simulator_section_tables_every_batched_variant_and_the_targets(render, machine, tmp_path, monkeypatch):
+    out = tmp_path / "sim_speed.json"
+    with machine.Recording("sim_speed", quick=True, out=out) as recording:
+        figures = recording.figures
+        for clock in ("cpu", "wall"):
+            figures.update({
+                f"env_step_ms_{clock}": {"sixdof": {"bell thermal": 0.5}},
+                f"vector_env_step_ms_per_glider_n64_{clock}": {"sixdof": {"bell thermal": 0.125}},
+                f"n1_over_n64_per_glider_{clock}": {"sixdof": {"bell thermal": 4.0}},
+                f"loop_baseline_sim_s_per_s_{clock}": {"bell thermal": {"sixdof": 2000.0, "pointmass": 4000.0}},
+                f"batched_sim_s_per_s_{clock}": {"bell thermal": {"sixdof": {"512": 20000.0}}},
+            })
+        figures["holds_per_batch_run"] = 5
+        figures["scalar_batched_sim_s_per_s_cpu"] = {"bell thermal": {"pointmass": {"64": 30000.0, "512": 35000.0},
+                                                                      "sixdof": {"512": 10000.0}}}
+        figures["vectorised_exact_sim_s_per_s_cpu"] = {"bell thermal": {"pointmass": {"64": 55000.0, "512": 57000.0},
+                                                                        "sixdof": {"512": 20000.0}}}
+        figures["vectorised_sim_s_per_s_cpu"] = {"bell thermal": {"pointmass": {"64": 150000.0, "512": 210000.0},
+                                                                  "sixdof": {"512": 50000.0}}}
+        figures["numba_sim_s_per_s_cpu"] = {"bell thermal": {"pointmass": {"64": 37500.0, "512": 42000.0}}}
+        figures["issue_32_targets_sim_s_per_cpu_s"] = {
+            "pointmass": {"target": 200000.0, "slowest_at_n_ge_512": 210000.0, "met": True},
+            "sixdof": {"target": 60000.0, "slowest_at_n_ge_512": 50000.0, "met": False}}
+        figures["vectorised"] = {"target": "avx2", "lanes": 4, "flags": ["-O2", "-mavx2"]}
+        figures["numba_reference"] = {"available": True, "ratio": 1.5, "ratio_at_n": 512, "fast_ratio": 5.0}
+        figures["call_overhead"] = {"air": "bell thermal", "repeats": 3, "cpu_us": {"pointmass": {"512": {
+            "compiled_us": 1000.0, "function_numpy_us": 1500.0, "function_numpy_overhead_us": 500.0,
+            "function_numpy_overhead_share": 1 / 3, "buffered_us": 1010.0, "buffered_overhead_us": 10.0,
+            "buffered_overhead_share": 10 / 1010, "copies_us": 8.0, "function_numpy_over_buffered": 1500 / 1010}}}}
+    recording.save()
+    monkeypatch.setattr(render, "RESULTS", tmp_path)
+    text = render.render()
+    section = text.split("## Simulator speed")[1].split("\n## ")[0]
+    assert f"Machine: {machine.cpu_model()}" in section and "vector lanes: avx2, 4 doubles" in section
+    # a table per plant and air, every variant there is, the fast lanes' ratios to the scalar batch and numba
+    assert "pointmass, bell thermal:" in section and "sixdof, bell thermal:" in section
+    assert "|  | scalar batch | exact lanes | fast lanes | numba | fast / scalar | fast / numba |" in section
+    assert "| N = 64 | 30,000 | 55,000 | 150,000 | 37,500 | 5.00 | 4.00 |" in section
+    assert "| N = 512 | 35,000 | 57,000 | 210,000 | 42,000 | 6.00 | 5.00 |" in section
+    assert "|  | scalar batch | exact lanes | fast lanes | fast / scalar |" in section  # no numba for the 6-DOF
+    assert "| N = 512 | 10,000 | 20,000 | 50,000 | 5.00 |" in section
+    # the targets, met or not
+    assert "| pointmass | ≥ 200,000 | 210,000 (N = 512) | 210,000 | **yes** |" in section
+    assert "| sixdof | ≥ 60,000 | 50,000 (N = 512) | 50,000 | **no** |" in section
+    assert ("Ratio to the numba reference: 1.50 (`Plant.batch_step`'s figure at N = 512); the fast lanes' 5.00."
+            in section)
+    assert "| pointmass | N = 512 | 1,000 | 1,500 | 500.0 | 33% | 1,010 | 10.00 | 1% | 8.00 | 1.49 |" in section
