@@ -132,8 +132,8 @@ def fly_fixed_attitudes(scenario: Scenario, commands: np.ndarray, fidelity: str 
     live = np.ones(n, dtype=bool)
     for step in range(1, scenario.steps + 1):
         width = len(columns)
-        states = np.asarray(plant.batch_step(width)(states, commands[columns].T, air[:, :width]), dtype=float)
-        readings = np.asarray(plant.batch_readings(width)(states, air[:, :width]), dtype=float)
+        states = plant.batch_step(width, buffered=True)(states, commands[columns].T, air[:, :width])
+        readings = plant.batch_readings(width, buffered=True)(states, air[:, :width])
         reasons = end_reasons(scenario, plant, states, readings)
         flying = live[columns]
         rewards = readings[_ENERGY] - energy

@@ -158,7 +158,8 @@ class BatchFlyer:
 
     def fly(self, policy: Callable[[int, np.ndarray, np.ndarray], np.ndarray], n: int) -> Batch:
         """Fly ``n`` gliders, ``policy(k, states, readings) -> commands (2, n)`` choosing step k's command."""
-        step, read = self.plant.batch_step(n, fast=self.fast), self.plant.batch_readings(n)
+        step = self.plant.batch_step(n, fast=self.fast, buffered=True)
+        read = self.plant.batch_readings(n, buffered=True)
         air = np.tile(self.air[:, None], (1, n))
         states = np.tile(self.start[:, None], (1, n))
         readings = np.asarray(read(states, air), dtype=float)

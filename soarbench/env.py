@@ -475,8 +475,8 @@ class ThermalSoaringVectorEnv(VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=int)
         self._energy = np.zeros(self.num_envs)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
-        self._step_fn = self._plant.batch_step(self.num_envs)
-        self._read_fn = self._plant.batch_readings(self.num_envs)
+        self._step_fn = self._plant.batch_step(self.num_envs, buffered=True)
+        self._read_fn = self._plant.batch_readings(self.num_envs, buffered=True)
 
     def _check_same_plant(self, scenario: Scenario, what: str) -> None:
         if (scenario.air.structure(), scenario.airframe) != (self.scenario.air.structure(), self.scenario.airframe):

@@ -138,8 +138,16 @@ class Plant:
         function = _batch_step(self, n, fast)
         return vectorised.buffered(function) if buffered else function
 
-    def batch_readings(self, n: int) -> ca.Function:
-        return _batched(self.native_readings, n)
+    @overload
+    def batch_readings(self, n: int, buffered: Literal[False] = ...) -> ca.Function: ...
+
+    @overload
+    def batch_readings(self, n: int, *, buffered: Literal[True]) -> vectorised.Buffered: ...
+
+    def batch_readings(self, n: int, buffered: bool = False) -> ca.Function | vectorised.Buffered:
+        """``readings`` over ``n`` gliders (columns), threaded; ``buffered`` as :meth:`batch_step`'s."""
+        function = _batched(self.native_readings, n)
+        return vectorised.buffered(function) if buffered else function
 
     def index(self, name: str) -> int:
         return self.state_names.index(name)
