@@ -43,3 +43,21 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if Path(item.path).resolve() in slow:
             item.add_marker(pytest.mark.slow)
+
+
+# every everyday controller on every scenario of these suites (seed 0, 6-DOF): flown once per test worker and
+# shared by the modules that check those flights (mark them xdist_group(PAPER_FLIGHTS_GROUP): one worker)
+PAPER_FLIGHT_SUITES = ("paper-t2", "paper-t4")
+PAPER_FLIGHTS_GROUP = "paper-flights"
+
+
+@pytest.fixture(scope="session")
+def paper_flights(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The results store of ``soarbench.run(PAPER_FLIGHT_SUITES, "all")``, as ``soarbench run --controller all``
+    flies it (one worker builds each controller once for all eleven scenarios)."""
+    import soarbench
+
+    store = tmp_path_factory.mktemp("paper-flights") / "results.sqlite"
+    result = soarbench.run(list(PAPER_FLIGHT_SUITES), "all", results=store, jobs=1)
+    assert result.errors == 0, result.lines()
+    return store

@@ -42,7 +42,6 @@ from soarbench.baselines.td3.train import (
     train_td3,
 )
 from soarbench.env import training_scenario
-from soarbench.harness.records import Status
 from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.scenarios import StartState
 
@@ -279,16 +278,6 @@ def test_best_k_rule():
     assert best_k([1.0, 5.0, 3.0], k) == (100.0, True)
     assert best_k([7.0, 7.0, 7.0], k) == (100.0, False)  # uninformative, tie -> closest to 100
     assert best_k([9.0, 2.0, 9.0 - 1e-9], k)[0] == 10.0
-
-
-@pytest.mark.parametrize("name", ["td3", "optimised-td3", "td3-symmetry", "td3-correction"])
-@pytest.mark.parametrize("start", [(-50.0, -50.0), (50.0, 50.0)])
-def test_controllers_fly_a_paper_t2_episode(name, start):
-    scenario = replace(training_scenario(), name="t2-like", start=StartState(x=start[0], y=start[1]))
-    record = run_episode(EpisodeTask("test", scenario, name, seed=0, fidelity="sixdof"))
-    assert record.status == Status.OK, record.message
-    assert len(record.controller_version) == 12
-    assert math.isfinite(record.metrics["energy_gain_J_per_kg"])
 
 
 def test_policy_maps_are_arrays_in_rad():

@@ -4,8 +4,8 @@ Solving the eleven 100 s references takes an hour, so the test takes them from t
 (``optimal/data/references.json``, written by ``make paper``; :mod:`soarbench.optimal.shipped`): each entry's
 commands must re-fly to exactly its energy through the harness (else the model has changed since, and
 the file must be regenerated), and no shipped controller may gain more on that scenario. The controllers fly
-once, through :func:`soarbench.run` as ``soarbench run --controller all`` does (one worker builds each controller
-once for all eleven scenarios), into a store every case reads.
+once, through :func:`soarbench.run` as ``soarbench run --controller all`` does (``tests/conftest.py``'s
+``paper_flights``), into a store every case reads.
 """
 
 from __future__ import annotations
@@ -19,21 +19,19 @@ from soarbench.harness.runner import EpisodeTask, run_episode
 from soarbench.optimal.references import INTERFACE, REPLAY_BUDGET_S, ReplayCommands, plan, shipped_key
 from soarbench.optimal.shipped import load_entries
 from soarbench.suites import load_suite
+from tests.conftest import PAPER_FLIGHT_SUITES, PAPER_FLIGHTS_GROUP
 
-SUITES = ("paper-t2", "paper-t4")
+SUITES = PAPER_FLIGHT_SUITES
 ENTRIES = load_entries()
 TASKS = plan([(s, sc, [0]) for s in SUITES for sc in load_suite(s).scenarios], [INTERFACE])
 
-pytestmark = pytest.mark.xdist_group("paper-ceilings")  # one worker flies the controllers once for every case
+pytestmark = pytest.mark.xdist_group(PAPER_FLIGHTS_GROUP)  # the worker that flies the controllers once
 
 
 @pytest.fixture(scope="module")
-def controller_flights(tmp_path_factory):
+def controller_flights(paper_flights):
     """Every everyday controller's episode on both suites (seed 0, 6-DOF), as a frame."""
-    store = tmp_path_factory.mktemp("paper-ceilings") / "results.sqlite"
-    result = soarbench.run(list(SUITES), "all", results=store, jobs=1)
-    assert result.errors == 0, result.lines()
-    return soarbench.load_results(store)
+    return soarbench.load_results(paper_flights)
 
 
 def test_every_paper_t2_and_t4_scenario_has_a_shipped_reference():
