@@ -21,8 +21,9 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
 
-# Everything but the tests marked slow (NLP solves, the browser, training, kill -9 / SIGTERM and hostile runs:
-# tests/conftest.py and @pytest.mark.slow); make test still runs them all.
+# Everything but the tests marked slow (NLP solves, the browser, training, kill -9 / SIGTERM and hostile runs,
+# and every test that takes seconds: CLI runs in subprocesses, controller hosts, report builds; tests/conftest.py
+# and @pytest.mark.slow); make test still runs them all.
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow"
 

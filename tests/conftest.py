@@ -1,7 +1,9 @@
 """Whole modules marked ``slow`` (pyproject.toml registers the marker; ``make test-fast`` leaves them out).
 
 A module is slow when most of its tests solve an optimal-control NLP, drive a browser, train a policy or
-spawn runs that wait out a watchdog. Single slow tests elsewhere carry ``@pytest.mark.slow`` themselves.
+spawn runs that wait out a watchdog. Single slow tests elsewhere carry ``@pytest.mark.slow`` themselves: each
+one that takes seconds (a CLI run in a subprocess, controller hosts, a report build), so that ``make test-fast``
+stays a quick loop.
 The list names files, so a renamed or removed one is an error here, not a slow module run by test-fast.
 """
 

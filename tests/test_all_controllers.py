@@ -24,6 +24,7 @@ def test_the_baselines_are_registered():
     assert set(everyday_controllers()) | {"optimal-mpc"} == set(available_controllers())
 
 
+@pytest.mark.slow
 @pytest.mark.xdist_group(PAPER_FLIGHTS_GROUP)  # the worker that flew them (tests/conftest.py's paper_flights)
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_each_controller_flies_the_paper_t2_and_t4_episodes(name, paper_flights):

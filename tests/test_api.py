@@ -73,6 +73,7 @@ def printed(done: subprocess.CompletedProcess) -> list[str]:
     return [line for line in done.stdout.splitlines() if not line.startswith("episodes ")]
 
 
+@pytest.mark.slow
 def test_the_readme_example_runs(tmp_path):
     (tmp_path / "example.py").write_text(EXAMPLE)
     done = subprocess.run([sys.executable, "example.py"], capture_output=True, text=True, cwd=tmp_path, timeout=600)
@@ -87,6 +88,7 @@ def test_the_readme_example_runs(tmp_path):
     assert len(frame) == 2 * scenarios and set(frame["controller"]) == {"wings-level", "fixed-attitude"}
 
 
+@pytest.mark.slow
 def test_run_and_the_command_store_the_same_numbers_and_print_what_run_returns(tmp_path, suite_file):
     result = soarbench.run(suite_file, "wings-level", results=tmp_path / "lib", fidelity="pointmass")
     # deterministic air: each scenario flies once whatever its seeds say, and the note says so

@@ -56,6 +56,7 @@ def test_an_empty_results_path_is_refused(tmp_path):
     assert not list(tmp_path.iterdir())  # no ./results.sqlite written silently
 
 
+@pytest.mark.slow
 def test_an_oversized_suite_file_and_a_deep_key_are_refused_before_parsing(tmp_path):
     big = tmp_path / "big.toml"
     big.write_text('[suite]\nname = "big"\n' + "# padding\n" * 120_000)

@@ -20,6 +20,7 @@ def soarbench(*args, cwd=None, check=True, env=None):
     return result
 
 
+@pytest.mark.slow
 def test_list_suites_and_controllers():
     suites = soarbench("list", "suites").stdout.split()
     assert {"paper", "paper-t2", "paper-t6", "general"} <= set(suites)
@@ -27,6 +28,7 @@ def test_list_suites_and_controllers():
     assert "fixed-attitude" in controllers and "wings-level" in controllers
 
 
+@pytest.mark.slow
 def test_export_csv(tmp_path):
     soarbench("run", "--suite", "paper-t5", "--controller", "wings-level", "--results", str(tmp_path / "r"),
               "--fidelity", "pointmass")
@@ -56,6 +58,7 @@ def test_bad_input_one_line_exit_2(args, field, tmp_path):
     assert "Traceback" not in result.stderr
 
 
+@pytest.mark.slow
 def test_bad_suite_file_and_unwritable_results_keep_existing_results(tmp_path):
     results = tmp_path / "r"
     soarbench("run", "--suite", "paper-t5", "--controller", "wings-level", "--results", str(results),
@@ -88,6 +91,7 @@ def test_controller_whose_constructor_raises_is_one_line_exit_2_and_no_store(tmp
     assert not results.exists()
 
 
+@pytest.mark.slow
 def test_rerun_says_what_it_reused_from_the_store(tmp_path):
     """A rerun says how many episodes it reused, of which controller version and fidelity."""
     args = ("run", "--suite", "paper-t5", "--controller", "wings-level", "--results", str(tmp_path / "r"),
@@ -100,6 +104,7 @@ def test_rerun_says_what_it_reused_from_the_store(tmp_path):
     assert "reused: 2 of wings-level version 1 (pointmass)" in second
 
 
+@pytest.mark.slow
 def test_results_never_pool_fidelities(tmp_path):
     """6-DOF and point-mass episodes of one controller are separate rows, in the table and in --json."""
     results = str(tmp_path / "r")
@@ -116,6 +121,7 @@ def test_results_never_pool_fidelities(tmp_path):
     assert sorted(r["fidelity"] for r in by_json) == ["pointmass"] * 2 + ["sixdof"] * 2
 
 
+@pytest.mark.slow
 def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
     """Flown off its declared fidelity: allowed, and marked in the table (‡) and in --json."""
     results = str(tmp_path / "r")
@@ -130,6 +136,7 @@ def test_results_mark_a_controller_flown_off_its_trained_fidelity(tmp_path):
     assert marks == {"wings-level": None, "sixdof-only": True}
 
 
+@pytest.mark.slow
 def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
     """Without an explicit version a learned controller is keyed by its weights' hash: retrained, it flies anew."""
     (tmp_path / "weights").mkdir()
@@ -153,6 +160,7 @@ def test_retrained_weights_are_a_new_version_never_reused(tmp_path):
         assert sorted(r.controller_version for r in store.records()) == sorted([first, first, second, second])
 
 
+@pytest.mark.slow
 def test_version_python_dash_m_and_list_json(tmp_path):
     """--version prints the package version, python -m soarbench works, and list has --json."""
     import soarbench as package
@@ -176,6 +184,7 @@ def test_a_failed_run_creates_no_store(tmp_path):
         assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_results_json_carries_the_scored_gain_survival_and_the_flight_facts(tmp_path):
     import math
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
 import typer
 
 from soarbench import cli, cli_support
@@ -43,6 +44,7 @@ def test_the_shipped_plug_ins_register_optimal_and_train():
     assert train.info.help == "Train the learned baselines (TD3 and its correction module)."
 
 
+@pytest.mark.slow
 def test_a_plug_in_that_cannot_be_imported_is_one_warning_line():
     result = soarbench_with_broken_plug_in("list", "suites")
     assert result.returncode == 0, result.stderr

@@ -9,12 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from soarbench.harness.store import ResultStore
 from tests.report import fixtures as fx
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_report_never_imports_a_controller_name_read_from_the_store(tmp_path):
     scene = fx.scenario("t2-start", (fx.BellThermal(),))
     records = fx._standard("paper-t2", scene, {"td3": ("circle", 1.0)})

@@ -41,7 +41,9 @@ def test_not_slow_leaves_out_a_slow_module_and_the_single_slow_tests_only():
     assert sorted(set(every) - set(fast)) == [
         f"{executors}::test_kill_9_then_rerun_gives_the_uninterrupted_rows",
         f"{executors}::test_ray_matches_local",
-        f"{executors}::test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored"]
+        f"{executors}::test_rerun_skips_stored_episodes",
+        f"{executors}::test_sigterm_stops_the_worker_processes_and_keeps_what_was_stored",
+        f"{executors}::test_two_workers_match_one"]
 
 
 @pytest.mark.parametrize("module", ["tests/optimal/test_compile.py", "tests/test_env.py"])

@@ -6,6 +6,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 HIDDEN = "import sys; sys.modules[{name!r}] = None; sys.argv = ['soarbench'] + sys.argv[1:];" \
          " from soarbench.cli import main; main()"
 
@@ -16,6 +18,7 @@ def without(name: str, *args: str, cwd) -> subprocess.CompletedProcess:
                           cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_parquet_export_without_pyarrow_is_one_line_exit_2(tmp_path):
     flown = subprocess.run([sys.executable, "-m", "soarbench.cli", "run", "--suite", "paper-t5", "--controller",
                             "wings-level", "--results", "r", "--fidelity", "pointmass"], cwd=tmp_path,

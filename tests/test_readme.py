@@ -13,6 +13,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 from tests.plugin_site import install_plugin
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -60,6 +62,7 @@ def stored(results: Path, cwd: Path) -> list[dict]:
     return [json.loads(line) for line in soarbench("results", str(results), "--json", cwd=cwd).stdout.splitlines()]
 
 
+@pytest.mark.slow
 def test_readme_suite_file_flies_every_scenario(tmp_path):
     """The README's suite file flies every scenario: one outside every sub-suite under the suite's own name."""
     (example,) = code_blocks(section("Write a suite"), "toml")
@@ -82,6 +85,7 @@ def test_readme_suite_file_flies_every_scenario(tmp_path):
     assert "my-suite-calm" in table and "my-suite " in table
 
 
+@pytest.mark.slow
 def test_readme_controller_runs_as_written_through_the_installed_command(tmp_path):
     """The README's controller, saved where the user runs, imports and flies through the installed command."""
     text = section("Write your own controller")
@@ -117,6 +121,7 @@ radius = 60.0
 """
 
 
+@pytest.mark.slow
 def test_readme_add_a_metric_recomputes_a_store_flown_before_it(tmp_path):
     """The README's "Add a metric" example, as written: a store flown without it gets it by --recompute.
 

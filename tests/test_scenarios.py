@@ -536,6 +536,7 @@ def _mutate(document, data) -> None:
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(data=st.data())
 def test_fuzz_mutated_example(tmp_path_factory, data):

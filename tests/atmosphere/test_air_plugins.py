@@ -86,6 +86,7 @@ def test_the_builtin_components_are_registered_as_entry_points():
     assert component_kinds() == sorted(entries)
 
 
+@pytest.mark.slow
 def test_the_readme_thermal_flies_through_the_cli_and_its_metrics_are_computed(tmp_path, plugin_site):
     example = _example()
     assert len(example["code"].strip().splitlines()) <= 32

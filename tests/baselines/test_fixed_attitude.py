@@ -108,6 +108,7 @@ def test_mirror_form_pairs_only_mirror_images():
     assert mirror_form(symmetric) == (symmetric, False)
 
 
+@pytest.mark.slow
 def test_a_mirror_pair_is_tuned_once_and_both_equal_their_own_tunings(monkeypatch):
     ne, nw = paper("t2-start-ne"), paper("t2-start-nw")
     own = {s.name: tune_fixed_attitude(s) for s in (ne, nw)}
@@ -125,6 +126,7 @@ def test_a_mirror_pair_is_tuned_once_and_both_equal_their_own_tunings(monkeypatc
     assert len(tunings) == 2
 
 
+@pytest.mark.slow
 def test_an_image_whose_check_flight_differs_is_tuned_by_itself(monkeypatch):
     ne, nw = paper("t2-start-ne"), paper("t2-start-nw")
     # a wrong mirror (the roll kept): its check flight in the image does not gain the tuned energy
@@ -160,6 +162,7 @@ def test_tuned_pair_beats_every_grid_corner_and_stays_in_the_box():
     assert again == tuned.energy_gain
 
 
+@pytest.mark.slow
 def test_tuned_controller_is_privileged_and_flies_its_pair():
     scenario = t2_scenario()
     controller = FixedAttitudeTuned()
@@ -169,6 +172,7 @@ def test_tuned_controller_is_privileged_and_flies_its_pair():
     assert abs(record.metrics["energy_gain_J_per_kg"] - tuned.energy_gain) < 1e-6
 
 
+@pytest.mark.slow
 def test_trained_pair_is_the_training_scenario_optimum():
     controller = FixedAttitudeTrained()
     assert not is_privileged(controller)

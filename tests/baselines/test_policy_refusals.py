@@ -81,6 +81,7 @@ def _one_line(result, *words):
         assert word in lines[0], lines[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", DAMAGES, ids=lambda f: f.__name__)
 def test_run_refuses_a_damaged_policy_in_one_line_naming_the_file(tmp_path, damage):
     manifest = _actor(tmp_path)
@@ -96,6 +97,7 @@ def test_run_refuses_a_damaged_policy_in_one_line_naming_the_file(tmp_path, dama
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", [deep_nested, mistyped], ids=lambda f: f.__name__)
 def test_train_refuses_a_damaged_policy_in_one_line_naming_the_file(tmp_path, damage):
     manifest = _actor(tmp_path)

@@ -25,6 +25,7 @@ def _model(algo: str, **kwargs):
 
 @pytest.mark.parametrize(("algo", "activation", "output"), [("SAC", "relu", "tanh"), ("PPO", "tanh", "clip"),
                                                             ("TD3", "relu", "tanh")])
+@pytest.mark.slow
 def test_the_exported_actor_flies_what_predict_flies(algo, activation, output):
     model = _model(algo, policy_kwargs={"net_arch": [16, 8]})
     if algo == "PPO":  # large weights: means far outside [-1, 1], so the clip is exercised

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from soarbench.baselines.td3.controllers import DEFAULT_ACTOR
 from soarbench.baselines.td3.policy import ActorPolicy
 from soarbench.harness.store import ResultStore
@@ -31,6 +33,7 @@ def soarbench(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
+@pytest.mark.slow
 def test_td3_at_all_flies_each_shipped_seed_under_its_own_name_and_weights(tmp_path):
     (tmp_path / "suite.toml").write_text(SUITE)
     run = soarbench("run", "--suite", "suite.toml", "--controller", "td3@all,td3-symmetry@3", "--results", "r",
@@ -43,6 +46,7 @@ def test_td3_at_all_flies_each_shipped_seed_under_its_own_name_and_weights(tmp_p
     assert "td3-symmetry@3" in versions and len(set(seeds.values())) == 5
 
 
+@pytest.mark.slow
 def test_a_seed_that_was_not_trained_is_one_line(tmp_path):
     run = soarbench("run", "--suite", "paper-t2", "--controller", "optimised-td3@7", "--results", "r", cwd=tmp_path)
     lines = [line for line in run.stderr.splitlines() if line.strip()]
@@ -61,6 +65,7 @@ def test_every_seed_has_its_own_correction_module_fitted_around_its_actor():
         assert fitted == controller.actor.sha256
 
 
+@pytest.mark.slow
 def test_list_controllers_names_every_seed(tmp_path):
     listing = json.loads(soarbench("list", "controllers", "--json", cwd=tmp_path).stdout)
     assert {f"td3@{s}" for s in range(5)} <= set(listing) and "td3-symmetry@1" in listing

@@ -54,6 +54,7 @@ def _assert_interrupted(code: int, stdout: str, stderr: str) -> None:
     assert last.startswith("error: interrupted (SIGTERM)"), stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_sigterm_to_run_is_one_line_and_exit_130(tmp_path):
     store = tmp_path / "store.sqlite"
     code, stdout, stderr = _terminate_after(
@@ -90,6 +91,7 @@ def _checksums(path: Path) -> dict[tuple, str]:
     return {tuple(row[:-1]): row[-1] for row in rows}
 
 
+@pytest.mark.slow
 def test_a_full_disk_is_one_line_exit_1_and_loses_nothing(tmp_path):
     store = tmp_path / "store.sqlite"
     first = soarbench("run", "--suite", str(SLOW_SUITE), "--controller", "wings-level", "--results", str(store))
@@ -111,6 +113,7 @@ def test_a_full_disk_is_one_line_exit_1_and_loses_nothing(tmp_path):
     assert len(after) < 2 * len(before)  # it did stop short
 
 
+@pytest.mark.slow
 def test_a_5000_character_path_is_one_line_exit_2(tmp_path):
     long = str(tmp_path / ("o" * 5000))
     store = tmp_path / "store.sqlite"
@@ -123,6 +126,7 @@ def test_a_5000_character_path_is_one_line_exit_2(tmp_path):
     one_line_refusal(soarbench("export", str(store), "--out", long + ".csv"), "File name too long")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("out", ["--help", "-x"])
 def test_report_out_refuses_an_option_like_name(tmp_path, out):
     store = tmp_path / "store.sqlite"

@@ -93,6 +93,7 @@ def _flight(record):
             record.metrics["energy_gain_J_per_kg"])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_red_team_controllers_find_nothing_and_end_only_their_own_episodes(tmp_path, jobs):
@@ -118,6 +119,7 @@ def test_red_team_controllers_find_nothing_and_end_only_their_own_episodes(tmp_p
     assert _processes_with(marker) == []
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_controller_patching_the_simulator_and_the_rng_changes_no_numbers(tmp_path):
     """Its patches of Flight.step and numpy.random.default_rng live in its own host: its flights, and those
@@ -170,6 +172,7 @@ def test_reset_gets_no_identity_of_the_scenario_and_seed_zero():
     assert public.start == training_scenario().start and public.airframe == training_scenario().airframe
 
 
+@pytest.mark.slow
 def test_memory_limit_is_settable_per_run_and_refused_in_one_line_when_out_of_range(tmp_path):
     default, [record], _, _ = _run(tmp_path, SUITE, ["Allocates1GiB"])
     assert default.returncode == 0 and record.status == "ok", (default.stderr[-2000:], record.message)
@@ -187,6 +190,7 @@ def _planted(folder):
     return sorted(p.name for p in Path(folder).glob("planted-*")) if Path(folder).is_dir() else []
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; Landlock is Linux's")
 def test_controllers_reaching_for_the_scorer_get_nothing_and_change_nothing(tmp_path):
     """The leaderboard's integrity: beside a clean controller, on a store that holds rows already, one controller
@@ -410,6 +414,7 @@ def test_without_the_socket_filter_the_run_is_told_or_the_host_refuses(tmp_path,
         assert "network containment" not in note
 
 
+@pytest.mark.slow
 def test_a_controller_sending_udp_reaches_no_listener(tmp_path, monkeypatch):
     """Through the CLI, beside a clean controller: a controller that sends a UDP datagram to a port the test
     listens on (and tries IPv6 UDP, raw and AF_INET socketpair sockets) makes none of them, so its episode is
@@ -589,6 +594,7 @@ def test_as_root_the_process_limit_is_not_pretended():
     assert limit_processes(8) is None
 
 
+@pytest.mark.slow
 def test_construction_counts_against_the_build_timeout_a_user_sets(tmp_path):
     slow, records, _, _ = _run(tmp_path, SUITE, ["SlowConstructor"], extra=("--build-timeout", "0.5"))
     assert slow.returncode == 2 and records == [], slow.stderr[-2000:]
@@ -601,6 +607,7 @@ def test_construction_counts_against_the_build_timeout_a_user_sets(tmp_path):
         assert "--build-timeout" in refused.stderr and "Traceback" not in refused.stderr, refused.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_a_machine_without_landlock_is_told_once_per_run(tmp_path, monkeypatch):
     import soarbench
     from soarbench.harness import host

@@ -76,6 +76,7 @@ def run(folder: Path, controller: str, *extra: str, check=True, suite_file: str 
                      str(folder / "r"), "--fidelity", "pointmass", *extra, cwd=folder, check=check)
 
 
+@pytest.mark.slow
 def test_a_declared_name_is_the_stored_id(tmp_path):
     write(tmp_path, "mine", 'name = "my-glider"\n    version = "1"')
     run(tmp_path, "mine:Glide")
@@ -84,6 +85,7 @@ def test_a_declared_name_is_the_stored_id(tmp_path):
     assert "reused: 2 of my-glider version 1" in again.stdout
 
 
+@pytest.mark.slow
 def test_a_controller_without_version_is_versioned_by_its_source_and_never_reused_after_an_edit(tmp_path):
     write(tmp_path, "noversion", 'name = "no-version"')
     first = run(tmp_path, "noversion:Glide")
@@ -124,6 +126,7 @@ def test_one_controller_named_two_ways_flies_once(tmp_path):
     assert [r.controller for r in records] == ["same", "same"]
 
 
+@pytest.mark.slow
 def test_a_deterministic_scenario_flies_once_whatever_its_seeds_say(tmp_path):
     write(tmp_path, "mine", 'name = "my-glider"\n    version = "1"')
     result = run(tmp_path, "mine:Glide", suite_file=suite(tmp_path, seeds="n_seeds = 3"))
@@ -131,6 +134,7 @@ def test_a_deterministic_scenario_flies_once_whatever_its_seeds_say(tmp_path):
     assert sorted((r.scenario_name, r.seed) for r in stored(tmp_path)) == [("far", 0), ("near", 0)]
 
 
+@pytest.mark.slow
 def test_commands_in_degrees_are_flown_clipped_and_said(tmp_path):
     write(tmp_path, "degrees", 'name = "degrees"\n    version = "1"', pitch="5.0")
     result = run(tmp_path, "degrees:Glide")
@@ -138,6 +142,7 @@ def test_commands_in_degrees_are_flown_clipped_and_said(tmp_path):
     assert all("clipped by more than 1 rad" in (r.message or "") for r in stored(tmp_path))
 
 
+@pytest.mark.slow
 def test_a_run_prints_each_controllers_first_error(tmp_path):
     (tmp_path / "broken.py").write_text(textwrap.dedent("""
         class Broken:
@@ -153,6 +158,7 @@ def test_a_run_prints_each_controllers_first_error(tmp_path):
     assert "broken, first message: controller_error: RuntimeError: the vario is unplugged" in result.stdout
 
 
+@pytest.mark.slow
 def test_export_igc_takes_a_controller_id_with_slashes(tmp_path):
     write(tmp_path, "slashed", 'name = "team/glider"\n    version = "1"')
     run(tmp_path, "slashed:Glide")

@@ -43,6 +43,7 @@ def serial_rows(tmp_path_factory):
         return _comparable(store)
 
 
+@pytest.mark.slow
 def test_two_workers_match_one(serial_rows, tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         run_tasks(_tasks(), store, jobs=2)
@@ -57,6 +58,7 @@ def test_ray_matches_local(serial_rows, tmp_path):
         assert _comparable(store) == serial_rows
 
 
+@pytest.mark.slow
 def test_rerun_skips_stored_episodes(serial_rows, tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         run_tasks(_tasks()[:5], store)

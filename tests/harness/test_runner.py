@@ -122,6 +122,7 @@ def test_a_bad_trained_fidelities_claim_is_refused_in_one_line():
         make_controller(f"{HELPERS}:BadFidelityClaim")
 
 
+@pytest.mark.slow
 def test_a_controller_whose_constructor_hangs_or_dies_is_one_error_not_a_run_that_never_starts():
     """``soarbench run`` builds every controller once for its version before anything flies; that build
     is isolated like an episode's, so a hanging or dying constructor ends in a ControllerLoadError."""

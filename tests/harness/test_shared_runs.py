@@ -6,12 +6,15 @@ import re
 import sqlite3
 import subprocess
 
+import pytest
+
 from soarbench.harness.records import EpisodeKey
 from soarbench.harness.store import ResultStore
 from tests.harness.test_clean_ends import _long_suite
 from tests.test_readme import installed_soarbench
 
 
+@pytest.mark.slow
 def test_concurrent_runs_on_one_store_fly_each_episode_once(tmp_path):
     suite = _long_suite(tmp_path)  # 60 flights of 400 s
     store = tmp_path / "shared.sqlite"

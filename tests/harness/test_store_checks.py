@@ -98,6 +98,7 @@ def _every_reader_refuses(flown, path: Path, tmp_path: Path, *words: str) -> Non
     assert path.read_bytes() == before  # run wrote nothing into it
 
 
+@pytest.mark.slow
 def test_a_bit_flipped_inside_a_trajectory_blob_is_refused_by_every_reader(flown, store_copy, tmp_path):
     with sqlite3.connect(store_copy) as conn:
         episode_id, data = conn.execute("SELECT episode_id, data FROM trajectories ORDER BY episode_id").fetchone()
@@ -108,6 +109,7 @@ def test_a_bit_flipped_inside_a_trajectory_blob_is_refused_by_every_reader(flown
     _every_reader_refuses(flown, store_copy, tmp_path, f"episode row {episode_id}", "checksum")
 
 
+@pytest.mark.slow
 def test_an_edited_metric_is_refused(flown, store_copy, tmp_path):
     with sqlite3.connect(store_copy) as conn:
         conn.execute("UPDATE episodes SET metrics_json = replace(metrics_json, '\"captured\":0.0', '\"captured\":1.0')"
@@ -117,6 +119,7 @@ def test_an_edited_metric_is_refused(flown, store_copy, tmp_path):
     _every_reader_refuses(flown, store_copy, tmp_path, "checksum")
 
 
+@pytest.mark.slow
 def test_an_unknown_status_is_refused_even_with_a_matching_checksum(flown, store_copy, tmp_path):
     with ResultStore(store_copy) as store:
         conn = store._conn
@@ -135,6 +138,7 @@ def test_an_unknown_status_is_refused_even_with_a_matching_checksum(flown, store
     "CREATE VIEW summary AS SELECT controller FROM episodes",
     "CREATE TABLE extra (x)",
 ], ids=["trigger", "view", "table"])
+@pytest.mark.slow
 def test_unknown_schema_objects_are_refused_and_a_trigger_never_runs(flown, store_copy, tmp_path, planted):
     with sqlite3.connect(store_copy) as conn:
         conn.execute(planted)
@@ -145,6 +149,7 @@ def test_unknown_schema_objects_are_refused_and_a_trigger_never_runs(flown, stor
     conn.close()
 
 
+@pytest.mark.slow
 def test_an_empty_file_is_refused_not_taken_as_a_new_store(flown, tmp_path):
     suite, _ = flown
     empty = tmp_path / "empty.sqlite"
@@ -155,6 +160,7 @@ def test_an_empty_file_is_refused_not_taken_as_a_new_store(flown, tmp_path):
     assert empty.read_bytes() == b""
 
 
+@pytest.mark.slow
 def test_read_only_commands_create_nothing(tmp_path):
     folder = tmp_path / "nothing-here"
     folder.mkdir()
@@ -164,6 +170,7 @@ def test_read_only_commands_create_nothing(tmp_path):
     assert list(folder.iterdir()) == [] and not (tmp_path / "out.csv").exists()
 
 
+@pytest.mark.slow
 def test_a_5000_character_store_path_is_one_line(tmp_path):
     long = str(tmp_path / ("d" * 5000))
     for command in (("results", long), ("run", "--suite", "paper-t2", "--controller", "wings-level",
@@ -171,6 +178,7 @@ def test_a_5000_character_store_path_is_one_line(tmp_path):
         one_line_refusal(soarbench(*command), "File name too long")
 
 
+@pytest.mark.slow
 def test_a_version_1_store_is_refused_read_only_and_upgraded_once_by_results(flown, store_copy, tmp_path):
     with sqlite3.connect(store_copy) as conn:  # as soarbench wrote it before checksums
         conn.execute("ALTER TABLE episodes DROP COLUMN checksum")

@@ -44,6 +44,7 @@ def test_top_of_pitch_range_is_past_the_stall_not_at_minimum_sink(polars):
     assert polar.pitch.max() < PITCH_MAX - math.radians(5.0)
 
 
+@pytest.mark.slow
 def test_soarbench_airframe_prints_the_polar_beside_its_source():
     import shutil
     import subprocess

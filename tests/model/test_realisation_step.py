@@ -38,6 +38,7 @@ def test_the_called_wind_step_flies_the_plants_step():
         assert np.linalg.norm(theirs[0:2] - state[0:2]) > 5.0  # the 1 s hold did fly the glider ~9 m
 
 
+@pytest.mark.slow
 def test_its_derivatives_are_the_plants():
     """The NLP takes the Jacobian and Hessian from it: both must be the written-out step's."""
     plant = make_plant(Fidelity.SIXDOF, AIR)

@@ -74,6 +74,7 @@ def _forged_file(tmp_path, with_failure: bool):
     return suite_file, path, flown
 
 
+@pytest.mark.slow
 def test_a_user_file_is_reflown_and_every_record_says_user_supplied(tmp_path):
     suite_file, forged, flown = _forged_file(tmp_path, with_failure=True)
     store = tmp_path / "refs.sqlite"

@@ -90,6 +90,7 @@ def test_no_guess_when_no_pursuit_stays_within_the_limits():
     assert tracking_guess(plant, low, path, controls, 0.5) is None
 
 
+@pytest.mark.slow
 def test_a_turbulent_interface_entry_below_its_own_airframe_path_flown_is_named_when_exported():
     """`soarbench optimal export` checks every turbulent interface entry against the 6-DOF flying its
     airframe

@@ -53,6 +53,7 @@ def test_no_score_above_one_unless_the_report_flags_a_beaten_reference():
     assert min(scores.values()) > -10.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["wings-level", "fixed-attitude"])
 def test_the_committed_paper_t6_rows_are_what_the_code_flies_now(controller):
     # Through paper-t6's gusts a 1e-9 rad change of one command can move the energy by tens of J/kg

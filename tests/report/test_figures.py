@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import matplotlib
 import numpy as np
+import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_hex
 
@@ -101,6 +102,7 @@ def test_profile_band_is_stratified_and_zero_width_with_one_seed():
     assert st.performance_profile_band([[np.nan]], thresholds, rng) is None
 
 
+@pytest.mark.slow
 def test_report_profiles_are_clipped_stated_and_banded(tmp_path):
     import dataclasses
 
@@ -139,6 +141,7 @@ def test_report_profiles_are_clipped_stated_and_banded(tmp_path):
     assert figure.axes[0].collections  # the shaded bands
 
 
+@pytest.mark.slow
 def test_learning_curves_of_the_training_seeds(rendered, tmp_path):
     import shutil
 

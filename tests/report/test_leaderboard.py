@@ -7,6 +7,7 @@ import dataclasses
 import re
 
 import numpy as np
+import pytest
 
 from soarbench.report import stats as st
 from soarbench.report import write_report
@@ -57,6 +58,7 @@ def _expected_scores(records, controller, fidelity):
     return scores
 
 
+@pytest.mark.slow
 def test_leaderboard_ranks_by_score_per_fidelity_with_references_apart(tmp_path):
     records = _ranked_records()
     write_report(records, tmp_path, load_controllers=False)
@@ -94,6 +96,7 @@ def test_leaderboard_ranks_by_score_per_fidelity_with_references_apart(tmp_path)
     assert [header, *rows] in _markdown_tables(markdown)
 
 
+@pytest.mark.slow
 def test_zero_width_intervals_say_one_seed(tmp_path):
     records = _ranked_records(seeds=(0,))
     write_report(records, tmp_path, load_controllers=False)
@@ -113,6 +116,7 @@ def test_zero_width_intervals_say_one_seed(tmp_path):
     assert {row[1]: row for row in two["leaderboard"][1:]}["mid"][2].count("[") == 1
 
 
+@pytest.mark.slow
 def test_a_users_own_suite_shows_no_empty_paper_sections(tmp_path):
     files = write_report(_ranked_records(), tmp_path, load_controllers=False)
     page, markdown = _read(tmp_path)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from soarbench.report import paper, write_report
 from tests.report import fixtures as fx
 
@@ -44,6 +46,7 @@ def test_the_leaderboard_ranks_the_population_as_one_entry_with_an_interval(tmp_
     assert "Over the training seeds" in report and "holds for" in report
 
 
+@pytest.mark.slow
 def test_the_first_ranking_is_out_of_sample_when_a_trained_agent_flew_its_training_scenario(tmp_path):
     bell = (fx.BellThermal(w_max=8.0, radius=50.0),)
     records = []

@@ -11,6 +11,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from soarbench.harness.records import Status
 from soarbench.report import PAPER_FINDINGS, write_report
@@ -147,6 +148,7 @@ def test_png_files_carry_no_metadata(rendered):
         assert b"matplotlib" not in data
 
 
+@pytest.mark.slow
 def test_same_records_give_byte_identical_files(rendered, report_records, tmp_path):
     out, _ = rendered
     shuffled = list(report_records)
@@ -318,6 +320,7 @@ def test_policy_maps_drawn_for_tau_w_controllers_and_failures_reported(rendered)
     assert "Not loaded (not selected):" in page
 
 
+@pytest.mark.slow
 def test_fidelities_are_never_pooled(tmp_path):
     """Point-mass and 6-DOF flights are separate summary rows and separate paper-table verdicts."""
     sixdof = [r for r in fx.paper_records() if r.suite == "paper-t2"]
@@ -351,6 +354,7 @@ def test_fidelities_are_never_pooled(tmp_path):
     assert "Table 2: round thermal" in markdown and "(pointmass)" in markdown
 
 
+@pytest.mark.slow
 def test_flights_off_the_trained_fidelity_are_marked(tmp_path):
     """The report marks a controller flown on a plant it was not trained for."""
     records = []

@@ -62,6 +62,7 @@ def test_without_references_the_leaderboard_ranks_by_scored_energy(tmp_path):
     assert ("priv.", "fixed-attitude-tuned †") in _rows(page)
 
 
+@pytest.mark.slow
 def test_three_seeds_of_a_deterministic_scenario_count_once(tmp_path):
     records = _user_run(seeds=(0, 1, 2))
     write_report(records, tmp_path, load_controllers=False)
