@@ -25,6 +25,8 @@ INTERFACE, AIRFRAME = "optimal-interface", "optimal-airframe"
 
 def how_found(message: str) -> str:
     """How a stored interface reference was found, from its record's message."""
+    if "soarbench.optimal.attack" in message:  # adopted: an attack's flight beat the solver's
+        return "attack flight"
     if "search flight" in message:
         return "search flight"
     if "best flown iterate" in message:
