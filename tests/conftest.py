@@ -29,6 +29,8 @@ SLOW_MODULES = (
     "test_sb3.py",
     # every hostile controller through the CLI: each hang waits out its watchdog's grace
     "harness/test_hostile_controllers.py",
+    # every everyday controller over paper-t2 and paper-t4 (the paper_flights fixture below: a minute)
+    "optimal/test_paper_ceilings.py",
 )
 
 

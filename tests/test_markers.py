@@ -33,6 +33,7 @@ def test_the_slow_modules_exist():
         conftest.SLOW_MODULES)
 
 
+@pytest.mark.slow  # two pytest collections in subprocesses
 def test_not_slow_leaves_out_a_slow_module_and_the_single_slow_tests_only():
     solves = "tests/optimal/test_references.py"
     assert collected(solves) and not collected("-m", "not slow", solves)
@@ -46,6 +47,7 @@ def test_not_slow_leaves_out_a_slow_module_and_the_single_slow_tests_only():
         f"{executors}::test_two_workers_match_one"]
 
 
+@pytest.mark.slow  # four pytest collections in subprocesses
 @pytest.mark.parametrize("module", ["tests/optimal/test_compile.py", "tests/test_env.py"])
 def test_a_module_that_is_not_slow_is_collected_whole(module):
     assert collected("-m", "not slow", module) == collected(module) != []

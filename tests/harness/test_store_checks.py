@@ -198,6 +198,7 @@ def test_a_version_1_store_is_refused_read_only_and_upgraded_once_by_results(flo
     one_line_refusal(soarbench("results", str(store_copy)), "episode row 1", "checksum")
 
 
+@pytest.mark.slow
 def test_an_intact_store_is_reused_by_run(flown, store_copy):
     suite, _ = flown
     again = soarbench("run", "--suite", str(suite), "--controller", CONTROLLERS, "--results", str(store_copy))

@@ -55,6 +55,7 @@ def test_the_compiled_step_is_bit_identical_to_the_virtual_machine(tmp_path, mon
             state = expected
 
 
+@pytest.mark.slow
 @needs_cc
 def test_processes_asking_at_once_compile_once(tmp_path):
     cc, calls = _counting_compiler(tmp_path)

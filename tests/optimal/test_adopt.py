@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from soarbench.optimal.shipped import load_entries, result_of
 from soarbench.suites import load_suite
 from tests.optimal.test_search import SUITE, planted_file
@@ -15,6 +17,7 @@ def run(module: str, *args: str, cwd) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_a_beating_search_flight_is_adopted_refown_and_kept_once(tmp_path):
     (tmp_path / "suite.toml").write_text(SUITE)
     scenario = load_suite(tmp_path / "suite.toml").entries[0].scenario
