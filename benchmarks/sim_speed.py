@@ -134,16 +134,18 @@ def batched_runs(fidelity: str, n: int, holds: int, air: Air) -> dict:
         steps["numba"] = reference
         reference(states0, commands, params)  # compiled before it is timed
 
-    def timed(step):
-        def run():
-            states = states0
-            wall, cpu = _clocks()
-            for _ in range(holds):
-                states = step(states, commands, params)
-            return n * holds, time.perf_counter() - wall, time.process_time() - cpu
-        return run
+    return {name: held_flight(step, states0, commands, params, holds) for name, step in steps.items()}
 
-    return {name: timed(step) for name, step in steps.items()}
+
+def held_flight(step, states0, commands, params, holds: int):
+    """``run() -> (simulated s, wall s, CPU s)`` of ``holds`` 1 s holds of ``step`` from ``states0``."""
+    def run():
+        states = states0
+        wall, cpu = _clocks()
+        for _ in range(holds):
+            states = step(states, commands, params)
+        return states0.shape[1] * holds, time.perf_counter() - wall, time.process_time() - cpu
+    return run
 
 
 def best_rates(runs: dict, repeats: int = 3) -> dict[str, tuple[float, float]]:
@@ -160,16 +162,7 @@ def batched_rate(fidelity: str, n: int, holds: int, air: Air) -> tuple[float, fl
     """``Plant.batch_step``'s rate: (sim s per wall s, per CPU s)."""
     plant = make_plant(fidelity, air)
     states0, commands, params = batch_inputs(plant, air, n)
-    step = plant.batch_step(n)
-
-    def run():
-        states = states0
-        wall, cpu = _clocks()
-        for _ in range(holds):
-            states = step(states, commands, params)
-        return n * holds, time.perf_counter() - wall, time.process_time() - cpu
-
-    return _best_rate(run)
+    return _best_rate(held_flight(plant.batch_step(n), states0, commands, params, holds))
 
 
 def batch_step_kind(fidelity: str, air: Air, n: int) -> str:
