@@ -28,11 +28,12 @@ _TURBULENT_NLP_BUILD_S = (120.0, 420.0)
 # The airframe reference (2 starts on the 0.5 s grid, then the 0.25 s refinement), per 100 s of horizon:
 # 3.8-6.2 s alone, 8-19 s beside other jobs; through turbulence 227-570 s per seed (README "Speed")
 _AIRFRAME_PER_100_S = {False: (4.0, 20.0), True: (230.0, 600.0)}
-# The global search, CPU seconds per flight and per second of horizon through the batched 6-DOF: 3000 flights
-# of 30 s in 6 s in a bell thermal beside two other jobs (6.7e-5); the high end a loaded machine. Through
-# model 3's Dryden field: paper-t6, 3001 flights of 100 s in 47-83 s beside two or three other solves
-# (1.6e-4 - 2.8e-4; ~3x calm air, benchmarks/turbulence_speed.py).
-_SEARCH_S_PER_FLIGHT_SECOND = {False: (6.7e-5, 2e-4), True: (1.5e-4, 6e-4)}
+# The global search, CPU seconds per flight and per second of horizon through the batched 6-DOF. In air without
+# turbulence it flies the fast vector lanes, buffered: paper-t2, 2983 and 3001 flights of 100 s in 8 s and 5 s,
+# idle (1.7e-5 - 2.7e-5); the high end a loaded machine. Through model 3's Dryden field (the exact lanes):
+# paper-t6, 3001 flights of 100 s in 47-83 s beside two or three other solves before the lanes (1.6e-4 -
+# 2.8e-4; ~3x calm air then, benchmarks/turbulence_speed.py).
+_SEARCH_S_PER_FLIGHT_SECOND = {False: (1.7e-5, 8e-5), True: (1.5e-4, 6e-4)}
 
 
 def estimate(task: ReferenceTask) -> str:
