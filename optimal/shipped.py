@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "0d366491813410c16fec88b0657b419bb5be499bee5a0e49258967f0c1fb493e"
+SHIPPED_SHA256 = "81440ad0b9954e70fbfb86d935f33c24032b8dd7ce50619b700974f592d4ccd5"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
