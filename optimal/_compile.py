@@ -33,7 +33,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from soarbench.model.compiled import cached_library, compiler
+from soarbench.model.compiled import cached_library, compiler, compiling_disabled
 
 # -O1: the Hessian code of a 50-sub-step fold is ~10 MB of C; -O2 compiles ~3x longer for ~10 % speed.
 NLP_COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
@@ -64,7 +64,7 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], options: dict[str, Any],
     with openmp_maps(openmp):
         generator = ca.nlpsol(name, "ipopt", nlp, options)
         cc = compiler()
-        if cc is None or os.environ.get("SOARBENCH_NO_COMPILE"):
+        if cc is None or compiling_disabled():
             if openmp:
                 why = "SOARBENCH_NO_COMPILE is set" if cc is not None else "no C compiler was found"
                 _say_serial(f"{why}, so CasADi's virtual machine runs the NLP, and this casadi build has no OpenMP")

@@ -136,7 +136,6 @@ class BatchFlyer:
         turbulence (``not scenario.seeded``), whose flights the fast lanes fly to within 1e-8 J/kg."""
         flight = Flight(scenario, Fidelity.SIXDOF)
         self.fast = (not scenario.seeded) if fast is None else bool(fast)
-        self.confirm_tolerance = FAST_CONFIRM_TOLERANCE if self.fast else CONFIRM_TOLERANCE
         self.scenario, self.plant = flight.scenario, flight.plant
         self.start, self.air = flight.start_state(), flight.air_params
         self.steps = self.scenario.steps
@@ -148,6 +147,11 @@ class BatchFlyer:
             scenario=self.scenario.to_dict(), controller="search", controller_version="", privileged=True,
             seed=0, fidelity=Fidelity.SIXDOF.value, status=Status.TERMINATED, end_reason=None, message=None,
             metrics={}, trajectory={})
+
+    @property
+    def confirm_tolerance(self) -> float:
+        """J/kg a confirmed flight may part from its batch flight by: the fast lanes' or the exact ones'."""
+        return FAST_CONFIRM_TOLERANCE if self.fast else CONFIRM_TOLERANCE
 
     def scored(self, raw: float, end_step: int, survived: bool) -> float:
         """The report's scored gain (:func:`soarbench.report.analysis.scored_energy_gain`) of one flight."""

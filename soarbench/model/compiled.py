@@ -108,10 +108,18 @@ def compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
+NO_COMPILE_VARIABLE = "SOARBENCH_NO_COMPILE"  # set (to anything): every Function stays on CasADi's virtual machine
+
+
+def compiling_disabled() -> bool:
+    """Whether ``$SOARBENCH_NO_COMPILE`` asks that nothing be compiled to native code."""
+    return bool(os.environ.get(NO_COMPILE_VARIABLE))
+
+
 def compile_function(function: ca.Function) -> ca.Function:
     """The same Function as native code (cached), or ``function`` itself where no compiler exists."""
     cc = compiler()
-    if cc is None or os.environ.get("SOARBENCH_NO_COMPILE"):
+    if cc is None or compiling_disabled():
         return function
     name = function.name()
     with tempfile.TemporaryDirectory() as tmp:

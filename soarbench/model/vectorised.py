@@ -64,7 +64,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from soarbench.model.compiled import cached_library, compiler
+from soarbench.model.compiled import cached_library, compiler, compiling_disabled
 
 if TYPE_CHECKING:
     from soarbench.model.plant import Plant
@@ -406,7 +406,7 @@ int {symbol}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, cas
 
 
 def enabled() -> bool:
-    return os.environ.get(DISABLE_VARIABLE, "1") != "0" and not os.environ.get("SOARBENCH_NO_COMPILE")
+    return os.environ.get(DISABLE_VARIABLE, "1") != "0" and not compiling_disabled()
 
 
 @dataclass(frozen=True)
