@@ -1,7 +1,8 @@
 """Cost of the controller host (issue 31): the paper suite's wall time, hosted against in-worker, in one run.
 
-Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3] [--repeats 3] [--out FILE]``
-(about ten minutes on 2 busy cores; no ``--quick``).
+Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3,all] [--jobs 1,2] [--repeats 3]
+[--out FILE]`` (about half an hour on 2 cores with ``all``, which is every controller of ``--controller all``
+flown together: the wall time of ``soarbench run --suite paper --controller all``; no ``--quick``).
 For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x seed) is
 flown ``--repeats`` times each way into fresh stores, the two ways alternating (so a change of the
 machine's load meets both): with the controller in its host process (``run_tasks``' default) and with it
@@ -41,6 +42,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import Recording  # noqa: E402
 
+from soarbench.controllers import everyday_controllers  # noqa: E402
 from soarbench.harness import host as host_module  # noqa: E402
 from soarbench.harness.executors import controller_versions, run_tasks  # noqa: E402
 from soarbench.harness.host import OBSERVATION_FIELDS, HostedController  # noqa: E402
@@ -85,7 +87,7 @@ def _fly(tasks: list[EpisodeTask], jobs: int, hosted: bool, versions: dict[str, 
     steps = {r.key: round(r.metrics.get("duration_s", 0.0)) for r in records}  # one act per 1 s step
     return {"wall": wall, "cpu": cpu, "decisions": sum(steps.values()),
             "decision_wall": sum(r.metrics.get("decision_time_ms", 0.0) / 1e3 * steps[r.key] for r in records),
-            "numbers": {(r.scenario_name, r.seed): (r.status, r.metrics.get("energy_gain_J_per_kg"))
+            "numbers": {(r.controller, r.scenario_name, r.seed): (r.status, r.metrics.get("energy_gain_J_per_kg"))
                         for r in records}}
 
 
@@ -161,7 +163,9 @@ def _host_imports(spec: str, top: int = 6) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--controllers", default="pilot-centring,td3")
+    parser.add_argument("--controllers", default="pilot-centring,td3,all",
+                        help="comma-separated; 'all' flies every controller of `--controller all` together")
+    parser.add_argument("--jobs", default="1,2", help="worker counts, comma-separated")
     parser.add_argument("--fidelity", default="sixdof")
     parser.add_argument("--repeats", type=int, default=3, help="flights of the suite each way (medians kept)")
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/host_overhead.json)")
@@ -173,12 +177,40 @@ def main() -> None:
     recording.save()
 
 
+def _differences(flights: dict[bool, list[dict]], jobs: int) -> list[dict]:
+    """Every episode that flew other numbers (a status, an energy) than in the first in-worker flight."""
+    first = flights[False][0]["numbers"]
+    return [{"controller": key[0], "jobs": jobs, "hosted": way, "flight": index, "scenario": key[1], "seed": key[2],
+             "first_in_worker": str(first.get(key)), "this": str(value)}
+            for way, ways_flights in flights.items() for index, flight in enumerate(ways_flights)
+            for key, value in flight["numbers"].items() if first.get(key) != value]
+
+
+def _row(spec: str, jobs: int, tasks: list[EpisodeTask], flights: dict[bool, list[dict]], costs: dict) -> dict:
+    def median(hosted: bool, key: str) -> float:
+        return statistics.median(flight[key] for flight in flights[hosted])
+
+    beside, hosted = median(False, "wall"), median(True, "wall")
+    decisions = (median(True, "decision_wall") - median(False, "decision_wall")) / jobs
+    return {"controller": spec, "jobs": jobs, "episodes": len(tasks), "decisions": flights[True][0]["decisions"],
+            "in_worker_s": beside, "hosted_s": hosted, "ratio": hosted / beside, "overhead_s": hosted - beside,
+            "in_worker_cpu_s": median(False, "cpu"), "hosted_cpu_s": median(True, "cpu"),
+            "cpu_ratio": median(True, "cpu") / median(False, "cpu"),
+            "decisions_in_worker_s": median(False, "decision_wall"),
+            "decisions_hosted_s": median(True, "decision_wall"),
+            # "all": the decisions only (start-up costs are per controller)
+            "explained_overhead_s": costs.get("host_start_s", 0.0) - costs.get("in_worker_build_s", 0.0) + decisions,
+            "in_worker_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[False]),
+            "hosted_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[True]),
+            "same_numbers": all(f["numbers"] == flights[False][0]["numbers"] for f in flights[False] + flights[True])}
+
+
 def _measure(args: argparse.Namespace) -> dict:
     if sys.platform.startswith("linux"):  # the hosts a killed worker leaves become this process's to reap
         ctypes.CDLL(None).prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
     suite = load_suite("paper")
     results: dict = {"suite": suite.name, "fidelity": args.fidelity, "repeats": args.repeats, "costs": {},
-                     "imports_s": {}}
+                     "imports_s": {}, "differences": []}
     bare = []
     for _ in range(3):
         start = time.perf_counter()
@@ -187,43 +219,36 @@ def _measure(args: argparse.Namespace) -> dict:
     results["bare_host_start_s"] = statistics.median(bare)
     runs = []
     for spec in args.controllers.split(","):
-        tasks = [EpisodeTask(suite.name, scenario, spec, seed, args.fidelity)
-                 for scenario, seeds in suite.entries for seed in seeds]
-        versions = controller_versions([spec])
-        _fly(tasks[:1], 1, False, versions)  # warm-up: byte code and compiled libraries written outside a host
-        costs = _where_the_time_goes(spec)
-        results["costs"][spec] = costs
-        results["imports_s"][spec] = _host_imports(spec)
-        for jobs in (1, 2):
-            flights: dict[bool, list[dict]] = {False: [], True: []}
+        # "all": what `soarbench run --suite paper --controller all` flies (the privileged ones in the worker
+        # both ways), the wall time issue 31's target is stated on
+        specs = everyday_controllers() if spec == "all" else [spec]
+        tasks = [EpisodeTask(suite.name, scenario, one, seed, args.fidelity)
+                 for one in specs for scenario, seeds in suite.entries for seed in seeds]
+        versions = controller_versions(specs)
+        for one in specs:  # warm-up: byte code and compiled libraries written outside a host
+            _fly([next(t for t in tasks if t.controller == one)], 1, False, versions)
+        by_jobs: dict[int, dict[bool, list[dict]]] = {}
+        for jobs in map(int, args.jobs.split(",")):
+            flights: dict[bool, list[dict]] = by_jobs.setdefault(jobs, {False: [], True: []})
             for repeat in range(args.repeats):
                 for hosted in ((False, True) if repeat % 2 == 0 else (True, False)):
                     flights[hosted].append(_fly(tasks, jobs, hosted, versions))
-
-            def median(hosted: bool, key: str, flights: dict[bool, list[dict]] = flights) -> float:
-                return statistics.median(flight[key] for flight in flights[hosted])
-
-            beside, hosted = median(False, "wall"), median(True, "wall")
-            decisions = (median(True, "decision_wall") - median(False, "decision_wall")) / jobs
-            explained = costs["host_start_s"] - costs["in_worker_build_s"] + decisions
-            row = {"controller": spec, "jobs": jobs, "episodes": len(tasks), "decisions": flights[True][0]["decisions"],
-                   "in_worker_s": beside, "hosted_s": hosted, "ratio": hosted / beside, "overhead_s": hosted - beside,
-                   "in_worker_cpu_s": median(False, "cpu"), "hosted_cpu_s": median(True, "cpu"),
-                   "cpu_ratio": median(True, "cpu") / median(False, "cpu"),
-                   "decisions_in_worker_s": median(False, "decision_wall"),
-                   "decisions_hosted_s": median(True, "decision_wall"), "explained_overhead_s": explained,
-                   "in_worker_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[False]),
-                   "hosted_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[True]),
-                   "same_numbers": all(f["numbers"] == flights[False][0]["numbers"]
-                                       for f in flights[False] + flights[True])}
+        costs: dict = {}
+        if spec != "all":  # only after the flights: it builds and resets the controller in this process, and
+            # workers forked after that would inherit what it computed (a polar, a network)
+            costs = results["costs"][spec] = _where_the_time_goes(spec)
+            results["imports_s"][spec] = _host_imports(spec)
+        for jobs, flights in by_jobs.items():
+            row = _row(spec, jobs, tasks, flights, costs)
             runs.append(row)
-            print(f"{spec} -j {jobs}: in the worker {beside:6.2f} s, hosted {hosted:6.2f} s: x{hosted / beside:.3f}"
-                  f" (explained {explained:.2f} s; CPU x{row['cpu_ratio']:.3f}); same numbers: {row['same_numbers']}",
-                  flush=True)
-        print(f"{spec}: {costs}", flush=True)
+            results["differences"] += _differences(flights, jobs)
+            print(f"{spec} -j {jobs}: in the worker {row['in_worker_s']:6.2f} s, hosted {row['hosted_s']:6.2f} s:"
+                  f" x{row['ratio']:.3f} (explained {row['explained_overhead_s']:.2f} s; CPU x{row['cpu_ratio']:.3f});"
+                  f" same numbers: {row['same_numbers']}", flush=True)
+        if costs:
+            print(f"{spec}: {costs}", flush=True)
     results["runs"] = runs
     return results
-
 
 if __name__ == "__main__":
     main()

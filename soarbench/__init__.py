@@ -7,9 +7,8 @@ and ``soarbench.optimal_references`` do what ``soarbench run`` / ``results`` / `
 """
 
 import importlib
+import sys
 from typing import Any
-
-from gymnasium.envs.registration import register
 
 from soarbench.controllers import Controller, Observation
 
@@ -18,15 +17,20 @@ from soarbench.controllers import Controller, Observation
 # "... Please use `soarbench/ThermalSoaring-v2`").
 ENV_ID = "soarbench/ThermalSoaring-v2"
 
-register(
-    id=ENV_ID,
-    entry_point="soarbench.env:ThermalSoaringEnv",
-    vector_entry_point="soarbench.env:ThermalSoaringVectorEnv",
-    # no TimeLimit: the horizon is the scenario's (100 s in the paper [P], 200 s in some general-suite
-    # scenarios), and both envs truncate there with end_reason "horizon"; max_episode_steps=N still cuts shorter
-    max_episode_steps=None,
-    disable_env_checker=False,
-)
+# Registered on import, except in a controller host (soarbench.harness.host run as the script, which marks
+# its __main__): a host flies no env, and importing gymnasium would cost every host 85 ms of its start.
+if not getattr(sys.modules.get("__main__"), "SOARBENCH_CONTROLLER_HOST", False):
+    from gymnasium.envs.registration import register
+
+    register(
+        id=ENV_ID,
+        entry_point="soarbench.env:ThermalSoaringEnv",
+        vector_entry_point="soarbench.env:ThermalSoaringVectorEnv",
+        # no TimeLimit: the horizon is the scenario's (100 s in the paper [P], 200 s in some general-suite
+        # scenarios), and both envs truncate there with end_reason "horizon"; max_episode_steps=N still cuts shorter
+        max_episode_steps=None,
+        disable_env_checker=False,
+    )
 
 # imported on first use (PEP 562): the controller host (soarbench.harness.host) imports soarbench.controllers,
 # hence this package, and must not load the simulator (CasADi, the plant, the air) it keeps away from [C]

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import importlib.metadata
 import os
 import re
 import sys
@@ -44,6 +43,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+from soarbench import plugins
 from soarbench.extras import missing_extra, optional_module_missing
 
 if TYPE_CHECKING:  # annotations only: the controller host imports this module without the simulator
@@ -156,8 +156,7 @@ _SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
 def available_controllers() -> dict[str, str]:
     """Registered controller names -> their ``module:attribute`` targets, sorted by name."""
-    entries = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
-    return {ep.name: ep.value for ep in sorted(entries, key=lambda ep: ep.name)}
+    return {ep.name: ep.value for ep in plugins.entry_points(ENTRY_POINT_GROUP)}
 
 
 class ControllerNeedsExtra(ControllerNotFound):

@@ -75,6 +75,9 @@ _SCENARIO = struct.Struct("<11d")
 _REPLY = struct.Struct("<c2dI")  # status, pitch_cmd, roll_cmd, text length
 _LENGTH = struct.Struct("<I")
 _POLL_S = 0.02  # how often the worker looks at the host's CPU clock while it waits for a reply
+_READ_BYTES = 1 << 16  # the host's read size: a request's frame in one read
+# the marker soarbench/__init__.py looks for on __main__: a host flies no env, so it skips gymnasium's import
+SOARBENCH_CONTROLLER_HOST = True
 
 
 class CommandError(ValueError):
@@ -118,9 +121,18 @@ class _Host:
         self.controller: Any = None
         self.spec = ""
         self.factory: Any = None  # looked up once: each build makes a fresh object from it
+        self.observation: Any = None  # soarbench.controllers.Observation, imported at the first act
+        self.pending = b""  # read from the pipe, not yet taken
 
     def read(self, size: int) -> bytes:
-        return _read_exactly(self.channel_in, size)
+        # one os.read takes a whole request (the worker writes each in one write and waits for the reply)
+        while len(self.pending) < size:
+            chunk = os.read(self.channel_in, max(size - len(self.pending), _READ_BYTES))
+            if not chunk:
+                os._exit(0)  # the worker is gone: nothing left to answer
+            self.pending += chunk
+        data, self.pending = self.pending[:size], self.pending[size:]
+        return data
 
     def read_text(self) -> str:
         (size,) = _LENGTH.unpack(self.read(_LENGTH.size))
@@ -165,6 +177,8 @@ class _Host:
             return
         sys.path[:] = [str(entry) for entry in request["path"]]  # the worker's: its working directory included
         try:
+            import numpy  # noqa: F401  (command_values' converter: imported in the build, so no decision pays for it)
+
             from soarbench.controllers import (
                 ControllerLoadError,
                 controller_version,
@@ -222,9 +236,12 @@ class _Host:
         return 0.0, 0.0
 
     def act(self, values: Sequence[float]) -> tuple[float, float]:
-        from soarbench.controllers import Observation
+        if self.observation is None:
+            from soarbench.controllers import Observation
 
-        return command_values(self.controller.act(Observation(**dict(zip(OBSERVATION_FIELDS, values, strict=True)))))
+            self.observation = Observation
+        # positional: OBSERVATION_FIELDS are Observation's fields in order (tests/harness/test_controller_host.py)
+        return command_values(self.controller.act(self.observation(*values)))
 
 
 def _leftover_threads() -> str:
@@ -1020,17 +1037,17 @@ class HostedController:
         data = b""
         while len(data) < size:
             now = time.monotonic()
-            if budget_s is not None and (cpu := self.cpu_seconds() - cpu_started) > budget_s:
-                self.close()
-                raise HostFault("timeout", f"{what} did not return before it had used {cpu:.3f} s of CPU,"
-                                           f" over {_budget_name(what, budget_s)} (ended then)")
             if now >= deadline:
                 self.close()
                 limit = (f"{what} did not return within {wall_limit_s:g} s of wall time"
                          + (f", over {_budget_name(what, budget_s)}" if budget_s is not None else ""))
                 raise HostFault("timeout", limit)
             ready, _, _ = select.select([self.from_host], [], [], min(deadline - now, _POLL_S))
-            if not ready:
+            if not ready:  # its CPU clock is read while it is late (a reply in time is checked by _request)
+                if budget_s is not None and (cpu := self.cpu_seconds() - cpu_started) > budget_s:
+                    self.close()
+                    raise HostFault("timeout", f"{what} did not return before it had used {cpu:.3f} s of CPU,"
+                                               f" over {_budget_name(what, budget_s)} (ended then)")
                 continue
             try:
                 chunk = os.read(self.from_host, size - len(data))

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import importlib.metadata
+import importlib
 import math
 import threading
 import warnings
@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from soarbench import plugins
 from soarbench.atmosphere import Air, thermals_of
 
 if TYPE_CHECKING:
@@ -251,7 +252,7 @@ def registered_metrics() -> dict[str, MetricSpec]:
     """
     specs = {spec.name: spec for spec in BUILTIN_METRICS}
     taken = {*specs, *FLIGHT_METRICS, METRICS_VERSION_KEY}
-    entries = sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda ep: ep.name)
+    entries = plugins.entry_points(ENTRY_POINT_GROUP)
     with _LOCK:
         for ep in entries:
             if (ep.name, ep.value) not in _PLUGINS:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import operator
 import os
 import subprocess
 import sys
@@ -282,6 +283,9 @@ HOST_BACKSTOP_S = 30.0  # the parent's watchdog ends a worker that overran its o
 _HOST_FAULTS = {"timeout": ControllerTimeout, "crashed": ControllerCrash}
 
 
+_observation_values = operator.attrgetter(*OBSERVATION_FIELDS)  # an Observation's numbers, in the pipe's order
+
+
 class _Hosted:
     """A controller built and flown in its own host process (:mod:`soarbench.harness.host`)."""
 
@@ -307,7 +311,7 @@ class _Hosted:
 
     def act(self, observation: Observation) -> tuple[np.ndarray, float]:
         limit = wall_limit(self.decision_budget)
-        values = [getattr(observation, name) for name in OBSERVATION_FIELDS]
+        values = _observation_values(observation)
         try:
             with workers.watched("host", limit + HOST_BACKSTOP_S):
                 command, elapsed = self.host.act(values, self.decision_budget, limit, observation.time)
