@@ -211,6 +211,11 @@ def pending_tasks(tasks: Sequence[EpisodeTask], store: ResultStore,
             if (status := stored.get(task_key(named, versions[t.controller]))) is None or status in again]
 
 
+def _controller_of(task: EpisodeTask) -> str:
+    """A worker keeps its controller's host between episodes: the pool gives it that controller's next one."""
+    return task.controller
+
+
 def _fly(task: EpisodeTask) -> EpisodeRecord:
     return run_episode(task)
 
@@ -300,9 +305,10 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
 
     try:
         if executor == "local" and not hosted:
-            workers.run_isolated(todo, _fly_beside_the_simulator, keep, jobs, on_failure, pool=pool)
+            workers.run_isolated(todo, _fly_beside_the_simulator, keep, jobs, on_failure, pool=pool,
+                                 affinity=_controller_of)
         elif executor == "local":
-            workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool)
+            workers.run_isolated(todo, _fly, keep, jobs, on_failure, pool=pool, affinity=_controller_of)
         elif executor == "inline":  # this process, no isolation: tests that patch soarbench, debugging
             for task in todo:
                 keep(run_episode(task, inline=True))

@@ -36,7 +36,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -203,6 +203,7 @@ class _Worker:
         self.process.start()
         child_conn.close()
         self.item: tuple[int, Any] | None = None
+        self.key: Hashable = None  # the affinity key of the last item it was given (_Queue)
 
     def give(self, index: int, item: Any) -> None:
         self.item = (index, item)
@@ -294,9 +295,10 @@ class WorkerPool:
         self.close()
 
     def run(self, items: Sequence[Any], keep: Callable[[Any], None],
-            on_failure: Callable[[Any, WorkerFailure], Any] | None = None, grace_s: float = 0.0) -> None:
+            on_failure: Callable[[Any, WorkerFailure], Any] | None = None, grace_s: float = 0.0,
+            affinity: Callable[[Any], Hashable] | None = None) -> None:
         """Run ``work(item)`` for every item; ``keep`` each result here (see :func:`run_isolated`)."""
-        queue = collections.deque(enumerate(items))
+        queue = _Queue(items, affinity)
         self.start(len(queue))
         workers = self.workers
 
@@ -321,13 +323,39 @@ class WorkerPool:
             self.close()  # interrupted or a failed keep: no worker flies on for results nobody stores
             raise
 
-    def _hand_out(self, workers: list[_Worker | None], queue: collections.deque[tuple[int, Any]]) -> None:
+    def _hand_out(self, workers: list[_Worker | None], queue: _Queue) -> None:
         """Give the next queued item to every idle worker (a fresh one where a failed one was dropped)."""
         for position, worker in enumerate(workers):
             if queue and (worker is None or worker.item is None):
                 if worker is None:  # replaced after a failure: a fresh one, only when there is work
                     worker = workers[position] = _Worker(_context(), self.work)
-                worker.give(*queue.popleft())
+                worker.give(*queue.take(worker, workers))
+
+
+class _Queue:
+    """The items not yet handed out, in order; with an ``affinity`` (an item's key: its controller), a worker
+    is given the next item of the key it served last, else of a key no other worker serves, else the next:
+    so each controller's host starts in as few workers as the run allows (the order changes no result)."""
+
+    def __init__(self, items: Sequence[Any], affinity: Callable[[Any], Hashable] | None) -> None:
+        self.affinity = affinity
+        self.items = collections.deque((i, item, affinity(item) if affinity else None) for i, item in enumerate(items))
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def take(self, worker: _Worker, workers: list[_Worker | None]) -> tuple[int, Any]:
+        position = 0
+        if self.affinity is not None:
+            others = {w.key for w in workers if w is not None and w is not worker}
+            keys = [key for _, _, key in self.items]
+            if worker.key in keys:
+                position = keys.index(worker.key)
+            else:
+                position = next((i for i, key in enumerate(keys) if key not in others), 0)
+        index, item, worker.key = self.items[position]
+        del self.items[position]
+        return index, item
 
 
 def _wait_for(busy: list[_Worker], grace_s: float) -> None:
@@ -339,7 +367,7 @@ def _wait_for(busy: list[_Worker], grace_s: float) -> None:
 
 
 def _collect(workers: list[_Worker | None], position: int, worker: _Worker,
-             queue: collections.deque[tuple[int, Any]], keep: Callable[[Any], None],
+             queue: _Queue, keep: Callable[[Any], None],
              fail: Callable[[Any, WorkerFailure], None], grace_s: float) -> None:
     """Take what the busy ``worker`` (at ``position``) has to give, if anything: its reply (kept, or failed
     through ``fail``), or its death or overrun (the worker dropped, the item failed)."""
@@ -363,7 +391,7 @@ def _collect(workers: list[_Worker | None], position: int, worker: _Worker,
         worker.kill()
         workers[position] = None
     elif queue:  # the next item first: the worker flies it while this process stores the result
-        worker.give(*queue.popleft())
+        worker.give(*queue.take(worker, workers))
     if reply.raised is not None:
         fail(item, WorkerFailure("raised", reply.phase, reply.at_time, reply.raised))
     elif reply.leftover is not None:
@@ -389,7 +417,8 @@ def _failure_of(worker: _Worker, broken: bool, grace_s: float) -> WorkerFailure 
 
 def run_isolated(items: Sequence[Any], work: Callable[[Any], Any], keep: Callable[[Any], None], jobs: int,
                  on_failure: Callable[[Any, WorkerFailure], Any] | None = None,
-                 grace_s: float = 0.0, pool: WorkerPool | None = None) -> None:
+                 grace_s: float = 0.0, pool: WorkerPool | None = None,
+                 affinity: Callable[[Any], Hashable] | None = None) -> None:
     """Run ``work(item)`` for every item in ``jobs`` isolated workers; ``keep`` each result here.
 
     ``on_failure(item, failure)`` turns an item whose worker timed out, died, raised or left something
@@ -399,4 +428,4 @@ def run_isolated(items: Sequence[Any], work: Callable[[Any], Any], keep: Callabl
     ``pool``: workers started earlier (:class:`WorkerPool`), closed here at the end all the same.
     """
     with pool if pool is not None else WorkerPool(work, jobs) as running:
-        running.run(items, keep, on_failure, grace_s)
+        running.run(items, keep, on_failure, grace_s, affinity)

@@ -1,0 +1,50 @@
+"""The episode pool gives a worker the next episode of the controller it flew last (its host is kept for
+that controller), else one of a controller no other worker serves: each controller's host starts in as few
+workers as the run allows. Every item is still run exactly once."""
+
+from __future__ import annotations
+
+import os
+from types import SimpleNamespace
+
+from soarbench.harness.workers import _Queue, run_isolated
+
+
+def _controller(item: tuple[str, int]) -> str:
+    return item[0]
+
+
+def test_two_workers_take_two_controllers_then_help_with_the_last():
+    items = [("a", i) for i in range(3)] + [("b", i) for i in range(3)] + [("c", i) for i in range(2)]
+    queue = _Queue(items, _controller)
+    first, second = SimpleNamespace(key=None), SimpleNamespace(key=None)
+    workers = [first, second]
+    order = [queue.take(first, workers)[1], queue.take(second, workers)[1]]
+    assert order == [("a", 0), ("b", 0)]  # the second worker starts b's host, not a second host of a
+    assert queue.take(first, workers)[1] == ("a", 1) and queue.take(second, workers)[1] == ("b", 1)
+    assert queue.take(first, workers)[1] == ("a", 2)
+    assert queue.take(first, workers)[1] == ("c", 0)  # a is done: c, which nobody serves, not b
+    assert queue.take(second, workers)[1] == ("b", 2)
+    assert queue.take(second, workers)[1] == ("c", 1)  # only c is left: it helps
+    assert len(queue) == 0
+
+
+def test_without_an_affinity_the_queue_keeps_its_order():
+    items = [("a", 0), ("b", 0), ("a", 1)]
+    queue = _Queue(items, None)
+    worker = SimpleNamespace(key=None)
+    assert [queue.take(worker, [worker])[0] for _ in items] == [0, 1, 2]
+
+
+def _pid_and_item(item: tuple[str, int]) -> tuple[int, tuple[str, int]]:
+    return os.getpid(), item
+
+
+def test_every_item_runs_once_and_each_controller_in_one_worker_where_it_can():
+    items = [(name, i) for name in "abcd" for i in range(4)]
+    results: list[tuple[int, tuple[str, int]]] = []
+    run_isolated(items, _pid_and_item, results.append, jobs=2, affinity=_controller)
+    assert sorted(item for _, item in results) == sorted(items)
+    workers_of = {name: {pid for pid, (n, _) in results if n == name} for name in "abcd"}
+    # four controllers of equal size on two workers: at most one is shared at the end
+    assert sum(len(pids) for pids in workers_of.values()) <= 5, workers_of
