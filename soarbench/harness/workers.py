@@ -361,7 +361,7 @@ class _Queue:
 def _wait_for(busy: list[_Worker], grace_s: float) -> None:
     """Wait until one of ``busy`` replies or dies, its deadline (plus ``grace_s``) passes, or _POLL_S."""
     now = time.monotonic()
-    deadlines = [w.shared[_DEADLINE] + grace_s for w in busy if w.shared[_DEADLINE] > 0.0]
+    deadlines = [deadline + grace_s for deadline in (w.shared[_DEADLINE] for w in busy) if deadline > 0.0]
     timeout = min([_POLL_S, *(max(0.0, d - now) for d in deadlines)])
     wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=timeout)
 
@@ -408,7 +408,11 @@ def _failure_of(worker: _Worker, broken: bool, grace_s: float) -> WorkerFailure 
         # a worker killed before its own exit is no different for the item: it died
         code = worker.kill(wait_s=2.0)
         return WorkerFailure("crashed", phase, at_time, exit_text(code))
-    if worker.shared[_DEADLINE] > 0.0 and time.monotonic() > worker.shared[_DEADLINE] + grace_s:
+    # the slot is read once: the worker sets it to 0 when the call returns, and a second read of a call that
+    # returned meanwhile compared the clock with 0 and killed a worker in time (a clean episode stored as
+    # infrastructure_error, about one run in twenty of 120 hosted episodes at -j 2 on busy cores)
+    deadline = worker.shared[_DEADLINE]
+    if deadline > 0.0 and time.monotonic() > deadline + grace_s:
         phase, at_time = PHASES[int(worker.shared[_PHASE])], float(worker.shared[_TIME])
         worker.kill()
         return WorkerFailure("timeout", phase, at_time, "killed by the watchdog")

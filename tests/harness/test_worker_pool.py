@@ -1,6 +1,9 @@
-"""The episode pool gives a worker the next episode of the controller it flew last (its host is kept for
-that controller), else one of a controller no other worker serves: each controller's host starts in as few
-workers as the run allows. Every item is still run exactly once."""
+"""The episode pool (soarbench/harness/workers.py).
+
+It gives a worker the next episode of the controller it flew last (its host is kept for that controller),
+else one of a controller no other worker serves: each controller's host starts in as few workers as the
+run allows, and every item is still run exactly once. Its watchdog kills a worker only past a deadline the
+worker declared, never one whose call returned while the watchdog looked."""
 
 from __future__ import annotations
 
@@ -48,3 +51,29 @@ def test_every_item_runs_once_and_each_controller_in_one_worker_where_it_can():
     workers_of = {name: {pid for pid, (n, _) in results if n == name} for name in "abcd"}
     # four controllers of equal size on two workers: at most one is shared at the end
     assert sum(len(pids) for pids in workers_of.values()) <= 5, workers_of
+
+
+class _ReturnsMeanwhile:
+    """A worker's shared slots where the call returns between two reads of its deadline: the first read
+    sees the deadline (40 s ahead), every later one the 0 the worker writes when the call returns."""
+
+    def __init__(self, deadline: float) -> None:
+        self.deadlines = [deadline]
+
+    def __getitem__(self, slot: int) -> float:
+        from soarbench.harness.workers import _DEADLINE, PHASES
+
+        if slot == _DEADLINE:
+            return self.deadlines.pop(0) if self.deadlines else 0.0
+        return float(PHASES.index("sim"))
+
+
+def test_the_watchdog_kills_no_worker_whose_call_returns_while_it_looks():
+    import time
+
+    from soarbench.harness.workers import _failure_of
+
+    worker = SimpleNamespace(shared=_ReturnsMeanwhile(time.monotonic() + 40.0),
+                             process=SimpleNamespace(is_alive=lambda: True),
+                             kill=lambda *a, **k: (_ for _ in ()).throw(AssertionError("killed a worker in time")))
+    assert _failure_of(worker, broken=False, grace_s=0.0) is None
