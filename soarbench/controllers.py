@@ -421,18 +421,21 @@ def controller_id(spec: str, controller: Any) -> str:
     return name
 
 
+# soarbench.model.plant.FIDELITIES, written here so that a controller host checks a declaration without
+# importing the plant (tests/harness/test_controller_identity.py checks the two agree)
+FIDELITY_NAMES = ("sixdof", "pointmass")
+
+
 def trained_fidelities(controller: Any) -> tuple[str, ...] | None:
     """The fidelities ``controller`` declares it was trained for, or None when it declares none."""
     declared = getattr(controller, "trained_fidelities", None)
     if declared is None:
         return None
     names = (declared,) if isinstance(declared, str) else tuple(declared)
-    from soarbench.model.plant import FIDELITIES
-
-    unknown = [name for name in names if name not in FIDELITIES]
+    unknown = [name for name in names if name not in FIDELITY_NAMES]
     if unknown:
         raise ControllerLoadError(f"controller {getattr(controller, 'name', controller)!r}: trained_fidelities"
-                                  f" must name {' or '.join(FIDELITIES)}, got {unknown[0]!r}")
+                                  f" must name {' or '.join(FIDELITY_NAMES)}, got {unknown[0]!r}")
     return tuple(str(name) for name in names)
 
 
@@ -518,7 +521,7 @@ class PolicyController:
     def act(self, observation: Observation) -> tuple[float, float]:
         import numpy as np
 
-        from soarbench.env import action_to_command, checked_action
+        from soarbench.command_box import action_to_command, checked_action
 
         obs = np.array([observation.tau, observation.updraft], dtype=np.float32)
         action = np.asarray(self.policy(obs), dtype=float).reshape(-1)

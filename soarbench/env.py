@@ -5,7 +5,8 @@
 both step the same compiled ``Plant.step`` Function (the vector env maps it over N gliders). The
 single env wraps :class:`soarbench.flight.Flight`, the public flight loop the harness drives with
 commands in rad; the vector env holds one ``Flight`` per glider (scenario, plant, start, air) and
-shares its observation and end reasons. Actions in [-1, 1] become commands here and only here.
+shares its observation and end reasons. Actions in [-1, 1] become commands through
+:func:`soarbench.command_box.action_to_command`, and only it.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from soarbench.atmosphere import Air, AirComponent, BellThermal, DrydenTurbulence, GedeonThermal, MeanWind
+from soarbench.command_box import action_to_command, checked_action
+from soarbench.command_box import command_to_action as command_to_action  # re-exported
 from soarbench.flight import TORQUE_SCALE, Flight, FlightObservation, end_reasons, observation
-from soarbench.model.plant import PITCH_MAX, PITCH_MIN, READING_NAMES, ROLL_LIMIT, Fidelity, Plant
+from soarbench.model.plant import READING_NAMES, Fidelity, Plant
 from soarbench.scenarios import Scenario, StartState
 from soarbench.suites import Suite, load_suite
 
@@ -45,29 +48,6 @@ def training_scenario() -> Scenario:
                     start=StartState())
 
 
-def action_to_command(action: np.ndarray) -> np.ndarray:
-    """Map actions in [-1, 1]^2 (rows: pitch, roll) linearly onto (theta_cmd, phi_cmd) in rad."""
-    action = np.asarray(action, dtype=float)
-    pitch = PITCH_MIN + (action[0] + 1.0) * 0.5 * (PITCH_MAX - PITCH_MIN)
-    roll = action[1] * ROLL_LIMIT
-    return np.stack([pitch, roll])
-
-
-def command_to_action(command: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`action_to_command`."""
-    command = np.asarray(command, dtype=float)
-    pitch = 2.0 * (command[0] - PITCH_MIN) / (PITCH_MAX - PITCH_MIN) - 1.0
-    return np.stack([pitch, command[1] / ROLL_LIMIT])
-
-
-def checked_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as float64 clipped to [-1, 1]; a wrong shape or a NaN/inf raises ``ValueError``."""
-    array = np.asarray(action, dtype=float)
-    if array.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"action must be finite, got {array.tolist()}")
-    return np.clip(array, -1.0, 1.0)
 
 
 def component_updraft_range(component: AirComponent) -> tuple[float, float]:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from soarbench.command_box import TORQUE_SCALE
 from soarbench.controllers import GliderReading
 from soarbench.model import pointmass
 from soarbench.model.plant import (
@@ -42,7 +43,6 @@ __all__ = [
     "broken_limits", "clip_command", "end_reasons", "inside_limits", "limit_bounds", "observation",
 ]
 
-TORQUE_SCALE = 100.0  # k in tau = k (w_L - w_R) [P]
 COMMAND_LOW = np.array([PITCH_MIN, -ROLL_LIMIT])  # (theta_cmd, phi_cmd) lower bounds, rad
 COMMAND_HIGH = np.array([PITCH_MAX, ROLL_LIMIT])  # upper bounds, rad
 

@@ -16,3 +16,4 @@ def test_a_plugin_folder_put_on_the_path_is_scanned_afresh(tmp_path, monkeypatch
     assert {name: target for name, target in after.items() if name != "my-glider"} == before
     monkeypatch.undo()
     assert "my-glider" not in available_controllers()
+

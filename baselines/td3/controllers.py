@@ -8,13 +8,15 @@ SHA-256, so results are keyed by the exact network that produced them.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from soarbench.baselines.td3.policy import ActorPolicy
 from soarbench.controllers import Observation
-from soarbench.scenarios import Scenario
+
+if TYPE_CHECKING:  # not imported at run time: a controller host builds this without the simulator (casadi)
+    from soarbench.scenarios import Scenario
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 DEFAULT_ACTOR = POLICY_DIR / "td3" / "chosen.json"

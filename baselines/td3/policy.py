@@ -36,8 +36,7 @@ import torch
 from torch import nn
 
 import soarbench
-from soarbench.env import TORQUE_SCALE, action_to_command
-from soarbench.model.plant import PITCH_MAX, PITCH_MIN, ROLL_LIMIT
+from soarbench.command_box import PITCH_MAX, PITCH_MIN, ROLL_LIMIT, TORQUE_SCALE, action_to_command
 
 FORMAT = "soarbench-policy"
 FORMAT_VERSION = 1

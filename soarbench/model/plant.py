@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import math
 import os
 import threading
 from dataclasses import dataclass, field
@@ -31,6 +30,9 @@ import casadi as ca
 import numpy as np
 
 from soarbench.atmosphere.base import Air
+from soarbench.command_box import PITCH_MAX as PITCH_MAX  # re-exported: the plant's command box
+from soarbench.command_box import PITCH_MIN as PITCH_MIN
+from soarbench.command_box import ROLL_LIMIT as ROLL_LIMIT
 from soarbench.model import pointmass, sixdof, vectorised
 from soarbench.model.airframe import DEFAULT_AIRFRAME, GRAVITY, Airframe
 from soarbench.model.compiled import compile_function
@@ -38,16 +40,7 @@ from soarbench.model.frames import body_to_ned, specific_energy
 
 COMMAND_NAMES = ("pitch_cmd", "roll_cmd")
 
-# The command box, the controller contract of every plant [C: the paper's ranges were lost].
-# Pitch: symmetric about level, +-10 deg. The EasyGlider's steady wings-level glides end at
-# theta = +1.6 deg (minimum sink at +1.5 deg; `soarbench airframe`); above it the wing stalls and the
-# 6-DOF mushes in a stall-recovery cycle (held at +10 deg in still air: mean sink 2.75 m/s, airspeed
-# 5.7-8.1 m/s; tests/model/test_stall.py), so the top of the range is a real, recoverable stall
-# rather than a wall at minimum sink (SPEC 1; model v1's [-10, 0] deg made the optimum ride 0 deg).
-# -10 deg reaches ~16 m/s. Bank up to 45 deg (SPEC: 45..60 deg).
-PITCH_MIN = math.radians(-10.0)
-PITCH_MAX = math.radians(10.0)
-ROLL_LIMIT = math.radians(45.0)
+# The command box: soarbench.command_box (the controller contract of every plant)
 HOLD_SECONDS = 1.0  # agent step [P]
 
 READING_NAMES = (

@@ -197,3 +197,22 @@ def test_building_a_classic_controller_imports_neither_scipy_nor_torch():
             " print(sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'torch'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_a_controller_host_builds_td3_without_the_simulator():
+    """The TD3 policy maps actions through soarbench.command_box and the host checks trained_fidelities
+    against soarbench.controllers' names: building td3 in a fresh interpreter marked as a host imports
+    neither CasADi (the plant, the air) nor gymnasium, and those names are the plant's."""
+    import subprocess
+    import sys
+
+    from soarbench.controllers import FIDELITY_NAMES
+    from soarbench.model.plant import FIDELITIES
+
+    assert FIDELITY_NAMES == FIDELITIES
+    code = ("import sys; sys.modules['__main__'].SOARBENCH_CONTROLLER_HOST = True;"
+            " from soarbench.controllers import make_controller, trained_fidelities;"
+            " trained_fidelities(make_controller('td3'));"
+            " print(sorted({m.split('.')[0] for m in sys.modules} & {'casadi', 'gymnasium'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
