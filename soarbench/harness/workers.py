@@ -195,13 +195,16 @@ class WorkerFailure:
 
 
 class _Worker:
-    def __init__(self, context: Any, work: Callable[[Any], Any]) -> None:
+    def __init__(self, context: Any, work: Callable[[Any], Any], cpu: int | None = None) -> None:
         self.conn, child_conn = context.Pipe(duplex=True)
         self.shared = context.RawArray("d", 3)
         self.process = context.Process(target=_worker_main, args=(child_conn, self.shared, work, os.getpid()),
                                        name="soarbench-worker", daemon=False)
         self.process.start()
         child_conn.close()
+        if cpu is not None:  # before its first item: the controller hosts it starts inherit the CPU
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(self.process.pid, {cpu})
         self.item: tuple[int, Any] | None = None
         self.key: Hashable = None  # the affinity key of the last item it was given (_Queue)
 
@@ -279,8 +282,21 @@ class WorkerPool:
     def start(self, count: int | None = None) -> WorkerPool:
         wanted = self.jobs if count is None else max(1, min(self.jobs, count))
         while len(self.workers) < wanted:
-            self.workers.append(_Worker(_context(), self.work))
+            self.workers.append(_Worker(_context(), self.work, self._cpu(len(self.workers))))
         return self
+
+    def _cpu(self, position: int) -> int | None:
+        """The CPU of the worker at ``position``, where each worker can have one of this process's CPUs.
+
+        A worker and its controller host take turns (the host runs while the worker waits for its reply),
+        so on one CPU neither waits for the other to be woken elsewhere: a decision's round trip between
+        flight steps, measured here with 0.6 ms of work between decisions, 0.15-0.19 ms on any CPU and
+        0.035-0.067 ms on one. More workers than CPUs: none is pinned.
+        """
+        if not hasattr(os, "sched_getaffinity"):
+            return None
+        cpus = sorted(os.sched_getaffinity(0))
+        return cpus[position] if self.jobs <= len(cpus) and position < len(cpus) else None
 
     def close(self) -> None:
         for worker in self.workers:
@@ -328,7 +344,7 @@ class WorkerPool:
         for position, worker in enumerate(workers):
             if queue and (worker is None or worker.item is None):
                 if worker is None:  # replaced after a failure: a fresh one, only when there is work
-                    worker = workers[position] = _Worker(_context(), self.work)
+                    worker = workers[position] = _Worker(_context(), self.work, self._cpu(position))
                 worker.give(*queue.take(worker, workers))
 
 

@@ -77,3 +77,24 @@ def test_the_watchdog_kills_no_worker_whose_call_returns_while_it_looks():
                              process=SimpleNamespace(is_alive=lambda: True),
                              kill=lambda *a, **k: (_ for _ in ()).throw(AssertionError("killed a worker in time")))
     assert _failure_of(worker, broken=False, grace_s=0.0) is None
+
+
+def _cpus(item: int) -> tuple[int, list[int]]:
+    return item, sorted(os.sched_getaffinity(0))
+
+
+def test_each_worker_has_a_cpu_of_its_own_where_there_are_enough():
+    import pytest
+
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    cpus = sorted(os.sched_getaffinity(0))
+    jobs = min(2, len(cpus))
+    results: list[tuple[int, list[int]]] = []
+    run_isolated(list(range(8)), _cpus, results.append, jobs=jobs)
+    seen = {tuple(found) for _, found in results}
+    assert all(len(found) == 1 and found[0] in cpus for found in seen), seen  # one CPU each, one of ours
+    assert len(seen) == jobs  # and not the same one
+    more: list[tuple[int, list[int]]] = []
+    run_isolated(list(range(4)), _cpus, more.append, jobs=len(cpus) + 1)
+    assert {tuple(found) for _, found in more} == {tuple(cpus)}  # more workers than CPUs: none pinned
