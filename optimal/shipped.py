@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "91e5f3031f50bfdb972a59a3c1f46b6dfd7edf28943c75874d468944aeb7834a"
+SHIPPED_SHA256 = "9adffcd3150dbfeaba3583df3c79fdbd1e5897c5f11c6053108d27dbad2b4413"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
