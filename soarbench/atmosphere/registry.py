@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import importlib.metadata
 import inspect
 import threading
 from collections.abc import Mapping
 from types import MappingProxyType
 
+from soarbench import plugins
 from soarbench.atmosphere.base import AirComponent
 from soarbench.atmosphere.dryden import DrydenTurbulence
 from soarbench.atmosphere.thermals import AllenThermal, BellThermal, GedeonThermal
@@ -52,8 +52,7 @@ def registered_components() -> dict[str, str]:
 
     The built-in kinds appear here too when soarbench is installed (it registers them); nothing is imported.
     """
-    entries = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
-    return {ep.name: ep.value for ep in sorted(entries, key=lambda ep: ep.name)}
+    return {ep.name: ep.value for ep in plugins.entry_points(ENTRY_POINT_GROUP)}
 
 
 def component_kinds() -> list[str]:
