@@ -1,12 +1,14 @@
 """Cost of the controller host (issue 31): the paper suite's wall time, hosted against in-worker, in one run.
 
 Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3,all] [--jobs 1,2] [--repeats 3]
-[--out FILE]`` (about half an hour on 2 cores with ``all``, which is every controller of ``--controller all``
-flown together: the wall time of ``soarbench run --suite paper --controller all``; no ``--quick``).
-For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x seed) is
-flown ``--repeats`` times each way into fresh stores, the two ways alternating (so a change of the
-machine's load meets both): with the controller in its host process (``run_tasks``' default) and with it
-in the episode worker beside the simulator (``hosted=False``, the path before the host, not isolated).
+[--spawned] [--out FILE]`` (about half an hour on 2 cores with ``all``, which is every controller of
+``--controller all`` flown together: the wall time of ``soarbench run --suite paper --controller all``; no
+``--quick``). For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x
+seed) is flown ``--repeats`` times each way into fresh stores, the ways alternating (so a change of the
+machine's load meets each): with the controller in its host process (``run_tasks``' default: forked by the
+worker's zygote), with it in the episode worker beside the simulator (``hosted=False``, the path before the
+host, not isolated) and, with ``--spawned``, in a host spawned afresh for each controller (the path before
+the zygote).
 Both include worker start-up, the controller's build (and the host's start-up and imports), decisions,
 recording, metrics and the SQLite writes; a warm-up flight first writes the byte-code caches a host may
 not write. Kept: the medians of the wall time, of the CPU time (this process and every process it
@@ -44,6 +46,7 @@ from _machine import Recording  # noqa: E402
 
 from soarbench.controllers import everyday_controllers  # noqa: E402
 from soarbench.harness import host as host_module  # noqa: E402
+from soarbench.harness import runner  # noqa: E402
 from soarbench.harness.executors import controller_versions, run_tasks  # noqa: E402
 from soarbench.harness.host import OBSERVATION_FIELDS, HostedController  # noqa: E402
 from soarbench.harness.runner import BUILD_WALL_LIMIT_S, EpisodeTask  # noqa: E402
@@ -74,12 +77,17 @@ def _reap_strays(wait_s: float = 5.0) -> None:
             time.sleep(0.02)
 
 
-def _fly(tasks: list[EpisodeTask], jobs: int, hosted: bool, versions: dict[str, str]) -> dict:
-    """One flight of ``tasks`` into a fresh store: wall and CPU seconds, the decisions' wall seconds (the
-    records' ``decision_time_ms``: the in-flight round trip where hosted), the numbers and the decisions."""
+WAYS = {"in_worker": False, "hosted": True, "spawned": True}  # spawned: hosted, each host a fresh interpreter
+
+
+def _fly(tasks: list[EpisodeTask], jobs: int, way: str, versions: dict[str, str]) -> dict:
+    """One flight of ``tasks`` into a fresh store, the controllers flown ``way`` (:data:`WAYS`): wall and CPU
+    seconds, the decisions' wall seconds (the records' ``decision_time_ms``: the in-flight round trip where
+    hosted), the numbers and the decisions."""
+    runner.USE_ZYGOTE = way != "spawned"  # the workers fork from this process and inherit it
     with tempfile.TemporaryDirectory() as tmp, ResultStore(Path(tmp) / "r.sqlite") as store:
         cpu, start = _cpu_s(), time.perf_counter()
-        run_tasks(tasks, store, jobs=jobs, versions=versions, hosted=hosted)
+        run_tasks(tasks, store, jobs=jobs, versions=versions, hosted=WAYS[way])
         wall = time.perf_counter() - start
         _reap_strays()
         cpu = _cpu_s() - cpu
@@ -168,6 +176,8 @@ def main() -> None:
     parser.add_argument("--jobs", default="1,2", help="worker counts, comma-separated")
     parser.add_argument("--fidelity", default="sixdof")
     parser.add_argument("--repeats", type=int, default=3, help="flights of the suite each way (medians kept)")
+    parser.add_argument("--spawned", action="store_true",
+                        help="a third way: hosted, every host spawned instead of forked by the worker's zygote")
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/host_overhead.json)")
     args = parser.parse_args()
     with Recording("host_overhead", out=args.out) as recording:
@@ -177,32 +187,36 @@ def main() -> None:
     recording.save()
 
 
-def _differences(flights: dict[bool, list[dict]], jobs: int) -> list[dict]:
+def _differences(flights: dict[str, list[dict]], jobs: int) -> list[dict]:
     """Every episode that flew other numbers (a status, an energy) than in the first in-worker flight."""
-    first = flights[False][0]["numbers"]
-    return [{"controller": key[0], "jobs": jobs, "hosted": way, "flight": index, "scenario": key[1], "seed": key[2],
+    first = flights["in_worker"][0]["numbers"]
+    return [{"controller": key[0], "jobs": jobs, "way": way, "flight": index, "scenario": key[1], "seed": key[2],
              "first_in_worker": str(first.get(key)), "this": str(value)}
             for way, ways_flights in flights.items() for index, flight in enumerate(ways_flights)
             for key, value in flight["numbers"].items() if first.get(key) != value]
 
 
-def _row(spec: str, jobs: int, tasks: list[EpisodeTask], flights: dict[bool, list[dict]], costs: dict) -> dict:
-    def median(hosted: bool, key: str) -> float:
-        return statistics.median(flight[key] for flight in flights[hosted])
+def _row(spec: str, jobs: int, tasks: list[EpisodeTask], flights: dict[str, list[dict]], costs: dict) -> dict:
+    def median(way: str, key: str) -> float:
+        return statistics.median(flight[key] for flight in flights[way])
 
-    beside, hosted = median(False, "wall"), median(True, "wall")
-    decisions = (median(True, "decision_wall") - median(False, "decision_wall")) / jobs
-    return {"controller": spec, "jobs": jobs, "episodes": len(tasks), "decisions": flights[True][0]["decisions"],
-            "in_worker_s": beside, "hosted_s": hosted, "ratio": hosted / beside, "overhead_s": hosted - beside,
-            "in_worker_cpu_s": median(False, "cpu"), "hosted_cpu_s": median(True, "cpu"),
-            "cpu_ratio": median(True, "cpu") / median(False, "cpu"),
-            "decisions_in_worker_s": median(False, "decision_wall"),
-            "decisions_hosted_s": median(True, "decision_wall"),
-            # "all": the decisions only (start-up costs are per controller)
-            "explained_overhead_s": costs.get("host_start_s", 0.0) - costs.get("in_worker_build_s", 0.0) + decisions,
-            "in_worker_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[False]),
-            "hosted_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[True]),
-            "same_numbers": all(f["numbers"] == flights[False][0]["numbers"] for f in flights[False] + flights[True])}
+    beside, hosted = median("in_worker", "wall"), median("hosted", "wall")
+    decisions = (median("hosted", "decision_wall") - median("in_worker", "decision_wall")) / jobs
+    row = {"controller": spec, "jobs": jobs, "episodes": len(tasks), "decisions": flights["hosted"][0]["decisions"],
+           "in_worker_s": beside, "hosted_s": hosted, "ratio": hosted / beside, "overhead_s": hosted - beside,
+           "in_worker_cpu_s": median("in_worker", "cpu"), "hosted_cpu_s": median("hosted", "cpu"),
+           "cpu_ratio": median("hosted", "cpu") / median("in_worker", "cpu"),
+           "decisions_in_worker_s": median("in_worker", "decision_wall"),
+           "decisions_hosted_s": median("hosted", "decision_wall"),
+           # "all": the decisions only (start-up costs are per controller)
+           "explained_overhead_s": costs.get("host_start_s", 0.0) - costs.get("in_worker_build_s", 0.0) + decisions,
+           **{f"{way}_runs_s": ", ".join(f"{f['wall']:.2f}" for f in flights[way]) for way in flights},
+           "same_numbers": all(f["numbers"] == flights["in_worker"][0]["numbers"]
+                               for way in flights for f in flights[way])}
+    if "spawned" in flights:  # the hosts spawned, not forked by the worker's zygote
+        row.update(spawned_s=median("spawned", "wall"), spawned_ratio=median("spawned", "wall") / beside,
+                   spawned_cpu_s=median("spawned", "cpu"))
+    return row
 
 
 def _measure(args: argparse.Namespace) -> dict:
@@ -226,13 +240,14 @@ def _measure(args: argparse.Namespace) -> dict:
                  for one in specs for scenario, seeds in suite.entries for seed in seeds]
         versions = controller_versions(specs)
         for one in specs:  # warm-up: byte code and compiled libraries written outside a host
-            _fly([next(t for t in tasks if t.controller == one)], 1, False, versions)
-        by_jobs: dict[int, dict[bool, list[dict]]] = {}
+            _fly([next(t for t in tasks if t.controller == one)], 1, "in_worker", versions)
+        ways = ["in_worker", "hosted", *(["spawned"] if args.spawned else [])]
+        by_jobs: dict[int, dict[str, list[dict]]] = {}
         for jobs in map(int, args.jobs.split(",")):
-            flights: dict[bool, list[dict]] = by_jobs.setdefault(jobs, {False: [], True: []})
+            flights: dict[str, list[dict]] = by_jobs.setdefault(jobs, {way: [] for way in ways})
             for repeat in range(args.repeats):
-                for hosted in ((False, True) if repeat % 2 == 0 else (True, False)):
-                    flights[hosted].append(_fly(tasks, jobs, hosted, versions))
+                for way in (ways if repeat % 2 == 0 else ways[::-1]):
+                    flights[way].append(_fly(tasks, jobs, way, versions))
         costs: dict = {}
         if spec != "all":  # only after the flights: it builds and resets the controller in this process, and
             # workers forked after that would inherit what it computed (a polar, a network)
@@ -242,9 +257,11 @@ def _measure(args: argparse.Namespace) -> dict:
             row = _row(spec, jobs, tasks, flights, costs)
             runs.append(row)
             results["differences"] += _differences(flights, jobs)
+            spawned = (f", hosts spawned {row['spawned_s']:6.2f} s: x{row['spawned_ratio']:.3f}"
+                       if "spawned_s" in row else "")
             print(f"{spec} -j {jobs}: in the worker {row['in_worker_s']:6.2f} s, hosted {row['hosted_s']:6.2f} s:"
-                  f" x{row['ratio']:.3f} (explained {row['explained_overhead_s']:.2f} s; CPU x{row['cpu_ratio']:.3f});"
-                  f" same numbers: {row['same_numbers']}", flush=True)
+                  f" x{row['ratio']:.3f} (explained {row['explained_overhead_s']:.2f} s; CPU x{row['cpu_ratio']:.3f})"
+                  f"{spawned}; same numbers: {row['same_numbers']}", flush=True)
         if costs:
             print(f"{spec}: {costs}", flush=True)
     results["runs"] = runs

@@ -170,24 +170,48 @@ class ControllerNeedsExtra(ControllerNotFound):
 def everyday_controllers() -> list[str]:
     """What ``--controller all`` flies: every registered controller not marked ``expensive`` whose optional
     dependencies are installed (:func:`controllers_needing_extras` names the others)."""
-    factories, _ = _loadable_controllers()
-    return [name for name, factory in factories.items() if not getattr(factory, "expensive", False)]
+    return [name for name, entry in _loadable_catalogue().items() if "needs" not in entry and not entry["expensive"]]
 
 
 def controllers_needing_extras() -> dict[str, str]:
     """Registered controllers that cannot load because an optional dependency is missing -> the one-line reason."""
-    return _loadable_controllers()[1]
+    return {name: str(missing_extra(entry["needs"], name)) for name, entry in _loadable_catalogue().items()
+            if "needs" in entry}
 
 
-def _loadable_controllers() -> tuple[dict[str, Any], dict[str, str]]:
-    """(registered name -> its factory, for those that load; name -> the reason, for those an extra is missing for)."""
-    factories, reasons = {}, {}
-    for name in available_controllers():
+CATALOGUE_LIMIT_S = 300.0  # wall seconds for a controller host to import every registered controller's module
+_CATALOGUES: dict[tuple, dict[str, dict[str, Any]]] = {}  # (registered, sys.path) -> the catalogue
+
+
+def _catalogue() -> dict[str, dict[str, Any]]:
+    """What each registered controller says of itself once its target is imported (``{"needs": module}``,
+    or ``{"expensive": bool, "population": [seeds]}``), learnt in a controller host
+    (:meth:`soarbench.harness.host.HostedController.catalogue`), once per registry and import path: a
+    plug-in's module runs in that sandbox, never in the process that holds the simulator and the store.
+    One that does not load: ``{"error": line}``."""
+    registered = available_controllers()
+    key = (tuple(registered.items()), tuple(sys.path))
+    if key not in _CATALOGUES:
+        from soarbench.harness.host import HostedController, HostFault  # the host imports this module
+
         try:
-            factories[name] = controller_factory(name)
-        except ControllerNeedsExtra as error:
-            reasons[name] = str(missing_extra(error.module, name))
-    return factories, reasons
+            host = HostedController("", CATALOGUE_LIMIT_S, readable_for=list(registered))
+            try:
+                _CATALOGUES[key] = host.catalogue(list(registered), CATALOGUE_LIMIT_S)
+            finally:
+                host.close()
+        except HostFault as fault:
+            raise ControllerLoadError(f"the registered controllers could not be listed: {fault}") from None
+    return _CATALOGUES[key]
+
+
+def _loadable_catalogue() -> dict[str, dict[str, Any]]:
+    """:func:`_catalogue`, where every registered controller loads (the first that does not is refused)."""
+    catalogue = _catalogue()
+    for entry in catalogue.values():
+        if "error" in entry:
+            raise ControllerNotFound(str(entry["error"]))
+    return catalogue
 
 
 def _working_directory_importable() -> None:
@@ -225,8 +249,14 @@ def population(name: str) -> tuple[int, ...]:
     A registered class offers them with a classmethod ``population()`` (the seeds) and a classmethod
     ``for_seed(seed)`` building the agent of that seed, as the shipped TD3 variants do.
     """
-    registered = available_controllers()
-    return _members(_load_target(registered[name])) if name in registered else ()
+    if name not in available_controllers():
+        return ()
+    entry = _catalogue()[name]
+    if "error" in entry:
+        raise ControllerNotFound(str(entry["error"]))
+    if "needs" in entry:
+        raise ControllerNeedsExtra(str(missing_extra(entry["needs"], f"controller {name!r}")), entry["needs"])
+    return tuple(int(seed) for seed in entry["population"])
 
 
 def _members(factory: Any) -> tuple[int, ...]:

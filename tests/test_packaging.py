@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
 SETUPTOOLS = PROJECT["tool"]["setuptools"]
-# what an install with no extra lacks (soarbench.extras.EXTRA_OF); sitecustomize makes each import of one fail
+# what an install with no extra lacks (soarbench.extras.EXTRA_OF); the blocker makes each import of one fail
 OPTIONAL = ("torch", "stable_baselines3", "safetensors", "yaml", "matplotlib", "jinja2", "aerofiles", "pandas",
             "pyarrow", "ray")
 BLOCKER = f"""import sys
@@ -74,19 +74,33 @@ def test_the_extras_name_every_optional_dependency():
     assert extras["all"] == ["soarbench[rl,report,ray]"] and "soarbench[all]" in extras["dev"]
 
 
+def _core_install(tmp_path: Path) -> Path:
+    """A virtual environment whose interpreter has this one's packages but none of the extras: every
+    interpreter started from it (a controller host too) blocks their imports. Its python."""
+    import site
+    import venv
+
+    core = tmp_path / "core"
+    venv.create(core, with_pip=False)
+    python = core / "bin" / "python"
+    packages = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                   capture_output=True, text=True, check=True).stdout.strip())
+    (packages / "_soarbench_core_blocker.py").write_text(BLOCKER)
+    (packages / "00-core-blocker.pth").write_text("import _soarbench_core_blocker\n")  # .pth files run sorted
+    ours = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    (packages / "zz-soarbench.pth").write_text("".join(f"import site; site.addsitedir({p!r})\n" for p in ours))
+    return python
+
+
 @pytest.mark.slow
 def test_the_core_runs_without_the_extras(tmp_path):
     """Env, harness, suites and the results table need none of the extras; what needs one says which, in one line."""
-    site = tmp_path / "site"
-    site.mkdir()
-    (site / "sitecustomize.py").write_text(BLOCKER)
-    command = Path(sys.executable).parent / "soarbench"
-    env = {"PATH": str(Path(sys.executable).parent) + ":/usr/bin:/bin", "PYTHONPATH": str(site),
-           "HOME": str(tmp_path)}
+    python = _core_install(tmp_path)
+    env = {"PATH": str(python.parent) + ":/usr/bin:/bin", "HOME": str(tmp_path)}
 
     def soarbench(*args):
-        return subprocess.run([str(command), *args], capture_output=True, text=True, cwd=tmp_path, env=env,
-                              timeout=600)
+        return subprocess.run([str(python), "-m", "soarbench", *args], capture_output=True, text=True, cwd=tmp_path,
+                              env=env, timeout=600)
 
     flown = soarbench("run", "--suite", "paper-t5", "--controller", "all", "--results", "r")
     assert flown.returncode == 0, flown.stderr[-2000:]
@@ -106,7 +120,7 @@ def test_the_core_runs_without_the_extras(tmp_path):
                "    soarbench.load_results('r')\n"
                "except ImportError as error:\n"
                "    print(error)\n")
-    result = subprocess.run([sys.executable, "-c", episode], capture_output=True, text=True, cwd=tmp_path, env=env,
+    result = subprocess.run([str(python), "-c", episode], capture_output=True, text=True, cwd=tmp_path, env=env,
                             timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.splitlines() == [

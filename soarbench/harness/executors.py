@@ -57,6 +57,7 @@ from soarbench.harness.runner import (
     git_commit,
     run_episode,
     timeout_message,
+    zygote_for,
 )
 from soarbench.harness.store import ResultStore
 
@@ -148,7 +149,7 @@ def _describe_controller(name: str,
     """
     limit = BUILD_WALL_LIMIT_S if build_limit_s is None else build_limit_s
     try:
-        host = HostedController(name, limit, reaper=workers.in_worker())
+        host = HostedController(name, limit, reaper=workers.in_worker(), zygote=zygote_for(()))
     except HostFault as fault:
         why = f"building it did not finish within {limit:g} s" if fault.kind == "timeout" else str(fault)
         if why.startswith(f"controller {name!r}"):

@@ -9,7 +9,8 @@ own prints go to stderr) of fixed-layout little-endian numbers, never pickle:
 * worker -> host, first: the containment (what it may write and read: :func:`host_readable`) as
   length-prefixed UTF-8 JSON; then one kind byte, then ``B`` build: the spec and ``sys.path`` as
   length-prefixed UTF-8 JSON; ``R`` reset: 11 float64 (horizon, the limits, the start state) and the
-  airframe's fields as JSON text; ``A`` act: the observation's 15 float64 (:data:`OBSERVATION_FIELDS`); ``F`` finish.
+  airframe's fields as JSON text; ``A`` act: the observation's 15 float64 (:data:`OBSERVATION_FIELDS`); ``F`` finish;
+  ``C`` catalogue: registered names and ``sys.path`` as JSON (:meth:`HostedController.catalogue`).
 * host -> worker: a status byte (``O`` done, ``E`` the controller failed), two float64 (the command in rad),
   then a UTF-8 text with a u32 length prefix (an error's one line, the build's description, leftovers).
 
@@ -76,6 +77,10 @@ _REPLY = struct.Struct("<c2dI")  # status, pitch_cmd, roll_cmd, text length
 _LENGTH = struct.Struct("<I")
 _POLL_S = 0.02  # how often the worker looks at the host's CPU clock while it waits for a reply
 _READ_BYTES = 1 << 16  # the host's read size: a request's frame in one read
+# the libraries a zygote may import before it forks hosts (numpy always: every build imports it), each only
+# once a host has loaded it from the same file: third-party code, never a controller's own or soarbench's
+PRELOADABLE = ("numpy", "torch", "stable_baselines3")
+_PID = struct.Struct("<q")
 # the marker soarbench/__init__.py looks for on __main__: a host flies no env, so it skips gymnasium's import
 SOARBENCH_CONTROLLER_HOST = True
 
@@ -156,6 +161,8 @@ class _Host:
                 self.call(self.act, values)
             elif kind == b"F":
                 self.reply(b"O", text=_leftover_threads())
+            elif kind == b"C":
+                self.catalogue(json.loads(self.read_text()))
             else:
                 os._exit(2)
 
@@ -216,6 +223,7 @@ class _Host:
                 "training_scenario_digests": list(training) if training is not None else None,
                 "decision_time_budget_s": float(getattr(controller, "decision_time_budget_s", 0.0)),
                 "reset_time_budget_s": float(getattr(controller, "reset_time_budget_s", 0.0)),
+                "libraries": loaded_libraries(),
             }
             text = json.dumps(info)
         except ControllerLoadError as error:
@@ -226,6 +234,31 @@ class _Host:
             return
         self.controller = controller
         self.reply(b"O", text=text)
+
+    def catalogue(self, request: dict[str, Any]) -> None:
+        """What each registered controller's target says of itself once imported: whether an optional
+        dependency is missing, whether it is ``expensive``, its population of training seeds."""
+        if self.not_contained is not None:
+            self.reply(b"E", text=f"the registered controllers could not be listed: {self.not_contained}")
+            return
+        sys.path[:] = [str(entry) for entry in request["path"]]
+        entries: dict[str, dict[str, Any]] = {}
+        for name in map(str, request["names"]):
+            try:
+                from soarbench.controllers import ControllerLoadError, ControllerNeedsExtra, controller_factory
+
+                try:
+                    factory = controller_factory(name)
+                    members = getattr(factory, "population", None)
+                    entries[name] = {"expensive": bool(getattr(factory, "expensive", False)),
+                                     "population": [int(seed) for seed in members()] if callable(members) else []}
+                except ControllerNeedsExtra as error:
+                    entries[name] = {"needs": str(error.module)}
+                except ControllerLoadError as error:
+                    entries[name] = {"error": str(error).splitlines()[0] if str(error) else one_line(error)}
+            except BaseException as error:  # noqa: BLE001 - whatever a plug-in's import raised is the plug-in's
+                entries[name] = {"error": f"controller {name!r} could not be loaded: {one_line(error)}"}
+        self.reply(b"O", text=json.dumps(entries))
 
     def reset(self, values: Sequence[float], airframe: dict[str, Any]) -> tuple[float, float]:
         from soarbench.controllers import PublicScenario
@@ -602,6 +635,108 @@ def contain(memory_bytes: int, writable: Sequence[str], readable: Sequence[Seque
     return None
 
 
+def loaded_libraries() -> dict[str, str]:
+    """The :data:`PRELOADABLE` libraries this process has imported -> the file each was imported from."""
+    return {name: str(getattr(sys.modules[name], "__file__", None)) for name in PRELOADABLE if name in sys.modules}
+
+
+def _preload(libraries: dict[str, str]) -> None:
+    """Import each of ``libraries`` (name -> file) that is :data:`PRELOADABLE` and resolves here to that file."""
+    import importlib
+    import importlib.util
+
+    for name, origin in libraries.items():
+        if name in PRELOADABLE and name not in sys.modules:
+            with contextlib.suppress(Exception):
+                found = importlib.util.find_spec(name)
+                if found is not None and found.origin == origin:
+                    importlib.import_module(name)
+
+
+def zygote(channel_fd: int) -> None:
+    """Fork controller hosts on request (``--zygote``): a copy of a process that has imported the standard
+    library, this file and :data:`PRELOADABLE` libraries only, so a host starts in milliseconds instead of
+    importing numpy and torch again (:class:`Zygote`, the worker's side). It runs no controller code and
+    knows nothing of the run; each host contains itself after the fork as a spawned one does (:func:`main`).
+
+    A request (a unix datagram): JSON ``{"memory": bytes, "environment": {...}, "libraries": {name: file}}``
+    with the two ends of the host's pipe (its stdin's read end, its stdout's write end) attached. The reply:
+    the host's pid, 0 where it could not fork. The host is forked twice, so it is reparented to the worker
+    (the subreaper), which waits for it as for a child of its own.
+    """
+    import socket
+
+    with contextlib.suppress(Exception):
+        _libc().prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG: dies with its worker
+    with contextlib.suppress(ImportError):
+        import numpy  # noqa: F401  (every build imports it)
+    channel = socket.socket(fileno=channel_fd)
+    while True:
+        try:
+            message, fds, _, _ = socket.recv_fds(channel, MAX_CONTAINMENT_BYTES, 2)
+        except OSError:
+            os._exit(0)
+        if not message:
+            os._exit(0)  # the worker is gone
+        pid = 0
+        try:
+            request = json.loads(message.decode("utf-8"))
+            _preload(dict(request.get("libraries", {})))
+            if len(fds) == 2:
+                pid = _fork_host(channel, fds, request)
+        except Exception:  # noqa: BLE001 - a request it cannot serve: pid 0, the worker spawns the host instead
+            pid = 0
+        finally:
+            for fd in fds:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        try:
+            channel.sendall(_PID.pack(pid))
+        except OSError:
+            os._exit(0)
+
+
+def _fork_host(channel: Any, fds: Sequence[int], request: dict[str, Any]) -> int:
+    """Fork the host twice (the middle process exits at once) and return its pid."""
+    read_pid, write_pid = os.pipe()
+    middle = os.fork()
+    if middle == 0:
+        try:
+            host = os.fork()
+            if host == 0:
+                os.close(read_pid)
+                os.close(write_pid)
+                _become_host(channel, fds, request)
+            os.write(write_pid, _PID.pack(host))
+        finally:
+            os._exit(0)
+    os.close(write_pid)
+    try:
+        data = _read_exactly(read_pid, _PID.size)
+    finally:
+        os.close(read_pid)
+        os.waitpid(middle, 0)  # once the middle one is gone, the host's parent is the worker
+    return int(_PID.unpack(data)[0])
+
+
+def _become_host(channel: Any, fds: Sequence[int], request: dict[str, Any]) -> None:
+    """In the forked host: the pipe on stdin and stdout, the host's own environment, then :func:`main`."""
+    try:
+        channel.close()
+        os.dup2(fds[0], 0)
+        os.dup2(fds[1], 1)
+        for fd in fds:
+            os.close(fd)
+        os.environ.clear()
+        os.environ.update({str(key): str(value) for key, value in request["environment"].items()})
+        import tempfile
+
+        tempfile.tempdir = None  # read $TMPDIR afresh: its scratch folder
+        main([sys.argv[0], str(int(request["memory"]))])
+    finally:
+        os._exit(0)
+
+
 def main(argv: Sequence[str]) -> None:
     # the first frame on the pipe: what it may write and read (on stdin, not in argv: a long list of paths)
     (size,) = _LENGTH.unpack(_read_exactly(0, _LENGTH.size))
@@ -698,8 +833,9 @@ def host_writable(scratch: str) -> list[str]:
     return [scratch, *extra]
 
 
-def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]]:
-    """What the host of controller ``spec`` may read: ``(path, kind)`` rules (:func:`restrict_filesystem`).
+def host_readable(spec: str | Sequence[str], hidden: Iterable[str] = ()) -> list[tuple[str, str]]:
+    """What the host of controller ``spec`` (or of each of several specs) may read: ``(path, kind)`` rules
+    (:func:`restrict_filesystem`).
 
     Granted: the Python installation (its standard library and executable), every entry of this process's
     ``sys.path`` (the host takes it over), the soarbench distribution's packages (:data:`SOARBENCH_PACKAGES`) and the
@@ -718,7 +854,12 @@ def host_readable(spec: str, hidden: Iterable[str] = ()) -> list[tuple[str, str]
     cwd = os.path.realpath(os.getcwd())
     on_path = {os.path.realpath(entry or os.curdir) for entry in sys.path if isinstance(entry, str)}
     never = privileged_paths(hidden)
-    modules, files, user_given = _spec_modules_and_files(spec)
+    modules: list[str] = []
+    files: list[str] = []
+    user_given = False
+    for one in [spec] if isinstance(spec, str) else spec:
+        its_modules, its_files, its_user_given = _spec_modules_and_files(one)
+        modules, files, user_given = modules + its_modules, files + its_files, user_given or its_user_given
     withheld = [*never, cwd, *(os.path.dirname(p) for p in map(os.path.realpath, hidden) if p)]
     checkout = _source_checkout()
     if checkout:
@@ -901,19 +1042,25 @@ class HostedController:
     """
 
     def __init__(self, spec: str, build_limit_s: float, memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES,
-                 hidden: Iterable[str] = (), reaper: bool = False) -> None:
+                 hidden: Iterable[str] = (), reaper: bool = False, readable_for: Sequence[str] = (),
+                 zygote: Zygote | None = None) -> None:
+        """Start the host and build ``spec`` in it; ``spec`` "": start it only (:meth:`catalogue`), with
+        what the specs ``readable_for`` need readable. ``zygote`` (only where this process is the subreaper,
+        ``reaper``): forked by it, else (or where it fails) spawned."""
         import tempfile
 
         self.spec, self.reaper = spec, reaper
+        self.zygote = zygote if reaper else None
         hidden = tuple(hidden)
         # what it may read: computed here, where the store's path is known (the host never learns it)
-        readable = host_readable(spec, hidden) if landlock_abi() >= 1 else None
+        readable = host_readable(list(readable_for) or spec, hidden) if landlock_abi() >= 1 else None
         self.scratch = tempfile.mkdtemp(prefix="soarbench-host-")  # the one folder of its own it may write
+        environment = host_environment(hidden, self.scratch)
         try:
-            self.process = subprocess.Popen(
+            forked = self.zygote.fork(memory_limit_bytes, environment) if self.zygote is not None else None
+            self.process: subprocess.Popen[bytes] | _Adopted = forked or subprocess.Popen(
                 [sys.executable, "-I", os.path.abspath(__file__), str(int(memory_limit_bytes))],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=host_environment(hidden, self.scratch),
-                close_fds=True,
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=environment, close_fds=True,
             )
         except BaseException:
             _remove(self.scratch)
@@ -928,7 +1075,8 @@ class HostedController:
             _write_all(self.to_host, _LENGTH.pack(len(containment)) + containment)
         except OSError:
             pass  # it died before reading: the build's request says so
-        self.build(build_limit_s)
+        if spec:
+            self.build(build_limit_s)
 
     def build(self, build_limit_s: float) -> None:
         """Build a fresh controller object in the host (the first time: start-up and imports included)."""
@@ -936,12 +1084,29 @@ class HostedController:
         try:
             _, _, text = self._request(b"B" + _text(request), build_limit_s, None, "build")
             self.info = _checked_info(json.loads(text), self.spec)
+            if self.zygote is not None:  # the next hosts it forks have them imported already
+                self.zygote.libraries.update(self.info["libraries"])
         except HostFault:
             self.close()
             raise
         except ValueError:  # not JSON: the host is not the host any more
             self.close()
             raise HostFault("error", f"controller {self.spec!r}: the host sent a malformed description") from None
+
+    def catalogue(self, names: Sequence[str], limit_s: float) -> dict[str, dict[str, Any]]:
+        """Each registered controller ``names``: ``{"needs": module}`` (an optional dependency is missing),
+        ``{"error": line}`` (it does not load), else ``{"expensive": bool, "population": [seeds]}``; learnt by
+        importing each one's target here, in the host, so a plug-in's module never runs in this process."""
+        request = json.dumps({"names": list(names), "path": list(sys.path)})
+        try:
+            _, _, text = self._request(b"C" + _text(request), limit_s, None, "catalogue")
+            entries = json.loads(text)
+        except ValueError:
+            raise HostFault("error", "the registered controllers' host sent a malformed catalogue") from None
+        if not isinstance(entries, dict) or set(entries) != set(names) or not all(
+                isinstance(entry, dict) for entry in entries.values()):
+            raise HostFault("error", "the registered controllers' host sent a malformed catalogue")
+        return entries
 
     # -- requests
     def reset(self, scenario_values: Sequence[float], airframe: dict[str, Any], budget_s: float,
@@ -969,7 +1134,7 @@ class HostedController:
                 parts.append(threads)
         children = [pid for pid in descendants(self.process.pid) if _running(pid)] if self.alive else []
         if self.reaper:  # escapees (setsid, double fork) were reparented to this process, not the host
-            children += [pid for pid in descendants(os.getpid()) if pid != self.process.pid and _running(pid)
+            children += [pid for pid in self._reparented() if pid != self.process.pid and _running(pid)
                          and pid not in children]
         if children:
             parts.append(f"{len(children)} child process{'es' if len(children) > 1 else ''}")
@@ -983,7 +1148,7 @@ class HostedController:
         for _ in range(50):
             tree = ([pid] if self.process.poll() is None else []) + descendants(pid)
             if self.reaper:
-                tree += [p for p in descendants(os.getpid()) if p not in tree]
+                tree += [p for p in self._reparented() if p not in tree]
             if not tree:
                 break
             _signal_all(tree, signal.SIGSTOP)
@@ -1001,6 +1166,11 @@ class HostedController:
                 stream.close()  # type: ignore[union-attr]
         _remove(self.scratch)
         self.alive = False
+
+    def _reparented(self) -> list[int]:
+        """Every process below this one (the subreaper) but the zygote, which is soarbench's."""
+        spared = self.zygote.pid if self.zygote is not None else None
+        return [pid for pid in descendants(os.getpid()) if pid != spared]
 
     # -- the pipe
     def _request(self, frame: bytes, wall_limit_s: float, budget_s: float | None,
@@ -1071,6 +1241,99 @@ class HostedController:
                                    f" in the controller's {what}")
 
 
+ZYGOTE_WAIT_S = 60.0  # wall seconds a zygote may take to fork a host (it may first import torch)
+
+
+class Zygote:
+    """The worker's side of a zygote (:func:`zygote`): started once per worker and results store, it forks
+    each :class:`HostedController`'s host, with the libraries earlier hosts loaded already imported."""
+
+    def __init__(self, hidden: Iterable[str] = ()) -> None:
+        import socket
+
+        self.hidden = tuple(hidden)
+        self.libraries: dict[str, str] = {}  # what hosts built here imported: the zygote imports it too
+        self.channel, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, "-I", os.path.abspath(__file__), "--zygote", str(theirs.fileno())],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env=host_environment(self.hidden),
+                pass_fds=(theirs.fileno(),), close_fds=True)
+        except BaseException:
+            self.channel.close()
+            raise
+        finally:
+            theirs.close()
+        self.pid = self.process.pid
+
+    @property
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def fork(self, memory_limit_bytes: int, environment: dict[str, str]) -> _Adopted | None:
+        """A host forked with ``environment``, or None where the zygote could not (it is then ended)."""
+        import socket
+
+        to_host_read, to_host = os.pipe()
+        from_host, from_host_write = os.pipe()
+        request = json.dumps({"memory": int(memory_limit_bytes), "environment": environment,
+                              "libraries": self.libraries}).encode()
+        data = b""
+        try:
+            socket.send_fds(self.channel, [request], [to_host_read, from_host_write])
+            if select.select([self.channel], [], [], ZYGOTE_WAIT_S)[0]:
+                data = self.channel.recv(_PID.size)
+        except OSError:
+            data = b""
+        finally:
+            os.close(to_host_read)
+            os.close(from_host_write)
+        pid = _PID.unpack(data)[0] if len(data) == _PID.size else 0
+        if pid <= 0:
+            os.close(to_host)
+            os.close(from_host)
+            if len(data) != _PID.size:  # silent, gone or garbled: not asked again
+                self.close()
+            return None
+        return _Adopted(pid, to_host, from_host)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.process.kill()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.process.wait(timeout=5)
+        self.channel.close()
+
+
+class _Adopted:
+    """A host forked by a :class:`Zygote` and reparented to this process (the subreaper): what
+    :class:`HostedController` uses of ``subprocess.Popen``, on the two pipe ends it keeps."""
+
+    def __init__(self, pid: int, to_host: int, from_host: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+        self.stdin, self.stdout = os.fdopen(to_host, "wb", buffering=0), os.fdopen(from_host, "rb", buffering=0)
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            try:
+                done, status = os.waitpid(self.pid, os.WNOHANG)
+            except ChildProcessError:  # reaped by a sweep for zombies already: its status is lost, as Popen takes it
+                self.returncode = 0
+            else:
+                if done:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        until = None if timeout is None else time.monotonic() + timeout
+        while (code := self.poll()) is None:
+            if until is not None and time.monotonic() >= until:
+                raise subprocess.TimeoutExpired(str(self.pid), timeout or 0.0)
+            time.sleep(0.005)
+        return code
+
+
 def _write_all(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
@@ -1121,11 +1384,18 @@ def _checked_info(info: Any, spec: str) -> dict[str, Any]:
         if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
             raise refuse(f"{key} must be a finite number of seconds >= 0, got {value!r:.40}")
         budgets[key] = float(value)
+    libraries = info.get("libraries")
     return {"version": version, "name": name, "privileged": info.get("privileged") is True,
             "note": note if isinstance(note, str) else None,
             "trained_fidelities": tuple(fidelities) if fidelities is not None else None,
-            "training_scenario_digests": tuple(training) if training is not None else None, **budgets}
+            "training_scenario_digests": tuple(training) if training is not None else None, **budgets,
+            # a hint for the zygote only (it imports nothing but PRELOADABLE, from its own installation)
+            "libraries": {name: origin for name, origin in libraries.items() if name in PRELOADABLE
+                          and isinstance(origin, str)} if isinstance(libraries, dict) else {}}
 
 
 if __name__ == "__main__":
-    main(sys.argv)
+    if sys.argv[1:2] == ["--zygote"]:
+        zygote(int(sys.argv[2]))
+    else:
+        main(sys.argv)

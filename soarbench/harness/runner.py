@@ -67,6 +67,7 @@ from soarbench.harness.host import (
     CommandError,
     HostedController,
     HostFault,
+    Zygote,
     command_values,
 )
 from soarbench.harness.metrics import (
@@ -354,7 +355,7 @@ def _host_for(task: EpisodeTask) -> HostedController:
     if host is not None:
         host.close()
     host = HostedController(task.controller, task.build_limit_s, task.memory_limit_bytes, task.hidden_paths,
-                            reaper=workers.in_worker())
+                            reaper=workers.in_worker(), zygote=zygote_for(task.hidden_paths))
     host.key = key  # type: ignore[attr-defined]
     return host
 
@@ -367,6 +368,36 @@ def close_kept_host() -> None:
         host.close()
 
 
+USE_ZYGOTE = sys.platform.startswith("linux")  # False: every host spawned (benchmarks/host_overhead.py compares)
+_zygote: list[Zygote | None] = [None]  # this worker's, for the results store it was started for
+
+
+def zygote_for(hidden: tuple[str, ...]) -> Zygote | None:
+    """This worker's zygote for a store whose paths are ``hidden`` (started now where there is none, or
+    where it served another store or died); None outside a worker (not the subreaper) or where off."""
+    if not (USE_ZYGOTE and workers.in_worker()):
+        return None
+    current = _zygote[0]
+    if current is not None and current.hidden == tuple(hidden) and current.alive:
+        return current
+    close_zygote()
+    try:
+        started = Zygote(hidden)
+    except OSError:
+        return None
+    workers.kept_children.add(started.pid)  # soarbench's: never an item's leftover
+    _zygote[0] = started
+    return started
+
+
+def close_zygote() -> None:
+    zygote, _zygote[0] = _zygote[0], None
+    if zygote is not None:
+        workers.kept_children.discard(zygote.pid)
+        zygote.close()
+
+
+atexit.register(close_zygote)
 atexit.register(close_kept_host)
 
 
