@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "3f9cca5224255a001bd902c2b74bd390b62ee3a7bd0e284f03bf380a7a821009"
+SHIPPED_SHA256 = "89bce39659693ff64531097fbeb7e4109cc3a9fb6be07f070d7bdc5294af46e0"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
