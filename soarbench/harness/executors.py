@@ -83,6 +83,7 @@ class ControllerInfo(NamedTuple):
     id: str  # the name its records are stored under (soarbench.controllers.controller_id)
     privileged: bool
     note: str | None  # one line to tell the user (a version taken from the source hash), or None
+    libraries: tuple[tuple[str, str], ...] = ()  # what its host loaded of host.PRELOADABLE: (name, file)
 
 
 _INFO: dict[str, ControllerInfo] = {}  # controller spec -> what building it told, learnt by describe_controllers
@@ -163,7 +164,8 @@ def _describe_controller(name: str,
             identity = controller_id(name, _Named(info["name"]))
         except ControllerLoadError as error:
             return name, None, str(error)
-        return name, ControllerInfo(info["version"], identity, False, info["note"]), None
+        return name, ControllerInfo(info["version"], identity, False, info["note"],
+                                    tuple(sorted(info["libraries"].items()))), None
     try:
         controller = make_controller(name)
         described = ControllerInfo(controller_version(controller), controller_id(name, controller),
@@ -271,7 +273,10 @@ def run_tasks(tasks: Sequence[EpisodeTask], store: ResultStore, jobs: int = 1, e
         versions = controller_versions(t.controller for t in tasks)
     hidden = (str(store.path),)
     limits: dict[str, Any] = {} if memory_limit_bytes is None else {"memory_limit_bytes": int(memory_limit_bytes)}
-    tasks = [dataclasses.replace(t, hidden_paths=hidden, **limits) for t in identified(tasks)]
+    tasks = identified(tasks)
+    # what the run's hosts load (their builds before the run): each worker's zygote imports it before its first host
+    libraries = tuple(sorted({pair for t in tasks if t.controller in _INFO for pair in _INFO[t.controller].libraries}))
+    tasks = [dataclasses.replace(t, hidden_paths=hidden, host_libraries=libraries, **limits) for t in tasks]
     retry = tuple(retry)
     stored = store.statuses()
     # one controller's episodes one after the other: a worker's controller host serves them all (each

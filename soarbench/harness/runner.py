@@ -158,6 +158,8 @@ class EpisodeTask:
     memory_limit_bytes: int = DEFAULT_MEMORY_LIMIT_BYTES  # the controller host's address space (RLIMIT_AS)
     hidden_paths: tuple[str, ...] = ()  # never in the host's environment (the results store)
     build_limit_s: float = BUILD_WALL_LIMIT_S  # wall s of building the controller, each episode (--build-timeout)
+    # (name, file) of the host.PRELOADABLE libraries the run's controllers load: the worker's zygote imports them
+    host_libraries: tuple[tuple[str, str], ...] = ()
 
     @property
     def id(self) -> str:
@@ -355,7 +357,7 @@ def _host_for(task: EpisodeTask) -> HostedController:
     if host is not None:
         host.close()
     host = HostedController(task.controller, task.build_limit_s, task.memory_limit_bytes, task.hidden_paths,
-                            reaper=workers.in_worker(), zygote=zygote_for(task.hidden_paths))
+                            reaper=workers.in_worker(), zygote=zygote_for(task.hidden_paths, task.host_libraries))
     host.key = key  # type: ignore[attr-defined]
     return host
 
@@ -372,19 +374,22 @@ USE_ZYGOTE = sys.platform.startswith("linux")  # False: every host spawned (benc
 _zygote: list[Zygote | None] = [None]  # this worker's, for the results store it was started for
 
 
-def zygote_for(hidden: tuple[str, ...]) -> Zygote | None:
+def zygote_for(hidden: tuple[str, ...], libraries: tuple[tuple[str, str], ...] = ()) -> Zygote | None:
     """This worker's zygote for a store whose paths are ``hidden`` (started now where there is none, or
-    where it served another store or died); None outside a worker (not the subreaper) or where off."""
+    where it served another store or died), to import ``libraries`` (name, file) before its next fork;
+    None outside a worker (not the subreaper) or where off."""
     if not (USE_ZYGOTE and workers.in_worker()):
         return None
     current = _zygote[0]
     if current is not None and current.hidden == tuple(hidden) and current.alive:
+        current.libraries.update(libraries)
         return current
     close_zygote()
     try:
         started = Zygote(hidden)
     except OSError:
         return None
+    started.libraries.update(libraries)
     workers.kept_children.add(started.pid)  # soarbench's: never an item's leftover
     _zygote[0] = started
     return started

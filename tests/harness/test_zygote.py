@@ -90,3 +90,44 @@ def test_a_forked_host_holds_no_descriptor_a_spawned_one_does_not():
     (result,) = results
     assert result["forked"][2] and not result["spawned"][2]
     assert result["forked"][0] == result["spawned"][0]
+
+
+REPORTER = '''import sys
+
+
+class Reports:
+    name = "reports torch"
+
+    def __init__(self):
+        self.torch = "torch" in sys.modules
+
+    def reset(self, scenario, seed):
+        pass
+
+    def act(self, observation):
+        return (0.05 if self.torch else 0.0), 0.0
+'''
+
+
+def test_the_zygote_imports_what_the_runs_controllers_load_before_its_first_host(tmp_path, monkeypatch):
+    """td3's build before the run (describe) loads torch: each worker's zygote imports it before the first
+    host, so even a controller flown before td3 is forked with torch imported (its command says so)."""
+    from soarbench.atmosphere import Air, BellThermal
+    from soarbench.harness.executors import run_tasks
+    from soarbench.harness.runner import EpisodeTask
+    from soarbench.harness.store import ResultStore
+    from soarbench.scenarios import Scenario
+
+    (tmp_path / "aa_zygote_reporter.py").write_text(REPORTER)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scenario = Scenario("zygote", air=Air((BellThermal(),)), horizon=3.0)
+    spec = "aa_zygote_reporter:Reports"  # flown first: the episodes run in the order of the specs
+    tasks = [EpisodeTask("zygote", scenario, controller, 0, "pointmass") for controller in (spec, "td3")]
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_tasks(tasks, store, jobs=1)
+        records = store.records(with_trajectories=True)
+    assert [r.status for r in records] == ["ok", "ok"], [r.message for r in records]
+    (reporter,) = [r for r in records if r.controller != "td3"]
+    flown = [pitch for pitch in reporter.trajectory["pitch_cmd"] if pitch == pitch]  # the first row has none (NaN)
+    assert flown and flown[0] == pytest.approx(0.05)
