@@ -1,6 +1,7 @@
 """The controller host: a non-privileged controller in its own interpreter (``docs/decisions/0008-*``).
 
-The episode worker starts ``python -I <this file> <memory limit in bytes>`` (:class:`HostedController`);
+The episode worker starts ``python -I <this file> <memory limit in bytes>`` (:class:`HostedController`), or
+on Linux has its zygote fork one (:func:`zygote`: the same start, numpy and torch already imported);
 the host builds the controller from its spec, with the public controller API (:mod:`soarbench.controllers`)
 and what the controller's own module imports, never the simulator, the metrics, the record or the store,
 which stay in the worker. Between the two there is a pipe (the host's stdin and stdout; the controller's
