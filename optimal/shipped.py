@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "ccff6078f872cf132aa14438f5f65cbe88d714e9b8a187e3b3d46baefcb705cf"
+SHIPPED_SHA256 = "767469b4e40f8aeab4908156aa2c7f0c614661ba9c3169c19e902f2652d8bab1"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
