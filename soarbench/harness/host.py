@@ -246,13 +246,17 @@ class _Host:
         entries: dict[str, dict[str, Any]] = {}
         for name in map(str, request["names"]):
             try:
-                from soarbench.controllers import ControllerLoadError, ControllerNeedsExtra, controller_factory
+                from soarbench.controllers import (
+                    ControllerLoadError,
+                    ControllerNeedsExtra,
+                    _members,
+                    controller_factory,
+                )
 
                 try:
                     factory = controller_factory(name)
-                    members = getattr(factory, "population", None)
                     entries[name] = {"expensive": bool(getattr(factory, "expensive", False)),
-                                     "population": [int(seed) for seed in members()] if callable(members) else []}
+                                     "population": list(_members(factory))}
                 except ControllerNeedsExtra as error:
                     entries[name] = {"needs": str(error.module)}
                 except ControllerLoadError as error:
@@ -860,7 +864,9 @@ def host_readable(spec: str | Sequence[str], hidden: Iterable[str] = ()) -> list
     user_given = False
     for one in [spec] if isinstance(spec, str) else spec:
         its_modules, its_files, its_user_given = _spec_modules_and_files(one)
-        modules, files, user_given = modules + its_modules, files + its_files, user_given or its_user_given
+        modules += its_modules
+        files += its_files
+        user_given = user_given or its_user_given
     withheld = [*never, cwd, *(os.path.dirname(p) for p in map(os.path.realpath, hidden) if p)]
     checkout = _source_checkout()
     if checkout:
