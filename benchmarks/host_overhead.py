@@ -1,7 +1,7 @@
 """Cost of the controller host (issue 31): the paper suite's wall time, hosted against in-worker, in one run.
 
 Run: ``.venv/bin/python benchmarks/host_overhead.py [--controllers pilot-centring,td3,all] [--jobs 1,2] [--repeats 3]
-[--spawned] [--out FILE]`` (about half an hour on 2 cores with ``all``, which is every controller of
+[--spawned] [--blocks 3] [--out FILE]`` (about half an hour on 2 cores with ``all``, which is every controller of
 ``--controller all`` flown together: the wall time of ``soarbench run --suite paper --controller all``; no
 ``--quick``). For each controller and each worker count (-j 1, -j 2) the whole paper suite (every scenario x
 seed) is flown ``--repeats`` times each way into fresh stores, the ways alternating (so a change of the
@@ -24,6 +24,10 @@ same ``act`` called here (``in_process_act_ms``); and the host's import time per
 difference plus the in-flight decisions' difference per worker, beside the measured ``overhead_s``
 (median hosted minus median in-worker). On a machine with more runnable processes than cores each round
 trip also waits for the scheduler to run the host, then the worker: the in-flight decision times show it.
+With ``--blocks N`` (``_blocks``) the paper suite is also flown controller by controller, each controller's
+episodes both ways back to back, N rounds: the ratio this machine's changes of speed disturb least (whole
+flights of the suite, one way after the other, were seen to differ by 1.4x within an hour). The ratio is
+judged against ``TARGET_RATIO`` (issue 31: at most 15 % over).
 Written through ``_machine.py`` to ``benchmarks/results/host_overhead.json``.
 """
 
@@ -40,6 +44,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import Recording  # noqa: E402
@@ -178,6 +183,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="flights of the suite each way (medians kept)")
     parser.add_argument("--spawned", action="store_true",
                         help="a third way: hosted, every host spawned instead of forked by the worker's zygote")
+    parser.add_argument("--blocks", type=int, default=0,
+                        help="rounds of the paper suite flown controller by controller, both ways per block (_blocks)")
     parser.add_argument("--out", default=None, help="JSON file (default benchmarks/results/host_overhead.json)")
     args = parser.parse_args()
     with Recording("host_overhead", out=args.out) as recording:
@@ -232,7 +239,7 @@ def _measure(args: argparse.Namespace) -> dict:
         bare.append(time.perf_counter() - start)
     results["bare_host_start_s"] = statistics.median(bare)
     runs = []
-    for spec in args.controllers.split(","):
+    for spec in filter(None, args.controllers.split(",")):
         # "all": what `soarbench run --suite paper --controller all` flies (the privileged ones in the worker
         # both ways), the wall time issue 31's target is stated on
         specs = everyday_controllers() if spec == "all" else [spec]
@@ -265,7 +272,53 @@ def _measure(args: argparse.Namespace) -> dict:
         if costs:
             print(f"{spec}: {costs}", flush=True)
     results["runs"] = runs
+    if args.blocks:
+        results["blocks"] = _blocks(args, suite)
     return results
+
+
+TARGET_RATIO = 1.15  # issue 31: the hosted paper suite's wall time at most 15 % over the in-worker one
+
+
+def _blocks(args: argparse.Namespace, suite: Any) -> list[dict]:
+    """The paper suite flown controller by controller, each controller's episodes as a block flown both ways back
+    to back (the first way alternating), ``--blocks`` rounds of every block: a change of the machine's speed
+    then meets both ways of a block within seconds, not minutes apart as whole flights of the suite are.
+    Per round, the ratio of the summed hosted blocks to the summed in-worker ones. Each block starts its own
+    workers and, hosted, their zygotes, which a flight of the whole suite starts once: so a block's overhead is
+    if anything larger than its share of the whole flight's."""
+    specs = everyday_controllers()
+    versions = controller_versions(specs)
+    rows = []
+    for jobs in map(int, args.jobs.split(",")):
+        walls: dict[str, dict[str, list[float]]] = {one: {"in_worker": [], "hosted": []} for one in specs}
+        same = True
+        for repeat in range(args.blocks):
+            for index, one in enumerate(specs):
+                tasks = [EpisodeTask(suite.name, scenario, one, seed, args.fidelity)
+                         for scenario, seeds in suite.entries for seed in seeds]
+                ways = ["in_worker", "hosted"] if (repeat + index) % 2 == 0 else ["hosted", "in_worker"]
+                flown = {way: _fly(tasks, jobs, way, versions) for way in ways}
+                same = same and flown["hosted"]["numbers"] == flown["in_worker"]["numbers"]
+                for way in ways:
+                    walls[one][way].append(flown[way]["wall"])
+            totals = [sum(walls[one][way][-1] for one in specs) for way in ("in_worker", "hosted")]
+            print(f"-j {jobs} round {repeat + 1}/{args.blocks}: in the worker {totals[0]:.2f} s, hosted"
+                  f" {totals[1]:.2f} s: x{totals[1] / totals[0]:.3f}", flush=True)
+        ratios = [sum(walls[one]["hosted"][r] for one in specs) / sum(walls[one]["in_worker"][r] for one in specs)
+                  for r in range(args.blocks)]
+        overheads = {one: statistics.median(h - w for h, w in zip(walls[one]["hosted"], walls[one]["in_worker"],
+                                                                   strict=True)) for one in specs}
+        beside = sum(statistics.median(walls[one]["in_worker"]) for one in specs)
+        rows.append({"jobs": jobs, "rounds": args.blocks,
+                     "in_worker_s": beside, "overhead_s": sum(overheads.values()),
+                     "ratio": 1 + sum(overheads.values()) / beside,
+                     "round_ratios": ", ".join(f"{r:.3f}" for r in ratios),
+                     "rounds_within_target": f"{sum(r <= TARGET_RATIO for r in ratios)}/{len(ratios)}",
+                     "largest_overheads_s": ", ".join(f"{one} {overheads[one]:+.2f}" for one in
+                                                      sorted(specs, key=lambda o: -overheads[o])[:4]),
+                     "same_numbers": same})
+    return rows
 
 if __name__ == "__main__":
     main()
