@@ -3,7 +3,7 @@
 * :mod:`soarbench.optimal.interface` — interface-optimal: 1 s (theta, phi) commands through the env's 6-DOF
   ``Plant.step``;
 * :mod:`soarbench.optimal.airframe` — airframe-optimal: the 3-DOF point mass with continuous (alpha, bank);
-* :mod:`soarbench.optimal.circling` — the steady-circling limit once centred;
+* :mod:`soarbench.optimal.circling` — the steady-circling climb once centred;
 * :mod:`soarbench.optimal.mpc` — ``optimal-mpc``, a clairvoyant receding-horizon controller on the interface NLP;
 * :mod:`soarbench.optimal.references` — the references as results-store records, ``soarbench optimal``;
   its parts :mod:`soarbench.optimal.names`, :mod:`soarbench.optimal.plan`, :mod:`soarbench.optimal.solve`,

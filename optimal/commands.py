@@ -89,7 +89,7 @@ def optimal(
                                 " (stores nothing)"),
     shipped_only: bool = typer.Option(False, "--shipped-only", help="take the shipped references and solve no"
                                       " interface or airframe NLP: what is not shipped is listed, not solved (the"
-                                      " steady-circling limits, milliseconds each, are computed as always)"),
+                                      " steady-circling climbs, milliseconds each, are computed as always)"),
     scenario: str = typer.Option(None, "--scenario", help="only these scenarios of the suites (names, comma"
                                  " separated)"),
     attack: bool = typer.Option(False, "--attack", help="solve nothing: fly global searches the solver does not"
@@ -215,7 +215,7 @@ def _print_summary(summary, shipped_only: bool, path) -> None:
     solved = "no interface or airframe NLP solved (--shipped-only)" if shipped_only else \
         f"{summary.solved} interface or airframe NLP{'' if summary.solved == 1 else 's'} solved"
     console.print(f"{summary.shipped} shipped (re-flown and checked), {solved}, {summary.failures} failure records,"
-                  f" {summary.computed} steady-circling limit{'' if summary.computed == 1 else 's'} computed"
+                  f" {summary.computed} steady-circling climb{'' if summary.computed == 1 else 's'} computed"
                   f" (a centred circle's trim, milliseconds each), {summary.copied} records copied from other suites,"
                   f" {summary.skipped} already stored -> {path}", highlight=False, soft_wrap=True)
     if summary.held:

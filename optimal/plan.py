@@ -85,7 +85,7 @@ def plan(entries: Sequence[tuple[str, Scenario, Sequence[int]]], references: Seq
         has_thermal = bool(thermals_of(scenario.air))
         for name in references:
             if name == CIRCLING and not has_thermal:
-                continue  # no thermal, no steady-circling limit: nothing to store
+                continue  # no thermal, no steady-circling climb: nothing to store
             for seed in seeds:
                 groups[(digest, name, int(seed) if turbulent else None)].append((suite, int(seed), scenario.name))
     tasks = []

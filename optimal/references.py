@@ -81,7 +81,7 @@ class ReferenceRunSummary:
     shipped: int = 0  # solves taken from the shipped file after re-flying their commands
     refused: tuple[str, ...] = ()  # one line per shipped entry that did not re-fly to its energy
     not_shipped: tuple[str, ...] = ()  # with solve_missing=False: the NLP solves left undone, one line each
-    computed: int = 0  # steady-circling limits computed (not counted in ``solved``, the NLP references)
+    computed: int = 0  # steady-circling climbs computed (not counted in ``solved``, the NLP references)
     held: int = 0  # solves another live run on the same store holds a lease on: left to it
 
 
@@ -98,7 +98,7 @@ def run_references(entries: Sequence[tuple[str, Scenario, Sequence[int]]], store
     in the ``shipped`` file (:mod:`soarbench.optimal.shipped`; None: solve everything) is taken from it once
     its commands re-fly to its energy, and refused (listed in ``refused``, nothing stored) otherwise.
     With ``solve_missing=False`` an interface or airframe reference that is not shipped is not solved
-    either, only listed (``not_shipped``); the steady-circling limit (milliseconds) is always computed.
+    either, only listed (``not_shipped``); the steady-circling climb (milliseconds) is always computed.
     ``openmp``: each NLP (interface and airframe) evaluates its nodes in parallel (faster where one solve
     runs at a time; through turbulence the nodes stay serial). ``progress``: each solve writes its estimate
     and a line every ``progress`` IPOPT iterations (:func:`soarbench.optimal.records.solve_task`; 0: silent).

@@ -129,7 +129,7 @@ def test_the_readme_thermal_flies_through_the_cli_and_its_metrics_are_computed(t
         if name not in TIMING_METRICS:
             assert value == metrics[name] or (math.isnan(value) and math.isnan(metrics[name])), name
 
-    # an optimal reference of the plug-in thermal (the steady-circling limit: milliseconds) and a report figure
+    # an optimal reference of the plug-in thermal (the steady-circling climb: milliseconds) and a report figure
     _soarbench("optimal", "--suite", "my-thermal.toml", "--reference", "steady-circling", "--results", "results",
                cwd=work, site=plugin_site)
     with ResultStore(work / "results", readonly=True) as store:

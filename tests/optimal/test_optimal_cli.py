@@ -119,4 +119,4 @@ def test_shipped_only_says_it_solved_no_nlp_and_computed_the_circling_limits(tmp
     (summary,) = [line for line in result.stdout.splitlines() if "shipped (re-flown and checked)" in line]
     assert not re.search(r"\d+ (interface or airframe NLPs? )?solved", summary), summary
     assert "no interface or airframe NLP solved (--shipped-only)" in summary
-    assert "8 shipped" in summary and "4 steady-circling limits computed" in summary
+    assert "8 shipped" in summary and "4 steady-circling climbs computed" in summary

@@ -1,5 +1,5 @@
 """The optimal-control references: honest numbers (re-simulation, mesh refinement, multi-start), ordering
-of the ceilings, the steady-circling limit, failure records, and their place in the results store.
+of the ceilings, the steady-circling climb, failure records, and their place in the results store.
 
 The NLPs are compiled once per air structure and horizon (cached on disk), so the first run of this
 module pays their compilation: SHORT's 30 s interface NLP and the 8 s one that the MPC and the infeasible
@@ -179,7 +179,7 @@ def test_plan_solves_a_deterministic_flight_once_and_turbulence_per_seed():
     calm = [t for t in tasks if t.scenario == SHORT]
     assert len(calm) == 1
     assert {t[:2] for t in calm[0].targets} == {("a", 0), ("a", 1), ("a", 2), ("b", 0)}
-    assert not plan([("c", turbulent, [0])], [CIRCLING])  # no thermal: no steady-circling limit
+    assert not plan([("c", turbulent, [0])], [CIRCLING])  # no thermal: no steady-circling climb
     gusty = sorted((t for t in tasks if t.scenario == turbulent), key=lambda t: t.air_seed)
     assert [t.air_seed for t in gusty] == [0, 1]
     assert [t.targets for t in gusty] == [(("c", 0, "gusts"),), (("c", 1, "gusts"),)]
