@@ -63,7 +63,7 @@ import struct
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 OBSERVATION_FIELDS = ("time", "tau", "updraft", "updraft_left", "updraft_right", "airspeed", "altitude", "x", "y",
@@ -1131,6 +1131,45 @@ class HostedController:
         command, _, _ = self._request(b"A" + _OBSERVATION.pack(*observation_values), wall_limit_s, budget_s,
                                       f"act at t = {at_time:g} s")
         return command, time.perf_counter() - started
+
+    def share_cpu(self) -> Callable[[], None]:
+        """Run this thread and the host's main thread on the CPU this thread is on now, until the returned undo
+        is called (one episode: :class:`soarbench.harness.runner._Hosted`).
+
+        The two take turns, each waiting for the other's reply, so one CPU costs them no parallelism; and each
+        reply then wakes a thread on the same CPU instead of one that sleeps on another. On a virtual machine a
+        wake-up across CPUs costs tens of microseconds: a pipe's round trip here took 66 us across the two CPUs
+        and 7 us on one (``benchmarks/host_overhead.py``). The host's other threads (torch's OpenMP pool, which
+        works beside the main thread and spins while it waits) stay free: the undo gives every thread of the
+        host this thread's own CPUs back, those the main thread started meanwhile included. The CPU is taken
+        afresh each episode, so the scheduler's placement still spreads a run's workers and moves them off a
+        busy CPU between episodes. Linux only; elsewhere, or where a step fails, the undo does what it can.
+        """
+        def nothing() -> None:
+            return None
+
+        if not hasattr(os, "sched_setaffinity") or not self.alive:
+            return nothing
+        host = self.process.pid
+        try:
+            own = os.sched_getaffinity(0)
+            cpu = int(_libc().sched_getcpu())
+            if cpu not in own:
+                return nothing
+            os.sched_setaffinity(host, {cpu})  # a pid is its main thread's id: that thread only
+            os.sched_setaffinity(0, {cpu})
+        except (OSError, AttributeError, ValueError):
+            own = set()
+
+        def undo() -> None:
+            with contextlib.suppress(OSError, ValueError):
+                if own:
+                    os.sched_setaffinity(0, own)
+                    for thread in os.listdir(f"/proc/{host}/task"):
+                        with contextlib.suppress(OSError):  # a thread that ended meanwhile
+                            os.sched_setaffinity(int(thread), own)
+
+        return undo
 
     def finish(self, wall_limit_s: float = 5.0) -> str | None:
         """What the controller left running (threads, child processes; the host is then ended), or None."""

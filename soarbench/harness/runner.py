@@ -298,6 +298,7 @@ class _Hosted:
         self.training = host.info["training_scenario_digests"]
         self.decision_budget = max(task.time_budget_s, host.info["decision_time_budget_s"])
         self.reset_budget = max(task.time_budget_s * RESET_BUDGET_FACTOR, host.info["reset_time_budget_s"])
+        self.release_cpu: Callable[[], None] | None = None  # set while this worker and the host share a CPU
 
     def _fault(self, fault: HostFault) -> ControllerFault:
         return _HOST_FAULTS.get(fault.kind, ControllerFault)(str(fault))
@@ -305,6 +306,8 @@ class _Hosted:
     def reset(self, scenario: Scenario, seed: int) -> None:
         public = PublicScenario.of(scenario)
         limit = wall_limit(self.reset_budget)
+        if self.release_cpu is None:  # the episode's decisions go back and forth on one CPU (share_cpu)
+            self.release_cpu = self.host.share_cpu()
         try:
             with workers.watched("host", limit + HOST_BACKSTOP_S):
                 self.host.reset((public.horizon, public.min_altitude, public.min_airspeed, public.max_airspeed,
@@ -331,6 +334,9 @@ class _Hosted:
 
     def close(self, reusable: bool = False) -> None:
         """Keep the host for the next episode of this controller only after a clean episode."""
+        if self.release_cpu is not None:
+            self.release_cpu()
+            self.release_cpu = None
         if reusable and self.host.alive:
             _kept_host[0] = self.host
             workers.kept_children.add(self.host.process.pid)
