@@ -1139,7 +1139,9 @@ class HostedController:
         The two take turns, each waiting for the other's reply, so one CPU costs them no parallelism; and each
         reply then wakes a thread on the same CPU instead of one that sleeps on another. On a virtual machine a
         wake-up across CPUs costs tens of microseconds: a pipe's round trip here took 66 us across the two CPUs
-        and 7 us on one (``benchmarks/host_overhead.py``). The host's other threads (torch's OpenMP pool, which
+        and 7 us on one. Where the episode pool has pinned the worker to a CPU (``WorkerPool._cpu``: at most as
+        many workers as CPUs) this changes nothing; it serves every other episode (more workers than CPUs, an
+        episode flown outside the pool). The host's other threads (torch's OpenMP pool, which
         works beside the main thread and spins while it waits) stay free: the undo gives every thread of the
         host this thread's own CPUs back, those the main thread started meanwhile included. The CPU is taken
         afresh each episode, so the scheduler's placement still spreads a run's workers and moves them off a
