@@ -313,6 +313,7 @@ BENCHMARKS: tuple[tuple[str, str, Callable[[dict[str, Any], dict[str, Any]], lis
     ("train_speed", "Training speed", generic),
     ("bench_phases", "Where `make bench` spends its time", generic),
     ("optimal_speed", "Optimal-control solves", generic),
+    ("reference_pipeline", "A user's own interface reference: search, polish, multi-start", generic),
     ("chaos", "Chaos: kills, hogs, a damaged cache", generic),
 )
 
