@@ -19,23 +19,9 @@ import pandas as pd
 import typer
 
 import soarbench
+from soarbench.report.ceilings import how_found
 
 INTERFACE, AIRFRAME = "optimal-interface", "optimal-airframe"
-
-
-def how_found(message: str) -> str:
-    """How a stored interface reference was found, from its record's message."""
-    if "soarbench.optimal.attack" in message:  # adopted: an attack's flight beat the solver's
-        return "attack flight"
-    if "search flight" in message:
-        return "search flight"
-    if "best flown iterate" in message:
-        return "IPOPT iterate"
-    if "mirror image" in message:
-        return "mirror image"
-    if "Solve_Succeeded" in message or "Solved_To_Acceptable_Level" in message:
-        return "KKT point"
-    return message.split(";")[0]
 
 
 def _number(value: float, digits: int = 1) -> str:

@@ -23,6 +23,7 @@ from soarbench.report import analysis as an
 from soarbench.report import figures as fg
 from soarbench.report import paper
 from soarbench.report import stats as st
+from soarbench.report.ceilings import ceilings_section
 from soarbench.report.context import (
     FIGURES_DIR,
     IN_SAMPLE_MARK,
@@ -95,6 +96,9 @@ def write_report(records: Sequence[EpisodeRecord], out_dir: str | Path, title: s
              if cid[0] != an.REFERENCE_CONTROLLER and not an.is_reference(cid[0])]
     context.colours = {cid: fg.controller_style(i) for i, cid in enumerate(plain)}
     sections = [summary_section(context), scores_section(context)]
+    ceilings = ceilings_section(context)
+    if ceilings is not None:
+        sections.append(ceilings)
     learning = learning_section(context, learning_curves)
     if learning is not None:
         sections.append(learning)
