@@ -102,8 +102,13 @@ def test_a_failure_entry_of_the_package_is_stored_as_a_failure_without_solving(t
     are solved instead: tests/optimal/test_shipped_pin.py)."""
     suite = load_suite("paper-t6")
     (scenario,) = suite.scenarios
+    # the seeds whose airframe entry is a failure today (an --improve can turn one into a solved estimate)
+    failed = sorted(key.seed for key, entry in load_entries(SHIPPED_FILE).items()
+                    if key.scenario_digest == scenario.digest() and key.reference == AIRFRAME
+                    and entry["status"] == Status.SOLVER_FAILURE)
+    assert failed, "the shipped file has no paper-t6 airframe failure left to test with"
     with ResultStore(tmp_path / "r.sqlite") as store:
-        summary = run_references([(suite.name, scenario, [1])], store, [AIRFRAME])  # seed 1: a shipped failure
+        summary = run_references([(suite.name, scenario, [failed[0]])], store, [AIRFRAME])
         records = store.records()
     assert (summary.shipped, summary.solved, summary.failures) == (1, 0, 1)
     assert {r.status for r in records} == {Status.SOLVER_FAILURE}
