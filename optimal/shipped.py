@@ -51,7 +51,7 @@ FORMAT = 1
 # writes the package's file; tests/optimal/test_shipped_pin.py checks the two agree). A package file with any
 # other content is refused: its commands would still be re-flown, but a consistent forgery (any commands plus
 # the energy they really fly to) re-flies perfectly and would pass for the ceiling.
-SHIPPED_SHA256 = "1a8943a840993b4d5bdbef89a32283cd6cd9e819373ef6f0e7890c94f2865bbd"
+SHIPPED_SHA256 = "3cc41de72d148abb70658182a8d605e36b5965c56118f5dad9f0280793cbb2ff"
 # the words that mark a record made from a user's --shipped FILE (its message; the report's provenance counts them)
 USER_SUPPLIED = "user-supplied references file"
 
