@@ -1153,6 +1153,7 @@ class HostedController:
         if not hasattr(os, "sched_setaffinity") or not self.alive:
             return nothing
         host = self.process.pid
+        own: set[int] = set()
         try:
             own = os.sched_getaffinity(0)
             cpu = int(_libc().sched_getcpu())
@@ -1161,7 +1162,7 @@ class HostedController:
             os.sched_setaffinity(host, {cpu})  # a pid is its main thread's id: that thread only
             os.sched_setaffinity(0, {cpu})
         except (OSError, AttributeError, ValueError):
-            own = set()
+            pass  # the undo still gives back own: a pin that took is undone though the next step failed
 
         def undo() -> None:
             with contextlib.suppress(OSError, ValueError):
